@@ -1,0 +1,5 @@
+"""Errors raised by `cell`."""
+
+
+class CellError(Exception):
+    """Root of every error raised by `cell`."""

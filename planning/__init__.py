@@ -1,0 +1,1 @@
+"""Inverse kinematics, collision checking, motion planning and timing for the two arms."""

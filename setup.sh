@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Sets up BiGrasp Cell on a fresh Debian machine: system libraries, a virtual
+# environment in .venv, and the package with its test dependencies.
+set -euo pipefail
+cd "$(dirname "$0")"
+
+if command -v apt-get >/dev/null 2>&1; then
+    SUDO=""
+    [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    # open3d needs libusb; MuJoCo's EGL/OSMesa renderers need the GL libraries.
+    $SUDO apt-get update -qq
+    $SUDO apt-get install -y -qq libusb-1.0-0 libgl1 libegl1 libgomp1 >/dev/null
+fi
+
+PYTHON="${PYTHON:-python3}"
+[ -d .venv ] || "$PYTHON" -m venv .venv
+.venv/bin/pip install -q --upgrade pip
+# The CPU build of torch first: an unpinned torch would pull a multi-GB CUDA build.
+.venv/bin/pip install -q torch==2.13.0
+.venv/bin/pip install -q -e '.[dev]'
+echo "BiGrasp Cell is set up in .venv"

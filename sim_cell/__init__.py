@@ -1,0 +1,1 @@
+"""The simulated world: objects, MuJoCo cell, simulated Kinects, grasp trials, data generation."""

@@ -1,0 +1,1 @@
+"""Procedural large objects and user mesh import."""
