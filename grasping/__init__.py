@@ -1,6 +1,24 @@
 """Grasp types, analytic grasp quality and sampling, and the BiGraspFormer network."""
 
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
 from grasping.errors import GraspingError
 from grasping.grasp import BimanualGrasp, Grasp
 
-__all__ = ["BimanualGrasp", "Grasp", "GraspingError"]
+if TYPE_CHECKING:
+    from grasping.predictor import GraspPredictor
+
+__all__ = ["BimanualGrasp", "Grasp", "GraspingError", "load_model"]
+
+
+def load_model(path: str | Path | None = None, device: str = "cpu") -> GraspPredictor:
+    """`GraspPredictor` of a checkpoint (default: the shipped `small` weights).
+
+    Imported lazily so that `import grasping` does not import torch.
+    """
+    from grasping.predictor import load_model as _load_model
+
+    return _load_model(path, device)

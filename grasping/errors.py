@@ -23,3 +23,7 @@ class DatasetError(GraspingError):
 
 class CheckpointError(GraspingError):
     """A model checkpoint is missing, unreadable, or does not fit the model."""
+
+
+class BaselineError(GraspingError):
+    """A pairing baseline was asked for something it cannot do (unknown method, bad input)."""

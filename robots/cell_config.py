@@ -159,6 +159,12 @@ def _vector(where: str, value: Any, n: int) -> np.ndarray:
     return v
 
 
+def _number(where: str, value: Any) -> float:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value):
+        raise CellConfigError(f"{where} must be a finite number, got {value!r}")
+    return float(value)
+
+
 def _positive(where: str, value: Any) -> float:
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0:
         raise CellConfigError(f"{where} must be a positive number, got {value!r}")
@@ -228,8 +234,8 @@ def _parse_camera(i: int, raw: Any) -> CameraConfig:
         height=height,
         fx=_positive(f"{where}.fx", raw["fx"]),
         fy=_positive(f"{where}.fy", raw["fy"]),
-        cx=float(raw["cx"]),
-        cy=float(raw["cy"]),
+        cx=_number(f"{where}.cx", raw["cx"]),
+        cy=_number(f"{where}.cy", raw["cy"]),
         T_world_camera=look_at_pose(position, look_at),
         depth_range=(float(depth_range[0]), float(depth_range[1])),
     )

@@ -15,3 +15,7 @@ class GripperWidthError(RobotsError):
 
 class JointVectorError(RobotsError):
     """A joint vector has the wrong shape or holds non-finite values."""
+
+
+class GripperForceError(RobotsError):
+    """A grip force outside the gripper's force range was asked for."""

@@ -12,6 +12,16 @@ import numpy as np
 
 from robots.errors import JointVectorError
 
+LINK_NAMES: tuple[str, ...] = (
+    "shoulder_link",
+    "upper_arm_link",
+    "forearm_link",
+    "wrist_1_link",
+    "wrist_2_link",
+    "wrist_3_link",
+)
+"""The link each joint moves (URDF/MJCF names; link i rotates about joint i)."""
+
 JOINT_NAMES: tuple[str, ...] = (
     "shoulder_pan_joint",
     "shoulder_lift_joint",
@@ -56,6 +66,9 @@ LINK_COMS = np.array(
         [0.0, 0.0, -0.001159],
     ]
 )
+# Joint torque limits [N m]: size-3 joints (base, shoulder, elbow) 150, size-1 wrists 28
+# (UR5e datasheet / URDF effort limits).
+TAU_MAX = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
 PAYLOAD_MAX = 5.0  # [kg]
 REACH = 0.85  # [m], datasheet reach from the shoulder axis
 

@@ -1,0 +1,102 @@
+"""`cell eval`: the paper's simulated grasp benchmark (success and diversity tables)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+HELP = "Benchmark grasp methods in simulated bimanual trials: top-1/30/50% success, diversity, time."
+
+SAMPLING_NOTE = (
+    "Ranks tried per object, method and condition: the top 1% in full, then --max-trials minus "
+    "that, split between the rest of the top 30% and the rest of the top 50% in proportion to "
+    "their sizes, evenly spaced within each (deterministic). Top-30/50% success is the "
+    "stratum-weighted estimate; diversity counts the tried successful pairs only (a lower bound "
+    "under sampling). --max-trials 0 tries every top-50% rank."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from cell.evaluation import DEFAULT_MAX_TRIALS
+
+    parser.epilog = SAMPLING_NOTE
+    parser.add_argument(
+        "--methods", default="bigraspformer,analytic,distance,approach,random",
+        help="comma-separated methods: bigraspformer, analytic, distance, approach, random",
+    )  # fmt: skip
+    parser.add_argument("--condition", default="normal", choices=("normal", "disturbance", "both"),
+                        help="trial condition; 'disturbance' drops a 1 kg cube from 60 cm during the lift")
+    parser.add_argument("--objects", default="20",
+                        help="a count N of seeded procedural test objects, a comma-separated family list, "
+                             "or a folder of mesh files (default: 20)")
+    parser.add_argument("--target-size", type=float, default=0.8,
+                        help="largest extent [m] imported meshes are scaled to (default 0.8)")
+    parser.add_argument("--pairs", type=int, default=512, help="ranked pairs per object and method (default 512)")
+    parser.add_argument("--max-trials", type=int, default=DEFAULT_MAX_TRIALS,
+                        help=f"trials per object, method and condition (default {DEFAULT_MAX_TRIALS}; 0 = all "
+                             "top-50%% ranks)")
+    parser.add_argument("--singles", type=int, default=256,
+                        help="single grasp candidates the baselines pair (default 256, as in the paper)")
+    parser.add_argument("--workers", type=int, default=2, help="trial processes (default 2)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of objects, sampling and poses (default 0)")
+    parser.add_argument("--checkpoint", default=None, help="BiGraspFormer checkpoint (default: the shipped one)")
+    parser.add_argument("--timestep", type=float, default=None, help="trial time step [s] (default 0.002)")
+    parser.add_argument("--grip-force", type=float, default=None, help="grip force [N] within 10-125 (default 60)")
+    parser.add_argument("--friction", type=float, default=None, help="pad/object friction (default 1.0)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="JSONL file: each result is appended, and a rerun skips what it holds")
+    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from cell.errors import EvaluationError
+    from cell.evaluation import EvalSettings, evaluate, markdown_table, resolve_objects, summarize
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    conditions = ["normal", "disturbance"] if args.condition == "both" else [args.condition]
+    if args.max_trials < 0:
+        raise EvaluationError(f"--max-trials {args.max_trials} must be >= 0")
+    if args.workers < 1:
+        raise EvaluationError(f"--workers {args.workers} must be >= 1")
+    params = {
+        name: value
+        for name, value in (("timestep", args.timestep), ("grip_force", args.grip_force), ("friction", args.friction))
+        if value is not None
+    }
+    factories = resolve_objects(args.objects, args.seed, args.target_size)
+    settings = EvalSettings(
+        n_pairs=args.pairs, max_trials=args.max_trials, n_single=args.singles, seed=args.seed, params=params
+    )
+    total = len(factories) * len(methods) * len(conditions)
+    with tqdm(total=total, desc="eval", unit="run", file=sys.stderr, dynamic_ncols=True) as bar:
+
+        def progress(label: str) -> None:
+            bar.set_postfix_str(label, refresh=False)
+            bar.update(1)
+
+        def warn(message: str) -> None:
+            bar.total = max(0, bar.total - len(factories) * len(conditions))
+            tqdm.write(f"cell eval: warning: {message}; leaving the method out", file=sys.stderr)
+
+        records = evaluate(factories, methods, conditions, settings, args.workers, args.out, args.checkpoint,
+                           progress, warn)  # fmt: skip
+    summaries = summarize(records)
+    clouds = sorted({f"{r.method}: {r.cloud}" for r in records})
+    note = (
+        f"{len(factories)} objects, {settings.n_pairs} pairs, max {settings.max_trials or 'all'} trials per object/"
+        f"method/condition; input clouds: {', '.join(clouds)}.\n{SAMPLING_NOTE}"
+    )
+    if args.json:
+        print(json.dumps(
+            {"summary": [asdict(s) for s in summaries], "records": [asdict(r) for r in records],
+             "settings": asdict(settings), "sampling": SAMPLING_NOTE},
+            indent=2, default=float,
+        ))  # fmt: skip
+    else:
+        print(markdown_table(summaries, note))
+    return 0

@@ -1,0 +1,85 @@
+"""`cell train`: train BiGraspFormer on a dataset made by `cell dataset`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+HELP = "Train BiGraspFormer (Hungarian matching, online Bimanual Pair Matcher) on a `cell dataset` folder."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", required=True, metavar="DIR", help="dataset folder written by `cell dataset`")
+    parser.add_argument("--preset", default="small", help="model size: small or paper (default: small)")
+    parser.add_argument("--minutes", type=float, default=30.0, help="training time budget [min] (default: 30)")
+    parser.add_argument("--max-steps", type=int, default=None, help="stop after this many steps (default: no limit)")
+    parser.add_argument("--out", required=True, metavar="CKPT", help="checkpoint to write (rewritten at every validation)")
+    parser.add_argument("--resume", default=None, metavar="CKPT", help="continue from this checkpoint")
+    parser.add_argument("--log", default=None, metavar="PATH", help="text log to append to (default: <out>.log)")
+    parser.add_argument("--batch-size", type=int, default=8, help="objects per step (per process under torchrun)")
+    parser.add_argument("--lr", type=float, default=5e-4, help="AdamW learning rate (default: 5e-4, the paper's)")
+    parser.add_argument("--val-every", type=int, default=100, help="validate and checkpoint every N steps")
+    parser.add_argument("--log-every", type=int, default=10, help="log training losses every N steps")
+    parser.add_argument("--bpm-warmup", type=int, default=300, help="steps on annotated pairs before the Bimanual Pair Matcher")
+    parser.add_argument("--no-bpm", action="store_true", help="train the generator on annotated pairs only")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument("--device", default=None, help="cpu or cuda (default: cuda when available)")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from grasping.model import get_preset
+    from grasping.train import TrainConfig, train
+    from grasping.train.dataset_objects import load_training_objects
+
+    get_preset(args.preset)  # fail early on an unknown preset
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    config = TrainConfig(
+        preset=args.preset,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        minutes=args.minutes,
+        max_steps=args.max_steps,
+        val_every=args.val_every,
+        log_every=args.log_every,
+        bpm=not args.no_bpm,
+        bpm_warmup_steps=args.bpm_warmup,
+        seed=args.seed,
+    )
+    train_objects = load_training_objects(args.data, "train", progress=not args.json)
+    val_objects = load_training_objects(args.data, "val", progress=not args.json)
+    out = Path(args.out)
+    log_path = Path(args.log) if args.log else out.with_suffix(".log")
+    result = train(
+        train_objects,
+        val_objects,
+        config,
+        out,
+        resume=args.resume,
+        log_path=log_path,
+        progress=True,
+        device=args.device,
+    )
+    summary = {
+        "checkpoint": result.checkpoint,
+        "log": str(log_path),
+        "steps": result.steps,
+        "seconds": round(result.seconds, 1),
+        "train": result.train,
+        "val": result.val,
+        "n_train": len(train_objects),
+        "n_val": len(val_objects),
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"trained {result.steps} steps in {result.seconds / 60:.1f} min -> {result.checkpoint}")
+        print("val: " + " ".join(f"{k}={v:.4f}" for k, v in sorted(result.val.items())), file=sys.stdout)
+    return 0

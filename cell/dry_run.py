@@ -1,0 +1,171 @@
+"""A dry run: the pick-lift routine in the simulated cell, physics deciding success.
+
+`dry_run(DryRunSetup(...)) -> Report` builds the MuJoCo cell with one object from the
+library (or a mesh file) at a seeded resting pose, the simulated devices (through the
+same factories as the real ones), and runs `PickLiftRoutine` on them. Success needs the
+object to rise with the grippers and both grippers to hold it through the hold.
+
+Faults can be injected (`SIM_FAULTS`) to check that the routine catches each.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from cell.errors import RoutineError
+from cell.pick_lift import PickLiftOptions, PickLiftRoutine
+from cell.report import Report
+
+DEFAULT_OBJECT = "toy_box"
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
+MESH_SIZE = 0.6  # [m] largest extent an imported mesh is scaled to
+
+SIM_FAULTS: tuple[str, ...] = ("gripper_empty", "object_slip", "camera_empty", "arm_stop")
+"""Injectable faults and the routine fault each must produce (see `EXPECTED_FAULT`)."""
+
+EXPECTED_FAULT: dict[str, tuple[str, str]] = {
+    "gripper_empty": ("grasp_check", "gripper_empty"),
+    "object_slip": ("lift", "object_slipped"),
+    "camera_empty": ("capture", "camera_empty"),
+    "arm_stop": ("approach", "arm_stopped"),
+}
+
+
+@dataclass(frozen=True)
+class DryRunSetup:
+    """What to simulate.
+
+    object: a family of `sim_cell.objects.FAMILIES` or a mesh file path.
+    seed: picks the object instance and its pose (and seeds noise and sampling).
+    grasp_source: "model" (the network), "analytic" (antipodal + DA2 quality on the
+        true mesh), "auto" (the model if its checkpoint exists, else analytic), or any
+        callable points -> pairs.
+    fault: one of `SIM_FAULTS` to inject, or None.
+    """
+
+    object: str = DEFAULT_OBJECT
+    seed: int = 0
+    grasp_source: Any = "auto"
+    checkpoint: str | None = None
+    fault: str | None = None
+    camera_noise: bool = True
+    options: PickLiftOptions = field(default_factory=PickLiftOptions)
+    planner_options: Any = None  # planning.PlannerOptions or None for its defaults
+
+
+@dataclass(frozen=True)
+class SimScene:
+    """The simulated world of a dry run and what it was built from."""
+
+    world: Any  # sim_cell.sim_cell.SimCell
+    obj: Any  # sim_cell.objects.SimObject
+    T_world_object: np.ndarray
+    cell: Any  # robots.CellModel
+
+
+def load_object(spec: str, seed: int) -> Any:
+    """A `SimObject` from a family name or a mesh file path."""
+    from sim_cell.objects import FAMILIES, load_mesh_object, make_object
+
+    path = Path(spec)
+    if path.suffix.lower() in MESH_SUFFIXES or path.is_file():
+        if not path.is_file():
+            raise RoutineError(f"mesh file {spec!r} does not exist")
+        return load_mesh_object(path, MESH_SIZE)
+    if spec not in FAMILIES:
+        raise RoutineError(f"--object {spec!r} is neither a mesh file nor a family. Families: {list(FAMILIES)}")
+    return make_object(spec, seed)
+
+
+def build_scene(spec: str, seed: int, cell: Any = None) -> SimScene:
+    """The MuJoCo cell with object `spec` (family or mesh) number `seed` at a seeded table pose."""
+    from robots import load_cell
+    from sim_cell.placement import random_table_pose
+    from sim_cell.sim_cell import SimCell
+
+    cell = load_cell() if cell is None else cell
+    obj = load_object(spec, seed)
+    T = random_table_pose(obj, np.random.default_rng(seed), cell.config)
+    world = SimCell(cell, obj, T)
+    world.advance(0.2)  # let it settle on the table
+    return SimScene(world, obj, T, cell)
+
+
+def fault_injector(world: Any, fault: str | None) -> Callable[[str], None]:
+    """An `on_stage` callback that injects `fault` into `world` at the right moment."""
+    if fault is not None and fault not in SIM_FAULTS:
+        raise RoutineError(f"fault {fault!r} does not exist. Available faults: {list(SIM_FAULTS)}")
+
+    def on_stage(stage: str) -> None:
+        if fault == "camera_empty" and stage == "capture":
+            world.blank_cameras = True
+        elif fault == "gripper_empty" and stage == "close":
+            away = np.eye(4)  # onto the floor, out of reach
+            away[:3, 3] = (2.0, 0.0, -world.cell.config.table.height + 0.01)
+            world.move_object(away)
+        elif fault == "object_slip" and stage == "lift":
+            world.call_when(lambda w: w.object_lift() > 0.01, lambda w: w.set_object_friction(0.02))
+        elif fault == "arm_stop" and stage == "approach":
+            world.schedule_protective_stop("left", world.time + 0.5)
+
+    return on_stage
+
+
+def make_grasp_source(setup: DryRunSetup, scene: SimScene) -> Callable[[np.ndarray], list]:
+    from cell.grasp_sources import AnalyticGraspSource, ModelGraspSource, analytic_source_for, model_checkpoint_available
+
+    source = setup.grasp_source
+    if callable(source):
+        return source
+    if source == "auto":
+        source = "model" if model_checkpoint_available(setup.checkpoint) else "analytic"
+    if source == "model":
+        return ModelGraspSource(setup.checkpoint)
+    if source == "analytic":
+        return analytic_source_for(scene.obj, scene.world.object_pose(), seed=setup.seed)
+    raise RoutineError(f"grasp source {source!r} does not exist. Available: 'auto', 'model', 'analytic'")
+
+
+def resolved_source_name(setup: DryRunSetup) -> str:
+    from cell.grasp_sources import model_checkpoint_available
+
+    if callable(setup.grasp_source):
+        return getattr(setup.grasp_source, "__name__", type(setup.grasp_source).__name__)
+    if setup.grasp_source == "auto":
+        return "model" if model_checkpoint_available(setup.checkpoint) else "analytic"
+    return str(setup.grasp_source)
+
+
+def dry_run(setup: DryRunSetup = DryRunSetup(), scene: SimScene | None = None) -> tuple[Report, SimScene]:
+    """Run the routine once in simulation; returns the report and the scene it ran in."""
+    from cell.backends.sim import sim_bimanual_cell
+
+    scene = build_scene(setup.object, setup.seed) if scene is None else scene
+    world = scene.world
+    hardware = sim_bimanual_cell(world, camera_noise=setup.camera_noise, seed=setup.seed)
+    source = make_grasp_source(setup, scene)
+    planner = None
+    if setup.planner_options is not None:
+        from cell.pick_lift import default_planner
+
+        plan_pick_lift = default_planner()
+
+        def planner(cell: Any, pairs: list, points: np.ndarray, q_start: np.ndarray) -> Any:
+            return plan_pick_lift(cell, pairs, points, q_start, setup.planner_options)
+
+    routine = PickLiftRoutine(
+        hardware,
+        scene.cell,
+        source,
+        options=setup.options,
+        planner=planner,
+        lift_probe=world.object_lift,
+        on_stage=fault_injector(world, setup.fault),
+    )
+    with hardware:
+        report = routine.run()
+    return report, scene

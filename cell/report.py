@@ -1,0 +1,143 @@
+"""What one pick-lift attempt did: the `Report` the routine returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from grasping.grasp import BimanualGrasp
+
+STAGES: tuple[str, ...] = (
+    "home",
+    "capture",
+    "perceive",
+    "predict",
+    "plan",
+    "validate",
+    "approach",
+    "close",
+    "grasp_check",
+    "lift",
+    "hold",
+    "hold_check",
+    "set_down",
+    "open",
+    "retreat",
+    "home_return",
+)
+"""The routine's stages in order; `Report.failure_stage` is one of them."""
+
+FAULTS: tuple[str, ...] = (
+    "camera_empty",  # a camera returned no depth
+    "perception_failed",  # no object could be registered from the clouds
+    "no_grasps",  # the grasp source proposed nothing
+    "no_feasible_plan",  # no proposed pair could be planned
+    "plan_invalid",  # the chosen plan failed validation
+    "arm_stopped",  # an arm stopped mid-trajectory (protective stop, fault, Ctrl-C)
+    "gripper_empty",  # a gripper closed on nothing
+    "object_slipped",  # a gripper lost the object (or it did not rise) during lift/hold
+    "gripper_fault",  # a gripper reported a fault
+)
+"""Why a routine stops; `Report.fault` is one of them (None on success)."""
+
+
+@dataclass(frozen=True)
+class StageRecord:
+    """One stage as it ran: wall time [s], and simulated time [s] where there is a simulation."""
+
+    name: str
+    ok: bool
+    wall_time: float
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class Artifacts:
+    """What the routine computed on the way (for the preview); never serialised."""
+
+    frames: list[Any] = field(default_factory=list)
+    cloud: Any = None  # perception.object_cloud.ObjectCloud
+    pairs: list[BimanualGrasp] = field(default_factory=list)
+    plan: Any = None  # planning.PickLiftPlan
+
+
+@dataclass(frozen=True)
+class Report:
+    """The outcome of one pick-lift attempt.
+
+    success: the object was lifted, held with both grippers, set down and released.
+    outcome: "lifted" (success), "planned" (planning only: nothing was told to move),
+        or "failed".
+    failure_stage / fault / failure_reason: where, what class (`FAULTS`) and why it
+        stopped; None on success.
+    safe_state: what the routine left the cell in ("home", "released and home",
+        "arms stopped", ...).
+    pair / pair_index / assignment: the executed pair, its rank among the proposals and
+        which arm took which grasp.
+    object_lift [m]: how far the object rose, measured (simulation only; None on the
+        real cell). planned_lift [m]: how far the plan lifts the grippers.
+    grip_widths [m]: each gripper's opening after closing.
+    stages: every stage run, in order, with its wall time.
+    """
+
+    success: bool
+    outcome: str
+    failure_stage: str | None = None
+    fault: str | None = None
+    failure_reason: str | None = None
+    safe_state: str = ""
+    pair: BimanualGrasp | None = None
+    pair_index: int | None = None
+    assignment: dict[str, str] | None = None
+    object_lift: float | None = None
+    planned_lift: float | None = None
+    grip_widths: dict[str, float] = field(default_factory=dict)
+    n_points: int = 0
+    n_pairs: int = 0
+    stages: tuple[StageRecord, ...] = ()
+    events: tuple[str, ...] = ()
+    artifacts: Artifacts = field(default_factory=Artifacts, repr=False, compare=False)
+
+    @property
+    def stage_timings(self) -> dict[str, float]:
+        """Wall time per stage [s]."""
+        return {s.name: s.wall_time for s in self.stages}
+
+    def summary(self) -> str:
+        if self.success:
+            lift = f", object rose {100 * self.object_lift:.1f} cm" if self.object_lift is not None else ""
+            return f"success: lifted with pair #{self.pair_index}{lift}; cell left {self.safe_state}"
+        if self.outcome == "planned":
+            return f"planned pair #{self.pair_index} (not executed: pass --execute to move the robot)"
+        return f"failed at {self.failure_stage} ({self.fault}): {self.failure_reason}; cell left {self.safe_state}"
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able dict (poses as nested lists)."""
+
+        def grasp(g: Any) -> dict[str, Any]:
+            return {"pose": np.asarray(g.pose).tolist(), "width": float(g.width)}
+
+        pair = None
+        if self.pair is not None:
+            pair = {"first": grasp(self.pair.first), "second": grasp(self.pair.second), "quality": float(self.pair.quality)}
+        return {
+            "success": self.success,
+            "outcome": self.outcome,
+            "failure_stage": self.failure_stage,
+            "fault": self.fault,
+            "failure_reason": self.failure_reason,
+            "safe_state": self.safe_state,
+            "pair": pair,
+            "pair_index": self.pair_index,
+            "assignment": self.assignment,
+            "object_lift": self.object_lift,
+            "planned_lift": self.planned_lift,
+            "grip_widths": self.grip_widths,
+            "n_points": self.n_points,
+            "n_pairs": self.n_pairs,
+            "stage_timings": self.stage_timings,
+            "stages": [{"name": s.name, "ok": s.ok, "wall_time": s.wall_time, "detail": s.detail} for s in self.stages],
+            "events": list(self.events),
+        }

@@ -1,0 +1,1 @@
+"""Shipped BiGraspFormer weights (data only; see TRAINING.md)."""

@@ -1,0 +1,155 @@
+"""BiGraspFormer: object encoder, Single Grasp Proposer, Bimanual Grasp Generator.
+
+The network works in a normalised frame (the wrapper centres the cloud at its centroid
+and scales it into the unit ball): translations come out in normalised units, widths in
+metres, rotations are frame-independent. `to_metric` turns translations back into
+metres about the centroid, the frame the losses use.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from grasping.model.heads import BimanualGraspHead, SingleGraspHead
+from grasping.model.pointnet2 import PointNet2Encoder
+from grasping.model.presets import ModelConfig, get_preset
+from grasping.model.transformer import BimanualDecoderBlock, DecoderBlock, EncoderBlock, SGBAttention
+
+
+class PositionEmbedding(nn.Module):
+    """Learned embedding of 3D positions (normalised units) -> (..., C)."""
+
+    def __init__(self, width: int):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(3, width), nn.ReLU(inplace=True), nn.Linear(width, width))
+
+    def forward(self, xyz: torch.Tensor) -> torch.Tensor:
+        return self.net(xyz)
+
+
+class ObjectEncoder(nn.Module):
+    """PointNet++ (two SA layers) followed by transformer encoder blocks."""
+
+    def __init__(self, config: ModelConfig):
+        super().__init__()
+        self.pointnet = PointNet2Encoder(
+            config.n_centres, config.sa_radii, config.sa_samples, config.sa_mlp1, config.sa_mlp2
+        )
+        self.project = nn.Linear(self.pointnet.out_features, config.width)
+        self.position = PositionEmbedding(config.width)
+        self.blocks = nn.ModuleList(
+            EncoderBlock(config.width, config.heads, config.ffn, config.dropout) for _ in range(config.encoder_blocks)
+        )
+        self.norm = nn.LayerNorm(config.width)
+
+    def forward(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """points (B, N, 3) -> centres (B, N', 3), features F'_g (B, N', C), their positions (B, N', C)."""
+        centres, local = self.pointnet(points)
+        x = self.project(local)
+        pos = self.position(centres)
+        for block in self.blocks:
+            x = block(x, pos)
+        return centres, self.norm(x), pos
+
+
+class SingleGraspProposer(nn.Module):
+    """K' learned queries decoded against the object features into single grasps."""
+
+    def __init__(self, config: ModelConfig):
+        super().__init__()
+        self.queries = nn.Embedding(config.single_queries, config.width)
+        self.query_pos = nn.Embedding(config.single_queries, config.width)
+        self.blocks = nn.ModuleList(
+            DecoderBlock(config.width, config.heads, config.ffn, config.dropout) for _ in range(config.sgp_blocks)
+        )
+        self.norm = nn.LayerNorm(config.width)
+        self.head = SingleGraspHead(config.width, n_layers=3)
+
+    def forward(self, objects: torch.Tensor, object_pos: torch.Tensor) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        """objects, object_pos (B, N', C) -> grasps {translation (B, K', 3), rotation (B, K', 3, 3),
+        width (B, K')} and the per-query features F_sgp (B, K', C)."""
+        B = objects.shape[0]
+        x = self.queries.weight.unsqueeze(0).expand(B, -1, -1)
+        pos = self.query_pos.weight.unsqueeze(0).expand(B, -1, -1)
+        for block in self.blocks:
+            x = block(x, pos, objects, object_pos)
+        features = self.norm(x)
+        return self.head(features), features
+
+
+class BimanualGraspGenerator(nn.Module):
+    """M' learned bimanual queries: SGB attention over F_sgp, then decoder blocks that
+    cross-attend to the SGB output and to the object features, then a 7-layer head."""
+
+    def __init__(self, config: ModelConfig):
+        super().__init__()
+        self.queries = nn.Embedding(config.bimanual_queries, config.width)
+        self.query_pos = nn.Embedding(config.bimanual_queries, config.width)
+        self.sgb = SGBAttention(config.width, config.heads, config.dropout)
+        self.blocks = nn.ModuleList(
+            BimanualDecoderBlock(config.width, config.heads, config.ffn, config.dropout)
+            for _ in range(config.bgg_blocks)
+        )
+        self.norm = nn.LayerNorm(config.width)
+        self.head = BimanualGraspHead(config.width, n_layers=7)
+
+    def forward(
+        self, single_features: torch.Tensor, objects: torch.Tensor, object_pos: torch.Tensor
+    ) -> dict[str, torch.Tensor]:
+        """-> {translation (B, M', 2, 3), rotation (B, M', 2, 3, 3), width (B, M', 2), quality (B, M')}."""
+        B = objects.shape[0]
+        x = self.queries.weight.unsqueeze(0).expand(B, -1, -1)
+        pos = self.query_pos.weight.unsqueeze(0).expand(B, -1, -1)
+        sgb = self.sgb(x + pos, single_features)  # F_sgb (B, M', C)
+        for block in self.blocks:
+            x = block(x, pos, sgb, objects, object_pos)
+        return self.head(self.norm(x))
+
+
+class BiGraspFormer(nn.Module):
+    """The whole network on normalised clouds.
+
+    forward(points (B, N, 3) normalised) -> dict:
+        single_translation (B, K', 3) normalised units, single_rotation (B, K', 3, 3),
+        single_width (B, K') [m], pair_translation (B, M', 2, 3), pair_rotation
+        (B, M', 2, 3, 3), pair_width (B, M', 2) [m], pair_quality (B, M') in [0, 1].
+    """
+
+    def __init__(self, config: ModelConfig):
+        super().__init__()
+        self.config = config
+        self.encoder = ObjectEncoder(config)
+        self.proposer = SingleGraspProposer(config)
+        self.generator = BimanualGraspGenerator(config)
+
+    def forward(self, points: torch.Tensor) -> dict[str, torch.Tensor]:
+        _, objects, object_pos = self.encoder(points)
+        singles, single_features = self.proposer(objects, object_pos)
+        pairs = self.generator(single_features, objects, object_pos)
+        out = {f"single_{k}": v for k, v in singles.items()}
+        out.update({f"pair_{k}": v for k, v in pairs.items()})
+        return out
+
+
+def to_metric(outputs: dict[str, torch.Tensor], scale: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Translations from normalised units to metres about the centroid.
+
+    Args:
+        outputs: `BiGraspFormer.forward` output.
+        scale: (B,) the normalisation scale [m per normalised unit].
+    """
+    out = dict(outputs)
+    out["single_translation"] = outputs["single_translation"] * scale[:, None, None]
+    out["pair_translation"] = outputs["pair_translation"] * scale[:, None, None, None]
+    return out
+
+
+def build_model(preset: str | ModelConfig = "small") -> BiGraspFormer:
+    """BiGraspFormer from a preset name ("paper", "small") or a `ModelConfig`."""
+    config = get_preset(preset) if isinstance(preset, str) else preset
+    return BiGraspFormer(config)
+
+
+def count_parameters(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())

@@ -1,0 +1,166 @@
+"""Inference with BiGraspFormer: a cloud in the caller's frame in, ranked bimanual grasps out.
+
+The wrapper owns the input normalisation (the same as in training): a deterministic
+subsample to the network's N points, centring at the centroid and scaling into the unit
+ball. Grasps come back in the caller's frame: translations scaled back and the centroid
+added, rotations re-orthonormalised in float64.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from grasping.errors import CheckpointError, InvalidCloudError
+from grasping.grasp import BimanualGrasp, Grasp
+from grasping.model.bigraspformer import BiGraspFormer
+from grasping.model.checkpoint import load_checkpoint
+from grasping.model.grasp_geometry import orthonormalize
+from grasping.model.normalization import normalize, subsample
+from robots import robotiq_2f140 as gripper
+
+DEFAULT_CHECKPOINT = "bigraspformer_small.pt"
+MIN_POINTS = 64
+EXTENT_RANGE = (0.1, 3.0)  # [m], largest side of the bounding box (see check_cloud)
+
+
+class Prediction(NamedTuple):
+    """Raw predictions in the caller's frame, pairs sorted by quality (best first).
+
+    pair_poses: (M, 2, 4, 4) T_frame_grasp; pair_widths: (M, 2) [m]; quality: (M,);
+    single_poses: (K, 4, 4); single_widths: (K,) [m] (the proposer's grasps, unsorted).
+    """
+
+    pair_poses: np.ndarray
+    pair_widths: np.ndarray
+    quality: np.ndarray
+    single_poses: np.ndarray
+    single_widths: np.ndarray
+
+
+def check_cloud(points: np.ndarray) -> np.ndarray:
+    """The cloud as float64 (N, 3), or `InvalidCloudError` saying what is wrong.
+
+    A bimanual object's cloud needs at least `MIN_POINTS` finite points and a largest
+    bounding-box side within `EXTENT_RANGE` [m]: smaller is one hand's object (or
+    noise), larger is a room, not an object on the table (or millimetres, not metres).
+    """
+    try:
+        points = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise InvalidCloudError(f"a point cloud must be a numeric (N, 3) array: {error}") from error
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InvalidCloudError(f"a point cloud must have shape (N, 3), got {points.shape}")
+    if len(points) == 0:
+        raise InvalidCloudError("the point cloud is empty; the object was not seen (check the crop and cameras)")
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        raise InvalidCloudError(f"the point cloud has {int(bad.sum())} points with NaN or infinite coordinates; drop them first")
+    if len(points) < MIN_POINTS:
+        raise InvalidCloudError(f"the point cloud has {len(points)} points; at least {MIN_POINTS} are needed")
+    extent = float((points.max(0) - points.min(0)).max())
+    if not EXTENT_RANGE[0] <= extent <= EXTENT_RANGE[1]:
+        raise InvalidCloudError(
+            f"the point cloud's largest extent is {extent:.3f} m; a bimanual object spans "
+            f"{EXTENT_RANGE[0]}-{EXTENT_RANGE[1]} m (are the units metres?)"
+        )
+    return points
+
+
+class GraspPredictor:
+    """A trained BiGraspFormer ready for inference (eval mode, no gradients).
+
+    Args:
+        model: the network.
+        device: where it runs.
+        seed: seeds the subsample of the input cloud; the same cloud gives the same
+            grasps on every call.
+        checkpoint: metadata of the checkpoint it came from (informational).
+    """
+
+    def __init__(self, model: BiGraspFormer, device: str | torch.device = "cpu", seed: int = 0, checkpoint: dict | None = None):
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.seed = seed
+        self.checkpoint = checkpoint or {}
+
+    @property
+    def n_points(self) -> int:
+        return self.model.config.n_points
+
+    @torch.no_grad()
+    def predict_arrays(self, points: np.ndarray) -> Prediction:
+        """Predict on one (N, 3) cloud [m] in any frame; results in that frame."""
+        points = check_cloud(points)
+        cloud = normalize(subsample(points, self.n_points, np.random.default_rng(self.seed)))
+        x = torch.as_tensor(cloud.points, dtype=torch.float32, device=self.device)[None]
+        out = self.model(x)
+        quality = out["pair_quality"][0].double().cpu().numpy()
+        order = np.argsort(-quality, kind="stable")
+        pair_poses = self._poses(out["pair_rotation"][0], out["pair_translation"][0], cloud.centre, cloud.scale)
+        single_poses = self._poses(out["single_rotation"][0], out["single_translation"][0], cloud.centre, cloud.scale)
+        return Prediction(
+            pair_poses=pair_poses[order],
+            pair_widths=self._widths(out["pair_width"][0])[order],
+            quality=quality[order],
+            single_poses=single_poses,
+            single_widths=self._widths(out["single_width"][0]),
+        )
+
+    def predict(self, points: np.ndarray, top_k: int | None = None) -> list[BimanualGrasp]:
+        """Bimanual grasps for an (N, 3) cloud, best predicted quality first.
+
+        Args:
+            points: (N, 3) object points [m] in the caller's frame (e.g. world).
+            top_k: keep only the best k (None: all M').
+        Returns:
+            `BimanualGrasp`s with poses T_frame_grasp in the caller's frame.
+        """
+        if top_k is not None and top_k < 1:
+            raise InvalidCloudError(f"top_k must be a positive number of pairs or None, got {top_k}")
+        p = self.predict_arrays(points)
+        n = len(p.quality) if top_k is None else min(top_k, len(p.quality))
+        return [
+            BimanualGrasp(
+                Grasp(p.pair_poses[i, 0], float(p.pair_widths[i, 0])),
+                Grasp(p.pair_poses[i, 1], float(p.pair_widths[i, 1])),
+                float(p.quality[i]),
+            )
+            for i in range(n)
+        ]
+
+    @staticmethod
+    def _poses(rotation: torch.Tensor, translation: torch.Tensor, centre: np.ndarray, scale: float) -> np.ndarray:
+        R = orthonormalize(rotation.double().cpu().numpy())
+        t = translation.double().cpu().numpy() * scale + centre
+        T = np.zeros((*R.shape[:-2], 4, 4))
+        T[..., :3, :3] = R
+        T[..., :3, 3] = t
+        T[..., 3, 3] = 1.0
+        return T
+
+    @staticmethod
+    def _widths(width: torch.Tensor) -> np.ndarray:
+        return np.clip(width.double().cpu().numpy(), 0.0, gripper.MAX_OPENING)
+
+
+def default_checkpoint_path() -> Path:
+    """The shipped checkpoint inside the package (grasping/checkpoints/)."""
+    return Path(str(resources.files("grasping.checkpoints").joinpath(DEFAULT_CHECKPOINT)))
+
+
+def load_model(path: str | Path | None = None, device: str = "cpu", seed: int = 0) -> GraspPredictor:
+    """A `GraspPredictor` from a checkpoint: the shipped `small` one by default."""
+    path = default_checkpoint_path() if path is None else Path(path)
+    if not path.is_file():
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} does not exist"
+            + (" (the shipped weights are missing; train them: see grasping/checkpoints/TRAINING.md)" if path.name == DEFAULT_CHECKPOINT else "")
+        )
+    loaded = load_checkpoint(path, device)
+    meta = {k: v for k, v in loaded.data.items() if k not in ("model", "optimizer")}
+    return GraspPredictor(loaded.model, device, seed, meta)

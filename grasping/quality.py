@@ -1,0 +1,262 @@
+"""Bimanual grasp quality in the spirit of DA2 (Zhai et al. 2022), vectorised over pairs.
+
+A pair is four point contacts with Coulomb friction: (P, 4, 3) points [m] and outward
+surface normals, ordered (grasp 1 left, grasp 1 right, grasp 2 left, grasp 2 right), in
+one frame together with the centre of mass `com` and the gravity direction. Each metric
+lies in [0, 1]; `bimanual_quality` combines them as DA2 does: 0.5 FC + 0.4 Dex + 0.1 Torque.
+
+Torques are taken about the centre of mass and divided by a length `torque_scale` [m]
+(by default each pair's largest contact distance from the com), so that wrench
+coordinates are unit-free and the metrics do not change with the object's size.
+
+Where this differs from DA2's published definitions and code, and why:
+
+- Force closure. DA2 filters pairs with the differentiable force-closure energy of Liu et
+  al. (smallest eigenvalues of G G^T above eps, and the normal forces summing to no net
+  wrench) and stores a score derived from it; its filter keeps `loss < 0.01 ? loss : 0`
+  and multiplies, which zeroes exactly the well-conditioned (loss = 0) pairs, and its
+  friction-cone term is commented out. Here force closure is the classic test it means:
+  the origin must lie inside the grasp wrench space spanned by the four friction cones
+  (circular cones, whose support is exact in closed form, rather than 8-edge
+  linearisations), and its score is that wrench space's inscribed radius
+  (Ferrari-Canny epsilon) relative to an ideal four-contact grasp. Each gripper squeezes
+  along its closing axis, so in addition each gripper's contact line must lie in both of
+  its contacts' friction cones (antipodality); a pair that fails it scores 0.
+- Epsilon is evaluated over a direction set instead of from a convex hull (qhull per
+  pair is far too slow for 10^5 pairs): the 12 signed wrench axes plus, in both signs,
+  the torque about each gripper's contact line (the one wrench two point contacts
+  cannot resist, hence where the wrench space is thinnest). This is an upper bound on
+  the true epsilon and exact in the degenerate case that matters: four contacts on one
+  line leave a direction with zero support, so the score is 0.
+- Dexterity. DA2 takes the smallest singular value of G_v = (G G^T)^-1 G (G with torque
+  rows in metres about the mesh origin), i.e. 1 / sigma_max(G), which depends on units
+  and on where the mesh origin happens to be. Here it is the isotropy of the same
+  velocity-manipulability map, sigma_min(G) / sigma_max(G) (= that of G_v), with G about
+  the com and torque-scaled: 1 for a grasp that moves the object equally well in every
+  direction, 0 when some motion cannot be produced (contacts on one line).
+- Torque. DA2's code takes the eigenvectors of G_v G_v^T by row (`v[i, argmin, :]`),
+  whereas numpy returns them as columns, so its "Torque_optimization" reads a mixture of
+  eigenvector components; and what it means (the best-resisted wrench's force part
+  aligned with gravity) ignores where the com is. Here torque balance measures the
+  gravity torque the pair must carry, as the issue defines it: with m the midpoint of the
+  two grasp centres and r the distance of the com from the vertical line through m,
+  Torque = 1 - min(1, r / h), h being half the horizontal span between the grasp
+  centres. A pair symmetric about the com scores 1; at r = h one gripper carries the
+  whole weight (the score is twice the smaller gripper's share for an offset along the
+  line between them).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import NamedTuple
+
+import numpy as np
+
+from grasping.errors import GraspingError
+
+DEFAULT_FRICTION = 0.5
+WEIGHTS = (0.5, 0.4, 0.1)  # DA2: force closure, dexterity, torque
+
+
+class PairQuality(NamedTuple):
+    """Quality of P bimanual pairs, each (P,) in [0, 1]."""
+
+    force_closure: np.ndarray
+    dexterity: np.ndarray
+    torque: np.ndarray
+    quality: np.ndarray
+
+
+def _check_contacts(contacts: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    contacts = np.asarray(contacts, dtype=np.float64)
+    normals = np.asarray(normals, dtype=np.float64)
+    if contacts.ndim != 3 or contacts.shape[1:] != (4, 3) or normals.shape != contacts.shape:
+        raise GraspingError(
+            f"pair contacts and normals must both be (P, 4, 3), got {contacts.shape} and {normals.shape}"
+        )
+    if not (np.all(np.isfinite(contacts)) and np.all(np.isfinite(normals))):
+        raise GraspingError("pair contacts or normals contain NaN or infinite values")
+    length = np.linalg.norm(normals, axis=-1, keepdims=True)
+    if np.any(length < 1e-9):
+        raise GraspingError("a contact normal has zero length")
+    return contacts, normals / length
+
+
+def _torque_scale(contacts: np.ndarray, com: np.ndarray, torque_scale: float | np.ndarray | None) -> np.ndarray:
+    if torque_scale is None:
+        scale = np.linalg.norm(contacts - com, axis=-1).max(axis=1)
+    else:
+        scale = np.broadcast_to(np.asarray(torque_scale, dtype=np.float64), contacts.shape[:1])
+    return np.maximum(scale, 1e-6)
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(..., 3) -> (..., 3, 3) cross-product matrices."""
+    S = np.zeros(v.shape + (3,))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S
+
+
+def grasp_matrix(contacts: np.ndarray, com: np.ndarray, torque_scale: np.ndarray) -> np.ndarray:
+    """Grasp matrix of point contacts, (P, 6, 12): wrench on the object [f; (r x f)/scale].
+
+    Columns 3i..3i+2 map contact i's force (3,) to the wrench about the com.
+    """
+    r = (contacts - com) / torque_scale[:, None, None]  # (P, 4, 3)
+    top = np.broadcast_to(np.eye(3), r.shape[:2] + (3, 3))
+    G = np.concatenate([top, _skew(r)], axis=2)  # (P, 4, 6, 3)
+    return np.transpose(G, (0, 2, 1, 3)).reshape(len(r), 6, 12)
+
+
+def antipodal(contacts: np.ndarray, normals: np.ndarray, friction: float = DEFAULT_FRICTION) -> np.ndarray:
+    """(P,) bool: both grippers' contact lines lie inside both their contacts' friction cones."""
+    contacts, normals = _check_contacts(contacts, normals)
+    cos_limit = np.cos(np.arctan(friction))
+    ok = np.ones(len(contacts), bool)
+    for a, b in ((0, 1), (2, 3)):
+        line = contacts[:, b] - contacts[:, a]
+        length = np.linalg.norm(line, axis=-1)
+        line = line / np.maximum(length, 1e-12)[:, None]
+        # the finger at a pushes along +line into the object, the one at b along -line
+        ok &= length > 1e-6
+        ok &= np.einsum("pi,pi->p", line, -normals[:, a]) >= cos_limit
+        ok &= np.einsum("pi,pi->p", -line, -normals[:, b]) >= cos_limit
+    return ok
+
+
+def _epsilon(contacts: np.ndarray, inward: np.ndarray, com: np.ndarray, scale: np.ndarray, friction: float) -> np.ndarray:
+    """Inscribed radius of the grasp wrench space over the direction set, (P,).
+
+    The support of contact i's friction cone (unit forces, torque about the com divided
+    by `scale`) along a wrench direction u = (u_f, u_t) is the best a force f in the cone
+    can do against a_i = u_f + u_t x r_i:  (a_i . n_i + mu |a_i - (a_i . n_i) n_i|) / sqrt(1 + mu^2),
+    exact for the circular cone (a linearised cone's edges lie on it).
+    """
+    r = (contacts - com) / scale[:, None, None]  # (P, 4, 3)
+    root = np.sqrt(1.0 + friction**2)
+    # The 12 signed wrench axes. For a force axis e_k, a_i = e_k; for a torque axis,
+    # a_i = e_k x r_i, so a_i . n_i = (r_i x n_i)_k and |a_i|^2 = |r_i|^2 - r_ik^2.
+    a_n = np.concatenate([inward, _cross(r, inward)], axis=2)  # (P, 4, 6)
+    r2 = r * r
+    a_sq = np.concatenate([np.ones_like(r), r2.sum(axis=2, keepdims=True) - r2], axis=2)
+    a_perp = np.sqrt(np.maximum(a_sq - a_n**2, 0.0))
+    support_pos = (a_n + friction * a_perp).max(axis=1)  # (P, 6)
+    support_neg = (-a_n + friction * a_perp).max(axis=1)
+    # The torque about each gripper's contact line, both signs: the one wrench a pair of
+    # point contacts cannot resist, where the wrench space is thinnest.
+    supports = [support_pos, support_neg]
+    for i, j in ((0, 1), (2, 3)):
+        d = r[:, j] - r[:, i]
+        d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+        f_part = -_cross(d, r[:, i])
+        norm = np.sqrt(1.0 + np.einsum("pi,pi->p", f_part, f_part))[:, None, None]
+        a = (f_part[:, None, :] + _cross(d[:, None, :], r)) / norm  # (P, 4, 3)
+        line_n = np.einsum("pic,pic->pi", a, inward)
+        line_perp = np.sqrt(np.maximum(np.einsum("pic,pic->pi", a, a) - line_n**2, 0.0))
+        supports.append(np.stack([(line_n + friction * line_perp).max(1), (-line_n + friction * line_perp).max(1)], 1))
+    return np.concatenate(supports, axis=1).min(axis=1) / root
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis, broadcasting (faster than np.cross on big arrays)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+@lru_cache(maxsize=16)
+def _reference_epsilon(friction: float) -> float:
+    """Epsilon of an ideal pair: two grasps squeezing through the com along x and along y."""
+    contacts = np.array([[[-1.0, 0, 0], [1.0, 0, 0], [0, -1.0, 0], [0, 1.0, 0]]])
+    return float(_epsilon(contacts, -contacts, np.zeros(3), np.ones(1), friction)[0])
+
+
+def force_closure(
+    contacts: np.ndarray,
+    normals: np.ndarray,
+    com: np.ndarray,
+    friction: float = DEFAULT_FRICTION,
+    torque_scale: float | np.ndarray | None = None,
+) -> np.ndarray:
+    """Force-closure score (P,) in [0, 1]; 0 means not in force closure (see module doc).
+
+    Args:
+        contacts: (P, 4, 3) contact points [m]; normals: (P, 4, 3) outward normals.
+        com: (3,) centre of mass [m], same frame.
+        friction: Coulomb coefficient mu (cones of half-angle atan(mu)).
+        torque_scale: [m] length dividing torques; None: each pair's largest contact radius.
+    """
+    contacts, normals = _check_contacts(contacts, normals)
+    com = np.asarray(com, dtype=np.float64).reshape(3)
+    scale = _torque_scale(contacts, com, torque_scale)
+    eps = _epsilon(contacts, -normals, com, scale, friction)
+    score = np.clip(eps / _reference_epsilon(float(friction)), 0.0, 1.0)
+    score[eps <= 1e-6] = 0.0
+    return np.where(antipodal(contacts, normals, friction), score, 0.0)
+
+
+def dexterity(contacts: np.ndarray, com: np.ndarray, torque_scale: float | np.ndarray | None = None) -> np.ndarray:
+    """Isotropy sigma_min / sigma_max of the grasp matrix about the com, (P,) in [0, 1]."""
+    contacts = np.asarray(contacts, dtype=np.float64)
+    com = np.asarray(com, dtype=np.float64).reshape(3)
+    r = (contacts - com) / _torque_scale(contacts, com, torque_scale)[:, None, None]  # (P, 4, 3)
+    # G G^T in closed form: [[n I, -[sum r]x], [[sum r]x, sum(|r|^2 I - r r^T)]]
+    GGt = np.zeros((len(r), 6, 6))
+    GGt[:, :3, :3] = 4.0 * np.eye(3)
+    S = _skew(r.sum(axis=1))
+    GGt[:, 3:, :3] = S
+    GGt[:, :3, 3:] = -S
+    GGt[:, 3:, 3:] = (r * r).sum(axis=(1, 2))[:, None, None] * np.eye(3) - np.einsum("pni,pnj->pij", r, r)
+    eig = np.clip(_eigvalsh(GGt), 0.0, None)  # (P, 6) ascending
+    return np.sqrt(eig[:, 0] / np.maximum(eig[:, -1], 1e-12))
+
+
+def _eigvalsh(M: np.ndarray) -> np.ndarray:
+    """Batched symmetric eigenvalues, ascending; torch's batched LAPACK is ~2x numpy's."""
+    try:
+        import torch
+    except ImportError:  # torch is a dependency, but the metric does not need it
+        return np.linalg.eigvalsh(M)
+    return torch.linalg.eigvalsh(torch.from_numpy(np.ascontiguousarray(M))).numpy()
+
+
+def torque_balance(
+    contacts: np.ndarray, com: np.ndarray, gravity: np.ndarray = (0.0, 0.0, -1.0)
+) -> np.ndarray:
+    """Gravity-torque balance of the pair about the com, (P,) in [0, 1] (see module doc).
+
+    Args:
+        contacts: (P, 4, 3) [m]; grasp centres are the midpoints of (0, 1) and (2, 3).
+        com: (3,) [m]. gravity: direction of gravity in the same frame.
+    """
+    contacts = np.asarray(contacts, dtype=np.float64)
+    g = np.asarray(gravity, dtype=np.float64).reshape(3)
+    g = g / np.linalg.norm(g)
+    c1 = 0.5 * (contacts[:, 0] + contacts[:, 1])
+    c2 = 0.5 * (contacts[:, 2] + contacts[:, 3])
+
+    def horizontal(v: np.ndarray) -> np.ndarray:
+        return v - (v @ g)[..., None] * g
+
+    offset = np.linalg.norm(horizontal(np.asarray(com, dtype=np.float64) - 0.5 * (c1 + c2)), axis=-1)
+    half_span = 0.5 * np.linalg.norm(horizontal(c2 - c1), axis=-1)
+    return 1.0 - np.minimum(1.0, offset / np.maximum(half_span, 1e-9))
+
+
+def bimanual_quality(
+    contacts: np.ndarray,
+    normals: np.ndarray,
+    com: np.ndarray,
+    friction: float = DEFAULT_FRICTION,
+    gravity: np.ndarray = (0.0, 0.0, -1.0),
+    torque_scale: float | np.ndarray | None = None,
+) -> PairQuality:
+    """All three DA2 metrics and the combined 0.5 FC + 0.4 Dex + 0.1 Torque, each (P,)."""
+    fc = force_closure(contacts, normals, com, friction, torque_scale)
+    dex = dexterity(contacts, com, torque_scale)
+    torque = torque_balance(contacts, com, gravity)
+    w_fc, w_dex, w_torque = WEIGHTS
+    return PairQuality(fc, dex, torque, w_fc * fc + w_dex * dex + w_torque * torque)

@@ -1,0 +1,86 @@
+"""The registered object cloud handed to the grasp network."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from perception.table_plane import TablePlane
+
+
+@dataclass(frozen=True)
+class ObjectCloud:
+    """The object seen by both cameras, merged in the cell frame.
+
+    points: (N, 3) [m], cell frame, farthest-point sampled; normals: (N, 3) unit,
+    pointing out of the object (toward the camera that saw the point).
+    T_correction: (4, 4) cell-frame correction that ICP applied to the second camera
+    (its refined pose is T_correction @ T_world_camera). icp_fitness: fraction of the
+    second camera's object points that found a partner; icp_rmse: [m].
+    plane_residuals: RMS distance of each camera's table inliers to its plane [m];
+    table_planes: each camera's table fit (tilt, height tell a calibration's health).
+    points_per_camera: object points kept per camera (after outlier removal, before
+    sampling). centre, extent: the object's axis-aligned box centre and size [m].
+    timings: [s] per stage.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    T_correction: np.ndarray
+    icp_fitness: float
+    icp_rmse: float
+    plane_residuals: tuple[float, ...]
+    table_planes: tuple[TablePlane, ...]
+    points_per_camera: tuple[int, ...]
+    camera_names: tuple[str, ...]
+    centre: np.ndarray
+    extent: np.ndarray
+    n_unique: int
+    timings: dict[str, float] = field(default_factory=dict, compare=False)
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    @property
+    def plane_residual(self) -> float:
+        """The worst camera's table-plane residual [m]."""
+        return max(self.plane_residuals)
+
+    @property
+    def correction_translation(self) -> float:
+        """How far the correction moves the object's centre [m]."""
+        c = self.centre
+        return float(np.linalg.norm(self.T_correction[:3, :3] @ c + self.T_correction[:3, 3] - c))
+
+    @property
+    def correction_angle(self) -> float:
+        """Rotation angle of the correction [rad]."""
+        cos = (np.trace(self.T_correction[:3, :3]) - 1.0) / 2.0
+        return float(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+    def summary(self) -> dict:
+        """Plain-JSON description (no arrays of points)."""
+        return {
+            "n_points": len(self.points),
+            "n_unique": self.n_unique,
+            "points_per_camera": dict(zip(self.camera_names, self.points_per_camera)),
+            "centre_m": self.centre.tolist(),
+            "extent_m": self.extent.tolist(),
+            "correction": {
+                "translation_mm": self.correction_translation * 1000.0,
+                "rotation_deg": float(np.rad2deg(self.correction_angle)),
+                "T_correction": self.T_correction.tolist(),
+            },
+            "icp": {"fitness": self.icp_fitness, "rmse_mm": self.icp_rmse * 1000.0},
+            "table_planes": {
+                name: {
+                    "residual_mm": plane.residual * 1000.0,
+                    "tilt_deg": float(np.rad2deg(plane.tilt)),
+                    "height_mm": plane.height * 1000.0,
+                    "inliers": plane.n_inliers,
+                }
+                for name, plane in zip(self.camera_names, self.table_planes)
+            },
+            "timings_ms": {k: v * 1000.0 for k, v in self.timings.items()},
+        }

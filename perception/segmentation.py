@@ -1,0 +1,98 @@
+"""The object on the table: connected clusters of the points above the table plane.
+
+Clusters are 26-connected components of a voxel occupancy grid (a gap wider than one
+voxel separates two clusters), which is linear in the number of points.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from scipy import ndimage
+
+from perception.errors import MultipleObjectsError, NoObjectError, ObjectOutsideWorkspaceError
+
+
+class Cluster(NamedTuple):
+    """One connected cluster: indices into the clustered points, centroid and extent [m]."""
+
+    indices: np.ndarray  # (K,)
+    centroid: np.ndarray  # (3,)
+    box_min: np.ndarray  # (3,)
+    box_max: np.ndarray  # (3,)
+
+
+def voxel_clusters(points: np.ndarray, voxel_size: float) -> list[Cluster]:
+    """Connected clusters of (N, 3) `points`, largest first (voxel grid of `voxel_size` [m])."""
+    if len(points) == 0:
+        return []
+    origin = points.min(axis=0)
+    cells = np.floor((points - origin) / voxel_size).astype(np.int64)  # (N, 3)
+    occupancy = np.zeros(cells.max(axis=0) + 1, dtype=bool)
+    occupancy[cells[:, 0], cells[:, 1], cells[:, 2]] = True
+    grid_labels, n = ndimage.label(occupancy, structure=np.ones((3, 3, 3), dtype=bool))
+    labels = grid_labels[cells[:, 0], cells[:, 1], cells[:, 2]] - 1  # (N,) in [0, n)
+    order = np.argsort(labels, kind="stable")
+    bounds = np.searchsorted(labels[order], np.arange(n + 1))
+    clusters = []
+    for k in range(n):
+        idx = order[bounds[k] : bounds[k + 1]]
+        p = points[idx]
+        clusters.append(Cluster(idx, p.mean(axis=0), p.min(axis=0), p.max(axis=0)))
+    clusters.sort(key=lambda c: len(c.indices), reverse=True)
+    return clusters
+
+
+def _where(cluster: Cluster) -> str:
+    c, size = cluster.centroid, cluster.box_max - cluster.box_min
+    return (
+        f"{len(cluster.indices)} points at ({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}) m, "
+        f"{size[0]:.2f} x {size[1]:.2f} x {size[2]:.2f} m"
+    )
+
+
+def select_object_cluster(
+    points: np.ndarray,
+    voxel_size: float,
+    min_points: int,
+    large_fraction: float,
+    workspace_min: np.ndarray,
+    workspace_max: np.ndarray,
+    border_margin: float,
+    camera_name: str = "?",
+) -> np.ndarray:
+    """Indices into (N, 3) above-table `points` of the one object standing on the table.
+
+    Clusters smaller than `min_points` or `large_fraction` of the largest are noise and
+    dropped. Raises `NoObjectError` if no cluster is large enough, `MultipleObjectsError`
+    if several are, and `ObjectOutsideWorkspaceError` if the object comes within
+    `border_margin` [m] of a side or the top of the workspace box (its cloud is cut there).
+    """
+    clusters = voxel_clusters(points, voxel_size)
+    if not clusters or len(clusters[0].indices) < min_points:
+        found = f"the largest cluster has {len(clusters[0].indices)} points" if clusters else "no points"
+        raise NoObjectError(
+            f"camera {camera_name!r}: no object on the table inside the workspace box "
+            f"{np.round(workspace_min, 3).tolist()} .. {np.round(workspace_max, 3).tolist()} m ({found}; "
+            f"an object needs at least {min_points}). Is the object outside the workspace or out of view?"
+        )
+    threshold = max(min_points, large_fraction * len(clusters[0].indices))
+    large = [c for c in clusters if len(c.indices) >= threshold]
+    if len(large) > 1:
+        listing = "; ".join(f"#{i + 1}: {_where(c)}" for i, c in enumerate(large))
+        raise MultipleObjectsError(
+            f"camera {camera_name!r}: {len(large)} separate objects on the table ({listing}). "
+            "The cell lifts one object at a time; clear the table of the others."
+        )
+    obj = large[0]
+    low, high = obj.box_min - workspace_min, workspace_max - obj.box_max
+    near = np.concatenate([low[:2], high]) < border_margin  # x-, y-, x+, y+, z+ (not the table side)
+    if np.any(near):
+        faces = np.array(["x min", "y min", "x max", "y max", "z max"])[near]
+        raise ObjectOutsideWorkspaceError(
+            f"camera {camera_name!r}: the object ({_where(obj)}) reaches the workspace border at "
+            f"{', '.join(faces)} (box {np.round(workspace_min, 3).tolist()} .. "
+            f"{np.round(workspace_max, 3).tolist()} m), so part of it lies outside; move it toward the table centre"
+        )
+    return obj.indices

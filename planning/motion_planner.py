@@ -1,0 +1,213 @@
+"""Collision-free joint-space motion for one arm (6-D) or both (12-D) with OMPL.
+
+The straight line is tried first (one batched dense check, typically ~5 ms); OMPL
+(RRTConnect by default) runs only when it is blocked. The planner's own motion checks are
+coarse (`OMPL_RESOLUTION` rad); every path it returns is simplified, then densified so no
+point of either gripper moves more than `max_tcp_step` between two checked
+configurations, and re-checked with the full collision world. A path that fails the dense
+check is repaired once by planning around it, else reported as a failure.
+
+ompl 2.0.1 ships nanobind bindings: states come from `space.allocState()`, the validity
+checker is a plain Python callable, and `ompl.util.RNG.setSeed` seeds the generators made
+after it (so a plan with the same seed and inputs is the same plan).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from planning.collision_world import NOTHING_ALLOWED, AllowedCollisions, CollisionReport, CollisionWorld
+from planning.errors import PlanningError
+from robots import ur5e
+
+# Upper bounds [m/rad] on how far any point of the arm + gripper moves per radian of each
+# joint: the largest distance of the gripper's fingertips from that joint's axis. Used to
+# densify joint paths so no checked step moves anything by more than the asked distance.
+JOINT_LEVER = np.array([1.3, 1.3, 0.85, 0.45, 0.33, 0.12])
+OMPL_RESOLUTION = 0.05  # [rad] OMPL's own motion-check step
+PLANNER_RANGE = 1.0  # [rad] longest tree extension
+
+
+class MotionPlanningError(PlanningError):
+    """No collision-free joint path was found in the time budget."""
+
+    def __init__(self, message: str, report: CollisionReport | None = None):
+        super().__init__(message)
+        self.report = report
+
+
+class JointPath(NamedTuple):
+    """A piecewise-linear joint path (K, 12) [rad] and how it was found."""
+
+    waypoints: np.ndarray
+    method: str  # "direct" | planner name
+    planning_time: float  # [s]
+
+
+def densify(waypoints: np.ndarray, max_step: float) -> np.ndarray:
+    """Subdivide a joint path (K, 12) so no gripper point moves more than max_step [m] per step.
+
+    Uses the per-joint lever arms (`JOINT_LEVER`), a bound on the Cartesian motion of any
+    point of either arm's gripper for a joint-space step.
+    """
+    waypoints = np.asarray(waypoints, float)
+    out = [waypoints[:1]]
+    for qa, qb in zip(waypoints[:-1], waypoints[1:]):
+        dq = np.abs(qb - qa).reshape(2, 6)
+        bound = float((dq * JOINT_LEVER).sum(axis=1).max())
+        n = max(1, int(np.ceil(bound / max_step)))
+        s = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        out.append(qa + s * (qb - qa))
+    return np.concatenate(out)
+
+
+class JointSpacePlanner:
+    """Plans transits of the two arms in a `CollisionWorld`.
+
+    Args:
+        world: the collision model.
+        planner: OMPL geometric planner name ("RRTConnect", "RRT", "BKPIECE1", "KPIECE1", "PRM").
+        max_tcp_step: dense-validation resolution [m].
+    """
+
+    def __init__(self, world: CollisionWorld, planner: str = "RRTConnect", max_tcp_step: float = 0.01):
+        if not hasattr(og, planner):
+            raise PlanningError(f"OMPL has no planner {planner!r}. Try one of ['RRTConnect', 'RRT', 'BKPIECE1', 'KPIECE1', 'PRM']")
+        self.world = world
+        self.planner = planner
+        self.max_tcp_step = float(max_tcp_step)
+
+    def path_collision(
+        self, waypoints: np.ndarray, widths: np.ndarray, allow: AllowedCollisions = NOTHING_ALLOWED
+    ) -> tuple[np.ndarray, CollisionReport] | None:
+        """The first colliding configuration on the densified path, or None when it is free."""
+        dense = densify(waypoints, self.max_tcp_step)
+        hit = self.world.first_collision(dense, widths, allow)
+        if hit is None:
+            return None
+        return dense[hit[0]], hit[1]
+
+    def plan(
+        self,
+        q_start: np.ndarray,
+        q_goal: np.ndarray,
+        widths: np.ndarray,
+        allow: AllowedCollisions = NOTHING_ALLOWED,
+        arms: str = "both",
+        time_limit: float = 1.0,
+        simplify_time: float = 0.2,
+        seed: int = 0,
+        via: tuple[np.ndarray, ...] = (),
+    ) -> JointPath:
+        """A collision-free path from q_start to q_goal (both (12,)), densely validated.
+
+        Tried in order: the straight line; start -> v -> goal for each via configuration
+        v (12,) (e.g. the goal raised above the object); OMPL.
+
+        Args:
+            widths: (2,) gripper openings [m] held during the transit.
+            arms: "left", "right" (the other arm stays at its start) or "both".
+            time_limit: OMPL budget [s].
+        Raises:
+            MotionPlanningError: start or goal in collision, or no path in the budget.
+        """
+        t0 = time.perf_counter()
+        q_start, q_goal = np.asarray(q_start, float), np.asarray(q_goal, float)
+        if arms not in ("left", "right", "both"):
+            raise PlanningError(f"arms must be 'left', 'right' or 'both', got {arms!r}")
+        active = {"left": np.arange(6), "right": np.arange(6, 12), "both": np.arange(12)}[arms]
+        fixed = np.setdiff1d(np.arange(12), active)
+        if np.max(np.abs(q_start[fixed] - q_goal[fixed]), initial=0.0) > 1e-9:
+            raise PlanningError(f"planning for {arms!r} only, but the other arm's start and goal differ")
+        for label, q in (("start", q_start), ("goal", q_goal)):
+            report = self.world.check(q, widths, allow, first_only=True)
+            if report.collides:
+                raise MotionPlanningError(f"transit {label} configuration is in collision: {report.reason()}", report)
+        if self.path_collision(np.stack([q_start, q_goal]), widths, allow) is None:
+            return JointPath(np.stack([q_start, q_goal]), "direct", time.perf_counter() - t0)
+        for v in via:
+            v = np.asarray(v, float)
+            if np.max(np.abs(v[fixed] - q_start[fixed]), initial=0.0) > 1e-9:
+                continue
+            candidate = np.stack([q_start, v, q_goal])
+            if self.path_collision(candidate, widths, allow) is None:
+                return JointPath(candidate, "via", time.perf_counter() - t0)
+
+        path = self._ompl(q_start, q_goal, widths, allow, active, time_limit, simplify_time, seed)
+        hit = self.path_collision(path, widths, allow)
+        if hit is not None:
+            # The coarse OMPL checks missed a thin contact: plan once more with the
+            # densely-validated pieces kept and the bad piece re-planned.
+            path = self._repair(path, widths, allow, active, time_limit, simplify_time, seed)
+        return JointPath(path, self.planner, time.perf_counter() - t0)
+
+    def _repair(self, path, widths, allow, active, time_limit, simplify_time, seed) -> np.ndarray:
+        out = [path[0]]
+        for k, (qa, qb) in enumerate(zip(path[:-1], path[1:])):
+            if self.path_collision(np.stack([qa, qb]), widths, allow) is None:
+                out.append(qb)
+                continue
+            piece = self._ompl(qa, qb, widths, allow, active, time_limit, simplify_time, seed + k + 1, resolution=0.3)
+            hit = self.path_collision(piece, widths, allow)
+            if hit is not None:
+                raise MotionPlanningError(f"planned path collides on dense validation: {hit[1].reason()}", hit[1])
+            out.extend(piece[1:])
+        return np.stack(out)
+
+    def _ompl(self, q_start, q_goal, widths, allow, active, time_limit, simplify_time, seed,
+              resolution: float = 1.0) -> np.ndarray:
+        n = len(active)
+        space = ob.RealVectorStateSpace(n)
+        bounds = ob.RealVectorBounds(n)
+        lo = np.tile(ur5e.Q_MIN, 2)[active]
+        hi = np.tile(ur5e.Q_MAX, 2)[active]
+        for i in range(n):
+            bounds.setLow(i, float(lo[i]))
+            bounds.setHigh(i, float(hi[i]))
+        space.setBounds(bounds)
+        level = ou.getLogLevel()
+        ou.setLogLevel(ou.LOG_NONE)
+        try:
+            ou.RNG.setSeed(int(seed) + 1)  # OMPL ignores a zero seed
+            setup = og.SimpleSetup(space)
+            template = q_start.copy()
+            world = self.world
+
+            def is_valid(state) -> bool:
+                q = template.copy()
+                q[active] = [state[i] for i in range(n)]
+                return world.is_free(q, widths, allow)
+
+            setup.setStateValidityChecker(is_valid)
+            info = setup.getSpaceInformation()
+            info.setStateValidityCheckingResolution(resolution * OMPL_RESOLUTION / space.getMaximumExtent())
+            start, goal = space.allocState(), space.allocState()
+            for i in range(n):
+                start[i] = float(q_start[active[i]])
+                goal[i] = float(q_goal[active[i]])
+            setup.setStartAndGoalStates(start, goal)
+            planner = getattr(og, self.planner)(info)
+            if hasattr(planner, "setRange"):
+                # OMPL's default range (a fifth of the space's extent, ~8 rad here) makes
+                # every extension a long, mostly-invalid motion to check.
+                planner.setRange(PLANNER_RANGE)
+            setup.setPlanner(planner)
+            solved = setup.solve(float(time_limit))
+            if not solved or not setup.haveExactSolutionPath():
+                raise MotionPlanningError(f"{self.planner} found no collision-free path in {time_limit:.2f} s")
+            setup.simplifySolution(float(simplify_time))
+            ompl_path = setup.getSolutionPath()
+            path = np.repeat(template[None], ompl_path.getStateCount(), axis=0)
+            for k in range(ompl_path.getStateCount()):
+                state = ompl_path.getState(k)
+                path[k, active] = [state[i] for i in range(n)]
+        finally:
+            ou.setLogLevel(level)
+        path[0], path[-1] = q_start, q_goal
+        return path

@@ -1,0 +1,54 @@
+"""Every tunable of the pick-lift planner, as one frozen value."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from planning.errors import PlanningError
+
+PLANNERS = ("RRTConnect", "RRT", "BKPIECE1", "KPIECE1", "PRM")
+CARTESIAN_SOLVERS = ("analytic", "mink")
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Options of `plan_pick_lift`.
+
+    Distances [m], times [s], forces [N], angles [rad].
+    """
+
+    pregrasp_offset: float = 0.10  # back along each grasp's approach axis
+    lift_height: float = 0.15  # straight up, both TCPs together
+    hold_time: float = 0.5
+    open_margin: float = 0.02  # opening beyond the grasp width during approach (clamped to the stroke)
+    grip_force: float = 60.0
+    gripper_speed: float = 0.1  # [m/s] closing/opening speed, sets the close/open durations
+    cartesian_step: float = 0.005  # waypoint spacing of straight-line segments
+    max_tcp_step: float = 0.01  # dense-validation resolution along any path
+    voxel_size: float = 0.025  # object cloud -> FCL boxes
+    table_clearance: float = 0.01  # TCP and grasp origins must stay this far above the table
+    shoulder_reach: float = 0.95  # grasp origins beyond this from the shoulder are rejected at once
+    planner: str = "RRTConnect"
+    planning_time: float = 1.0  # OMPL budget per transit
+    simplify_time: float = 0.2
+    seed: int = 0
+    velocity_scale: float = 1.0  # share of the UR5e joint limits to use
+    sample_rate: float = 125.0  # [Hz]
+    cartesian_solver: str = "analytic"
+    max_pairs: int | None = None  # only try the best N pairs
+    plan_home: bool = True  # plan the final return to the start configuration
+
+    def __post_init__(self) -> None:
+        if self.planner not in PLANNERS:
+            raise PlanningError(f"planner {self.planner!r} is not supported. Available planners: {list(PLANNERS)}")
+        if self.cartesian_solver not in CARTESIAN_SOLVERS:
+            raise PlanningError(
+                f"cartesian_solver {self.cartesian_solver!r} is not supported. Available: {list(CARTESIAN_SOLVERS)}"
+            )
+        for name in ("pregrasp_offset", "lift_height", "cartesian_step", "max_tcp_step", "voxel_size",
+                     "planning_time", "sample_rate", "gripper_speed"):
+            value = getattr(self, name)
+            if not value > 0:
+                raise PlanningError(f"PlannerOptions.{name} must be > 0, got {value!r}")
+        if not 0 < self.velocity_scale <= 1:
+            raise PlanningError(f"PlannerOptions.velocity_scale must be in (0, 1], got {self.velocity_scale!r}")

@@ -1,0 +1,151 @@
+"""One solid part of an object: a box, a cylinder, or a convex piece of an imported mesh.
+
+Generated objects are unions of boxes and cylinders, so MuJoCo and FCL collide against
+the exact shapes rather than a triangulated approximation. Imported meshes are split
+into convex pieces (`kind = "convex"`), which MuJoCo and FCL also handle exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+from sim_cell.errors import ObjectError
+
+KINDS = ("box", "cylinder", "convex")
+CYLINDER_SECTIONS = 48  # polygon sides of a cylinder's triangle mesh (volume error 0.3 %)
+
+
+def rotation_to_quat(R: np.ndarray) -> np.ndarray:
+    """(w, x, y, z) unit quaternion of a rotation matrix (MuJoCo's order)."""
+    q = trimesh.transformations.quaternion_from_matrix(R)  # (w, x, y, z)
+    return q if q[0] >= 0 else -q
+
+
+def _axis_rotation(axis: np.ndarray) -> np.ndarray:
+    """A rotation whose z column is the unit vector `axis`."""
+    z = axis / np.linalg.norm(axis)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def pose(xyz: np.ndarray | tuple[float, float, float], R: np.ndarray | None = None) -> np.ndarray:
+    """A 4x4 pose from a translation [m] and an optional 3x3 rotation."""
+    T = np.eye(4)
+    T[:3, 3] = xyz
+    if R is not None:
+        T[:3, :3] = R
+    return T
+
+
+def yaw_matrix(yaw: float) -> np.ndarray:
+    """Rotation about z by `yaw` [rad]."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True, eq=False)
+class Primitive:
+    """A solid part in the object frame.
+
+    kind: "box" | "cylinder" | "convex".
+    size: box: (3,) full extents along the part's x, y, z [m]; cylinder: (radius, length) [m],
+        axis along the part's z; convex: empty.
+    T_object_part: (4, 4) pose of the part's centre in the object frame.
+    vertices: convex only: (V, 3) hull vertices in the part frame [m].
+    """
+
+    kind: str
+    size: np.ndarray
+    T_object_part: np.ndarray
+    vertices: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ObjectError(f"primitive kind {self.kind!r} is unknown. Allowed kinds: {list(KINDS)}")
+        size = np.asarray(self.size, dtype=np.float64).reshape(-1)
+        expected = {"box": 3, "cylinder": 2, "convex": 0}[self.kind]
+        if size.shape != (expected,) or not np.all(np.isfinite(size)) or np.any(size <= 0):
+            raise ObjectError(f"a {self.kind} needs {expected} positive sizes [m], got {size.tolist()}")
+        if self.kind == "convex":
+            vertices = np.asarray(self.vertices, dtype=np.float64) if self.vertices is not None else np.zeros((0, 3))
+            if vertices.ndim != 2 or vertices.shape[1] != 3 or len(vertices) < 4:
+                raise ObjectError(f"a convex piece needs at least 4 vertices (V, 3), got shape {vertices.shape}")
+            object.__setattr__(self, "vertices", vertices)
+        object.__setattr__(self, "size", size)
+        object.__setattr__(self, "T_object_part", np.asarray(self.T_object_part, dtype=np.float64))
+
+    # ----------------------------------------------------------------- constructors
+    @staticmethod
+    def box(extents: tuple[float, float, float], centre: tuple[float, float, float], R: np.ndarray | None = None) -> "Primitive":
+        """A box of full `extents` [m] centred at `centre`, rotated by `R` (object frame)."""
+        return Primitive("box", np.asarray(extents, float), pose(centre, R))
+
+    @staticmethod
+    def box_between(lo: tuple[float, float, float], hi: tuple[float, float, float]) -> "Primitive":
+        """An axis-aligned box spanning the corners `lo` and `hi` [m] (object frame)."""
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        return Primitive("box", np.abs(hi - lo), pose((lo + hi) / 2))
+
+    @staticmethod
+    def cylinder(radius: float, length: float, centre: tuple[float, float, float], axis: tuple[float, float, float] = (0, 0, 1)) -> "Primitive":
+        """A cylinder of `radius` and `length` [m] centred at `centre`, its axis along `axis`."""
+        return Primitive("cylinder", np.array([radius, length]), pose(centre, _axis_rotation(np.asarray(axis, float))))
+
+    @staticmethod
+    def cylinder_between(p0: np.ndarray, p1: np.ndarray, radius: float) -> "Primitive":
+        """A cylinder of `radius` [m] whose axis runs from point `p0` to `p1` (object frame)."""
+        p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+        return Primitive.cylinder(radius, float(np.linalg.norm(p1 - p0)), (p0 + p1) / 2, p1 - p0)
+
+    @staticmethod
+    def convex(mesh: trimesh.Trimesh) -> "Primitive":
+        """A convex piece from the hull of `mesh` (object frame); its part frame is at its centroid."""
+        hull = mesh.convex_hull
+        centre = hull.vertices.mean(axis=0)
+        return Primitive("convex", np.zeros(0), pose(centre), vertices=hull.vertices - centre)
+
+    # ------------------------------------------------------------------- geometry
+    def moved(self, T_new_object: np.ndarray) -> "Primitive":
+        """The same part expressed in another frame: T_new_part = T_new_object @ T_object_part."""
+        return Primitive(self.kind, self.size, T_new_object @ self.T_object_part, self.vertices)
+
+    def to_mesh(self) -> trimesh.Trimesh:
+        """Watertight triangle mesh of the part in the object frame."""
+        if self.kind == "box":
+            mesh = trimesh.creation.box(extents=self.size)
+        elif self.kind == "cylinder":
+            mesh = trimesh.creation.cylinder(radius=self.size[0], height=self.size[1], sections=CYLINDER_SECTIONS)
+        else:
+            mesh = trimesh.Trimesh(self.vertices).convex_hull
+        mesh.apply_transform(self.T_object_part)
+        return mesh
+
+    def mjcf_geom(
+        self, name: str, T_body_object: np.ndarray | None = None, attributes: str = "", mesh_asset: str | None = None
+    ) -> str:
+        """A MuJoCo `<geom>` for this part, placed in a body whose frame is `T_body_object`.
+
+        Convex pieces refer to the mesh asset `mesh_asset` (default `name`; see `mjcf_asset`).
+        """
+        T = self.T_object_part if T_body_object is None else T_body_object @ self.T_object_part
+        pos = " ".join(f"{v:.9g}" for v in T[:3, 3])
+        quat = " ".join(f"{v:.9g}" for v in rotation_to_quat(T[:3, :3]))
+        if self.kind == "box":
+            shape = f'type="box" size="{" ".join(f"{v / 2:.9g}" for v in self.size)}"'
+        elif self.kind == "cylinder":
+            shape = f'type="cylinder" size="{self.size[0]:.9g} {self.size[1] / 2:.9g}"'
+        else:
+            shape = f'type="mesh" mesh="{mesh_asset or name}"'
+        return f'<geom name="{name}" {shape} pos="{pos}" quat="{quat}" {attributes}/>'.replace("  ", " ")
+
+    def mjcf_asset(self, name: str) -> str:
+        """The `<mesh>` asset a convex piece needs (inline vertices); "" for boxes and cylinders."""
+        if self.kind != "convex":
+            return ""
+        vertex = " ".join(f"{v:.9g}" for v in self.vertices.reshape(-1))
+        return f'<mesh name="{name}" vertex="{vertex}"/>'
