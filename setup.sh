@@ -10,6 +10,8 @@ if command -v apt-get >/dev/null 2>&1; then
     # open3d needs libusb; MuJoCo's EGL/OSMesa renderers need the GL libraries.
     $SUDO apt-get update -qq
     $SUDO apt-get install -y -qq libusb-1.0-0 libgl1 libegl1 libgomp1 >/dev/null
+    # Headless Chromium: the preview page's test opens it as a browser would.
+    $SUDO apt-get install -y -qq chromium >/dev/null
 fi
 
 PYTHON="${PYTHON:-python3}"

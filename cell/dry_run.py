@@ -10,7 +10,7 @@ Faults can be injected (`SIM_FAULTS`) to check that the routine catches each.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -20,7 +20,7 @@ from cell.errors import RoutineError
 from cell.pick_lift import PickLiftOptions, PickLiftRoutine
 from cell.report import Report
 
-DEFAULT_OBJECT = "toy_box"
+DEFAULT_OBJECT = "tote"
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
 MESH_SIZE = 0.6  # [m] largest extent an imported mesh is scaled to
 
@@ -140,8 +140,15 @@ def resolved_source_name(setup: DryRunSetup) -> str:
     return str(setup.grasp_source)
 
 
-def dry_run(setup: DryRunSetup = DryRunSetup(), scene: SimScene | None = None) -> tuple[Report, SimScene]:
-    """Run the routine once in simulation; returns the report and the scene it ran in."""
+def dry_run(
+    setup: DryRunSetup = DryRunSetup(),
+    scene: SimScene | None = None,
+    on_stage: Callable[[str], None] | None = None,
+) -> tuple[Report, SimScene]:
+    """Run the routine once in simulation; returns the report and the scene it ran in.
+
+    `on_stage` is called with each stage's name as it starts (progress display).
+    """
     from cell.backends.sim import sim_bimanual_cell
 
     scene = build_scene(setup.object, setup.seed) if scene is None else scene
@@ -157,6 +164,13 @@ def dry_run(setup: DryRunSetup = DryRunSetup(), scene: SimScene | None = None) -
         def planner(cell: Any, pairs: list, points: np.ndarray, q_start: np.ndarray) -> Any:
             return plan_pick_lift(cell, pairs, points, q_start, setup.planner_options)
 
+    inject = fault_injector(world, setup.fault)
+
+    def stage_started(stage: str) -> None:
+        inject(stage)
+        if on_stage is not None:
+            on_stage(stage)
+
     routine = PickLiftRoutine(
         hardware,
         scene.cell,
@@ -164,8 +178,9 @@ def dry_run(setup: DryRunSetup = DryRunSetup(), scene: SimScene | None = None) -
         options=setup.options,
         planner=planner,
         lift_probe=world.object_lift,
-        on_stage=fault_injector(world, setup.fault),
+        on_stage=stage_started,
     )
     with hardware:
         report = routine.run()
-    return report, scene
+    events = report.events + tuple(f"t = {t:.2f} s: {what}" for t, what in world.events)
+    return replace(report, events=events), scene

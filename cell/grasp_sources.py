@@ -51,7 +51,7 @@ class AnalyticGraspSource:
     mesh_world: Any
     com_world: np.ndarray
     n_grasps: int = 256
-    n_pairs: int = 128
+    n_pairs: int = 512
     seed: int = 0
 
     def __call__(self, points: np.ndarray) -> list[BimanualGrasp]:

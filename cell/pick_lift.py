@@ -64,7 +64,7 @@ class PickLiftOptions:
     home_speed_scale: fraction of the joint limits for the initial homing move.
     """
 
-    top_k: int = 128
+    top_k: int = 512
     grip_force: float = 100.0
     grip_speed: float = 0.1
     n_points: int = 2048
@@ -229,6 +229,14 @@ class PickLiftRoutine:
         if not result.completed:
             raise _Abort(stage, "arm_stopped", result.describe())
 
+    def _pre_open(self, plan: Any) -> None:
+        """Open each gripper to the width the planner checked the approach with."""
+        t_close = plan.segment("close").t0
+        widths = {c.arm: c.width for c in plan.gripper_commands if c.action == "open" and c.t < t_close}
+        if widths:
+            opening = {s: widths.get(s, self.hardware.grippers[s].width) for s in SIDES}
+            self.hardware.grip(opening, None, self.options.grip_speed)
+
     def _close(self, plan: Any) -> dict[str, Any]:
         forces = {c.arm: c.force for c in plan.gripper_commands if c.action == "close"}
         results = {}
@@ -316,7 +324,9 @@ class PickLiftRoutine:
             except Exception as error:
                 return f"arms stopped; opening the grippers failed: {error}"
             return "arms stopped, grippers open"
-        return "nothing moved" if plan is None or not self.options.execute else "arms stopped"
+        if abort.stage in ("home", "capture", "perceive", "predict", "plan", "validate"):
+            return "arms at home; nothing else moved"
+        return "arms stopped"
 
     # ------------------------------------------------------------------ the routine
     def run(self) -> Report:
@@ -357,7 +367,11 @@ class PickLiftRoutine:
             if not opts.execute:
                 return partial(success=False, outcome="planned", safe_state="nothing moved")
             moved = True
-            self._stage("approach", lambda: self._move("approach", plan, ("approach_transit", "approach")))
+            def approach() -> None:
+                self._pre_open(plan)
+                self._move("approach", plan, ("approach_transit", "approach"))
+
+            self._stage("approach", approach)
             grip = self._stage("close", lambda: self._close(plan))
             self._stage("grasp_check", lambda: self._check_held("grasp_check", "gripper_empty", grip))
             monitor = self._lift_monitor()

@@ -23,7 +23,8 @@ Where this differs from DA2's published definitions and code, and why:
   along its closing axis, so in addition each gripper's contact line must lie in both of
   its contacts' friction cones (antipodality); a pair that fails it scores 0.
 - Epsilon is evaluated over a direction set instead of from a convex hull (qhull per
-  pair is far too slow for 10^5 pairs): the 12 signed wrench axes plus, in both signs,
+  pair is far too slow for 10^5 pairs): in both signs, the eigenvectors of the pair's
+  G G^T (which turn with the pair, so the score does not depend on the frame) and
   the torque about each gripper's contact line (the one wrench two point contacts
   cannot resist, hence where the wrench space is thinnest). This is an upper bound on
   the true epsilon and exact in the degenerate case that matters: four contacts on one
@@ -127,8 +128,15 @@ def antipodal(contacts: np.ndarray, normals: np.ndarray, friction: float = DEFAU
     return ok
 
 
-def _epsilon(contacts: np.ndarray, inward: np.ndarray, com: np.ndarray, scale: np.ndarray, friction: float) -> np.ndarray:
+def _epsilon(
+    contacts: np.ndarray, inward: np.ndarray, com: np.ndarray, scale: np.ndarray, friction: float, basis: np.ndarray
+) -> np.ndarray:
     """Inscribed radius of the grasp wrench space over the direction set, (P,).
+
+    Directions, both signs of each: the 6 eigenvectors `basis` (P, 6, 6) (columns) of the
+    pair's G G^T, which turn with the pair so that the score does not depend on the
+    frame, and the torque about each gripper's contact line (the one wrench two point
+    contacts cannot resist, where the wrench space is thinnest).
 
     The support of contact i's friction cone (unit forces, torque about the com divided
     by `scale`) along a wrench direction u = (u_f, u_t) is the best a force f in the cone
@@ -136,28 +144,22 @@ def _epsilon(contacts: np.ndarray, inward: np.ndarray, com: np.ndarray, scale: n
     exact for the circular cone (a linearised cone's edges lie on it).
     """
     r = (contacts - com) / scale[:, None, None]  # (P, 4, 3)
-    root = np.sqrt(1.0 + friction**2)
-    # The 12 signed wrench axes. For a force axis e_k, a_i = e_k; for a torque axis,
-    # a_i = e_k x r_i, so a_i . n_i = (r_i x n_i)_k and |a_i|^2 = |r_i|^2 - r_ik^2.
-    a_n = np.concatenate([inward, _cross(r, inward)], axis=2)  # (P, 4, 6)
-    r2 = r * r
-    a_sq = np.concatenate([np.ones_like(r), r2.sum(axis=2, keepdims=True) - r2], axis=2)
-    a_perp = np.sqrt(np.maximum(a_sq - a_n**2, 0.0))
-    support_pos = (a_n + friction * a_perp).max(axis=1)  # (P, 6)
-    support_neg = (-a_n + friction * a_perp).max(axis=1)
-    # The torque about each gripper's contact line, both signs: the one wrench a pair of
-    # point contacts cannot resist, where the wrench space is thinnest.
-    supports = [support_pos, support_neg]
+    u_f = [np.swapaxes(basis[:, :3, :], 1, 2)]  # (P, 6, 3)
+    u_t = [np.swapaxes(basis[:, 3:, :], 1, 2)]
     for i, j in ((0, 1), (2, 3)):
         d = r[:, j] - r[:, i]
         d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
-        f_part = -_cross(d, r[:, i])
-        norm = np.sqrt(1.0 + np.einsum("pi,pi->p", f_part, f_part))[:, None, None]
-        a = (f_part[:, None, :] + _cross(d[:, None, :], r)) / norm  # (P, 4, 3)
-        line_n = np.einsum("pic,pic->pi", a, inward)
-        line_perp = np.sqrt(np.maximum(np.einsum("pic,pic->pi", a, a) - line_n**2, 0.0))
-        supports.append(np.stack([(line_n + friction * line_perp).max(1), (-line_n + friction * line_perp).max(1)], 1))
-    return np.concatenate(supports, axis=1).min(axis=1) / root
+        f_part = -_cross(d, r[:, i])  # a pure rotation about the line through r_i along d
+        norm = np.sqrt(1.0 + np.einsum("pi,pi->p", f_part, f_part))[:, None]
+        u_f.append((f_part / norm)[:, None, :])
+        u_t.append((d / norm)[:, None, :])
+    uf, ut = np.concatenate(u_f, axis=1), np.concatenate(u_t, axis=1)  # (P, 8, 3)
+    a = uf[:, :, None, :] + _cross(ut[:, :, None, :], r[:, None, :, :])  # (P, 8, 4, 3)
+    a_n = np.einsum("pdic,pic->pdi", a, inward)
+    a_perp = np.sqrt(np.maximum(np.einsum("pdic,pdic->pdi", a, a) - a_n**2, 0.0))
+    support = np.maximum((a_n + friction * a_perp).max(axis=2), 0.0)
+    support = np.minimum(support, (-a_n + friction * a_perp).max(axis=2))  # (P, 8): both signs
+    return support.min(axis=1) / np.sqrt(1.0 + friction**2)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -171,7 +173,48 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _reference_epsilon(friction: float) -> float:
     """Epsilon of an ideal pair: two grasps squeezing through the com along x and along y."""
     contacts = np.array([[[-1.0, 0, 0], [1.0, 0, 0], [0, -1.0, 0], [0, 1.0, 0]]])
-    return float(_epsilon(contacts, -contacts, np.zeros(3), np.ones(1), friction)[0])
+    _, basis = _eigh(_gram(contacts, np.zeros(3), np.ones(1)))
+    return float(_epsilon(contacts, -contacts, np.zeros(3), np.ones(1), friction, basis)[0])
+
+
+def _gram(contacts: np.ndarray, com: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """G G^T (P, 6, 6) of the torque-scaled grasp matrix, in closed form:
+    [[n I, -[sum r]x], [[sum r]x, sum(|r|^2 I - r r^T)]]."""
+    r = (contacts - com) / scale[:, None, None]  # (P, 4, 3)
+    GGt = np.zeros((len(r), 6, 6))
+    GGt[:, :3, :3] = r.shape[1] * np.eye(3)
+    S = _skew(r.sum(axis=1))
+    GGt[:, 3:, :3] = S
+    GGt[:, :3, 3:] = -S
+    GGt[:, 3:, 3:] = (r * r).sum(axis=(1, 2))[:, None, None] * np.eye(3) - np.einsum("pni,pnj->pij", r, r)
+    return GGt
+
+
+def _eigh(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Batched symmetric eigen-decomposition, ascending eigenvalues and column eigenvectors.
+
+    torch's batched LAPACK call is about twice as fast as numpy's on small matrices.
+    """
+    try:
+        import torch
+    except ImportError:  # torch is a dependency, but the metric does not need it
+        return np.linalg.eigh(M)
+    values, vectors = torch.linalg.eigh(torch.from_numpy(np.ascontiguousarray(M)))
+    return values.numpy(), vectors.numpy()
+
+
+def _force_closure(
+    contacts: np.ndarray, normals: np.ndarray, com: np.ndarray, friction: float, scale: np.ndarray, basis: np.ndarray
+) -> np.ndarray:
+    eps = _epsilon(contacts, -normals, com, scale, friction, basis)
+    score = np.clip(eps / _reference_epsilon(float(friction)), 0.0, 1.0)
+    score[eps <= 1e-6] = 0.0
+    return np.where(antipodal(contacts, normals, friction), score, 0.0)
+
+
+def _dexterity(eigenvalues: np.ndarray) -> np.ndarray:
+    eig = np.clip(eigenvalues, 0.0, None)  # (P, 6) ascending, sigma^2 of G
+    return np.sqrt(eig[:, 0] / np.maximum(eig[:, -1], 1e-12))
 
 
 def force_closure(
@@ -192,35 +235,16 @@ def force_closure(
     contacts, normals = _check_contacts(contacts, normals)
     com = np.asarray(com, dtype=np.float64).reshape(3)
     scale = _torque_scale(contacts, com, torque_scale)
-    eps = _epsilon(contacts, -normals, com, scale, friction)
-    score = np.clip(eps / _reference_epsilon(float(friction)), 0.0, 1.0)
-    score[eps <= 1e-6] = 0.0
-    return np.where(antipodal(contacts, normals, friction), score, 0.0)
+    _, basis = _eigh(_gram(contacts, com, scale))
+    return _force_closure(contacts, normals, com, friction, scale, basis)
 
 
 def dexterity(contacts: np.ndarray, com: np.ndarray, torque_scale: float | np.ndarray | None = None) -> np.ndarray:
     """Isotropy sigma_min / sigma_max of the grasp matrix about the com, (P,) in [0, 1]."""
     contacts = np.asarray(contacts, dtype=np.float64)
     com = np.asarray(com, dtype=np.float64).reshape(3)
-    r = (contacts - com) / _torque_scale(contacts, com, torque_scale)[:, None, None]  # (P, 4, 3)
-    # G G^T in closed form: [[n I, -[sum r]x], [[sum r]x, sum(|r|^2 I - r r^T)]]
-    GGt = np.zeros((len(r), 6, 6))
-    GGt[:, :3, :3] = 4.0 * np.eye(3)
-    S = _skew(r.sum(axis=1))
-    GGt[:, 3:, :3] = S
-    GGt[:, :3, 3:] = -S
-    GGt[:, 3:, 3:] = (r * r).sum(axis=(1, 2))[:, None, None] * np.eye(3) - np.einsum("pni,pnj->pij", r, r)
-    eig = np.clip(_eigvalsh(GGt), 0.0, None)  # (P, 6) ascending
-    return np.sqrt(eig[:, 0] / np.maximum(eig[:, -1], 1e-12))
-
-
-def _eigvalsh(M: np.ndarray) -> np.ndarray:
-    """Batched symmetric eigenvalues, ascending; torch's batched LAPACK is ~2x numpy's."""
-    try:
-        import torch
-    except ImportError:  # torch is a dependency, but the metric does not need it
-        return np.linalg.eigvalsh(M)
-    return torch.linalg.eigvalsh(torch.from_numpy(np.ascontiguousarray(M))).numpy()
+    values, _ = _eigh(_gram(contacts, com, _torque_scale(contacts, com, torque_scale)))
+    return _dexterity(values)
 
 
 def torque_balance(
@@ -255,8 +279,12 @@ def bimanual_quality(
     torque_scale: float | np.ndarray | None = None,
 ) -> PairQuality:
     """All three DA2 metrics and the combined 0.5 FC + 0.4 Dex + 0.1 Torque, each (P,)."""
-    fc = force_closure(contacts, normals, com, friction, torque_scale)
-    dex = dexterity(contacts, com, torque_scale)
+    contacts, normals = _check_contacts(contacts, normals)
+    com = np.asarray(com, dtype=np.float64).reshape(3)
+    scale = _torque_scale(contacts, com, torque_scale)
+    values, basis = _eigh(_gram(contacts, com, scale))  # one decomposition for both metrics
+    fc = _force_closure(contacts, normals, com, friction, scale, basis)
+    dex = _dexterity(values)
     torque = torque_balance(contacts, com, gravity)
     w_fc, w_dex, w_torque = WEIGHTS
     return PairQuality(fc, dex, torque, w_fc * fc + w_dex * dex + w_torque * torque)

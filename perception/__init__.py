@@ -1,6 +1,32 @@
-"""Camera frames, their on-disk format, and two-camera object cloud registration."""
+"""Camera frames, their on-disk format, and two-camera object cloud registration.
 
-from perception.errors import CaptureError, PerceptionError
+Imports nothing from the other packages of the cell: the workspace box comes in as arrays.
+Heavy modules (Open3D) load only with `perception.registration`.
+"""
+
+from perception.errors import (
+    CameraError,
+    CaptureError,
+    IcpConvergenceError,
+    MultipleObjectsError,
+    NoObjectError,
+    ObjectOutsideWorkspaceError,
+    PerceptionError,
+    RegistrationError,
+    TablePlaneError,
+)
 from perception.frame import CameraIntrinsics, Frame
 
-__all__ = ["CameraIntrinsics", "CaptureError", "Frame", "PerceptionError"]
+__all__ = [
+    "CameraError",
+    "CameraIntrinsics",
+    "CaptureError",
+    "Frame",
+    "IcpConvergenceError",
+    "MultipleObjectsError",
+    "NoObjectError",
+    "ObjectOutsideWorkspaceError",
+    "PerceptionError",
+    "RegistrationError",
+    "TablePlaneError",
+]

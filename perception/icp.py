@@ -1,26 +1,23 @@
-"""Point-to-plane ICP refining one camera's object cloud against another's.
+"""Multi-scale robust ICP (Open3D) refining one camera's object cloud against another's.
 
 Both clouds are already in the cell frame through the calibrated extrinsics, so ICP only
-corrects the calibration error, coarse to fine (correspondence distance 5 -> 2 -> 1 cm).
+corrects the calibration error: it starts from the given guess (identity, or the table
+planes' alignment) and runs coarse to fine, each stage on clouds voxel-thinned to its own
+resolution with a shrinking correspondence distance (5 -> 2 -> 1 cm) and a Tukey kernel
+as wide as that distance, so only what both cameras see pulls.
 
-Why not plain 6-DOF point-to-plane: two cameras facing each other share little of the
-object (its top, the edges, faces seen edge-on). Most shared surface is horizontal, so
-x, y and yaw are barely observed, and an unregularised point-to-plane step jumps in
-those directions (measured: 90 deg flips on square tops with Open3D's
-`registration_icp`). Here each step is a Gauss-Newton solve of
-
-    sum_i w_i (n_i . (T p_i - q_i))^2  +  prior(T)
-
-where correspondences whose normals disagree (a top-face point against a side-face
-point) are rejected, w_i is a Tukey weight, and the prior keeps T near the calibrated
-extrinsics (identity) with a standard deviation of `prior_translation` / `prior_rotation`:
-in directions the data cannot see, the calibration stands. The twist is taken about the
-object's centre, which keeps rotation and translation decoupled.
+Why symmetric point-to-plane by default: two cameras facing each other share little of
+the object (its top, its edges, faces seen edge-on). Most of that is horizontal, so plain
+point-to-plane (residual along the target normal only) barely observes x, y and yaw and
+its 6x6 solve jumps along them (measured: 90 deg flips on square box tops). The symmetric
+objective (residual along the sum of both normals, Rusinkiewicz 2019) uses the edges
+where the two views' normals differ and stays put; `method="point_to_plane"` is kept for
+comparison in the benchmark.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from typing import Literal, NamedTuple, Sequence
 
 import numpy as np
 import open3d as o3d
@@ -28,27 +25,31 @@ from scipy.spatial import cKDTree
 
 from perception.errors import IcpConvergenceError
 
+reg = o3d.pipelines.registration
+IcpMethod = Literal["regularised", "symmetric", "point_to_plane"]
+METHODS: tuple[str, ...] = ("regularised", "symmetric", "point_to_plane")
+
 
 class IcpScale(NamedTuple):
-    """One ICP stage: max correspondence distance [m], iterations, max source points."""
+    """One ICP stage: voxel size [m], max correspondence distance [m], max iterations."""
 
+    voxel_size: float
     max_distance: float
     iterations: int
-    max_points: int
 
 
 DEFAULT_SCALES: tuple[IcpScale, ...] = (
-    IcpScale(0.05, 8, 1500),
-    IcpScale(0.02, 8, 3000),
-    IcpScale(0.01, 12, 6000),
+    IcpScale(0.012, 0.05, 15),
+    IcpScale(0.008, 0.02, 15),
+    IcpScale(0.005, 0.01, 15),
 )
 
 
 class IcpResult(NamedTuple):
     """The correction (4, 4) mapping source points onto the target (cell frame) and its fit.
 
-    fitness: fraction of source points with a compatible target point within the final
-    distance; rmse: RMS point-to-plane distance of those [m]; n_correspondences.
+    fitness: fraction of source points with a target point within the final distance;
+    rmse: RMS distance of those pairs [m]; n_correspondences.
     """
 
     transformation: np.ndarray
@@ -57,61 +58,114 @@ class IcpResult(NamedTuple):
     n_correspondences: int
 
 
-def point_cloud(points: np.ndarray) -> o3d.geometry.PointCloud:
-    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points, dtype=np.float64)))
+def point_cloud(points: np.ndarray, normals: np.ndarray | None = None) -> o3d.geometry.PointCloud:
+    """Open3D cloud of (N, 3) points [m] and optional (N, 3) normals."""
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points, dtype=np.float64)))
+    if normals is not None:
+        pcd.normals = o3d.utility.Vector3dVector(np.ascontiguousarray(normals, dtype=np.float64))
+    return pcd
 
 
-def _skew(w: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+def _thinned(pcd: o3d.geometry.PointCloud, voxel_size: float) -> o3d.geometry.PointCloud:
+    thin = pcd.voxel_down_sample(voxel_size)
+    thin.normalize_normals()  # voxel thinning averages the normals
+    return thin
+
+
+class IcpPrior(NamedTuple):
+    """How the regularised ICP weighs data and calibration.
+
+    noise: std of a point-to-plane residual [m]; tangential: std of the in-plane offset
+    of a matched pair [m] (uses the outline of faces both cameras see; inf = pure
+    point-to-plane); translation / rotation: 1 sigma of the extrinsic error [m], [rad];
+    min_normal_cos: pairs whose outward normals differ by more are not the same surface.
+    """
+
+    noise: float = 0.002
+    tangential: float = 0.01
+    translation: float = 0.03
+    rotation: float = np.deg2rad(3.0)
+    min_normal_cos: float = float(np.cos(np.deg2rad(45.0)))
+
+
+def _skew_rows(a: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) with [a]_x for each row of (K, 3) a."""
+    S = np.zeros((len(a), 3, 3))
+    S[:, 0, 1], S[:, 0, 2] = -a[:, 2], a[:, 1]
+    S[:, 1, 0], S[:, 1, 2] = a[:, 2], -a[:, 0]
+    S[:, 2, 0], S[:, 2, 1] = -a[:, 1], a[:, 0]
+    return S
 
 
 def rotation_from_vector(w: np.ndarray) -> np.ndarray:
-    """Rodrigues: rotation matrix of the rotation vector w [rad]."""
+    """Rodrigues: the rotation matrix of rotation vector w [rad]."""
     angle = float(np.linalg.norm(w))
     if angle < 1e-12:
-        return np.eye(3) + _skew(w)
-    K = _skew(w / angle)
+        return np.eye(3)
+    K = _skew_rows((w / angle)[None])[0]
     return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
 
 
 def rotation_to_vector(R: np.ndarray) -> np.ndarray:
-    """Rotation vector [rad] of the rotation matrix R (angles below pi)."""
+    """Rotation vector [rad] of rotation matrix R (angle below pi)."""
     angle = float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
     axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if angle < 1e-9:
-        return axis / 2.0
-    return axis * (angle / (2.0 * np.sin(angle)))
+    return axis / 2.0 if angle < 1e-9 else axis * (angle / (2.0 * np.sin(angle)))
 
 
-def twist_about(T: np.ndarray, pivot: np.ndarray) -> np.ndarray:
-    """(6,) (rotation vector [rad], displacement of `pivot` [m]) of the cell-frame transform T."""
-    return np.concatenate([rotation_to_vector(T[:3, :3]), T[:3, :3] @ pivot + T[:3, 3] - pivot])
-
-
-def _step(xi: np.ndarray, pivot: np.ndarray) -> np.ndarray:
-    R = rotation_from_vector(xi[:3])
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, xi[3:] + pivot - R @ pivot
-    return T
-
-
-def _correspondences(
-    tree: cKDTree,
-    target: np.ndarray,
-    target_normals: np.ndarray,
-    source: np.ndarray,
-    source_normals: np.ndarray,
-    max_distance: float,
-    min_normal_cos: float,
+def _regularised_icp(
+    source: o3d.geometry.PointCloud,
+    target: o3d.geometry.PointCloud,
+    T: np.ndarray,
+    scales: Sequence[IcpScale],
+    prior: IcpPrior,
+    pivot: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Indices of matched source points, their target partners, and point-to-plane residuals."""
-    distance, index = tree.query(source, k=1, distance_upper_bound=max_distance)
-    found = np.isfinite(distance)
-    src, tgt = np.flatnonzero(found), index[found]
-    compatible = np.einsum("ij,ij->i", source_normals[src], target_normals[tgt]) >= min_normal_cos
-    src, tgt = src[compatible], tgt[compatible]
-    residual = np.einsum("ij,ij->i", target_normals[tgt], source[src] - target[tgt])
-    return src, tgt, residual
+    """Gauss-Newton on  sum_i w_i e_i^T I_i e_i + prior(T)  (see the module docstring).
+
+    e_i = T p_i - q_i for compatible nearest pairs, I_i = n n^T / noise^2 +
+    (1 - n n^T) / tangential^2 with the target normal n, w_i Tukey on n . e_i; the prior
+    is a Gaussian on the twist of T about `pivot` (identity = the calibrated extrinsics).
+    Returns T and the final pairs' (point-to-plane residuals, source indices).
+    """
+    P = np.concatenate([np.full(3, 1.0 / prior.rotation**2), np.full(3, 1.0 / prior.translation**2)])
+    a, b = 1.0 / prior.noise**2, 1.0 / prior.tangential**2
+    residual, matched = np.zeros(0), np.zeros(0, dtype=int)
+    for scale in scales:
+        src, tgt = _thinned(source, scale.voxel_size), _thinned(target, scale.voxel_size)
+        p0, n0 = np.asarray(src.points), np.asarray(src.normals)
+        q, m = np.asarray(tgt.points), np.asarray(tgt.normals)
+        tree = cKDTree(q)
+        c = scale.max_distance
+        for _ in range(scale.iterations):
+            p, n = p0 @ T[:3, :3].T + T[:3, 3], n0 @ T[:3, :3].T
+            distance, index = tree.query(p, k=1, distance_upper_bound=c)
+            found = np.flatnonzero(np.isfinite(distance))
+            pair = index[found]
+            keep = np.einsum("ij,ij->i", n[found], m[pair]) >= prior.min_normal_cos
+            found, pair = found[keep], pair[keep]
+            if len(found) < 6:
+                break
+            e = p[found] - q[pair]  # (K, 3)
+            normal = m[pair]
+            r = np.einsum("ij,ij->i", normal, e)
+            w = np.where(np.abs(r) < c, (1.0 - (r / c) ** 2) ** 2, 0.0)  # Tukey, width = this scale's distance
+            info = (a - b) * normal[:, :, None] * normal[:, None, :] + b * np.eye(3)  # (K, 3, 3)
+            info *= w[:, None, None]
+            J = np.concatenate([-_skew_rows(p[found] - pivot), np.broadcast_to(np.eye(3), (len(found), 3, 3))], axis=2)
+            JtI = np.einsum("kai,kab->kib", J, info)  # (K, 6, 3)
+            current = np.concatenate([rotation_to_vector(T[:3, :3]), T[:3, :3] @ pivot + T[:3, 3] - pivot])
+            H = np.einsum("kib,kbj->ij", JtI, J) + np.diag(P)
+            g = np.einsum("kib,kb->i", JtI, e) + P * current
+            xi = -np.linalg.solve(H, g)  # (rotation vector, shift of the pivot)
+            step = np.eye(4)
+            step[:3, :3] = rotation_from_vector(xi[:3])
+            step[:3, 3] = xi[3:] + pivot - step[:3, :3] @ pivot
+            T = step @ T
+            residual, matched = r, found
+            if np.linalg.norm(xi[:3]) < 1e-6 and np.linalg.norm(xi[3:]) < 1e-6:
+                break
+    return T, residual, matched
 
 
 def refine_alignment(
@@ -119,74 +173,56 @@ def refine_alignment(
     source_normals: np.ndarray,
     target: np.ndarray,
     target_normals: np.ndarray,
-    pivot: np.ndarray,
     T_init: np.ndarray | None = None,
     scales: Sequence[IcpScale] = DEFAULT_SCALES,
-    rng: np.random.Generator | None = None,
-    min_normal_cos: float = np.cos(np.deg2rad(45.0)),
-    noise: float = 0.002,
-    prior_translation: float = 0.03,
-    prior_rotation: float = np.deg2rad(3.0),
-    tangential: float = np.inf,
-    symmetric: bool = False,
+    method: IcpMethod = "regularised",
+    prior: IcpPrior = IcpPrior(),
+    pivot: np.ndarray | None = None,
 ) -> IcpResult:
-    """Robust point-to-plane ICP of (N, 3) `source` onto (M, 3) `target`, coarse to fine.
+    """ICP of (N, 3) `source` onto (M, 3) `target` (cell frame [m]), coarse to fine.
 
-    Normals (N, 3) / (M, 3) are unit and oriented outward. pivot: (3,) [m], centre of the
-    twist and of the prior. noise: expected point-to-plane noise [m]; prior_*: how far the
-    calibrated extrinsics may be off (1 sigma) [m], [rad].
+    Normals are (N, 3) / (M, 3), unit, oriented outward. Returns the transform mapping
+    source points onto the target, with fitness and rmse at the finest scale.
     """
     if len(scales) == 0:
-        raise IcpConvergenceError("ICP needs at least one scale (max distance, iterations, points), got none")
+        raise IcpConvergenceError("ICP needs at least one scale (voxel size, max distance, iterations), got none")
+    if method not in METHODS:
+        raise IcpConvergenceError(f"ICP method {method!r} does not exist. Available methods: {list(METHODS)}")
     if len(source) < 6 or len(target) < 6:
         raise IcpConvergenceError(f"ICP needs at least 6 points per cloud, got {len(source)} and {len(target)}")
-    rng = rng or np.random.default_rng(0)
     T = np.eye(4) if T_init is None else np.asarray(T_init, dtype=np.float64).copy()
-    tree = cKDTree(target)
-    prior = np.concatenate([np.full(3, 1.0 / prior_rotation**2), np.full(3, 1.0 / prior_translation**2)])
+    source_pcd, target_pcd = point_cloud(source, source_normals), point_cloud(target, target_normals)
+    if method == "regularised":
+        pivot = np.mean(target, axis=0) if pivot is None else np.asarray(pivot, dtype=np.float64)
+        T, residual, matched = _regularised_icp(source_pcd, target_pcd, T, scales, prior, pivot)
+        n_source = len(_thinned(source_pcd, scales[-1].voxel_size).points)
+        rmse = float(np.sqrt(np.mean(residual**2))) if len(residual) else float("inf")
+        return IcpResult(T, len(matched) / max(n_source, 1), rmse, len(matched))
+    result = reg.RegistrationResult()
     for scale in scales:
-        if len(source) > scale.max_points:
-            pick = rng.choice(len(source), scale.max_points, replace=False)
-            src_all, nrm_all = source[pick], source_normals[pick]
+        src, tgt = _thinned(source_pcd, scale.voxel_size), _thinned(target_pcd, scale.voxel_size)
+        loss = reg.TukeyLoss(k=scale.max_distance)
+        criteria = reg.ICPConvergenceCriteria(relative_fitness=1e-6, relative_rmse=1e-6, max_iteration=scale.iterations)
+        if method == "symmetric":
+            result = reg.registration_symmetric_icp(
+                src, tgt, scale.max_distance, T, reg.TransformationEstimationSymmetric(loss), criteria
+            )
         else:
-            src_all, nrm_all = source, source_normals
-        for _ in range(scale.iterations):
-            p = src_all @ T[:3, :3].T + T[:3, 3]
-            n = nrm_all @ T[:3, :3].T
-            src, tgt, r = _correspondences(tree, target, target_normals, p, n, scale.max_distance, min_normal_cos)
-            if len(src) < 6:
-                break
-            normal = target_normals[tgt]
-            if symmetric:  # mean of both normals: less biased where the surface curves
-                normal = normal + n[src]
-                normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-            d = p[src] - target[tgt]  # (K, 3)
-            r = np.einsum("ij,ij->i", normal, d)
-            c = scale.max_distance
-            w = np.where(np.abs(r) < c, (1.0 - (r / c) ** 2) ** 2, 0.0)  # Tukey on the normal residual
-            # Information per correspondence: 1 / noise^2 along the normal, 1 / tangential^2 across it.
-            info = (w / noise**2 - w / tangential**2)[:, None, None] * normal[:, :, None] * normal[:, None, :]
-            info += (w / tangential**2)[:, None, None] * np.eye(3)
-            arm = p[src] - pivot
-            J = np.zeros((len(src), 3, 6))  # d p / d (w, v) for p' = p + w x (p - pivot) + v
-            J[:, 0, 1], J[:, 0, 2] = arm[:, 2], -arm[:, 1]
-            J[:, 1, 0], J[:, 1, 2] = -arm[:, 2], arm[:, 0]
-            J[:, 2, 0], J[:, 2, 1] = arm[:, 1], -arm[:, 0]
-            J[:, :, 3:] = np.eye(3)
-            JtI = np.einsum("kai,kab->kib", J, info)  # (K, 6, 3)
-            current = twist_about(T, pivot)
-            H = np.einsum("kib,kbj->ij", JtI, J) + np.diag(prior)
-            g = np.einsum("kib,kb->i", JtI, d) + prior * current
-            xi = -np.linalg.solve(H, g)
-            T = _step(xi, pivot) @ T
-            if np.linalg.norm(xi[:3]) < 1e-6 and np.linalg.norm(xi[3:]) < 1e-6:
-                break
-    final = scales[-1].max_distance
-    p = source @ T[:3, :3].T + T[:3, 3]
-    n = source_normals @ T[:3, :3].T
-    src, _, r = _correspondences(tree, target, target_normals, p, n, final, min_normal_cos)
-    rmse = float(np.sqrt(np.mean(r**2))) if len(src) else float("inf")
-    return IcpResult(T, len(src) / len(source), rmse, len(src))
+            result = reg.registration_icp(
+                src, tgt, scale.max_distance, T, reg.TransformationEstimationPointToPlane(loss), criteria
+            )
+        T = np.asarray(result.transformation).copy()
+    return IcpResult(T, float(result.fitness), float(result.inlier_rmse), len(result.correspondence_set))
+
+
+def rotation_angle(T: np.ndarray) -> float:
+    """Rotation angle of the (4, 4) or (3, 3) transform [rad]."""
+    return float(np.arccos(np.clip((np.trace(T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+
+
+def displacement_at(T: np.ndarray, point: np.ndarray) -> float:
+    """How far the (4, 4) transform moves `point` (3,) [m]."""
+    return float(np.linalg.norm(T[:3, :3] @ point + T[:3, 3] - point))
 
 
 def check_convergence(
@@ -204,8 +240,8 @@ def check_convergence(
     The correction's size is measured at `pivot` (3,) [m] (the object's centre), since a
     rotation about the cell origin moves points far from it more than points near it.
     """
-    twist = twist_about(result.transformation, pivot)
-    angle, moved = float(np.linalg.norm(twist[:3])), float(np.linalg.norm(twist[3:]))
+    T = result.transformation
+    moved, angle = displacement_at(T, pivot), rotation_angle(T)
     problems = []
     if not result.fitness >= min_fitness:
         problems.append(f"fitness {result.fitness:.3f} < {min_fitness:.3f} (too little overlap)")

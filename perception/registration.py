@@ -24,7 +24,7 @@ import numpy as np
 from perception.backproject import workspace_points
 from perception.errors import NoObjectError, RegistrationError
 from perception.frame import Frame
-from perception.icp import DEFAULT_SCALES, IcpScale, check_convergence, point_cloud, refine_alignment
+from perception.icp import DEFAULT_SCALES, IcpMethod, IcpPrior, IcpScale, check_convergence, point_cloud, refine_alignment
 from perception.object_cloud import ObjectCloud
 from perception.sampling import farthest_point_sample, oriented_normals
 from perception.segmentation import select_object_cluster
@@ -41,20 +41,19 @@ class RegistrationOptions:
     max_table_tilt_deg: float = 10.0
     max_table_height: float = 0.05
     object_clearance: float = 0.012  # points this far above the table plane belong to objects
-    cluster_voxel: float = 0.02  # gaps wider than this split clusters
+    cluster_voxel: float = 0.04  # gaps wider than about this split clusters
     min_object_points: int = 150
     large_cluster_fraction: float = 0.2  # a second cluster this big (vs the largest) is an object
     border_margin: float = 0.01
     outlier_neighbours: int = 16
-    outlier_std_ratio: float = 2.5
+    outlier_std_ratio: float = 4.0
+    object_voxel: float = 0.005  # uniform density for ICP and sampling (nearer surfaces are denser)
     normal_neighbours: int = 16
     table_alignment: bool = True  # pre-align the second camera's table plane to the first's
     icp_scales: tuple[IcpScale, ...] = DEFAULT_SCALES
-    icp_normal_angle_deg: float = 45.0  # reject correspondences whose normals differ more
-    icp_noise: float = 0.002  # expected point-to-plane noise [m]
-    icp_prior_translation: float = 0.03  # 1 sigma of the calibration error the prior allows
-    icp_prior_rotation_deg: float = 3.0
-    min_icp_fitness: float = 0.15
+    icp_method: IcpMethod = "regularised"
+    icp_prior: IcpPrior = IcpPrior()
+    min_icp_fitness: float = 0.05
     max_icp_rmse: float = 0.006
     max_correction_translation: float = 0.10
     max_correction_rotation_deg: float = 10.0
@@ -111,6 +110,8 @@ def _camera_cloud(
     )
     obj = point_cloud(above[index])
     obj, _ = obj.remove_statistical_outlier(options.outlier_neighbours, options.outlier_std_ratio)
+    if options.object_voxel > 0:
+        obj = obj.voxel_down_sample(options.object_voxel)
     object_points = np.asarray(obj.points).copy()
     camera_position = frame.T_world_camera[:3, 3].copy()
     normals = oriented_normals(object_points, camera_position, options.normal_neighbours)
@@ -199,14 +200,11 @@ def register_object(
         second.object_normals,
         reference.object_points,
         reference.object_normals,
-        pivot,
         T_init,
         options.icp_scales,
-        rng=rng,
-        min_normal_cos=float(np.cos(np.deg2rad(options.icp_normal_angle_deg))),
-        noise=options.icp_noise,
-        prior_translation=options.icp_prior_translation,
-        prior_rotation=float(np.deg2rad(options.icp_prior_rotation_deg)),
+        options.icp_method,
+        options.icp_prior,
+        pivot,
     )
     check_convergence(
         icp,

@@ -57,8 +57,14 @@ def farthest_point_sample(
     if len(pcd.points) > n_points:
         start = int(rng.integers(len(pcd.points)))
         sampled = pcd.farthest_point_down_sample(n_points, start)
-        return np.asarray(sampled.points).copy(), np.asarray(sampled.normals).copy(), n_points
+        return np.asarray(sampled.points).copy(), _unit(np.asarray(sampled.normals)), n_points
     p, n = np.asarray(pcd.points), np.asarray(pcd.normals)
     extra = rng.integers(0, len(p), size=n_points - len(p))
     index = np.concatenate([np.arange(len(p)), extra])
-    return p[index].copy(), n[index].copy(), len(p)
+    return p[index].copy(), _unit(n[index]), len(p)
+
+
+def _unit(normals: np.ndarray) -> np.ndarray:
+    """Renormalise: voxel thinning averages normals, which shortens them."""
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    return normals / np.maximum(length, 1e-12)

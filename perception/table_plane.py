@@ -64,7 +64,7 @@ def fit_table_plane(
     iterations: int = 128,
     max_tilt: float = np.deg2rad(10.0),
     max_height: float = 0.05,
-    min_inlier_fraction: float = 0.05,
+    min_inlier_fraction: float = 0.15,
     camera_name: str = "?",
     ransac_points: int = 6000,
 ) -> TablePlane:

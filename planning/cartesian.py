@@ -25,6 +25,7 @@ import numpy as np
 from planning import ik
 from planning.errors import PlanningError
 from robots import robotiq_2f140 as gripper
+from robots import ur5e
 
 
 class CartesianError(PlanningError):
@@ -50,7 +51,7 @@ def line_targets(T_world_grasp: np.ndarray, displacement: np.ndarray, step: floa
     T_world_grasp = np.asarray(T_world_grasp, float)
     displacement = np.asarray(displacement, float).reshape(2, 3)
     length = float(np.linalg.norm(displacement, axis=1).max())
-    K = max(2, int(np.ceil(length / step)) + 1)
+    K = max(2, int(np.ceil(length / step - 1e-9)) + 1)
     s = np.linspace(0.0, 1.0, K)
     targets = np.repeat(T_world_grasp[None], K, axis=0).copy()
     targets[:, :, :3, 3] += s[:, None, None] * displacement[None]
@@ -81,6 +82,9 @@ class AnalyticCartesianSolver:
         K = len(targets)
         T_base_tool0 = self.T_base_world[arm] @ targets @ ik.T_GRASP_FLANGE  # (K, 4, 4)
         sols = ik.solve_batch(T_base_tool0, q6_default=np.full(K, q0[5]))
+        fast = self._follow_branch(sols, np.asarray(q0, float))
+        if fast is not None:
+            return fast
         q = np.empty((K, 6))
         prev = np.asarray(q0, float)
         for k in range(K):
@@ -96,6 +100,26 @@ class AnalyticCartesianSolver:
                 )
             q[k] = cand[best]
             prev = cand[best]
+        return q
+
+    def _follow_branch(self, sols: ik.IKSolutions, q0: np.ndarray) -> np.ndarray | None:
+        """Vectorised common case: knot 0's branch index stays valid and continuous to the end.
+
+        Away from singularities the closed-form branch labels do not swap, so the whole
+        line is that branch, unwrapped to the +-2 pi copy continuing from q0. Returns None
+        when that is not so (the knot-by-knot search then decides).
+        """
+        first = ik.nearest_duplicate(sols.q[0], q0)
+        gaps = np.where(sols.valid[0], np.abs(first - q0).max(axis=1), np.inf)
+        b = int(np.argmin(gaps))
+        if not np.isfinite(gaps[b]) or gaps[b] > self.max_joint_step or not sols.valid[:, b].all():
+            return None
+        steps = ik._wrap(np.diff(sols.q[:, b], axis=0))  # (K-1, 6)
+        q = first[b] + np.concatenate([np.zeros((1, 6)), np.cumsum(steps, axis=0)])
+        if np.abs(steps).max(initial=0.0) > self.max_joint_step:
+            return None
+        if np.any(q < ur5e.Q_MIN) or np.any(q > ur5e.Q_MAX):
+            return None
         return q
 
     def solve(self, targets: np.ndarray, q_start: np.ndarray) -> CartesianPath:
@@ -130,8 +154,6 @@ class MinkCartesianSolver:
         self._mink = mink
         self.model = mujoco.MjModel.from_xml_string(mjcf)
         self.dt, self.max_iterations, self.tolerance = dt, max_iterations, tolerance
-        from robots import ur5e
-
         self.joint_names = [f"{arm}_{name}" for arm in ("left", "right") for name in ur5e.JOINT_NAMES]
         self.qpos_index = np.array([self.model.jnt_qposadr[self.model.joint(n).id] for n in self.joint_names])
         self.configuration = mink.Configuration(self.model)

@@ -223,6 +223,16 @@ class _Layout:
                     continue
                 ii.append(i)
                 jj.append(j)
+        # Gripper-gripper pairs first, then arm-arm, then self: with first_only the report
+        # names the most telling contact.
+        def priority(k: int) -> int:
+            (ai, si), (aj, sj) = flat[ii[k]], flat[jj[k]]
+            if ai != aj:
+                return 0 if (si.frame == 7 and sj.frame == 7) else 1
+            return 2
+
+        order = sorted(range(len(ii)), key=priority)
+        ii, jj = [ii[k] for k in order], [jj[k] for k in order]
         return _Layout(
             names=[s.name for _, s in flat],
             objs=[s.obj for _, s in flat],
@@ -483,12 +493,32 @@ class CollisionWorld:
         widths: np.ndarray,
         allow: AllowedCollisions = NOTHING_ALLOWED,
         object_offsets: np.ndarray | None = None,
+        exact_order: bool = True,
     ) -> tuple[int, CollisionReport] | None:
-        """Index and report of the first colliding configuration of Q (B, 12), or None."""
-        reports = self._batched(Q, widths, allow, object_offsets, True, stop=True)
-        for k, report in enumerate(reports):
-            if report.collides:
-                return k, report
+        """Index and report of a colliding configuration of Q (B, 12), or None when all are free.
+
+        With `exact_order` it is the first colliding one. Without, Q is checked coarse to
+        fine (every 8th configuration first, in chunks) so a blocked path is rejected
+        after a fraction of the work; the index is then of some colliding configuration.
+        """
+        Q = np.asarray(Q, float).reshape(-1, 12)
+        if exact_order or len(Q) <= 64:
+            reports = self._batched(Q, widths, allow, object_offsets, True, stop=True)
+            for k, report in enumerate(reports):
+                if report.collides:
+                    return k, report
+            return None
+        B = len(Q)
+        W = np.broadcast_to(np.asarray(widths, float), (B, 2))
+        O = None if object_offsets is None else np.broadcast_to(np.asarray(object_offsets, float), (B, 3))
+        coarse = np.arange(0, B, 8)
+        order = np.concatenate([coarse, np.setdiff1d(np.arange(B), coarse)])
+        for start in range(0, B, 256):
+            idx = order[start : start + 256]
+            reports = self._batched(Q[idx], W[idx], allow, None if O is None else O[idx], True, stop=True)
+            for k, report in enumerate(reports):
+                if report.collides:
+                    return int(idx[k]), report
         return None
 
     def _batched(self, Q, widths, allow, object_offsets, first_only: bool, stop: bool) -> list[CollisionReport]:

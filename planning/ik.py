@@ -235,7 +235,14 @@ def solve_batch(
     B = T.shape[0]
     q6 = np.zeros(B) if q6_default is None else np.broadcast_to(np.asarray(q6_default, float), (B,))
     q, exists = _closed_form(T, q6)
-    q, error = refine(q, np.broadcast_to(T[:, None], (B, 8, 4, 4)))
+    T_target = np.broadcast_to(T[:, None], (B, 8, 4, 4))
+    error = np.linalg.norm(pose_error(T_target, fk_batch(q)), axis=-1)
+    # The closed form is exact to ~1e-13 away from singularities; Newton steps polish
+    # only the branches it left above a hundredth of the tolerance.
+    rough = exists & (error >= tolerance * 1e-2)
+    if rough.any():
+        q_fix, err_fix = refine(q[rough], T_target[rough])
+        q[rough], error[rough] = q_fix, err_fix
     q = _wrap(q)
     valid = exists & (error < tolerance) & np.all((q >= ur5e.Q_MIN) & (q <= ur5e.Q_MAX), axis=-1)
     return IKSolutions(q=q, valid=valid, error=error)

@@ -30,7 +30,7 @@ from robots import ur5e
 # joint: the largest distance of the gripper's fingertips from that joint's axis. Used to
 # densify joint paths so no checked step moves anything by more than the asked distance.
 JOINT_LEVER = np.array([1.3, 1.3, 0.85, 0.45, 0.33, 0.12])
-OMPL_RESOLUTION = 0.05  # [rad] OMPL's own motion-check step
+OMPL_RESOLUTION = 0.08  # [rad] OMPL's own motion-check step (dense validation follows)
 PLANNER_RANGE = 1.0  # [rad] longest tree extension
 
 
@@ -88,7 +88,7 @@ class JointSpacePlanner:
     ) -> tuple[np.ndarray, CollisionReport] | None:
         """The first colliding configuration on the densified path, or None when it is free."""
         dense = densify(waypoints, self.max_tcp_step)
-        hit = self.world.first_collision(dense, widths, allow)
+        hit = self.world.first_collision(dense, widths, allow, exact_order=False)
         if hit is None:
             return None
         return dense[hit[0]], hit[1]
@@ -101,14 +101,13 @@ class JointSpacePlanner:
         allow: AllowedCollisions = NOTHING_ALLOWED,
         arms: str = "both",
         time_limit: float = 1.0,
-        simplify_time: float = 0.2,
         seed: int = 0,
         via: tuple[np.ndarray, ...] = (),
     ) -> JointPath:
         """A collision-free path from q_start to q_goal (both (12,)), densely validated.
 
-        Tried in order: the straight line; start -> v -> goal for each via configuration
-        v (12,) (e.g. the goal raised above the object); OMPL.
+        Tried in order: the straight line; start -> route -> goal for each via route
+        (m, 12) (e.g. through the goal raised above the object); OMPL.
 
         Args:
             widths: (2,) gripper openings [m] held during the transit.
@@ -131,37 +130,35 @@ class JointSpacePlanner:
                 raise MotionPlanningError(f"transit {label} configuration is in collision: {report.reason()}", report)
         if self.path_collision(np.stack([q_start, q_goal]), widths, allow) is None:
             return JointPath(np.stack([q_start, q_goal]), "direct", time.perf_counter() - t0)
-        for v in via:
-            v = np.asarray(v, float)
-            if np.max(np.abs(v[fixed] - q_start[fixed]), initial=0.0) > 1e-9:
+        for route in via:
+            route = np.asarray(route, float).reshape(-1, 12)
+            if np.max(np.abs(route[:, fixed] - q_start[fixed]), initial=0.0) > 1e-9:
                 continue
-            candidate = np.stack([q_start, v, q_goal])
+            candidate = np.concatenate([q_start[None], route, q_goal[None]])
             if self.path_collision(candidate, widths, allow) is None:
                 return JointPath(candidate, "via", time.perf_counter() - t0)
-
-        path = self._ompl(q_start, q_goal, widths, allow, active, time_limit, simplify_time, seed)
+        path = self._ompl(q_start, q_goal, widths, allow, active, time_limit, seed)
         hit = self.path_collision(path, widths, allow)
         if hit is not None:
             # The coarse OMPL checks missed a thin contact: plan once more with the
             # densely-validated pieces kept and the bad piece re-planned.
-            path = self._repair(path, widths, allow, active, time_limit, simplify_time, seed)
+            path = self._repair(path, widths, allow, active, time_limit, seed)
         return JointPath(path, self.planner, time.perf_counter() - t0)
 
-    def _repair(self, path, widths, allow, active, time_limit, simplify_time, seed) -> np.ndarray:
+    def _repair(self, path, widths, allow, active, time_limit, seed) -> np.ndarray:
         out = [path[0]]
         for k, (qa, qb) in enumerate(zip(path[:-1], path[1:])):
             if self.path_collision(np.stack([qa, qb]), widths, allow) is None:
                 out.append(qb)
                 continue
-            piece = self._ompl(qa, qb, widths, allow, active, time_limit, simplify_time, seed + k + 1, resolution=0.3)
+            piece = self._ompl(qa, qb, widths, allow, active, time_limit, seed + k + 1, resolution=0.3)
             hit = self.path_collision(piece, widths, allow)
             if hit is not None:
                 raise MotionPlanningError(f"planned path collides on dense validation: {hit[1].reason()}", hit[1])
             out.extend(piece[1:])
         return np.stack(out)
 
-    def _ompl(self, q_start, q_goal, widths, allow, active, time_limit, simplify_time, seed,
-              resolution: float = 1.0) -> np.ndarray:
+    def _ompl(self, q_start, q_goal, widths, allow, active, time_limit, seed, resolution: float = 1.0) -> np.ndarray:
         n = len(active)
         space = ob.RealVectorStateSpace(n)
         bounds = ob.RealVectorBounds(n)
@@ -201,8 +198,10 @@ class JointSpacePlanner:
             solved = setup.solve(float(time_limit))
             if not solved or not setup.haveExactSolutionPath():
                 raise MotionPlanningError(f"{self.planner} found no collision-free path in {time_limit:.2f} s")
-            setup.simplifySolution(float(simplify_time))
             ompl_path = setup.getSolutionPath()
+            # simplifyMax runs to a fixed point rather than to a deadline, so the same seed
+            # gives the same path however loaded the machine is.
+            setup.getPathSimplifier().simplifyMax(ompl_path)
             path = np.repeat(template[None], ompl_path.getStateCount(), axis=0)
             for k in range(ompl_path.getStateCount()):
                 state = ompl_path.getState(k)

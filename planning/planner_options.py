@@ -30,12 +30,12 @@ class PlannerOptions:
     shoulder_reach: float = 0.95  # grasp origins beyond this from the shoulder are rejected at once
     planner: str = "RRTConnect"
     planning_time: float = 1.0  # OMPL budget per transit
-    simplify_time: float = 0.2
     seed: int = 0
     velocity_scale: float = 1.0  # share of the UR5e joint limits to use
     sample_rate: float = 125.0  # [Hz]
     cartesian_solver: str = "analytic"
     max_pairs: int | None = None  # only try the best N pairs
+    ik_branches_per_arm: int = 3  # nearest IK solutions per arm tried at each grasp (of up to 16)
     plan_home: bool = True  # plan the final return to the start configuration
 
     def __post_init__(self) -> None:

@@ -44,7 +44,6 @@ from robots.cell_config import CellConfig
 ARMS = ("left", "right")
 ASSIGNMENTS = (("first", "second"), ("second", "first"))  # (left takes, right takes)
 MAX_APPROACH_UP = 0.5  # approach z component above which a grasp comes from below
-IK_OPTIONS_PER_ARM = 3  # nearest IK branches tried per arm
 FLIP_Z = np.diag([-1.0, -1.0, 1.0, 1.0])  # a half turn about the grasp's approach axis
 
 
@@ -158,7 +157,7 @@ class PickLiftSearch:
             return [], f"{name} grasp and pre-grasp share no IK branch"
         found.sort(key=lambda f: f[0])
         options, reason = [], ""
-        for _, v, qp in found[: 2 * IK_OPTIONS_PER_ARM]:
+        for _, v, qp in found[: 2 * o.ik_branches_per_arm]:
             targets = line_targets(np.stack([pres[v]] * 2), np.stack([poses[v, :3, 3] - pres[v, :3, 3]] * 2),
                                    o.cartesian_step)[:, 0]
             try:
@@ -167,7 +166,7 @@ class PickLiftSearch:
                 reason = str(error)
                 continue
             options.append((qp, knots, poses[v]))
-            if len(options) == IK_OPTIONS_PER_ARM:
+            if len(options) == o.ik_branches_per_arm:
                 break
         if not options:
             return [], f"{name} approach line infeasible: {reason}"
@@ -230,7 +229,8 @@ class PickLiftSearch:
         report = self.world.check(q_pre, open_w, NOTHING_ALLOWED, first_only=True)
         if report.collides:
             return f"at the pre-grasp: {report.reason()}"
-        hit = self.world.first_collision(densify(approach, self.options.max_tcp_step), open_w, FINGERS_ON_OBJECT)
+        hit = self.world.first_collision(densify(approach, self.options.max_tcp_step), open_w, FINGERS_ON_OBJECT,
+                                         exact_order=False)
         if hit is not None:
             return f"on the approach: {hit[1].reason()}"
         return ""
@@ -240,19 +240,46 @@ class PickLiftSearch:
         targets = line_targets(np.stack(T_world_grasp), np.stack([up, up]), self.options.cartesian_step)
         return self.cartesian.solve(targets, q_grasp).q
 
-    def raised(self, q12: np.ndarray, height: float = 0.15) -> np.ndarray | None:
-        """q12 with both grippers moved `height` [m] straight up on their IK branches, or None."""
-        up = np.array([0.0, 0.0, height])
-        targets = line_targets(cartesian_grasp_poses(self.T_world_base, q12), np.stack([up, up]), 0.02)
-        try:
-            return self.cartesian.solve(targets, q12).q[-1]
-        except CartesianError:
-            return None
+    def raised(self, q12: np.ndarray, height: float) -> np.ndarray | None:
+        """q12 with both grippers `height` [m] higher, same orientation, nearest IK; None if unreachable."""
+        T = cartesian_grasp_poses(self.T_world_base, q12)
+        T[:, 2, 3] += height
+        T_base = self.T_base_world @ T @ ik.T_GRASP_FLANGE  # (2, 4, 4)
+        q_ref = np.asarray(q12, float).reshape(2, 6)
+        sols = ik.solve_batch(T_base, q6_default=q_ref[:, 5])
+        out = np.empty((2, 6))
+        for a in range(2):
+            if not sols.valid[a].any():
+                return None
+            cand = ik.nearest_duplicate(sols.q[a][sols.valid[a]], q_ref[a])
+            out[a] = cand[np.argmin(np.abs(cand - q_ref[a]).sum(axis=1))]
+        return out.reshape(12)
+
+    def via_routes(self, q_from: np.ndarray, q_pre: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Routes (m, 12) from q_from to the pre-grasp to try before OMPL.
+
+        Through the pre-grasp raised clear of the object's top (or 0.15 / 0.30 m), and
+        first turning each arm's shoulder pan to its goal angle with the rest of the arm
+        as it starts (a tucked arm turns in place).
+        """
+        tcp_z = self.world.tcp_positions(q_pre[None])[0, :, 2].max()
+        heights = [0.15, 0.30]
+        if len(self.world.object_centres):
+            clear = float(self.world.object_centres[:, 2].max()) + 0.20 - tcp_z
+            if clear > 0.15:
+                heights.insert(0, clear)
+        above = [q for h in heights if (q := self.raised(q_pre, h)) is not None]
+        turned = np.asarray(q_from, float).copy()
+        turned[[0, 6]] = q_pre[[0, 6]]
+        routes = [np.stack([a]) for a in above[:2]]
+        routes += [np.stack([turned, a]) for a in above]
+        routes.append(np.stack([turned]))
+        return tuple(routes)
 
     def _lift_reason(self, lift: np.ndarray, grasp_w: np.ndarray) -> str:
         dense = densify(lift, self.options.max_tcp_step)
         offsets = self.object_offsets(dense, lift[0])
-        hit = self.world.first_collision(dense, grasp_w, FINGERS_ON_OBJECT, offsets)
+        hit = self.world.first_collision(dense, grasp_w, FINGERS_ON_OBJECT, offsets, exact_order=False)
         if hit is not None:
             return f"during the lift: {hit[1].reason()}"
         return ""
@@ -268,17 +295,16 @@ class PickLiftSearch:
         o = self.options
         t0 = time.perf_counter()
         try:
-            above = self.raised(c.q_pre)
-            via = () if above is None else (above,)
             transit = self.motion.plan(q_start, c.q_pre, c.open_widths, NOTHING_ALLOWED, "both",
-                                       o.planning_time, o.simplify_time, o.seed, via=via)
+                                       o.planning_time, o.seed, via=self.via_routes(q_start, c.q_pre))
         except MotionPlanningError as error:
             raise MotionPlanningError(f"approach transit: {error}", error.report) from None
         home = None
         if o.plan_home:
             try:
+                routes = tuple(r[::-1] for r in self.via_routes(q_start, c.q_pre))
                 home = self.motion.plan(c.q_pre, q_start, c.open_widths, NOTHING_ALLOWED, "both",
-                                        o.planning_time, o.simplify_time, o.seed + 1, via=via)
+                                        o.planning_time, o.seed + 1, via=routes)
             except MotionPlanningError as error:
                 raise MotionPlanningError(f"home transit: {error}", error.report) from None
         timings["motion"] = timings.get("motion", 0.0) + time.perf_counter() - t0
@@ -381,7 +407,6 @@ def plan_pick_lift(
             t0 = time.perf_counter()
             validate_plan(cell, plan, object_points, options, world=search.world)
             timings["validation"] = time.perf_counter() - t0
-            timings["pairs_tried"] = float(index + 1)
             timings["total"] = time.perf_counter() - t_begin
             return PickLiftPlan(**{**plan.__dict__, "rejected": reasons, "timings": timings})
         timings["screen"] = timings.get("screen", 0.0) + time.perf_counter() - t_pair

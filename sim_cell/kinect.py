@@ -12,7 +12,7 @@ import open3d as o3d
 import trimesh
 
 from perception.frame import CameraIntrinsics, Frame
-from robots.cell_config import CameraConfig, CellConfig
+from robots.cell_config import CameraConfig, CellConfig, load_cell_config
 from sim_cell.errors import SceneError
 from sim_cell.kinect_noise import KinectNoiseModel
 from sim_cell.objects.sim_object import SimObject
@@ -97,12 +97,18 @@ class SimulatedKinect:
 def render_object_views(
     obj: SimObject,
     T_world_object: np.ndarray,
-    cell_config: CellConfig,
+    cell_config: CellConfig | None,
     rng: np.random.Generator,
     noise: bool = True,
     floor: bool = True,
 ) -> list[Frame]:
-    """Depth frames of `obj` at `T_world_object` on the table, from each of the cell's cameras (config order)."""
+    """Depth frames of `obj` at `T_world_object` on the table, from each of the cell's cameras (config order).
+
+    cell_config: the cell (table and cameras); None for the shipped default. With `floor`
+    the floor (z = -table height) is in the scene too. The arms are not rendered.
+    """
+    if cell_config is None:
+        cell_config = load_cell_config()
     scene = build_scene([obj.mesh_in_world(T_world_object), *table_mesh(cell_config, floor)])
     return [kinect_for(camera, noise).capture_scene(scene, rng) for camera in cell_config.cameras]
 

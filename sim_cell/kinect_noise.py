@@ -76,7 +76,7 @@ class KinectNoiseModel:
         coefficients = rng.standard_normal((ni, nj)) / (1.0 + np.add.outer(np.arange(ni), np.arange(nj)))
         rows = np.cos(np.pi * np.outer(np.arange(h) / h, np.arange(ni)))  # (H, ni)
         cols = np.cos(np.pi * np.outer(np.arange(nj), np.arange(w) / w))  # (nj, W)
-        field = rows @ coefficients @ cols
+        field = np.einsum("ik,kj->ij", (rows @ coefficients).astype(np.float32), cols.astype(np.float32))  # not BLAS: K is tiny
         peak = np.abs(field).max()
         return field * (self.field_max * rng.uniform(0.3, 1.0) / peak) if peak > 0 else field
 

@@ -112,7 +112,8 @@ class RobotiqSocketGripper(Gripper):
 
     # -- the wire -----------------------------------------------------------------------
     def _readline(self) -> str:
-        assert self._socket is not None
+        if self._socket is None:
+            raise DeviceConnectionError(f"gripper {self.name!r} has no open connection")
         while b"\n" not in self._buffer:
             try:
                 chunk = self._socket.recv(1024)
@@ -129,10 +130,10 @@ class RobotiqSocketGripper(Gripper):
 
     def _transact(self, line: str) -> str:
         if self._socket is None:
-            self.require_connected()
+            raise DeviceConnectionError(f"gripper {self.name!r} has no open connection; call connect() first")
         with self._lock:
             try:
-                self._socket.sendall((line + "\n").encode("ascii"))  # type: ignore[union-attr]
+                self._socket.sendall((line + "\n").encode("ascii"))
             except OSError as error:
                 raise DeviceConnectionError(f"gripper {self.name!r}: cannot send {line!r}: {error}") from None
             return self._readline()

@@ -78,7 +78,7 @@ def _config_from_table(family: str, table: dict[str, tuple[str, str, str]], wher
     values: dict[str, Any] = {}
     for key, value in raw.items():
         values[key] = tuple(value) if isinstance(value, list) else value
-    values.update(extra)
+    values.update({k: v for k, v in extra.items() if k in fields})  # e.g. a sim world only for sim devices
     try:
         return config_cls(**values)
     except (TypeError, ValueError) as error:

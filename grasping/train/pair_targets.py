@@ -28,7 +28,8 @@ def default_matcher_factory(obj: TrainingObject) -> Any:
     from grasping.pair_matcher import BimanualPairMatcher
 
     mesh = trimesh.Trimesh(obj.mesh_vertices, obj.mesh_faces, process=False)
-    return BimanualPairMatcher(mesh, obj.com)
+    gravity_object = obj.T_world_object[:3, :3].T @ np.array([0.0, 0.0, -1.0])  # torque balance needs it
+    return BimanualPairMatcher(mesh, obj.com, gravity=gravity_object)
 
 
 class PairTargets(NamedTuple):

@@ -1,8 +1,8 @@
-"""Container families: open bin, tote, crate, tray, closed toy box, suitcase, barrel.
+"""Container families: open bin, tote, crate, tray, drawer, closed toy box, suitcase, barrel.
 
 Walls are 15-25 mm thick so a 2F-140 can close on a rim; closed boxes carry bar handles
 standing off their walls. Closed boxes are modelled solid (exact, simple collision) and
-report their hollow interior as `cavity_volume`, so their mass is that of the walls.
+report their hollow interior as a `cavity` box, so their mass properties are those of the walls.
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def tray(rng: np.random.Generator, size: float) -> FamilyBuild:
     """A serving tray: bottom, low rim, raised bar handles at both ends."""
     length = size
     width = length * rng.uniform(0.55, 0.75)
-    rim_h = rng.uniform(0.04, 0.07)
+    rim_h = rng.uniform(0.05, 0.08)
     wall = rng.uniform(0.015, 0.02)
     handle_len = min(rng.uniform(0.12, 0.18), 0.8 * width)
     standoff = rng.uniform(0.03, 0.04)
@@ -111,6 +111,30 @@ def tray(rng: np.random.Generator, size: float) -> FamilyBuild:
     parts += _bar_handle(-body / 2, -1.0, z, handle_len, standoff, radius)
     parts += _bar_handle(body / 2, 1.0, z, handle_len, standoff, radius)
     return FamilyBuild(parts, rng.uniform(*SOFTWOOD))
+
+
+def drawer(rng: np.random.Generator, size: float) -> FamilyBuild:
+    """A drawer pulled out of its cabinet: open box, a front panel overhanging it, a bar handle on the front."""
+    depth = size  # front to back, along x
+    width = depth * rng.uniform(0.7, 1.0)
+    height = rng.uniform(0.12, 0.22)
+    wall = rng.uniform(0.015, 0.018)
+    front_t, lip = rng.uniform(0.018, 0.022), rng.uniform(0.01, 0.02)
+    standoff, radius = rng.uniform(0.03, 0.04), rng.uniform(0.01, 0.013)
+    body = depth - front_t - standoff - 2 * radius
+    width_body = width - 2 * lip
+    parts = [p.moved(_shift(-(front_t + standoff + 2 * radius) / 2, 0.0)) for p in _open_box(body, width_body, height - lip, wall, wall)]
+    x_front = body / 2 - (front_t + standoff + 2 * radius) / 2
+    parts.append(box_between((x_front - OVERLAP, -width / 2, 0.0), (x_front + front_t, width / 2, height)))
+    handle_len = min(rng.uniform(0.12, 0.2), 0.7 * width)
+    parts += _bar_handle(x_front + front_t, 1.0, height * rng.uniform(0.5, 0.65), handle_len, standoff, radius)
+    return FamilyBuild(parts, rng.uniform(*PLYWOOD))
+
+
+def _shift(dx: float, dy: float) -> np.ndarray:
+    T = np.eye(4)
+    T[:2, 3] = dx, dy
+    return T
 
 
 def toy_box(rng: np.random.Generator, size: float) -> FamilyBuild:
@@ -134,8 +158,8 @@ def toy_box(rng: np.random.Generator, size: float) -> FamilyBuild:
     z = body_top * rng.uniform(0.6, 0.75)
     parts += _bar_handle(-body_x, -1.0, z, handle_len, standoff, radius)
     parts += _bar_handle(body_x, 1.0, z, handle_len, standoff, radius)
-    cavity = (2 * body_x - 2 * wall) * (2 * body_y - 2 * wall) * (body_top - 2 * wall)
-    return FamilyBuild(parts, rng.uniform(*PLYWOOD), cavity_volume=cavity)
+    cavity = box_between((-body_x + wall, -body_y + wall, wall), (body_x - wall, body_y - wall, body_top - wall))
+    return FamilyBuild(parts, rng.uniform(*PLYWOOD), cavity=cavity)
 
 
 def suitcase(rng: np.random.Generator, size: float) -> FamilyBuild:
@@ -161,14 +185,14 @@ def suitcase(rng: np.random.Generator, size: float) -> FamilyBuild:
     parts.append(Primitive.cylinder(radius, handle_len, (0.0, 0.0, body_top + handle_h + radius - 0.002), axis=(1, 0, 0)))
     # a side handle on the +x end, bar along y
     parts += _bar_handle(x, 1.0, (z_body + body_top) / 2, min(handle_len, 0.8 * width), 0.03, radius)
-    inner = (2 * x - 2 * shell) * (2 * y - 2 * shell) * (body_top - z_body - 2 * shell)
-    return FamilyBuild(parts, rng.uniform(*ABS_SHELL), cavity_volume=inner)
+    cavity = box_between((-x + shell, -y + shell, z_body + shell), (x - shell, y - shell, body_top - shell))
+    return FamilyBuild(parts, rng.uniform(*ABS_SHELL), cavity=cavity)
 
 
 def barrel(rng: np.random.Generator, size: float) -> FamilyBuild:
     """An open-topped barrel of 16-24 box staves round a polygon, the bottom set up inside (a chime)."""
-    radius = 0.5 * size * rng.uniform(0.55, 0.9)
-    height = size if 2 * radius < size else 2 * radius * rng.uniform(0.8, 1.0)
+    radius = 0.5 * size * rng.uniform(0.55, 0.9)  # the height, `size`, stays the largest extent
+    height = size
     n = int(rng.integers(16, 25))
     t = rng.uniform(0.018, 0.025)
     half_chord = radius * np.tan(np.pi / n) * 1.03  # outer faces meet at the polygon corners, overlapping a little

@@ -40,6 +40,8 @@ _FAMILIES: dict[str, Family] = {
     "cabinet": Family(furniture.cabinet, (0.4, 0.7)),
     "tray": Family(containers.tray, (0.4, 0.75)),
     "suitcase": Family(containers.suitcase, (0.5, 0.75)),
+    "drawer": Family(containers.drawer, (0.35, 0.6)),
+    "ladder": Family(furniture.ladder, (0.8, 1.2)),
 }
 
 FAMILIES: tuple[str, ...] = tuple(_FAMILIES)
@@ -69,12 +71,8 @@ def make_object(family: str, seed: int, size: float | None = None) -> SimObject:
         raise ObjectError(f"size must be within {list(SIZE_LIMITS)} m (largest extent), got {size!r}")
     build = entry.build(rng, float(size))
     name = f"{family}_{int(seed):04d}"
-    obj = build_object(name, family, build.parts, build.density, max_mass=None)
-    if build.cavity_volume > 0:
-        density = build.density * (obj.volume - build.cavity_volume) / obj.volume
-        obj = build_object(name, family, list(obj.parts), density)
-    if obj.mass > MAX_MASS:  # heavier than two arms should lift: an effective (lighter) density
-        obj = build_object(name, family, list(obj.parts), obj.density, max_mass=MAX_MASS * rng.uniform(0.7, 1.0))
+    max_mass = MAX_MASS * rng.uniform(0.7, 1.0)  # heavier than two arms should lift: a lighter effective density
+    obj = build_object(name, family, build.parts, build.density, max_mass=max_mass, cavity=build.cavity)
     extent = obj.size
     if not SIZE_LIMITS[0] - 1e-6 <= extent <= SIZE_LIMITS[1] + 1e-6:
         raise ObjectError(f"{name}: built {extent:.3f} m across, outside {list(SIZE_LIMITS)} m; pick another size")

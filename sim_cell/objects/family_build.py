@@ -22,10 +22,11 @@ class FamilyBuild(NamedTuple):
 
     parts: solid primitives in any frame (re-centred later).
     density: material density [kg/m^3].
-    cavity_volume: [m^3] hollow interior modelled as solid (closed boxes); the effective
-        density becomes density * (V - cavity) / V so the mass is that of the walls.
+    cavity: the hollow interior of a closed box, modelled solid for collision (a box in
+        the parts' frame, inside them); mass, centre of mass and inertia are computed for
+        the walls only (`sim_object.build_object`).
     """
 
     parts: list[Primitive]
     density: float
-    cavity_volume: float = 0.0
+    cavity: Primitive | None = None

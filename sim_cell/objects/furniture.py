@@ -1,4 +1,4 @@
-"""Furniture families: chair, stool, table, bench, shelf, step stair, cabinet.
+"""Furniture families: chair, stool, table, bench, shelf, step stair, cabinet, ladder.
 
 Each builder takes a Generator and the object's target size (its largest extent [m]) and
 returns a `FamilyBuild`. Boards are 16-35 mm thick and legs 28-50 mm across, so every
@@ -16,7 +16,7 @@ from sim_cell.objects.primitive import Primitive
 box_between = Primitive.box_between
 
 
-def _legs(rng: np.random.Generator, xs: tuple[float, float], ys: tuple[float, float], z_top: float, leg: float, round_legs: bool) -> list[Primitive]:
+def _legs(xs: tuple[float, ...], ys: tuple[float, ...], z_top: float, leg: float, round_legs: bool) -> list[Primitive]:
     """Four vertical legs of width `leg` [m] centred at the (x, y) corners, from the floor to `z_top`."""
     parts = []
     for x in xs:
@@ -40,8 +40,8 @@ def chair(rng: np.random.Generator, size: float) -> FamilyBuild:
     y_leg = width / 2 - leg / 2 - rng.uniform(0.0, 0.02)
     seat_bottom = seat_top - seat_t
     parts = [box_between((-depth / 2, -width / 2, seat_bottom), (depth / 2, width / 2, seat_top))]
-    parts += _legs(rng, (x_leg,), (-y_leg, y_leg), seat_bottom + OVERLAP, leg, False)
-    parts += _legs(rng, (-x_leg,), (-y_leg, y_leg), height, leg, False)  # rear legs run up as back posts
+    parts += _legs((x_leg,), (-y_leg, y_leg), seat_bottom + OVERLAP, leg, False)
+    parts += _legs((-x_leg,), (-y_leg, y_leg), height, leg, False)  # rear legs run up as back posts
     rail_t = rng.uniform(0.018, 0.024)
     n_rails = int(rng.integers(1, 4))
     rail_h = rng.uniform(0.05, 0.09)
@@ -94,7 +94,7 @@ def table(rng: np.random.Generator, size: float) -> FamilyBuild:
     x_leg, y_leg = length / 2 - overhang - leg / 2, width / 2 - overhang - leg / 2
     top_bottom = height - top_t
     parts = [box_between((-length / 2, -width / 2, top_bottom), (length / 2, width / 2, height))]
-    parts += _legs(rng, (-x_leg, x_leg), (-y_leg, y_leg), top_bottom + OVERLAP, leg, rng.random() < 0.3)
+    parts += _legs((-x_leg, x_leg), (-y_leg, y_leg), top_bottom + OVERLAP, leg, rng.random() < 0.3)
     apron_h, apron_t = rng.uniform(0.06, 0.09), 0.02
     z0, z1 = top_bottom - apron_h, top_bottom + OVERLAP
     for y in (-y_leg, y_leg):
@@ -188,5 +188,19 @@ def cabinet(rng: np.random.Generator, size: float) -> FamilyBuild:
         for y in (-handle_len / 2 + 0.01, handle_len / 2 - 0.01):  # standoffs
             parts.append(box_between((x_face - OVERLAP, y - 0.01, zc - 0.01), (x_face + standoff, y + 0.01, zc + 0.01)))
         parts.append(box_between((x_face + standoff - 0.002, -handle_len / 2, zc - 0.01), (x_face + standoff + 0.016, handle_len / 2, zc + 0.01)))
-    cavity = (depth - 2 * wall) * (width - 2 * wall) * (body_top - 2 * wall)
-    return FamilyBuild(parts, rng.uniform(*PLYWOOD), cavity_volume=cavity)
+    cavity = box_between((-depth / 2 + wall, -width / 2 + wall, wall), (depth / 2 - wall, width / 2 - wall, body_top - wall))
+    return FamilyBuild(parts, rng.uniform(*PLYWOOD), cavity=cavity)
+
+
+def ladder(rng: np.random.Generator, size: float) -> FamilyBuild:
+    """A short wooden ladder lying flat: two rails on edge (60-90 mm tall) joined by round rungs."""
+    length = size
+    width = rng.uniform(0.3, 0.42)
+    rail_h, rail_t = rng.uniform(0.06, 0.09), rng.uniform(0.022, 0.03)
+    rung_r = rng.uniform(0.013, 0.017)
+    y_rail = width / 2 - rail_t / 2
+    parts = [box_between((-length / 2, y - rail_t / 2, 0.0), (length / 2, y + rail_t / 2, rail_h)) for y in (-y_rail, y_rail)]
+    n_rungs = max(2, int(round(length / rng.uniform(0.25, 0.3))))
+    for x in np.linspace(-length / 2 + 0.1, length / 2 - 0.1, n_rungs):
+        parts.append(Primitive.cylinder_between((x, -y_rail, rail_h / 2), (x, y_rail, rail_h / 2), rung_r))
+    return FamilyBuild(parts, rng.uniform(*SOFTWOOD))

@@ -34,8 +34,12 @@ def _read_mesh(path: Path) -> trimesh.Trimesh:
     return loaded
 
 
-def check_solid(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh:
-    """Return a copy of `mesh` with outward normals, or raise `ObjectError` if it is empty, open or flat."""
+def check_solid(mesh: trimesh.Trimesh, what: str, repair: bool = False) -> trimesh.Trimesh:
+    """Return a copy of `mesh` with outward normals, or raise `ObjectError` if it is empty, open or flat.
+
+    With `repair`, small holes are filled and face winding is made consistent first
+    (trimesh.repair); a mesh still open after that is refused all the same.
+    """
     if len(mesh.faces) == 0:
         raise ObjectError(f"{what} holds no triangles; it needs a closed triangle mesh")
     if not np.all(np.isfinite(mesh.vertices)):
@@ -43,6 +47,10 @@ def check_solid(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh:
     mesh = mesh.copy()
     mesh.merge_vertices()
     mesh.remove_unreferenced_vertices()
+    if repair and not mesh.is_watertight:
+        mesh.update_faces(mesh.nondegenerate_faces())
+        trimesh.repair.fill_holes(mesh)
+        trimesh.repair.fix_winding(mesh)
     if not mesh.is_watertight:
         raise ObjectError(
             f"{what} is open (not watertight: {len(mesh.faces)} faces, some edges have only one face); "
@@ -93,6 +101,7 @@ def mesh_object(
     max_pieces: int = 16,
     threshold: float = 0.08,
     mass: float | None = None,
+    repair: bool = False,
 ) -> SimObject:
     """A `SimObject` from an in-memory mesh, scaled so its largest extent is `target_size` [m].
 
@@ -103,7 +112,7 @@ def mesh_object(
         raise ObjectError(f"target_size must be a positive length [m], got {target_size!r}")
     if not (np.isfinite(density) and density > 0):
         raise ObjectError(f"density must be a positive number [kg/m^3], got {density!r}")
-    mesh = check_solid(mesh, f"mesh {name!r}")
+    mesh = check_solid(mesh, f"mesh {name!r}", repair)
     mesh.apply_scale(target_size / mesh.extents.max())
     mesh.apply_transform(recentre_transform(mesh))
     if mass is not None:
@@ -133,14 +142,15 @@ def load_mesh_object(
     max_pieces: int = 16,
     threshold: float = 0.08,
     mass: float | None = None,
+    repair: bool = False,
 ) -> SimObject:
     """Read a closed mesh file and make it a `SimObject` whose largest extent is `target_size` [m].
 
     The file's z axis is taken as up. Name defaults to "mesh_<file stem>". `density` [kg/m^3],
-    or `mass` [kg] to set the total mass instead. Raises
+    or `mass` [kg] to set the total mass instead; `repair` tries to close small holes first. Raises
     `ObjectError` for a missing or unreadable file, an empty, open (not watertight) or
     degenerate (zero-volume) mesh.
     """
     path = Path(path)
     mesh = _read_mesh(path)
-    return mesh_object(mesh, target_size, density, name or f"mesh_{path.stem}", max_pieces, threshold, mass)
+    return mesh_object(mesh, target_size, density, name or f"mesh_{path.stem}", max_pieces, threshold, mass, repair)

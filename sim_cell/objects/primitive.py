@@ -141,7 +141,8 @@ class Primitive:
             shape = f'type="cylinder" size="{self.size[0]:.9g} {self.size[1] / 2:.9g}"'
         else:
             shape = f'type="mesh" mesh="{mesh_asset or name}"'
-        return f'<geom name="{name}" {shape} pos="{pos}" quat="{quat}" {attributes}/>'.replace("  ", " ")
+        extra = f" {attributes.strip()}" if attributes.strip() else ""
+        return f'<geom name="{name}" {shape} pos="{pos}" quat="{quat}"{extra}/>'
 
     def mjcf_asset(self, name: str) -> str:
         """The `<mesh>` asset a convex piece needs (inline vertices); "" for boxes and cylinders."""

@@ -137,17 +137,42 @@ def mass_properties(mesh: trimesh.Trimesh, density: float) -> tuple[float, np.nd
     return volume * density, np.asarray(props["center_mass"], dtype=np.float64), (inertia + inertia.T) / 2
 
 
+def shifted_inertia(inertia: np.ndarray, mass: float, offset: np.ndarray) -> np.ndarray:
+    """Inertia (3, 3) about a point `offset` (3,) [m] away from the com, from the inertia about the com."""
+    d = np.asarray(offset, dtype=np.float64)
+    return inertia + mass * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
+
+
+def hollow_mass_properties(
+    mesh: trimesh.Trimesh, cavity: trimesh.Trimesh, density: float
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """(mass, com, inertia about the com) of `mesh` [uniform `density`] with the solid `cavity` taken out."""
+    m_full, c_full, I_full = mass_properties(mesh, density)
+    m_hole, c_hole, I_hole = mass_properties(cavity, density)
+    mass = m_full - m_hole
+    if not mass > 0:
+        raise ObjectError(f"a cavity of {m_hole / density:.3g} m^3 leaves no walls in {m_full / density:.3g} m^3")
+    com = (m_full * c_full - m_hole * c_hole) / mass
+    inertia = shifted_inertia(I_full, m_full, com - c_full) - shifted_inertia(I_hole, m_hole, com - c_hole)
+    return mass, com, (inertia + inertia.T) / 2
+
+
 def build_object(
     name: str,
     family: str,
     parts: list[Primitive],
     density: float,
     max_mass: float | None = None,
+    cavity: Primitive | None = None,
 ) -> SimObject:
     """A `SimObject` from solid parts given in any frame: union mesh, re-centred, mass properties.
 
-    With `max_mass` [kg], the density is lowered so the mass does not exceed it (an
-    effective density, e.g. for hollow-core panels or the thickened walls of plastic bins).
+    density: material density [kg/m^3].
+    max_mass: [kg] when given, the density is lowered so the mass does not exceed it (an
+        effective density, e.g. for hollow-core panels or the thickened walls of plastic bins).
+    cavity: a box inside the parts (same frame) that is hollow in reality (a closed box
+        modelled solid for collision): mass, com and inertia are those of the walls, and
+        `SimObject.density` is the effective mass / volume of the mesh.
     """
     if not parts:
         raise ObjectError(f"{name}: an object needs at least one part")
@@ -159,10 +184,13 @@ def build_object(
     T_object_built = recentre_transform(mesh)
     mesh.apply_transform(T_object_built)
     parts = tuple(part.moved(T_object_built) for part in parts)
-    volume = float(mesh.volume)
-    if max_mass is not None and volume * density > max_mass:
-        density = max_mass / volume
-    mass, com, inertia = mass_properties(mesh, density)
+    if cavity is None:
+        mass, com, inertia = mass_properties(mesh, density)
+    else:
+        mass, com, inertia = hollow_mass_properties(mesh, cavity.moved(T_object_built).to_mesh(), density)
+    if max_mass is not None and mass > max_mass:
+        scale = max_mass / mass
+        mass, inertia = mass * scale, inertia * scale
     return SimObject(
         name=name,
         family=family,
@@ -172,5 +200,5 @@ def build_object(
         mass=mass,
         com=com,
         inertia=inertia,
-        density=float(density),
+        density=mass / float(mesh.volume),
     )

@@ -5,11 +5,21 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 import torch
 
 from grasping.grasp import poses_to_control_points
 from grasping.hungarian_matcher import HungarianMatcher, optimal_assignment, pair_cost_and_order, single_cost
 from robots import robotiq_2f140 as gripper
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """Two cores shared by many processes: torch's thread pool only adds contention."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 def _random_cp(n: int, rng: np.random.Generator) -> torch.Tensor:

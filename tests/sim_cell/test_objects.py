@@ -93,16 +93,15 @@ def test_mujoco_mass_properties_and_geoms_match(family: str) -> None:
     np.testing.assert_allclose(corners.max(axis=0), world.bounds[1], atol=0.02)
 
 
-@pytest.mark.parametrize("family", ("chair", "stool", "shelf", "barrel", "suitcase", "step_stair"))
+@pytest.mark.parametrize("family", ("chair", "stool", "shelf", "barrel", "suitcase", "step_stair", "picture_frame"))
 def test_object_stands_still_when_dropped_in_mujoco(family: str) -> None:
     obj = make_object(family, 1)
     T = np.eye(4)
     T[2, 3] = 0.002
-    xml = obj.mjcf_model(T).replace(
-        "<worldbody>", '<option timestep="0.002"/><worldbody><geom name="floor" type="plane" size="2 2 0.1"/>'
+    xml = (
+        '<mujoco><option timestep="0.002"/><worldbody><geom name="floor" type="plane" size="2 2 0.1"/>'
+        f'{obj.mjcf_body("object", T)}</worldbody></mujoco>'
     )
-    # <option> must sit outside <worldbody>
-    xml = xml.replace('<option timestep="0.002"/><worldbody>', "<worldbody>").replace("<asset>", '<option timestep="0.002"/><asset>')
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     for _ in range(500):
@@ -121,3 +120,38 @@ def test_bad_family_seed_or_size_raise_object_error() -> None:
         make_object("chair", -1)
     with pytest.raises(ObjectError, match="size"):
         make_object("chair", 0, size=2.0)
+
+
+def _inside_parts(obj, points: np.ndarray, tol: float) -> np.ndarray:
+    """(N,) bool: which points lie within `tol` [m] of the inside of some exact primitive."""
+    inside = np.zeros(len(points), bool)
+    for part in obj.parts:
+        T_part_object = np.linalg.inv(part.T_object_part)
+        local = points @ T_part_object[:3, :3].T + T_part_object[:3, 3]
+        if part.kind == "box":
+            inside |= np.all(np.abs(local) <= part.size / 2 + tol, axis=1)
+        else:
+            radius, length = part.size
+            inside |= (np.linalg.norm(local[:, :2], axis=1) <= radius + tol) & (np.abs(local[:, 2]) <= length / 2 + tol)
+    return inside
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_mesh_surface_is_the_surface_of_the_exact_primitives(family: str) -> None:
+    obj = make_object(family, 0)
+    points, faces = obj.mesh.sample(3000, return_index=True, seed=0)
+    normals = obj.mesh.face_normals[faces]
+    assert np.all(_inside_parts(obj, points, 1e-4))  # every surface point is on a part (MuJoCo geom)
+    outside = ~_inside_parts(obj, points + 0.002 * normals, 0.0)
+    assert outside.mean() > 0.99  # and just outside it no part is left over
+
+
+@pytest.mark.parametrize("family", ("toy_box", "cabinet", "suitcase"))
+def test_closed_boxes_have_the_mass_properties_of_their_walls(family: str) -> None:
+    obj = make_object(family, 0)
+    assert obj.density < 300.0  # hollow: far lighter than solid wood or plastic
+    from sim_cell.objects.sim_object import mass_properties
+
+    _, _, solid_inertia = mass_properties(obj.mesh, obj.density)  # the same mass, spread evenly
+    # walls carry the mass far from the centre: a larger moment about every principal axis
+    assert np.trace(obj.inertia) > 1.15 * np.trace(solid_inertia)

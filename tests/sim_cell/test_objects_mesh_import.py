@@ -77,3 +77,14 @@ def test_degenerate_and_bad_parameters_raise() -> None:
         mesh_object(box, 0.0)
     with pytest.raises(ObjectError, match="density"):
         mesh_object(box, 0.5, density=-1.0)
+
+
+def test_repair_closes_a_small_hole_and_is_off_by_default(tmp_path: Path) -> None:
+    box = trimesh.creation.box([0.4, 0.2, 0.2])
+    box.faces = box.faces[:-1]  # one triangle missing
+    box.export(tmp_path / "holed.stl")
+    with pytest.raises(ObjectError, match="open"):
+        load_mesh_object(tmp_path / "holed.stl", 0.5)
+    obj = load_mesh_object(tmp_path / "holed.stl", 0.5, repair=True)
+    assert obj.mesh.is_watertight
+    assert obj.volume == pytest.approx(0.5 * 0.25 * 0.25, rel=1e-5)

@@ -1,0 +1,142 @@
+"""Benchmark of two-camera registration on simulated Azure Kinect captures.
+
+For each scene: a procedural object (`sim_cell.objects.make_object`, families in turn) on
+the table at `sim_cell.placement.random_table_pose`, both default cameras rendered with
+the Kinect noise model (`sim_cell.kinect.render_object_views`), then the second camera's
+extrinsic is put off by a cell-frame error (rotation `--angle` about a random axis through
+the object centre, shift `--shift` in a random direction). Prints, per scene and over all:
+
+- correction error: how far the refined correction is from undoing the injected error,
+  measured at the object centre [mm] and as a rotation angle [deg] (goal 5 mm, 0.5 deg);
+- cloud accuracy: median distance of the sampled cloud to the true mesh surface [mm]
+  (goal 5 mm);
+- time of `register_object` on two 640 x 576 frames [ms] (goal 150 ms on 2 cores).
+
+Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_perception.py --scenes 36
+(Open3D's OpenMP threads spin when the 2 cores are shared; one thread is faster then.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from perception.errors import PerceptionError  # noqa: E402
+from perception.registration import RegistrationOptions, register_object  # noqa: E402
+
+
+def _error_transform(shift: float, angle: float, pivot: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Cell-frame rigid error: rotation `angle` [rad] about a random axis through `pivot`, then `shift` [m]."""
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    direction = rng.normal(size=3)
+    direction /= np.linalg.norm(direction)
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    R = np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, pivot - R @ pivot + shift * direction
+    return T
+
+
+def _residual(T_correction: np.ndarray, T_error: np.ndarray, pivot: np.ndarray) -> tuple[float, float]:
+    T = T_correction @ T_error
+    moved = float(np.linalg.norm(T[:3, :3] @ pivot + T[:3, 3] - pivot))
+    angle = float(np.arccos(np.clip((np.trace(T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+    return moved, angle
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", type=int, default=36)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--shift", type=float, default=0.02, help="injected translation error [m]")
+    parser.add_argument("--angle", type=float, default=2.0, help="injected rotation error [deg]")
+    parser.add_argument("--families", default=None, help="comma-separated families (default: all)")
+    parser.add_argument("--method", default=None, help="ICP method override (symmetric, point_to_plane)")
+    parser.add_argument("--no-noise", action="store_true", help="render ideal depth")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+
+    import trimesh
+
+    from robots import load_cell_config
+    from sim_cell.kinect import render_object_views
+    from sim_cell.objects import FAMILIES, make_object
+    from sim_cell.placement import random_table_pose
+
+    cell = load_cell_config()
+    families = args.families.split(",") if args.families else list(FAMILIES)
+    options = RegistrationOptions()
+    if args.method:
+        options = replace(options, icp_method=args.method)
+    rng = np.random.default_rng(args.seed)
+    rows = []
+    for i in range(args.scenes):
+        family = families[i % len(families)]
+        obj = make_object(family, seed=args.seed * 1000 + i)
+        T_world_object = random_table_pose(obj, rng, cell)
+        frames = render_object_views(obj, T_world_object, cell, rng, noise=not args.no_noise)
+        mesh = obj.mesh.copy().apply_transform(T_world_object)
+        pivot = mesh.bounds.mean(axis=0)
+        T_error = _error_transform(args.shift, np.deg2rad(args.angle), pivot, rng)
+        frames = [frames[0], replace(frames[1], T_world_camera=T_error @ frames[1].T_world_camera)]
+        row = {"scene": i, "family": family, "size_m": np.round(mesh.extents, 3).tolist()}
+        start = time.perf_counter()
+        try:
+            cloud = register_object(frames, cell.workspace.min, cell.workspace.max, n_points=2048, rng=i, options=options)
+        except PerceptionError as error:
+            row.update(ok=False, error=f"{type(error).__name__}: {error}", ms=(time.perf_counter() - start) * 1000)
+            rows.append(row)
+            print(f"{i:3d} {family:14s} FAILED {row['error'][:150]}", file=sys.stderr)
+            continue
+        ms = (time.perf_counter() - start) * 1000
+        moved, angle = _residual(cloud.T_correction, T_error, pivot)
+        _, distance, _ = trimesh.proximity.closest_point(mesh, cloud.points)
+        row.update(
+            ok=True,
+            error_mm=moved * 1000,
+            error_deg=float(np.rad2deg(angle)),
+            surface_median_mm=float(np.median(distance) * 1000),
+            fitness=cloud.icp_fitness,
+            rmse_mm=cloud.icp_rmse * 1000,
+            ms=ms,
+            stages_ms={k: round(v * 1000, 1) for k, v in cloud.timings.items()},
+        )
+        rows.append(row)
+        print(
+            f"{i:3d} {family:14s} err {row['error_mm']:5.1f} mm {row['error_deg']:5.2f} deg  "
+            f"surface {row['surface_median_mm']:4.1f} mm  fit {cloud.icp_fitness:.2f} rmse {row['rmse_mm']:4.1f} mm  "
+            f"{ms:4.0f} ms {row['stages_ms']}",
+            file=sys.stderr,
+        )
+    ok = [r for r in rows if r["ok"]]
+    summary = {"scenes": len(rows), "registered": len(ok), "shift_m": args.shift, "angle_deg": args.angle}
+    if ok:
+        def stats(key: str) -> dict:
+            v = np.array([r[key] for r in ok])
+            return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90)), "max": float(v.max())}
+
+        summary.update(
+            error_mm=stats("error_mm"),
+            error_deg=stats("error_deg"),
+            surface_median_mm=stats("surface_median_mm"),
+            ms=stats("ms"),
+            within_goal=int(sum(r["error_mm"] <= 5.0 and r["error_deg"] <= 0.5 for r in ok)),
+        )
+    if args.json:
+        print(json.dumps({"summary": summary, "scenes": rows}, indent=2))
+    else:
+        print(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,296 @@
+"""Planning benchmarks: IK, coordinated Cartesian segments, OMPL planners, and seeded scenes.
+
+    .venv/bin/python benchmarks/bench_planning.py                 # everything, 50 scenes
+    .venv/bin/python benchmarks/bench_planning.py --only scenes --scenes 20
+    .venv/bin/python benchmarks/bench_planning.py --only ik cartesian planners
+
+Sections:
+- ik: closed-form (8 branches + Newton polish) against Pinocchio's damped-least-squares
+  CLIK from many random seeds, on random reachable tool0 poses: time per pose, how many
+  distinct solutions each finds, how often it finds the one the pose came from.
+- cartesian: the analytic per-knot solver against mink (both arms at once, daqp) on a
+  0.15 m coordinated lift: time, tracking error, drift of the TCPs' relative pose.
+- planners: RRTConnect vs RRT vs BKPIECE1 on a 6-D transit around a wall.
+- scenes: objects of every family (`sim_cell.objects.make_object`) at random table poses
+  (`sim_cell.placement.random_table_pose`), ranked pairs from `grasping.load_model()`
+  when its checkpoint exists, else H3's antipodal sampler + analytic DA2 pairing. For each
+  scene: whether the search finds a feasible pair, against an exhaustive search (all IK
+  branches, 3 s OMPL budget); time to the first feasible pair and to the full plan.
+
+Timings are wall-clock on this (shared) machine; the load average is printed with them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import robots  # noqa: E402
+from planning import NoFeasiblePairError, PlannerOptions, plan_pick_lift  # noqa: E402
+from planning import ik  # noqa: E402
+from robots import ur5e  # noqa: E402
+
+
+def _load() -> str:
+    return f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+
+
+# -- IK ------------------------------------------------------------------------------------
+def pinocchio_clik(model, data, frame_id: int, T_target: np.ndarray, q_seed: np.ndarray,
+                   iterations: int = 100, damping: float = 1e-6, tol: float = 1e-9) -> np.ndarray | None:
+    """Damped least-squares CLIK on the left arm of the cell model; returns q (6,) or None."""
+    import pinocchio as pin
+
+    target = pin.SE3(T_target[:3, :3], T_target[:3, 3])
+    q = np.zeros(model.nq)
+    q[:6] = q_seed
+    for _ in range(iterations):
+        pin.forwardKinematics(model, data, q)
+        current = pin.updateFramePlacement(model, data, frame_id)
+        err = pin.log6(current.actInv(target)).vector
+        if np.linalg.norm(err) < tol:
+            return q[:6].copy()
+        J = pin.computeFrameJacobian(model, data, q, frame_id, pin.LOCAL)[:, :6]
+        dq = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), err)
+        q[:6] += dq
+    return None
+
+
+def bench_ik(n_poses: int = 100, n_seeds: int = 20) -> None:
+    import pinocchio as pin
+
+    cell = robots.load_cell()
+    model, data = cell.pinocchio_model, cell.pinocchio_data
+    frame_id = model.getFrameId("left_tool0")
+    T_world_base = cell.config.arm("left").T_world_base
+    rng = np.random.default_rng(0)
+    q_true = rng.uniform(-np.pi, np.pi, (n_poses, 6))
+    T_base = ur5e.forward_kinematics_batch(q_true)
+
+    t0 = time.perf_counter()
+    batch = ik.solve_batch(T_base)
+    t_batch = (time.perf_counter() - t0) / n_poses
+    t0 = time.perf_counter()
+    n_cf, hit_cf = [], 0
+    for k in range(n_poses):
+        sols = ik.solve(T_base[k], q_ref=q_true[k], duplicates=False)
+        n_cf.append(len(sols))
+        hit_cf += np.abs(ik._wrap(sols[0] - q_true[k])).max() < 1e-6
+    t_cf = (time.perf_counter() - t0) / n_poses
+    err_cf = batch.error[batch.valid].max()
+
+    t0 = time.perf_counter()
+    n_pin, hit_pin, found_any = [], 0, 0
+    for k in range(n_poses):
+        T_world = T_world_base @ T_base[k]
+        sols = []
+        for _ in range(n_seeds):
+            q = pinocchio_clik(model, data, frame_id, T_world, rng.uniform(-np.pi, np.pi, 6))
+            if q is None:
+                continue
+            q = ik._wrap(q)
+            if all(np.abs(ik._wrap(q - s)).max() > 1e-4 for s in sols):
+                sols.append(q)
+        n_pin.append(len(sols))
+        found_any += bool(sols)
+        hit_pin += any(np.abs(ik._wrap(s - q_true[k])).max() < 1e-6 for s in sols)
+    t_pin = (time.perf_counter() - t0) / n_poses
+    del pin
+    print(f"\n== IK ({n_poses} random reachable poses; {_load()})")
+    print(f"closed form, batched        {t_batch * 1e6:8.0f} us/pose  branches {batch.valid.sum(1).mean():.2f}/8  max FK error {err_cf:.1e}")
+    print(f"closed form, one pose       {t_cf * 1e6:8.0f} us/pose  solutions {np.mean(n_cf):.2f}  original found {hit_cf}/{n_poses}")
+    print(f"Pinocchio CLIK, {n_seeds} seeds    {t_pin * 1e6:8.0f} us/pose  solutions {np.mean(n_pin):.2f}  original found {hit_pin}/{n_poses}  any found {found_any}/{n_poses}")
+
+
+# -- Cartesian -------------------------------------------------------------------------------
+def box_scene():
+    from tests.planning.conftest import BOX_CENTER, BOX_HALF, box_cloud, side_pair
+
+    return box_cloud(BOX_CENTER, BOX_HALF, 3000, np.random.default_rng(0)), side_pair()
+
+
+def bench_cartesian(repeats: int = 5) -> None:
+    from planning.cartesian import AnalyticCartesianSolver, MinkCartesianSolver, grasp_poses, line_targets
+    from planning.search import PickLiftSearch
+
+    cell = robots.load_cell()
+    q0 = np.concatenate([cell.config.arm("left").home, cell.config.arm("right").home])
+    points, pair = box_scene()
+    search = PickLiftSearch(cell, points)
+    candidate = next(c for c in search.screen(0, pair, q0) if not isinstance(c, str))
+    Tb = search.T_world_base
+    q_grasp = candidate.approach[-1]
+    up = np.array([0.0, 0.0, 0.15])
+    targets = line_targets(grasp_poses(Tb, q_grasp), np.stack([up, up]), 0.005)
+    print(f"\n== Coordinated lift, 0.15 m in {len(targets)} knots ({_load()})")
+    for name, solver in (("analytic (closed form)", AnalyticCartesianSolver(Tb)), ("mink + daqp", MinkCartesianSolver(cell.mjcf()))):
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            path = solver.solve(targets, q_grasp)
+            times.append(time.perf_counter() - t0)
+        T = np.stack([grasp_poses(Tb, q) for q in path.q])
+        pos_err = np.linalg.norm(T[:, :, :3, 3] - targets[:, :, :3, 3], axis=-1).max()
+        rel = np.linalg.inv(T[:, 0]) @ T[:, 1]
+        rel0 = np.linalg.inv(targets[0, 0]) @ targets[0, 1]
+        rel_err = np.linalg.norm(rel[:, :3, 3] - rel0[:3, 3], axis=-1).max()
+        print(f"{name:24s} {np.median(times) * 1000:7.1f} ms  max TCP error {pos_err:.1e} m  relative-pose drift {rel_err:.1e} m")
+
+
+# -- planners --------------------------------------------------------------------------------
+def bench_planners(seeds: int = 5) -> None:
+    from planning.motion_planner import JointSpacePlanner, MotionPlanningError
+    from tests.planning.test_motion_planner import OPEN, left_at, wall_world
+
+    cell = robots.load_cell()
+    q0 = np.concatenate([cell.config.arm("left").home, cell.config.arm("right").home])
+    a = left_at(cell, q0, [0.0, 0.40, 0.30])
+    b = left_at(cell, q0, [0.0, -0.05, 0.30])
+    world = wall_world(cell, a, b, half_size=0.1)
+    print(f"\n== OMPL, 6-D transit around a wall, {seeds} seeds ({_load()})")
+    for name in ("RRTConnect", "RRT", "BKPIECE1"):
+        planner = JointSpacePlanner(world, name)
+        times, lengths, ok = [], [], 0
+        for seed in range(seeds):
+            t0 = time.perf_counter()
+            try:
+                path = planner.plan(a, b, OPEN, arms="left", time_limit=5.0, seed=seed)
+            except MotionPlanningError:
+                times.append(time.perf_counter() - t0)
+                continue
+            times.append(time.perf_counter() - t0)
+            ok += 1
+            lengths.append(np.linalg.norm(np.diff(path.waypoints, axis=0), axis=1).sum())
+        print(f"{name:11s} solved {ok}/{seeds}  median {np.median(times):6.2f} s  "
+              f"path {np.median(lengths) if lengths else float('nan'):5.2f} rad")
+
+
+# -- scenes ----------------------------------------------------------------------------------
+def scene(index: int, cell, n_pairs: int = 50):
+    """(name, world cloud (N, 3), ranked pairs in the world frame, source of the pairs)."""
+    import trimesh
+
+    from sim_cell.objects import FAMILIES, make_object
+    from sim_cell.placement import random_table_pose
+
+    rng = np.random.default_rng(1000 + index)
+    family = FAMILIES[index % len(FAMILIES)]
+    obj = make_object(family, index)
+    T_world_object = random_table_pose(obj, rng, cell.config)
+    mesh = obj.mesh.copy()
+    mesh.apply_transform(T_world_object)
+    points, _ = trimesh.sample.sample_surface(mesh, 2048, seed=index)
+    points = points[points[:, 2] > 0.005]  # the face on the table is not seen
+    pairs, source = None, "analytic"
+    try:
+        import grasping
+
+        predictor = grasping.load_model()
+        pairs, source = predictor.predict(points, top_k=n_pairs), "network"
+    except Exception:  # no checkpoint yet: the analytic pairs stand in
+        pairs = None
+    if pairs is None:
+        from grasping.baselines import analytic_pairs
+        from grasping.sampler import sample_antipodal
+
+        sampled = sample_antipodal(obj.mesh, 64, rng)
+        pairs = [p.transformed(T_world_object) for p in
+                 analytic_pairs(sampled.grasps, obj.com, sampled.contacts, sampled.normals, n_pairs=n_pairs)]
+    return obj.name, points, pairs, source
+
+
+def _category(reason: str) -> str:
+    text = reason.split(": ", 1)[-1]
+    for key in ("approaches from below", "below the table", "out of reach", "unreachable", "share no IK branch",
+                "approach line infeasible", "at the grasp", "at the pre-grasp", "on the approach", "lift",
+                "transit"):
+        if key in text:
+            return key
+    return text[:40]
+
+
+def bench_scenes(n_scenes: int = 50, exhaustive: bool = True) -> None:
+    from tqdm import tqdm
+
+    cell = robots.load_cell()
+    q0 = np.concatenate([cell.config.arm("left").home, cell.config.arm("right").home])
+    fast = PlannerOptions()
+    full = PlannerOptions(ik_branches_per_arm=16, planning_time=3.0)
+    rows, reasons = [], Counter()
+    sources = Counter()
+    for index in tqdm(range(n_scenes), desc="scenes", file=sys.stderr):
+        name, points, pairs, source = scene(index, cell)
+        sources[source] += 1
+        row = {"name": name, "pairs": len(pairs)}
+        t0 = time.perf_counter()
+        try:
+            plan = plan_pick_lift(cell, pairs, points, q0, fast)
+            row.update(found=True, rank=plan.pair_index, first=plan.timings["first_feasible_pair"],
+                       total=plan.timings["total"], screen=plan.timings.get("screen", 0.0),
+                       motion=plan.timings.get("motion", 0.0), validation=plan.timings.get("validation", 0.0))
+            reasons.update(_category(r) for r in plan.rejected)
+        except NoFeasiblePairError as error:
+            row.update(found=False, total=time.perf_counter() - t0)
+            reasons.update(_category(r) for r in error.reasons)
+        if exhaustive:
+            try:
+                best = plan_pick_lift(cell, pairs, points, q0, full)
+                row.update(exists=True, exhaustive_rank=best.pair_index)
+            except NoFeasiblePairError:
+                row.update(exists=False)
+        rows.append(row)
+
+    found = [r for r in rows if r["found"]]
+    print(f"\n== Scenes: {n_scenes} ({dict(sources)} pairs, up to 50 each; {_load()})")
+    if exhaustive:
+        exists = [r for r in rows if r.get("exists")]
+        both = [r for r in exists if r["found"]]
+        print(f"feasible pair exists (exhaustive): {len(exists)}/{n_scenes};  found by the search: {len(both)}/{len(exists)}"
+              f"  (search found {len(found)} in all)")
+        same = sum(r["rank"] == r["exhaustive_rank"] for r in both)
+        print(f"same pair as the exhaustive search: {same}/{len(both)}")
+    if found:
+        first = np.array([r["first"] for r in found])
+        total = np.array([r["total"] for r in found])
+        print(f"time to first feasible pair: median {np.median(first) * 1000:.0f} ms  (p90 {np.percentile(first, 90) * 1000:.0f} ms)")
+        print(f"time to full validated plan: median {np.median(total) * 1000:.0f} ms  (p90 {np.percentile(total, 90) * 1000:.0f} ms)")
+        for key in ("screen", "motion", "validation"):
+            print(f"  {key:10s} median {np.median([r[key] for r in found]) * 1000:.0f} ms")
+        print(f"rank of the chosen pair: median {np.median([r['rank'] for r in found]):.0f}")
+    print("rejections by first failing test:")
+    for key, count in reasons.most_common():
+        print(f"  {count:5d}  {key}")
+    for r in rows:
+        print(f"  {r['name']:18s} found={r['found']!s:5s} rank={r.get('rank', '-')!s:3s} exists={r.get('exists', '?')!s:5s} "
+              f"total={r['total'] * 1000:.0f} ms")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--only", nargs="+", choices=["ik", "cartesian", "planners", "scenes"], default=None)
+    parser.add_argument("--scenes", type=int, default=50)
+    parser.add_argument("--no-exhaustive", action="store_true")
+    args = parser.parse_args()
+    sections = args.only or ["ik", "cartesian", "planners", "scenes"]
+    if "ik" in sections:
+        bench_ik()
+    if "cartesian" in sections:
+        bench_cartesian()
+    if "planners" in sections:
+        bench_planners()
+    if "scenes" in sections:
+        bench_scenes(args.scenes, exhaustive=not args.no_exhaustive)
+    sys.stdout.flush()
+    os._exit(0)  # skip OMPL's nanobind leak report at teardown
+
+
+if __name__ == "__main__":
+    main()

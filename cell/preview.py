@@ -1,0 +1,247 @@
+"""The meshcat preview of what the cell is about to do.
+
+One scene: the table, both arms (their collision capsules and the gripper boxes, the
+same shapes the planner checks), the object cloud, the top pairs coloured by predicted
+quality (red = low, green = high), the chosen pair highlighted in blue, the object mesh
+where it is known (simulation), and the plan as a meshcat animation of the arms.
+
+`write_preview(path, ...)` saves a self-contained HTML page (`Visualizer.static_html()`:
+three.js and the scene inlined, opens from file://); `serve_preview(...)` keeps the
+meshcat server running and returns the live URL.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from cell.errors import CellError
+from grasping.grasp import BimanualGrasp
+from robots import robotiq_2f140 as gripper
+from robots.collision_shapes import arm_shape_poses, table_box
+
+ARM_COLOR = 0xB4B8C0
+GRIPPER_COLOR = 0x303030
+TABLE_COLOR = 0x9A7448
+CHOSEN_COLOR = 0x1F5FFF
+OBJECT_COLOR = 0xC8A070
+CLOUD_COLOR = (0.15, 0.55, 0.85)
+
+
+@dataclass(frozen=True)
+class PreviewContent:
+    """What a preview shows; everything but `cell` is optional.
+
+    cell: `robots.CellModel`. q: (12,) [rad] arm pose shown when there is no plan.
+    points: (N, 3) object cloud [m]. pairs: ranked pairs (the best `top_n` are drawn).
+    chosen: the pair the plan executes. plan: `planning.PickLiftPlan` (animated).
+    object_mesh: trimesh in the world frame.
+    """
+
+    cell: Any
+    q: np.ndarray | None = None
+    points: np.ndarray | None = None
+    pairs: tuple[BimanualGrasp, ...] = ()
+    chosen: BimanualGrasp | None = None
+    plan: Any = None
+    object_mesh: Any = None
+    top_n: int = 10
+    fps: float = 10.0
+
+
+def quality_color(quality: np.ndarray) -> np.ndarray:
+    """(K,) qualities -> (K, 3) RGB in [0, 1], red (lowest of the set) to green (highest)."""
+    q = np.asarray(quality, dtype=np.float64)
+    span = q.max() - q.min() if q.size else 0.0
+    s = (q - q.min()) / span if span > 1e-12 else np.ones_like(q)
+    return np.stack([1.0 - s, 0.25 + 0.65 * s, 0.15 * np.ones_like(s)], axis=-1)
+
+
+def _hex(rgb: np.ndarray) -> int:
+    r, g, b = (np.clip(np.asarray(rgb), 0, 1) * 255).astype(int)
+    return int(r) << 16 | int(g) << 8 | int(b)
+
+
+def _rot_x(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    T = np.eye(4)
+    T[1:3, 1:3] = [[c, -s], [s, c]]
+    return T
+
+
+# meshcat's cylinder runs along its local y; the capsules' axis is their z.
+_Z_TO_Y = _rot_x(np.pi / 2)
+
+
+def gripper_segments(T_world_grasp: np.ndarray, width: float) -> np.ndarray:
+    """The gripper as 4 line segments (palm stem, cross bar, two fingers): (8, 3) end points [m], world."""
+    cp = gripper.control_points(width)  # base, left base, right base, left tip, right tip
+    stem = np.array([[0.0, 0.0, -0.06], [0.0, 0.0, 0.0]])
+    local = np.concatenate([stem, cp[[1, 2]], cp[[1, 3]], cp[[2, 4]]])  # (8, 3) = 4 segments
+    return local @ T_world_grasp[:3, :3].T + T_world_grasp[:3, 3]
+
+
+def _arm_poses(content: PreviewContent, q: np.ndarray, widths: tuple[float, float]) -> dict[str, list[tuple[Any, np.ndarray]]]:
+    out = {}
+    for k, arm in enumerate(content.cell.config.arms):
+        out[arm.name] = arm_shape_poses(arm.T_world_base, q[6 * k : 6 * k + 6], widths[k])
+    return out
+
+
+def _shape_transforms(shape: Any, T: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    if shape.kind == "capsule":
+        half = shape.size[1] / 2
+        ends = [np.eye(4), np.eye(4)]
+        ends[0][2, 3], ends[1][2, 3] = -half, half
+        return [("body", T @ _Z_TO_Y), ("end0", T @ ends[0]), ("end1", T @ ends[1])]
+    return [("body", T)]
+
+
+def _add_arms(vis: Any, content: PreviewContent, q: np.ndarray, widths: tuple[float, float]) -> None:
+    import meshcat.geometry as g
+
+    for arm, shapes in _arm_poses(content, q, widths).items():
+        for shape, T in shapes:
+            is_gripper = shape.frame == "grasp"
+            material = g.MeshLambertMaterial(color=GRIPPER_COLOR if is_gripper else ARM_COLOR)
+            node = vis["cell"][arm][shape.name]
+            if shape.kind == "capsule":
+                radius, length = float(shape.size[0]), float(shape.size[1])
+                node["body"].set_object(g.Cylinder(length, radius), material)
+                node["end0"].set_object(g.Sphere(radius), material)
+                node["end1"].set_object(g.Sphere(radius), material)
+            else:
+                node["body"].set_object(g.Box(2 * np.asarray(shape.size, float)), material)
+            for part, T_part in _shape_transforms(shape, T):
+                node[part].set_transform(T_part)
+
+
+def _animate(vis: Any, content: PreviewContent) -> int:
+    from meshcat.animation import Animation
+
+    plan = content.plan
+    times = np.arange(0.0, plan.duration + 1e-9, 1.0 / content.fps)
+    animation = Animation(default_framerate=content.fps)
+    for frame, t in enumerate(times):
+        q = plan.sample(float(t))
+        widths = tuple(float(np.interp(t, plan.t, plan.widths[:, k])) for k in range(2))
+        with animation.at_frame(vis, frame) as f:
+            for arm, shapes in _arm_poses(content, q, widths).items():
+                for shape, T in shapes:
+                    for part, T_part in _shape_transforms(shape, T):
+                        f["cell"][arm][shape.name][part].set_transform(T_part)
+    vis.set_animation(animation, play=True, repetitions=1000)
+    return len(times)
+
+
+def _add_pairs(vis: Any, content: PreviewContent) -> None:
+    import meshcat.geometry as g
+
+    pairs = list(content.pairs)[: content.top_n]
+    if pairs:
+        colors = quality_color(np.array([p.quality for p in pairs]))
+        for i, (pair, rgb) in enumerate(zip(pairs, colors)):
+            segments = np.concatenate([gripper_segments(gr.pose, gr.width) for gr in (pair.first, pair.second)])
+            vis["pairs"][f"pair_{i:03d}"].set_object(
+                g.LineSegments(g.PointsGeometry(segments.T.astype(np.float32)), g.LineBasicMaterial(color=_hex(rgb)))
+            )
+    if content.chosen is not None:
+        material = g.MeshLambertMaterial(color=CHOSEN_COLOR, opacity=0.85, transparent=True)
+        for name, grasp in (("first", content.chosen.first), ("second", content.chosen.second)):
+            for box in gripper.collision_boxes(grasp.width):
+                node = vis["chosen"][name][box.name]
+                node.set_object(g.Box(2 * box.half_extents), material)
+                node.set_transform(grasp.pose @ box.T_grasp_box)
+
+
+def build_scene(vis: Any, content: PreviewContent) -> dict[str, int]:
+    """Fill a meshcat `Visualizer` with `content`; returns counts of what was drawn."""
+    import meshcat.geometry as g
+
+    cell = content.cell
+    # Camera: in front of the table, slightly to the left, looking at the cell origin.
+    # ("rotated" is meshcat's y-up frame: (x, y, z) there is (x, -z, y) in the cell.)
+    vis["/Cameras/default"].set_transform(np.eye(4))
+    vis["/Cameras/default/rotated/<object>"].set_property("position", [1.35, 1.05, -0.75])
+    half, T_table = table_box(cell.config)
+    vis["cell"]["table"].set_object(g.Box(2 * half), g.MeshLambertMaterial(color=TABLE_COLOR))
+    vis["cell"]["table"].set_transform(T_table)
+    plan = content.plan
+    if plan is not None:
+        q0, w0 = plan.q[0], (float(plan.widths[0, 0]), float(plan.widths[0, 1]))
+    else:
+        q0 = cell.q_home if content.q is None else np.asarray(content.q, float)
+        w0 = (gripper.MAX_OPENING, gripper.MAX_OPENING)
+    _add_arms(vis, content, q0, w0)
+    counts = {"points": 0, "pairs": min(len(content.pairs), content.top_n), "frames": 0}
+    if content.points is not None and len(content.points):
+        pts = np.asarray(content.points, dtype=np.float32)
+        colors = np.tile(np.array(CLOUD_COLOR, dtype=np.float32)[:, None], (1, len(pts)))
+        vis["cloud"].set_object(g.Points(g.PointsGeometry(pts.T, color=colors), g.PointsMaterial(size=0.008)))
+        counts["points"] = len(pts)
+    if content.object_mesh is not None:
+        mesh = content.object_mesh
+        vis["object"].set_object(
+            g.TriangularMeshGeometry(np.asarray(mesh.vertices), np.asarray(mesh.faces)),
+            g.MeshLambertMaterial(color=OBJECT_COLOR, opacity=0.45, transparent=True),
+        )
+    _add_pairs(vis, content)
+    if plan is not None:
+        counts["frames"] = _animate(vis, content)
+    return counts
+
+
+@contextlib.contextmanager
+def meshcat_visualizer() -> Iterator[Any]:
+    """A meshcat `Visualizer` on its own loopback server, stopped on exit.
+
+    meshcat 0.3.2's `Visualizer.close()` raises, so the server process is terminated.
+    """
+    import meshcat
+
+    with contextlib.redirect_stdout(io.StringIO()):  # it prints its URL
+        vis = meshcat.Visualizer()
+    try:
+        yield vis
+    finally:
+        proc = vis.window.server_proc
+        if proc is not None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except Exception:
+                proc.kill()
+
+
+def write_preview(path: str | Path, content: PreviewContent) -> dict[str, int]:
+    """Write the self-contained HTML preview to `path`; returns what was drawn."""
+    path = Path(path)
+    if path.suffix.lower() not in (".html", ".htm"):
+        raise CellError(f"the preview is an HTML page; give a path ending in .html, got {str(path)!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with meshcat_visualizer() as vis:
+        counts = build_scene(vis, content)
+        html = vis.static_html()
+    path.write_text(html)
+    counts["bytes"] = len(html)
+    return counts
+
+
+def content_from_report(cell: Any, report: Any, object_mesh: Any = None, top_n: int = 10) -> PreviewContent:
+    """The preview of what a routine `Report` computed (cloud, pairs, plan)."""
+    artifacts = report.artifacts
+    points = None if artifacts.cloud is None else np.asarray(artifacts.cloud.points)
+    return PreviewContent(
+        cell=cell,
+        points=points,
+        pairs=tuple(artifacts.pairs),
+        chosen=None if artifacts.plan is None else artifacts.plan.pair,
+        plan=artifacts.plan,
+        object_mesh=object_mesh,
+        top_n=top_n,
+    )

@@ -1,0 +1,64 @@
+"""Reading a `cell dataset` folder into `TrainingObject`s (world frame, as the camera sees it)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from grasping.dataset import DatasetIndex, ObjectRecord, read_object_file
+from grasping.errors import DatasetError
+from grasping.train.training_object import TrainingObject
+
+
+def record_to_training_object(record: ObjectRecord, name: str) -> TrainingObject:
+    """Move the object-frame labels into the world frame of the record's cloud.
+
+    Needs our own files' extras (cloud, mesh, single grasps, pose): DA2's files have no
+    observed cloud, so they raise `DatasetError`.
+    """
+    required = {
+        "cloud/points": record.cloud_points,
+        "object/vertices": record.vertices,
+        "object/faces": record.faces,
+        "object/com": record.com,
+        "object/T_world_object": record.T_world_object,
+        "single/poses": record.grasp_poses,
+        "single/widths": record.grasp_widths,
+    }
+    missing = [key for key, value in required.items() if value is None]
+    if missing:
+        raise DatasetError(f"object {name!r} lacks {missing}, needed for training (make data with `cell dataset`)")
+    T_world_object = np.asarray(record.T_world_object, dtype=np.float64)
+    if record.pair_widths is not None:
+        pair_widths = np.asarray(record.pair_widths, dtype=np.float64).reshape(-1, 2)
+    elif record.pair_indices is not None:
+        pair_widths = np.asarray(record.grasp_widths, dtype=np.float64)[np.asarray(record.pair_indices)]
+    else:
+        raise DatasetError(f"object {name!r} has neither grasps/widths nor grasps/indices for its pairs")
+    return TrainingObject(
+        name=name,
+        cloud=np.asarray(record.cloud_points, dtype=np.float64),
+        single_poses=T_world_object @ np.asarray(record.grasp_poses, dtype=np.float64),
+        single_widths=np.asarray(record.grasp_widths, dtype=np.float64),
+        pair_poses=T_world_object @ np.asarray(record.pair_transforms, dtype=np.float64),
+        pair_widths=pair_widths,
+        pair_quality=np.clip(np.asarray(record.quality, dtype=np.float64), 0.0, 1.0),
+        mesh_vertices=np.asarray(record.vertices, dtype=np.float64),
+        mesh_faces=np.asarray(record.faces, dtype=np.int64),
+        com=np.asarray(record.com, dtype=np.float64).reshape(3),
+        T_world_object=T_world_object,
+    )
+
+
+def load_training_objects(root: str | Path, split: str, progress: bool = False) -> list[TrainingObject]:
+    """Every object of `split` in the dataset folder, skipping those without labels."""
+    from tqdm import tqdm
+
+    files = DatasetIndex(root).files(split)
+    objects = []
+    for path in tqdm(files, desc=f"reading {split}", disable=not progress, leave=False):
+        obj = record_to_training_object(read_object_file(path), path.stem)
+        if len(obj.single_poses) and len(obj.cloud) >= 64:
+            objects.append(obj)
+    return objects

@@ -1,0 +1,132 @@
+"""The two-arm cell: built from a [hardware] table, arms moved together, Ctrl-C stopping both."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+
+import numpy as np
+import pytest
+
+from cell.backends.sim import SimArm, SimCamera, SimGripper
+from cell.backends.recorded_camera import RecordedCamera
+from cell.backends.ur_rtde_arm import URRTDEArmConfig
+from cell.errors import HardwareConfigError
+from cell.hardware import BimanualCell, Gripper, GripperDeviceConfig, GripResult, make_arm, prefixed, split_joints
+from cell.interrupt import stop_on_interrupt
+from perception.capture import write_capture
+from perception.frame import CameraIntrinsics, Frame
+from robots import load_cell
+from sim_cell.sim_cell import SimCell
+from tests.cell.test_ur_rtde_arm import HOME, FakeControl, FakeReceive
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_cell()
+
+
+def test_from_hardware_table_builds_every_device(cell, tmp_path):
+    world = SimCell(cell)
+    left = cell.config.camera("kinect_left")
+    recorded = Frame(
+        depth=np.full((left.height, left.width), 1.5, dtype=np.float32),
+        intrinsics=CameraIntrinsics(left.width, left.height, left.fx, left.fy, left.cx, left.cy),
+        T_world_camera=left.T_world_camera,
+        camera_name="kinect_left",
+    )
+    write_capture(tmp_path, [recorded])
+    hardware = {
+        "arms": {"left": {"kind": "sim", "side": "left"}, "right": {"kind": "sim", "side": "right"}},
+        "grippers": {"left": {"kind": "sim", "side": "left", "default_force": 40.0}, "right": {"kind": "sim", "side": "right"}},
+        "cameras": {"kinect_left": {"kind": "recorded", "folder": str(tmp_path)}, "kinect_right": {"kind": "sim"}},
+    }
+    with BimanualCell.from_hardware_table(hardware, cell.config, world=world) as cell_devices:
+        assert isinstance(cell_devices.arms["left"], SimArm) and cell_devices.arms["right"].name == "right_arm"
+        assert isinstance(cell_devices.grippers["left"], SimGripper)
+        assert cell_devices.grippers["left"].name == "left_gripper"
+        assert cell_devices.grippers["left"].config.default_force == 40.0
+        assert isinstance(cell_devices.cameras[0], RecordedCamera) and isinstance(cell_devices.cameras[1], SimCamera)
+        captured = cell_devices.capture()
+        np.testing.assert_allclose(captured[0].depth, recorded.depth, atol=1e-3)
+        assert captured[1].camera_name == "kinect_right" and captured[1].valid.mean() > 0.2
+        np.testing.assert_allclose(cell_devices.joint_positions(), cell.q_home, atol=1e-9)
+    assert not cell_devices.arms["left"].is_connected
+
+
+def test_hardware_table_errors(cell):
+    with pytest.raises(HardwareConfigError, match=r"\[hardware.arms\] is missing"):
+        BimanualCell.from_hardware_table({}, cell.config)
+    bad = {"arms": {"left": {"kind": "kuka"}}, "grippers": {}, "cameras": {}}
+    with pytest.raises(HardwareConfigError, match="Available kinds"):
+        BimanualCell.from_hardware_table(bad, cell.config)
+    no_host = {"arms": {"left": {"kind": "ur_rtde"}}, "grippers": {}, "cameras": {}}
+    with pytest.raises(HardwareConfigError, match="host"):
+        BimanualCell.from_hardware_table(no_host, cell.config)
+    typo = {"arms": {"left": {"kind": "ur_rtde", "hots": "1.2.3.4"}}, "grippers": {}, "cameras": {}}
+    with pytest.raises(HardwareConfigError, match="unknown key"):
+        BimanualCell.from_hardware_table(typo, cell.config)
+    with pytest.raises(HardwareConfigError, match="Available sides"):
+        prefixed("middle", "arm")
+    with pytest.raises(HardwareConfigError, match="12 entries"):
+        split_joints(np.zeros(6))
+
+
+class _IdleGripper(Gripper):
+    def _connect(self): pass
+    def _disconnect(self): pass
+    def _command(self, command): self.last = command
+    def _wait(self, timeout): return GripResult(False, 0.14, self.last)
+    def _read_width(self): return 0.14
+    def _read_object_detected(self): return False
+
+
+def _rtde_cell():
+    controls = {}
+    arms = {}
+    for side in ("left", "right"):
+        control = FakeControl(HOME, period_sleep=0.002)
+        receive = FakeReceive(control)
+        controls[side] = control
+        config = URRTDEArmConfig(name=prefixed(side, "arm"), host=f"10.0.0.{len(arms) + 1}",
+                                 control_factory=lambda h, f, c=control: c, receive_factory=lambda h, f, r=receive: r)
+        arms[side] = make_arm(config)
+    grippers = {s: _IdleGripper(GripperDeviceConfig(name=prefixed(s, "gripper"))) for s in ("left", "right")}
+    return BimanualCell(arms, grippers, []), controls
+
+
+def _trajectory(duration: float) -> tuple[np.ndarray, np.ndarray]:
+    t = np.linspace(0.0, duration, 50)
+    q = np.concatenate([HOME, HOME])[None] + np.outer(t / duration, np.full(12, 0.2))
+    return t, q
+
+
+def test_both_arms_stream_and_a_protective_stop_stops_the_other():
+    hardware, controls = _rtde_cell()
+    with hardware:
+        controls["right"].period_sleep = controls["left"].period_sleep = 0.0005
+        hardware.arms["right"]._receive.protective_after = 30
+        execution = hardware.execute(*_trajectory(1.0))
+    assert not execution.completed and execution.first_stopped == "right"
+    assert execution.results["right"].reason == "protective_stop"
+    assert execution.results["left"].reason in ("stopped", "completed")
+    assert len(controls["left"].servo) < 500  # left was stopped long before its 501 points
+
+
+def test_ctrl_c_stops_both_arms():
+    hardware, controls = _rtde_cell()
+    hardware.connect()
+    timer = threading.Timer(0.15, lambda: os.kill(os.getpid(), signal.SIGINT))
+    with pytest.raises(KeyboardInterrupt):
+        with stop_on_interrupt(hardware):
+            timer.start()
+            hardware.execute(*_trajectory(5.0))
+    for side in ("left", "right"):
+        assert any(call.startswith("servoStop") for call in controls[side].calls), side
+        n = len(controls[side].servo)
+        assert 0 < n < 2501
+    threading.Event().wait(0.05)
+    assert [len(controls[s].servo) for s in ("left", "right")] == [len(controls["left"].servo), len(controls["right"].servo)]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    hardware.disconnect()

@@ -1,0 +1,89 @@
+"""The pick-lift routine in the simulated cell: a full lift, and each injected fault caught.
+
+The plan comes from a scripted planner (tests/cell/scripted_plan.py) and the pair from
+a fixed grasp source, so these tests check the routine and the simulated devices, not
+the planner's or the network's choices; perception is the real registration.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cell.backends.sim import sim_bimanual_cell
+from cell.dry_run import EXPECTED_FAULT, SIM_FAULTS, fault_injector
+from cell.pick_lift import PickLiftOptions, PickLiftRoutine
+from robots import load_cell
+from sim_cell.sim_cell import SimCell
+from tests.cell.scripted_plan import LIFT, bar_object, bar_pair, scripted_plan
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_cell()
+
+
+def _run(cell, fault=None, options=PickLiftOptions()):
+    world = SimCell(cell, bar_object(), np.eye(4))
+    world.advance(0.2)
+    hardware = sim_bimanual_cell(world, camera_noise=False)
+    routine = PickLiftRoutine(
+        hardware,
+        cell,
+        lambda points: [bar_pair()],
+        options=options,
+        planner=scripted_plan,
+        validate=lambda *args: None,
+        lift_probe=world.object_lift,
+        on_stage=fault_injector(world, fault),
+    )
+    hardware.connect()  # left connected so the tests can read the devices afterwards
+    return routine.run(), world, hardware
+
+
+def test_full_pick_lift_succeeds_by_physics(cell):
+    report, world, hardware = _run(cell)
+    assert report.success and report.outcome == "lifted" and report.fault is None
+    assert report.object_lift == pytest.approx(LIFT, abs=0.015)
+    assert report.planned_lift == pytest.approx(LIFT, abs=1e-6)
+    assert all(w == pytest.approx(0.06, abs=0.003) for w in report.grip_widths.values())
+    assert [s.name for s in report.stages][-1] == "home_return" and all(s.ok for s in report.stages)
+    assert abs(world.object_lift()) < 0.01  # set back down
+    np.testing.assert_allclose(hardware.joint_positions(), cell.q_home, atol=5e-3)
+    assert not any(hardware.holding().values())
+    d = report.to_dict()
+    assert d["success"] and set(d["stage_timings"]) == {s.name for s in report.stages}
+
+
+def test_plan_only_moves_nothing(cell):
+    report, world, hardware = _run(cell, options=PickLiftOptions(execute=False))
+    assert report.outcome == "planned" and not report.success
+    assert report.artifacts.plan is not None and report.artifacts.cloud is not None
+    np.testing.assert_allclose(hardware.joint_positions(), cell.q_home, atol=1e-3)
+    assert "approach" not in report.stage_timings and "home" not in report.stage_timings
+
+
+@pytest.mark.parametrize("fault", SIM_FAULTS)
+def test_each_injected_fault_is_caught(cell, fault):
+    report, world, hardware = _run(cell, fault)
+    stage, kind = EXPECTED_FAULT[fault]
+    assert not report.success and report.outcome == "failed"
+    assert (report.failure_stage, report.fault) == (stage, kind), report.summary()
+    assert report.stages[-1].name == stage and not report.stages[-1].ok
+    world.advance(0.5)
+    q_a = hardware.joint_positions()
+    world.advance(0.5)
+    assert np.max(np.abs(hardware.joint_positions() - q_a)) < 1e-3  # left at rest
+    if fault == "gripper_empty":
+        assert report.safe_state == "released and home"
+        np.testing.assert_allclose(hardware.joint_positions(), cell.q_home, atol=5e-3)
+        assert min(hardware.grippers[s].width for s in ("left", "right")) > 0.13
+    elif fault == "object_slip":
+        assert "grippers open" in report.safe_state
+        assert world.object_lift() < LIFT / 2  # it did fall out
+    elif fault == "arm_stop":
+        assert hardware.faults() == {"left": "protective stop"}
+        assert "protective stop" in report.safe_state
+    elif fault == "camera_empty":
+        assert "valid depth" in report.failure_reason
+        np.testing.assert_allclose(hardware.joint_positions(), cell.q_home, atol=1e-3)

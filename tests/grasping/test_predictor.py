@@ -1,0 +1,198 @@
+"""Inference wrapper: input checks, frames (translation exact, rotation consistent), CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from grasping.errors import CheckpointError, InvalidCloudError
+from grasping.model import ModelConfig, build_model
+from grasping.model.checkpoint import save_checkpoint
+from grasping.predictor import GraspPredictor, default_checkpoint_path, load_model
+from tests.grasping.synthetic_board import board_object
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """Two cores shared by many processes: torch's thread pool only adds contention."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+TINY = ModelConfig(
+    n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32, heads=2,
+    ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, single_queries=16, bimanual_queries=12,
+)
+
+
+def _yaw(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@pytest.fixture(scope="module")
+def predictor() -> GraspPredictor:
+    torch.manual_seed(0)
+    return GraspPredictor(build_model(TINY))
+
+
+@pytest.fixture(scope="module")
+def cloud() -> np.ndarray:
+    return board_object(0).cloud
+
+
+@pytest.mark.parametrize(
+    "points, message",
+    [
+        (np.zeros((0, 3)), "empty"),
+        (np.full((500, 3), np.nan), "NaN"),
+        (np.random.default_rng(0).uniform(0, 0.5, (20, 3)), "at least 64"),
+        (np.random.default_rng(0).uniform(0, 0.05, (500, 3)), "largest extent"),
+        (np.random.default_rng(0).uniform(0, 5.0, (500, 3)), "largest extent"),
+        (np.random.default_rng(0).uniform(0, 500.0, (500, 3)), "metres"),
+        (np.zeros((100, 2)), r"shape \(N, 3\)"),
+        ("not a cloud", "numeric"),
+    ],
+)
+def test_bad_clouds_raise(predictor, points, message):
+    with pytest.raises(InvalidCloudError, match=message):
+        predictor.predict(points)
+
+
+def test_predictions_are_ranked_valid_grasps(predictor, cloud):
+    pairs = predictor.predict(cloud)
+    assert len(pairs) == TINY.bimanual_queries
+    qualities = [p.quality for p in pairs]
+    assert qualities == sorted(qualities, reverse=True)
+    assert all(0.0 <= q <= 1.0 for q in qualities)
+    assert len(predictor.predict(cloud, top_k=3)) == 3
+    assert [p.quality for p in predictor.predict(cloud, top_k=3)] == qualities[:3]
+    with pytest.raises(InvalidCloudError, match="top_k"):
+        predictor.predict(cloud, top_k=0)
+
+
+def test_same_cloud_gives_the_same_grasps(predictor, cloud):
+    a, b = predictor.predict_arrays(cloud), predictor.predict_arrays(cloud)
+    assert np.array_equal(a.pair_poses, b.pair_poses)
+
+
+def test_translation_is_handled_exactly(predictor, cloud):
+    # The wrapper subtracts the centroid (in float64) before the network sees the cloud,
+    # so a shifted cloud gives the same network input up to float32 rounding of ~1e-7
+    # relative; grasps must move with the shift to well under a millimetre.
+    shift = np.array([0.31, -0.22, 0.05])
+    a = predictor.predict_arrays(cloud)
+    b = predictor.predict_arrays(cloud + shift)
+    assert np.allclose(b.pair_poses[..., :3, 3], a.pair_poses[..., :3, 3] + shift, atol=1e-5)
+    assert np.allclose(b.pair_poses[..., :3, :3], a.pair_poses[..., :3, :3], atol=1e-5)
+    assert np.allclose(b.quality, a.quality, atol=1e-6)
+    assert np.allclose(b.single_poses[:, :3, 3], a.single_poses[:, :3, 3] + shift, atol=1e-5)
+
+
+class _FarthestPointGrasper(nn.Module):
+    """A network that is exactly yaw-equivariant by construction: every grasp sits on the
+    input point farthest from the centroid, approaching from above, closing across the
+    horizontal direction to it. It checks the wrapper's frame handling, not learning."""
+
+    def __init__(self, config: ModelConfig):
+        super().__init__()
+        self.config = config
+
+    def forward(self, points: torch.Tensor) -> dict[str, torch.Tensor]:
+        B, K, M = points.shape[0], 4, 3
+        far = points[torch.arange(B), (points**2).sum(-1).argmax(-1)]  # (B, 3)
+        x = torch.nn.functional.normalize(torch.stack([-far[:, 1], far[:, 0], torch.zeros(B)], -1), dim=-1)
+        z = torch.tensor([0.0, 0.0, -1.0]).expand(B, 3)
+        R = torch.stack([x, torch.cross(z, x, dim=-1), z], dim=-1)  # columns x, y, z
+        return {
+            "single_translation": far[:, None].expand(B, K, 3),
+            "single_rotation": R[:, None].expand(B, K, 3, 3),
+            "single_width": torch.full((B, K), 0.05),
+            "pair_translation": far[:, None, None].expand(B, M, 2, 3),
+            "pair_rotation": R[:, None, None].expand(B, M, 2, 3, 3),
+            "pair_width": torch.full((B, M, 2), 0.05),
+            "pair_quality": torch.linspace(0.2, 0.8, M).expand(B, M),
+        }
+
+
+def test_rotated_and_translated_cloud_moves_the_grasps_with_it(cloud):
+    predictor = GraspPredictor(_FarthestPointGrasper(TINY))  # type: ignore[arg-type]
+    R, t = _yaw(0.9), np.array([0.2, -0.1, 0.0])
+    a = predictor.predict(cloud)
+    b = predictor.predict(cloud @ R.T + t)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    for pa, pb in zip(a, b):
+        expected = pa.transformed(T)
+        assert np.allclose(pb.first.pose, expected.first.pose, atol=1e-5)
+        assert np.allclose(pb.second.pose, expected.second.pose, atol=1e-5)
+        assert pb.quality == pytest.approx(pa.quality)
+    # and the grasp sits exactly on a cloud point (metres, caller's frame), one of the
+    # farthest from the centroid (the subsample may miss the very farthest)
+    position = a[0].first.position
+    assert np.linalg.norm(cloud - position, axis=1).min() < 1e-6
+    radii = np.linalg.norm(cloud - cloud.mean(0), axis=1)
+    assert np.linalg.norm(position - cloud.mean(0)) > 0.95 * radii.max()
+
+
+def test_shipped_checkpoint_is_roughly_yaw_equivariant():
+    """The trained network is not equivariant by construction; yaw augmentation teaches
+    it. Tolerance: after undoing a 90 deg yaw, the best pairs' grasp centres lie within
+    12 cm (a quarter of the board's length) of the unrotated prediction's, and closer
+    than when the rotation is not undone."""
+    if not default_checkpoint_path().is_file():
+        pytest.skip("no shipped checkpoint")
+    predictor = load_model()
+    cloud = board_object(3).cloud
+    R = _yaw(np.pi / 2)
+    centre = cloud.mean(0)
+    a = predictor.predict_arrays(cloud)
+    b = predictor.predict_arrays((cloud - centre) @ R.T + centre)
+    top = 16
+    pa = a.pair_poses[:top, :, :3, 3].reshape(-1, 3)
+    pb = b.pair_poses[:top, :, :3, 3].reshape(-1, 3)
+    undone = (pb - centre) @ R + centre
+
+    def chamfer(p, q):
+        d = np.linalg.norm(p[:, None] - q[None], axis=-1)
+        return 0.5 * (d.min(0).mean() + d.min(1).mean())
+
+    assert chamfer(pa, undone) < 0.12
+    assert chamfer(pa, undone) < chamfer(pa, pb)
+
+
+def test_load_model_by_path_and_default(tmp_path, cloud):
+    save_checkpoint(tmp_path / "tiny.pt", build_model(TINY), "tiny")
+    predictor = load_model(tmp_path / "tiny.pt")
+    assert predictor.n_points == TINY.n_points and not predictor.model.training
+    assert len(predictor.predict(cloud, top_k=2)) == 2
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_model(tmp_path / "missing.pt")
+    if default_checkpoint_path().is_file():
+        import grasping
+
+        shipped = grasping.load_model()
+        assert shipped.checkpoint["preset"] == "small"
+        assert default_checkpoint_path().stat().st_size <= 20 * 2**20
+
+
+def test_cell_grasp_prints_json(tmp_path, cloud, capsys):
+    import open3d as o3d
+
+    from cell.cli import main
+
+    save_checkpoint(tmp_path / "tiny.pt", build_model(TINY), "tiny")
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud))
+    o3d.io.write_point_cloud(str(tmp_path / "board.ply"), pcd)
+    code = main(["grasp", "--cloud", str(tmp_path / "board.ply"), "--json", "--top", "3", "--checkpoint", str(tmp_path / "tiny.pt")])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert len(result["pairs"]) == 3 and result["n_points"] == len(cloud)
+    assert np.asarray(result["pairs"][0]["first"]["pose"]).shape == (4, 4)
+    assert main(["grasp", "--cloud", str(tmp_path / "nothing.ply"), "--checkpoint", str(tmp_path / "tiny.pt")]) == 2

@@ -1,0 +1,68 @@
+"""OMPL transits: around an obstacle, densely valid, reproducible with a seed."""
+
+import numpy as np
+import pytest
+
+from planning.collision_world import CollisionWorld
+from planning.motion_planner import JOINT_LEVER, JointSpacePlanner, MotionPlanningError, densify
+from robots import robotiq_2f140 as gripper
+
+OPEN = np.full(2, gripper.MAX_OPENING)
+
+
+def wall_world(cell, q_a, q_b, half_size=0.12):
+    """A square wall of points across the left TCP's straight-line way from q_a to q_b."""
+    mid = (q_a + q_b) / 2
+    tcp = CollisionWorld(cell.config).tcp_positions(np.stack([mid - 0.01 * (q_b - q_a), mid]))[:, 0]
+    normal = (tcp[1] - tcp[0]) / np.linalg.norm(tcp[1] - tcp[0])
+    u = np.cross(normal, [0.0, 0.0, 1.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    st = np.random.default_rng(0).uniform(-half_size, half_size, (1500, 2))
+    return CollisionWorld(cell.config, tcp[1] + st[:, :1] * u + st[:, 1:] * v, voxel_size=0.02)
+
+
+def left_at(cell, q_home, position):
+    from planning.ik import solve_grasp
+
+    from .conftest import grasp_pose
+
+    T_base = np.linalg.inv(cell.config.arm("left").T_world_base) @ grasp_pose(position, [0, 0, -1], [1, 0, 0])
+    q = q_home.copy()
+    q[:6] = solve_grasp(T_base, q_ref=q_home[:6])[0]
+    return q
+
+
+def test_plans_around_a_wall_and_is_reproducible(cell, q_home):
+    a = left_at(cell, q_home, [0.0, 0.40, 0.30])
+    b = left_at(cell, q_home, [0.0, -0.05, 0.30])
+    world = wall_world(cell, a, b, half_size=0.1)
+    planner = JointSpacePlanner(world, "RRTConnect", max_tcp_step=0.01)
+    assert planner.path_collision(np.stack([a, b]), OPEN) is not None  # the straight line is blocked
+    path = planner.plan(a, b, OPEN, arms="left", time_limit=5.0, seed=7)
+    assert path.method == "RRTConnect"
+    assert np.allclose(path.waypoints[0], a) and np.allclose(path.waypoints[-1], b)
+    assert np.allclose(path.waypoints[:, 6:], a[6:])  # the right arm stayed put
+    assert planner.path_collision(path.waypoints, OPEN) is None
+    again = planner.plan(a, b, OPEN, arms="left", time_limit=5.0, seed=7)
+    assert again.waypoints.shape == path.waypoints.shape and np.allclose(again.waypoints, path.waypoints)
+
+
+def test_direct_path_when_free_and_errors_when_blocked(cell, q_home):
+    planner = JointSpacePlanner(CollisionWorld(cell.config))
+    b = q_home.copy()
+    b[6] += 0.5
+    assert planner.plan(q_home, b, OPEN).method == "direct"
+    with pytest.raises(MotionPlanningError, match="goal configuration is in collision"):
+        low = q_home.copy()
+        low[1] = 0.3  # upper arm down through the table
+        planner.plan(q_home, low, OPEN)
+
+
+def test_densify_bounds_the_gripper_step():
+    a = np.zeros(12)
+    b = np.r_[np.full(6, 0.5), np.zeros(6)]
+    dense = densify(np.stack([a, b]), 0.01)
+    steps = (np.abs(np.diff(dense, axis=0)).reshape(-1, 2, 6) * JOINT_LEVER).sum(-1).max(-1)
+    assert steps.max() <= 0.01 + 1e-12
+    assert np.allclose(dense[0], a) and np.allclose(dense[-1], b)

@@ -1,0 +1,89 @@
+"""The first-feasible-pair search and the full pick-lift plan on a box scene."""
+
+import numpy as np
+import pytest
+
+from grasping.grasp import BimanualGrasp, Grasp
+from planning import NoFeasiblePairError, PlannerOptions, plan_pick_lift, validate_plan
+from planning.pick_lift_plan import SEGMENT_NAMES
+from robots import ur5e
+
+from .conftest import BOX_CENTER, BOX_HALF, grasp_pose, side_pair
+
+
+def test_box_plan_is_complete_validated_and_within_limits(cell, box_plan, box_points, q_home):
+    plan = box_plan
+    assert [s.name for s in plan.segments] == list(SEGMENT_NAMES)
+    assert plan.q.shape == (len(plan.t), 12) and plan.qd.shape == plan.q.shape
+    assert np.allclose(np.diff(plan.t), 1 / 125.0)
+    assert np.allclose(plan.q[0], q_home) and np.allclose(plan.q[-1], q_home)
+    assert np.all(np.abs(plan.qd) <= np.tile(ur5e.QD_MAX, 2) + 1e-9)
+    assert np.all(np.abs(plan.qdd) <= np.tile(ur5e.QDD_MAX, 2) + 1e-9)
+    assert np.all((plan.q >= np.tile(ur5e.Q_MIN, 2)) & (plan.q <= np.tile(ur5e.Q_MAX, 2)))
+    # The natural assignment: the left arm (+y) takes the +y grasp.
+    assert plan.assignment == {"left": "first", "right": "second"}
+    assert [c.action for c in plan.gripper_commands] == ["open", "open", "close", "close", "open", "open"]
+    assert np.isclose(plan.gripper_commands[2].t, plan.segment("close").t0)
+    assert plan.timings["total"] > 0 and "first_feasible_pair" in plan.timings
+    validate_plan(cell, plan, box_points)  # raises if anything is off
+
+
+def test_grasps_are_reached_exactly_at_the_end_of_the_approach(cell, box_plan):
+    k = int(np.argmin(np.abs(box_plan.t - box_plan.segment("approach").t1)))
+    T_left, T_right = cell.grasp_poses(box_plan.q[k])
+    pair = box_plan.pair
+    for T, grasp in ((T_left, pair.first), (T_right, pair.second)):
+        assert np.allclose(T[:3, 3], grasp.pose[:3, 3], atol=1e-6)
+        assert np.allclose(T[:3, 2], grasp.approach, atol=1e-6)  # same approach (maybe flipped about it)
+
+
+def test_tcps_keep_their_relative_pose_during_the_lift(cell, box_plan):
+    plan = box_plan
+    t0, t1 = plan.segment("lift").t0, plan.segment("set_down").t1
+    idx = np.flatnonzero((plan.t >= t0) & (plan.t <= t1))
+    rel = []
+    heights = []
+    for k in idx:
+        T_l, T_r = cell.grasp_poses(plan.q[k])
+        rel.append(np.linalg.inv(T_l) @ T_r)
+        heights.append(T_l[2, 3])
+    rel = np.array(rel)
+    assert np.max(np.linalg.norm(rel[:, :3, 3] - rel[0, :3, 3], axis=1)) < 1e-3
+    assert np.max(np.abs(rel[:, :3, :3] - rel[0, :3, :3])) < 1e-3
+    assert np.max(heights) - heights[0] == pytest.approx(PlannerOptions().lift_height, abs=1e-3)
+
+
+def test_pair_putting_the_grippers_into_each_other_is_rejected_with_that_reason(cell, box_points, q_home):
+    top = BOX_CENTER + [0.0, 0.0, BOX_HALF[2]]
+    a = Grasp(grasp_pose(top + [0.0, 0.02, 0.0], [0, 0, -1], [1, 0, 0]), 0.13)
+    b = Grasp(grasp_pose(top - [0.0, 0.02, 0.0], [0, 0, -1], [1, 0, 0]), 0.13)
+    with pytest.raises(NoFeasiblePairError) as info:
+        plan_pick_lift(cell, [BimanualGrasp(a, b, 0.9)], box_points, q_home)
+    reasons = info.value.reasons
+    assert len(reasons) == 2  # both assignments tried
+    assert all("grippers collide with each other" in r for r in reasons), reasons
+    assert reasons[0].startswith("pair 0 (left=")
+
+
+def test_cheap_rejections_and_the_first_feasible_pair_wins(cell, box_points, q_home):
+    good = side_pair()
+    below = Grasp(grasp_pose(BOX_CENTER + [0.0, 0.0, -0.05], [0, 0, 1], [1, 0, 0]), 0.1)
+    far = Grasp(grasp_pose([0.6, 0.7, 0.3], [1, 0, 0], [0, 1, 0]), 0.1)
+    pairs = [BimanualGrasp(below, good.second, 0.99), BimanualGrasp(good.first, far, 0.95), good]
+    plan = plan_pick_lift(cell, pairs, box_points, q_home, PlannerOptions(plan_home=False))
+    assert plan.pair_index == 2
+    assert plan.segments[-1].name == "retreat"
+    text = " | ".join(plan.rejected)
+    assert "pair 0" in text and "approaches from below" in text
+    assert "pair 1" in text and ("out of reach" in text or "unreachable" in text)
+
+
+def test_bad_input_raises_planning_errors(cell, box_points, q_home):
+    from planning import PlanningError
+
+    with pytest.raises(PlanningError, match="empty"):
+        plan_pick_lift(cell, [], box_points, q_home)
+    with pytest.raises(PlanningError, match=r"\(12,\)"):
+        plan_pick_lift(cell, [side_pair()], box_points, q_home[:6])
+    with pytest.raises(PlanningError, match="planner"):
+        PlannerOptions(planner="AStar")

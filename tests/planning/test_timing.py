@@ -1,0 +1,44 @@
+"""Ruckig timing: limits hold, both arms start and stop together, straight pieces stay straight."""
+
+import numpy as np
+
+from planning.timing import JointLimits, concatenate, hold, time_curved_path, time_linear_path
+
+LIMITS = JointLimits.ur5e_pair()
+
+
+def test_linear_path_respects_limits_and_stays_on_the_lines():
+    waypoints = np.array([np.zeros(12), np.linspace(0.2, 1.5, 12), np.linspace(-0.5, 0.5, 12)])
+    path = time_linear_path(waypoints, LIMITS, rate=125.0)
+    assert np.allclose(path.q[0], waypoints[0]) and np.allclose(path.q[-1], waypoints[-1])
+    assert np.all(np.abs(path.qd) <= LIMITS.velocity * (1 + 1e-9))
+    assert np.all(np.abs(path.qdd) <= LIMITS.acceleration * (1 + 1e-9))
+    assert np.allclose(np.diff(path.t), 1 / 125.0)
+    # Every sample lies on one of the two straight pieces.
+    d = waypoints[1] - waypoints[0]
+    on_first = np.linalg.norm(np.cross(np.c_[path.q[:, :2] - waypoints[0, :2], np.zeros(len(path.q))],
+                                       np.r_[d[:2], 0.0]), axis=1) < 1e-9
+    assert on_first.sum() > 10
+    # At rest at the corner.
+    corner = np.argmin(np.linalg.norm(path.q - waypoints[1], axis=1))
+    assert np.allclose(path.qd[corner], 0.0, atol=1e-9)
+
+
+def test_curved_path_keeps_both_arms_on_one_clock_within_limits():
+    s = np.linspace(0, 1, 40)[:, None]
+    knots = np.hstack([np.sin(2 * s) * np.linspace(0.1, 0.6, 6), -np.sin(2 * s) * np.linspace(0.1, 0.6, 6)])
+    path = time_curved_path(knots, LIMITS)
+    assert np.all(np.abs(path.qd) <= LIMITS.velocity)
+    assert np.all(np.abs(path.qdd) <= LIMITS.acceleration)
+    # The right arm mirrors the left at every instant: one path parameter for both.
+    assert np.allclose(path.q[:, :6], -path.q[:, 6:], atol=1e-12)
+    assert np.allclose(path.qd[-1], 0.0) and np.allclose(path.q[-1], knots[-1])
+
+
+def test_hold_and_concatenate():
+    a = hold(np.ones(12), 0.1)
+    b = time_linear_path(np.array([np.ones(12), np.zeros(12)]), LIMITS)
+    c = concatenate([a, b])
+    assert np.isclose(c.duration, a.duration + b.duration)
+    assert np.all(np.diff(c.t) > 0)
+    assert np.allclose(c.q[len(a.t) - 1], np.ones(12))
