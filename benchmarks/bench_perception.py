@@ -30,6 +30,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from perception.errors import PerceptionError  # noqa: E402
+from perception.icp import IcpScale  # noqa: E402
 from perception.registration import RegistrationOptions, register_object  # noqa: E402
 
 
@@ -60,8 +61,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--shift", type=float, default=0.02, help="injected translation error [m]")
     parser.add_argument("--angle", type=float, default=2.0, help="injected rotation error [deg]")
     parser.add_argument("--families", default=None, help="comma-separated families (default: all)")
-    parser.add_argument("--method", default=None, help="ICP method override (symmetric, point_to_plane)")
+
     parser.add_argument("--no-noise", action="store_true", help="render ideal depth")
+    parser.add_argument("--scales", default=None, help="ICP stages 'distance:iterations,...' [m] (default: the library's)")
+    parser.add_argument("--prior", default=None, help="ICP prior 'translation_m:rotation_deg' (default: the library's)")
+    parser.add_argument("--degenerate", type=float, default=None, help="ICP: step only along directions with std below this [m]")
+    parser.add_argument("--noise", default=None, help="Kinect noise model overrides 'field=value,...' (e.g. field_max=0)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
 
@@ -72,11 +77,27 @@ def main(argv: list[str] | None = None) -> int:
     from sim_cell.objects import FAMILIES, make_object
     from sim_cell.placement import random_table_pose
 
+    if args.noise:
+        import functools
+
+        import sim_cell.kinect
+        from sim_cell.kinect_noise import KinectNoiseModel
+
+        overrides = {k: float(v) for k, v in (item.split("=") for item in args.noise.split(","))}
+        sim_cell.kinect.KinectNoiseModel = functools.partial(KinectNoiseModel, **overrides)
+        sim_cell.kinect._KINECTS.clear()
+
     cell = load_cell_config()
     families = args.families.split(",") if args.families else list(FAMILIES)
     options = RegistrationOptions()
-    if args.method:
-        options = replace(options, icp_method=args.method)
+    if args.scales:
+        stages = tuple(IcpScale(float(d), int(n)) for d, n in (item.split(":") for item in args.scales.split(",")))
+        options = replace(options, icp_scales=stages)
+    if args.degenerate:
+        options = replace(options, icp_prior=options.icp_prior._replace(degenerate_std=args.degenerate))
+    if args.prior:
+        t, r = (float(x) for x in args.prior.split(":"))
+        options = replace(options, icp_prior=options.icp_prior._replace(translation=t, rotation=float(np.deg2rad(r))))
     rng = np.random.default_rng(args.seed)
     rows = []
     for i in range(args.scenes):

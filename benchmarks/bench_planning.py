@@ -230,10 +230,11 @@ def bench_scenes(n_scenes: int = 50, exhaustive: bool = True) -> None:
         name, points, pairs, source = scene(index, cell)
         sources[source] += 1
         row = {"name": name, "pairs": len(pairs)}
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             plan = plan_pick_lift(cell, pairs, points, q0, fast)
             row.update(found=True, rank=plan.pair_index, first=plan.timings["first_feasible_pair"],
+                       cpu=time.process_time() - c0,
                        total=plan.timings["total"], screen=plan.timings.get("screen", 0.0),
                        motion=plan.timings.get("motion", 0.0), validation=plan.timings.get("validation", 0.0))
             reasons.update(_category(r) for r in plan.rejected)
@@ -261,7 +262,8 @@ def bench_scenes(n_scenes: int = 50, exhaustive: bool = True) -> None:
         first = np.array([r["first"] for r in found])
         total = np.array([r["total"] for r in found])
         print(f"time to first feasible pair: median {np.median(first) * 1000:.0f} ms  (p90 {np.percentile(first, 90) * 1000:.0f} ms)")
-        print(f"time to full validated plan: median {np.median(total) * 1000:.0f} ms  (p90 {np.percentile(total, 90) * 1000:.0f} ms)")
+        print(f"time to full validated plan: median {np.median(total) * 1000:.0f} ms  (p90 {np.percentile(total, 90) * 1000:.0f} ms)"
+              f"  CPU time median {np.median([r['cpu'] for r in found]) * 1000:.0f} ms")
         for key in ("screen", "motion", "validation"):
             print(f"  {key:10s} median {np.median([r[key] for r in found]) * 1000:.0f} ms")
         print(f"rank of the chosen pair: median {np.median([r['rank'] for r in found]):.0f}")

@@ -126,7 +126,7 @@ def make_grasp_source(setup: DryRunSetup, scene: SimScene) -> Callable[[np.ndarr
     if source == "model":
         return ModelGraspSource(setup.checkpoint)
     if source == "analytic":
-        return analytic_source_for(scene.obj, scene.world.object_pose(), seed=setup.seed)
+        return analytic_source_for(scene.obj, scene.world.object_pose(), scene.cell.config, seed=setup.seed)
     raise RoutineError(f"grasp source {source!r} does not exist. Available: 'auto', 'model', 'analytic'")
 
 

@@ -25,7 +25,7 @@ import hashlib
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
@@ -33,13 +33,18 @@ import numpy as np
 
 from cell.errors import EvaluationError
 from grasping.grasp import BimanualGrasp
+from sim_cell.grasp_trial import TrialParams
 
 METHODS: tuple[str, ...] = ("bigraspformer", "analytic", "distance", "approach", "random")
 TOP_SUCCESS = (0.01, 0.30, 0.50)
 TOP_DIVERSITY = (0.30, 0.50)
-DEFAULT_MAX_TRIALS = 96
+DEFAULT_MAX_TRIALS = 128
 TEST_SEED_OFFSET = 1_000_000  # procedural test objects use seeds far from training seeds
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
+EVAL_PARAMS = TrialParams(timestep=0.004, lift_height=0.1, lift_speed=0.2, hold_time=0.5)
+"""`cell eval`'s trial parameters: the full protocol, shortened to fit the 30-minute budget
+(4 ms step, 10 cm lift at 0.2 m/s, 0.5 s hold; 1.4 s simulated instead of 3.4 s).
+`benchmarks/bench_trials.py` measures its speed and agreement with `TrialParams()`."""
 
 
 # -- ranks --------------------------------------------------------------------------------
@@ -404,7 +409,7 @@ class EvalSettings:
     n_single: int = 256
     seed: int = 0
     diversity_points: int = 2048
-    params: dict = field(default_factory=dict)
+    params: dict = field(default_factory=dict)  # overrides of EVAL_PARAMS' fields
 
     def key(self) -> str:
         return hashlib.sha1(json.dumps(asdict(self), sort_keys=True, default=str).encode()).hexdigest()[:12]
@@ -456,7 +461,7 @@ def evaluate(
         progress: called with a label after each (object, method, condition).
         warn: called with a message when a method is dropped.
     """
-    from sim_cell.grasp_trial import CONDITIONS, TrialParams, TrialRunner
+    from sim_cell.grasp_trial import CONDITIONS, TrialRunner
 
     unknown = [m for m in methods if m not in METHODS]
     if unknown or not methods:
@@ -466,19 +471,19 @@ def evaluate(
         raise EvaluationError(f"unknown conditions {bad}. Available conditions: {list(CONDITIONS)}")
     if settings.n_pairs < 1:
         raise EvaluationError(f"--pairs {settings.n_pairs} must be at least 1")
-    params = TrialParams(**settings.params)
+    params = replace(EVAL_PARAMS, **settings.params)
     key = settings.key()
     done = {r.key: r for r in read_records(out)} if out is not None else {}
     records: list[EvalRecord] = []
     network: NetworkMethod | None = None
     methods = list(methods)
-    if "bigraspformer" in methods:
-        try:
-            network = NetworkMethod(checkpoint)
-        except MethodUnavailable as error:
-            warn(str(error))
-            methods.remove("bigraspformer")
-    with TrialRunner(workers) as runner:
+    with TrialRunner(workers) as runner:  # workers fork before torch is loaded here
+        if "bigraspformer" in methods:
+            try:
+                network = NetworkMethod(checkpoint)
+            except MethodUnavailable as error:
+                warn(str(error))
+                methods.remove("bigraspformer")
         for index, factory in enumerate(object_factories):
             label = getattr(factory, "label", str(index))
             obj = None

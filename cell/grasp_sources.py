@@ -14,6 +14,8 @@ import numpy as np
 
 from cell.errors import RoutineError
 from grasping.grasp import BimanualGrasp
+from robots import robotiq_2f140 as gripper
+from robots import ur5e
 
 GRASP_SOURCES: tuple[str, ...] = ("model", "analytic")
 
@@ -45,7 +47,12 @@ class AnalyticGraspSource:
     For the simulated cell (the mesh and centre of mass are the simulator's truth) and
     for tests: the routine can run end to end without a trained network.
 
+    Before pairing, single grasps the cell cannot use are dropped (`deployable`): ones
+    that approach from below the horizontal, whose gripper would dip into the table, or
+    that lie beyond both shoulders' reach.
+
     mesh_world: trimesh in the world frame; com_world (3,) [m].
+    shoulders: (2, 3) [m] shoulder positions of the arms (None: no reach filter).
     """
 
     mesh_world: Any
@@ -53,6 +60,25 @@ class AnalyticGraspSource:
     n_grasps: int = 256
     n_pairs: int = 512
     seed: int = 0
+    shoulders: np.ndarray | None = None
+    reach: float = 0.9  # [m] shoulder to grasp origin
+    max_approach_z: float = 0.2  # approach z component; > 0 means from below
+    table_clearance: float = 0.005  # [m] lowest gripper box corner above the table top
+
+    def deployable(self, poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
+        """(N,) mask of grasps (N, 4, 4), (N,) the cell can execute (see class doc)."""
+        keep = poses[:, 2, 2] <= self.max_approach_z
+        lowest = np.full(len(poses), np.inf)
+        signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T  # (8, 3)
+        for i, (T, w) in enumerate(zip(poses, widths)):
+            for box in gripper.collision_boxes(float(w)):
+                corners = (signs * box.half_extents) @ box.T_grasp_box[:3, :3].T + box.T_grasp_box[:3, 3]
+                lowest[i] = min(lowest[i], float(np.min(corners @ T[2, :3] + T[2, 3])))
+        keep &= lowest >= self.table_clearance
+        if self.shoulders is not None:
+            d = np.linalg.norm(poses[:, None, :3, 3] - np.asarray(self.shoulders)[None], axis=-1)  # (N, 2)
+            keep &= d.min(axis=1) <= self.reach
+        return keep
 
     def __call__(self, points: np.ndarray) -> list[BimanualGrasp]:
         from grasping.baselines import analytic_pairs
@@ -62,13 +88,23 @@ class AnalyticGraspSource:
         sampled = sample_antipodal(self.mesh_world, self.n_grasps, rng)
         if len(sampled) < 2:
             return []
+        keep = np.flatnonzero(self.deployable(sampled.grasps.poses, sampled.grasps.widths))
+        if keep.size < 2:
+            return []
+        sampled = sampled.select(keep)
         return analytic_pairs(sampled.grasps, np.asarray(self.com_world, float), sampled.contacts, sampled.normals, self.n_pairs)
 
 
-def analytic_source_for(obj: Any, T_world_object: np.ndarray, seed: int = 0) -> AnalyticGraspSource:
-    """The analytic source for a `SimObject` at `T_world_object`."""
+def shoulder_positions(cell_config: Any) -> np.ndarray:
+    """(2, 3) [m] the arms' shoulder joints (base + the first DH offset), left then right."""
+    return np.array([(arm.T_world_base @ np.array([0.0, 0.0, ur5e.DH_D[0], 1.0]))[:3] for arm in cell_config.arms])
+
+
+def analytic_source_for(obj: Any, T_world_object: np.ndarray, cell_config: Any = None, seed: int = 0) -> AnalyticGraspSource:
+    """The analytic source for a `SimObject` at `T_world_object` in the cell `cell_config`."""
     T = np.asarray(T_world_object, float)
-    return AnalyticGraspSource(obj.mesh_in_world(T), T[:3, :3] @ obj.com + T[:3, 3], seed=seed)
+    shoulders = None if cell_config is None else shoulder_positions(cell_config)
+    return AnalyticGraspSource(obj.mesh_in_world(T), T[:3, :3] @ obj.com + T[:3, 3], seed=seed, shoulders=shoulders)
 
 
 def model_checkpoint_available(checkpoint: str | Path | None = None) -> bool:

@@ -147,6 +147,17 @@ class PickLiftRoutine:
 
     # ------------------------------------------------------------------ stages
     def _home(self) -> None:
+        q_now = self.hardware.joint_positions()
+        for a in np.linspace(0.0, 1.0, 25):  # the straight joint-space homing line must be free
+            q = (1 - a) * q_now + a * self.cell.q_home
+            hits = self.cell.collisions(q)
+            if hits:
+                raise _Abort(
+                    "home",
+                    "home_blocked",
+                    f"the straight move home would collide ({hits[0][0]} / {hits[0][1]} at {100 * a:.0f}% of the way); "
+                    "jog the arms clear first",
+                )
         result = self.hardware.move_to(self.cell.q_home, self.options.home_speed_scale)
         if not result.completed:
             raise _Abort("home", "arm_stopped", result.describe())
@@ -301,6 +312,8 @@ class PickLiftRoutine:
         """Bring the cell to a safe state after `abort`; returns a description of it."""
         hw = self.hardware
         hw.stop()
+        if abort.fault == "home_blocked":
+            return "nothing moved"
         if abort.fault == "arm_stopped":
             faults = hw.faults()
             self._event(f"arms stopped; faults: {faults or 'none'}")
@@ -355,8 +368,8 @@ class PickLiftRoutine:
 
         try:
             if opts.execute:
-                self._stage("home", self._home)
                 moved = True
+                self._stage("home", self._home)
             frames = self._stage("capture", self._capture)
             cloud = self._stage("perceive", lambda: self._perceive(frames))
             points = np.asarray(cloud.points)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
@@ -202,7 +203,10 @@ def meshcat_visualizer() -> Iterator[Any]:
 
     meshcat 0.3.2's `Visualizer.close()` raises, so the server process is terminated.
     """
-    import meshcat
+    with warnings.catch_warnings():  # meshcat's server module imports a deprecated pyzmq module
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import meshcat
+        import meshcat.servers.zmqserver  # noqa: F401
 
     with contextlib.redirect_stdout(io.StringIO()):  # it prints its URL
         vis = meshcat.Visualizer()

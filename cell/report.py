@@ -30,6 +30,7 @@ STAGES: tuple[str, ...] = (
 """The routine's stages in order; `Report.failure_stage` is one of them."""
 
 FAULTS: tuple[str, ...] = (
+    "home_blocked",  # the straight move home would collide: nothing moved
     "camera_empty",  # a camera returned no depth
     "perception_failed",  # no object could be registered from the clouds
     "no_grasps",  # the grasp source proposed nothing

@@ -70,28 +70,30 @@ def pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
     )
 
 
-def camera_points(frame: Frame, stride: int = 1) -> np.ndarray:
-    """(M, 3) points of the valid pixels in the camera frame [m] (depth is along the optical axis).
-
-    stride: use every `stride`-th pixel along rows and columns (1 = all).
-    """
+def valid_pixels(frame: Frame, stride: int = 1) -> np.ndarray:
+    """Flat (row-major) indices of the valid pixels, every `stride`-th row and column (1 = all)."""
     if not isinstance(stride, int) or stride < 1:
         raise CaptureError(f"pixel stride must be a positive integer, got {stride!r}")
-    depth = frame.depth
+    flat = frame.depth.reshape(-1)
     if stride == 1:
-        flat = depth.reshape(-1)
-        valid = np.flatnonzero(flat > 0)
+        pixels = np.flatnonzero(flat > 0)
     else:
-        rows = np.arange(0, depth.shape[0], stride)
-        cols = np.arange(0, depth.shape[1], stride)
-        pixel = (rows[:, None] * depth.shape[1] + cols[None, :]).reshape(-1)  # (K,) row-major
-        flat = depth.reshape(-1)
-        valid = pixel[flat[pixel] > 0]
-    if valid.size == 0:
-        if not np.any(depth > 0):
-            raise CaptureError(f"camera {frame.camera_name!r}: depth image has no valid pixel (all zero)")
-        return np.zeros((0, 3))
-    return pixel_rays(frame.intrinsics)[valid] * flat[valid, None]
+        h, w = frame.depth.shape
+        grid = (np.arange(0, h, stride)[:, None] * w + np.arange(0, w, stride)[None, :]).reshape(-1)
+        pixels = grid[flat[grid] > 0]
+    if pixels.size == 0 and not np.any(flat > 0):
+        raise CaptureError(f"camera {frame.camera_name!r}: depth image has no valid pixel (all zero)")
+    return pixels
+
+
+def camera_points(frame: Frame, stride: int = 1, pixels: np.ndarray | None = None) -> np.ndarray:
+    """(M, 3) points of the valid pixels in the camera frame [m] (depth is along the optical axis).
+
+    stride: use every `stride`-th pixel along rows and columns; pixels: or these flat indices.
+    """
+    if pixels is None:
+        pixels = valid_pixels(frame, stride)
+    return pixel_rays(frame.intrinsics)[pixels] * frame.depth.reshape(-1)[pixels, None]
 
 
 def world_points(frame: Frame, T_correction: np.ndarray | None = None, stride: int = 1) -> np.ndarray:
@@ -104,6 +106,22 @@ def world_points(frame: Frame, T_correction: np.ndarray | None = None, stride: i
     return p_camera @ T[:3, :3].T + T[:3, 3]
 
 
+def project(points_world: np.ndarray, frame: Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pixel coordinates (u, v) [px] and depth z [m] of (N, 3) cell-frame points in `frame`'s camera.
+
+    Applies the camera's distortion, if any. Points behind the camera get z <= 0.
+    """
+    T = frame.T_world_camera
+    p = (points_world - T[:3, 3]) @ T[:3, :3]  # (N, 3) camera frame
+    z = p[:, 2]
+    safe = np.where(z > 1e-9, z, 1e-9)
+    x, y = p[:, 0] / safe, p[:, 1] / safe
+    K = frame.intrinsics
+    if K.distortion is not None and np.any(np.asarray(K.distortion) != 0):
+        x, y = _distort(x, y, np.asarray(K.distortion, dtype=np.float64).ravel())
+    return K.fx * x + K.cx, K.fy * y + K.cy, z
+
+
 def crop_to_box(points: np.ndarray, box_min: np.ndarray, box_max: np.ndarray) -> np.ndarray:
     """The (K, 3) subset of `points` inside the axis-aligned box [box_min, box_max] [m]."""
     inside = np.all((points >= box_min) & (points <= box_max), axis=1)
@@ -111,11 +129,14 @@ def crop_to_box(points: np.ndarray, box_min: np.ndarray, box_max: np.ndarray) ->
 
 
 def workspace_points(
-    frame: Frame,
-    workspace_min: np.ndarray,
-    workspace_max: np.ndarray,
-    T_correction: np.ndarray | None = None,
-    stride: int = 1,
-) -> np.ndarray:
-    """Back-project `frame` into the cell frame and keep what lies in the workspace box, (K, 3) [m]."""
-    return crop_to_box(world_points(frame, T_correction, stride), workspace_min, workspace_max)
+    frame: Frame, workspace_min: np.ndarray, workspace_max: np.ndarray, stride: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
+    """Back-project `frame` into the cell frame and keep what lies in the workspace box.
+
+    Returns the (K, 3) points [m] and their (K,) flat pixel indices.
+    """
+    pixels = valid_pixels(frame, stride)
+    T = frame.T_world_camera
+    points = camera_points(frame, pixels=pixels) @ T[:3, :3].T + T[:3, 3]
+    inside = np.all((points >= workspace_min) & (points <= workspace_max), axis=1)
+    return points[inside], pixels[inside]

@@ -1,61 +1,77 @@
-"""Multi-scale robust ICP (Open3D) refining one camera's object cloud against another's.
+"""Projective point-to-plane ICP refining the second camera against the reference camera.
 
 Both clouds are already in the cell frame through the calibrated extrinsics, so ICP only
-corrects the calibration error: it starts from the given guess (identity, or the table
-planes' alignment) and runs coarse to fine, each stage on clouds voxel-thinned to its own
-resolution with a shrinking correspondence distance (5 -> 2 -> 1 cm) and a Tukey kernel
-as wide as that distance, so only what both cameras see pulls.
+corrects the calibration error, coarse to fine (correspondence distance 5 -> 2 -> 1 cm).
 
-Why symmetric point-to-plane by default: two cameras facing each other share little of
-the object (its top, its edges, faces seen edge-on). Most of that is horizontal, so plain
-point-to-plane (residual along the target normal only) barely observes x, y and yaw and
-its 6x6 solve jumps along them (measured: 90 deg flips on square box tops). The symmetric
-objective (residual along the sum of both normals, Rusinkiewicz 2019) uses the edges
-where the two views' normals differ and stays put; `method="point_to_plane"` is kept for
-comparison in the benchmark.
+Why projective association and not nearest neighbours: the two cameras face each other
+and share little of the object (its top, faces seen edge-on, thin parts). Measured on the
+simulated Kinects, nearest-neighbour ICP (Open3D point-to-plane or symmetric) pairs
+points of different parts that happen to lie close (a leg's front with the seat edge, the
+two sides of a board) and slides 1-4 cm away from a perfect calibration. Here each
+second-camera point is projected into the reference camera's image and paired with the
+reference point seen through that pixel: a pair exists only where the reference camera
+sees the same surface (depth within the correspondence distance, normals within 45 deg),
+which is exactly the overlap region. It is also O(N), no k-d tree.
+
+Each Gauss-Newton step minimises  sum_i w_i (n_i . (T p_i - q_i))^2 / noise^2 + prior(T):
+w_i is a Tukey weight as wide as the stage's distance; the prior (a Gaussian on the twist
+of T about the object centre, 1 sigma = `translation`, `rotation`) keeps T near the
+calibrated extrinsics in directions the shared surfaces do not observe (for two facing
+cameras these are horizontal sliding and yaw when the shared part is a flat top).
 """
 
 from __future__ import annotations
 
-from typing import Literal, NamedTuple, Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 import open3d as o3d
-from scipy.spatial import cKDTree
 
+from perception.backproject import project
 from perception.errors import IcpConvergenceError
-
-reg = o3d.pipelines.registration
-IcpMethod = Literal["regularised", "symmetric", "point_to_plane"]
-METHODS: tuple[str, ...] = ("regularised", "symmetric", "point_to_plane")
+from perception.frame import Frame
 
 
 class IcpScale(NamedTuple):
-    """One ICP stage: voxel size [m], max correspondence distance [m], max iterations."""
+    """One ICP stage: max correspondence distance [m] and max iterations."""
 
-    voxel_size: float
     max_distance: float
     iterations: int
 
 
-DEFAULT_SCALES: tuple[IcpScale, ...] = (
-    IcpScale(0.012, 0.05, 15),
-    IcpScale(0.008, 0.02, 15),
-    IcpScale(0.005, 0.01, 15),
-)
+DEFAULT_SCALES: tuple[IcpScale, ...] = (IcpScale(0.05, 10), IcpScale(0.02, 10), IcpScale(0.01, 15))
+
+
+class IcpPrior(NamedTuple):
+    """Weights of the ICP objective.
+
+    noise: std of a point-to-plane residual [m]; translation / rotation: 1 sigma of the
+    extrinsic error [m], [rad]; min_normal_cos: pairs whose outward normals differ more
+    are not the same surface; length: [m] that turns a rotation into a motion when the
+    observability of the fit is reported.
+    """
+
+    noise: float = 0.002
+    translation: float = 0.03
+    rotation: float = float(np.deg2rad(3.0))
+    min_normal_cos: float = float(np.cos(np.deg2rad(45.0)))
+    length: float = 0.3
+    degenerate_std: float | None = None
 
 
 class IcpResult(NamedTuple):
     """The correction (4, 4) mapping source points onto the target (cell frame) and its fit.
 
-    fitness: fraction of source points with a target point within the final distance;
-    rmse: RMS distance of those pairs [m]; n_correspondences.
+    fitness: fraction of source points paired at the final distance; rmse: RMS of their
+    point-to-plane residuals [m]; n_correspondences; weakest_std: how well the data pins
+    the least observed motion [m] (rotations counted as motion at `IcpPrior.length`).
     """
 
     transformation: np.ndarray
     fitness: float
     rmse: float
     n_correspondences: int
+    weakest_std: float
 
 
 def point_cloud(points: np.ndarray, normals: np.ndarray | None = None) -> o3d.geometry.PointCloud:
@@ -64,28 +80,6 @@ def point_cloud(points: np.ndarray, normals: np.ndarray | None = None) -> o3d.ge
     if normals is not None:
         pcd.normals = o3d.utility.Vector3dVector(np.ascontiguousarray(normals, dtype=np.float64))
     return pcd
-
-
-def _thinned(pcd: o3d.geometry.PointCloud, voxel_size: float) -> o3d.geometry.PointCloud:
-    thin = pcd.voxel_down_sample(voxel_size)
-    thin.normalize_normals()  # voxel thinning averages the normals
-    return thin
-
-
-class IcpPrior(NamedTuple):
-    """How the regularised ICP weighs data and calibration.
-
-    noise: std of a point-to-plane residual [m]; tangential: std of the in-plane offset
-    of a matched pair [m] (uses the outline of faces both cameras see; inf = pure
-    point-to-plane); translation / rotation: 1 sigma of the extrinsic error [m], [rad];
-    min_normal_cos: pairs whose outward normals differ by more are not the same surface.
-    """
-
-    noise: float = 0.002
-    tangential: float = 0.01
-    translation: float = 0.03
-    rotation: float = np.deg2rad(3.0)
-    min_normal_cos: float = float(np.cos(np.deg2rad(45.0)))
 
 
 def _skew_rows(a: np.ndarray) -> np.ndarray:
@@ -113,108 +107,6 @@ def rotation_to_vector(R: np.ndarray) -> np.ndarray:
     return axis / 2.0 if angle < 1e-9 else axis * (angle / (2.0 * np.sin(angle)))
 
 
-def _regularised_icp(
-    source: o3d.geometry.PointCloud,
-    target: o3d.geometry.PointCloud,
-    T: np.ndarray,
-    scales: Sequence[IcpScale],
-    prior: IcpPrior,
-    pivot: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Gauss-Newton on  sum_i w_i e_i^T I_i e_i + prior(T)  (see the module docstring).
-
-    e_i = T p_i - q_i for compatible nearest pairs, I_i = n n^T / noise^2 +
-    (1 - n n^T) / tangential^2 with the target normal n, w_i Tukey on n . e_i; the prior
-    is a Gaussian on the twist of T about `pivot` (identity = the calibrated extrinsics).
-    Returns T and the final pairs' (point-to-plane residuals, source indices).
-    """
-    P = np.concatenate([np.full(3, 1.0 / prior.rotation**2), np.full(3, 1.0 / prior.translation**2)])
-    a, b = 1.0 / prior.noise**2, 1.0 / prior.tangential**2
-    residual, matched = np.zeros(0), np.zeros(0, dtype=int)
-    for scale in scales:
-        src, tgt = _thinned(source, scale.voxel_size), _thinned(target, scale.voxel_size)
-        p0, n0 = np.asarray(src.points), np.asarray(src.normals)
-        q, m = np.asarray(tgt.points), np.asarray(tgt.normals)
-        tree = cKDTree(q)
-        c = scale.max_distance
-        for _ in range(scale.iterations):
-            p, n = p0 @ T[:3, :3].T + T[:3, 3], n0 @ T[:3, :3].T
-            distance, index = tree.query(p, k=1, distance_upper_bound=c)
-            found = np.flatnonzero(np.isfinite(distance))
-            pair = index[found]
-            keep = np.einsum("ij,ij->i", n[found], m[pair]) >= prior.min_normal_cos
-            found, pair = found[keep], pair[keep]
-            if len(found) < 6:
-                break
-            e = p[found] - q[pair]  # (K, 3)
-            normal = m[pair]
-            r = np.einsum("ij,ij->i", normal, e)
-            w = np.where(np.abs(r) < c, (1.0 - (r / c) ** 2) ** 2, 0.0)  # Tukey, width = this scale's distance
-            info = (a - b) * normal[:, :, None] * normal[:, None, :] + b * np.eye(3)  # (K, 3, 3)
-            info *= w[:, None, None]
-            J = np.concatenate([-_skew_rows(p[found] - pivot), np.broadcast_to(np.eye(3), (len(found), 3, 3))], axis=2)
-            JtI = np.einsum("kai,kab->kib", J, info)  # (K, 6, 3)
-            current = np.concatenate([rotation_to_vector(T[:3, :3]), T[:3, :3] @ pivot + T[:3, 3] - pivot])
-            H = np.einsum("kib,kbj->ij", JtI, J) + np.diag(P)
-            g = np.einsum("kib,kb->i", JtI, e) + P * current
-            xi = -np.linalg.solve(H, g)  # (rotation vector, shift of the pivot)
-            step = np.eye(4)
-            step[:3, :3] = rotation_from_vector(xi[:3])
-            step[:3, 3] = xi[3:] + pivot - step[:3, :3] @ pivot
-            T = step @ T
-            residual, matched = r, found
-            if np.linalg.norm(xi[:3]) < 1e-6 and np.linalg.norm(xi[3:]) < 1e-6:
-                break
-    return T, residual, matched
-
-
-def refine_alignment(
-    source: np.ndarray,
-    source_normals: np.ndarray,
-    target: np.ndarray,
-    target_normals: np.ndarray,
-    T_init: np.ndarray | None = None,
-    scales: Sequence[IcpScale] = DEFAULT_SCALES,
-    method: IcpMethod = "regularised",
-    prior: IcpPrior = IcpPrior(),
-    pivot: np.ndarray | None = None,
-) -> IcpResult:
-    """ICP of (N, 3) `source` onto (M, 3) `target` (cell frame [m]), coarse to fine.
-
-    Normals are (N, 3) / (M, 3), unit, oriented outward. Returns the transform mapping
-    source points onto the target, with fitness and rmse at the finest scale.
-    """
-    if len(scales) == 0:
-        raise IcpConvergenceError("ICP needs at least one scale (voxel size, max distance, iterations), got none")
-    if method not in METHODS:
-        raise IcpConvergenceError(f"ICP method {method!r} does not exist. Available methods: {list(METHODS)}")
-    if len(source) < 6 or len(target) < 6:
-        raise IcpConvergenceError(f"ICP needs at least 6 points per cloud, got {len(source)} and {len(target)}")
-    T = np.eye(4) if T_init is None else np.asarray(T_init, dtype=np.float64).copy()
-    source_pcd, target_pcd = point_cloud(source, source_normals), point_cloud(target, target_normals)
-    if method == "regularised":
-        pivot = np.mean(target, axis=0) if pivot is None else np.asarray(pivot, dtype=np.float64)
-        T, residual, matched = _regularised_icp(source_pcd, target_pcd, T, scales, prior, pivot)
-        n_source = len(_thinned(source_pcd, scales[-1].voxel_size).points)
-        rmse = float(np.sqrt(np.mean(residual**2))) if len(residual) else float("inf")
-        return IcpResult(T, len(matched) / max(n_source, 1), rmse, len(matched))
-    result = reg.RegistrationResult()
-    for scale in scales:
-        src, tgt = _thinned(source_pcd, scale.voxel_size), _thinned(target_pcd, scale.voxel_size)
-        loss = reg.TukeyLoss(k=scale.max_distance)
-        criteria = reg.ICPConvergenceCriteria(relative_fitness=1e-6, relative_rmse=1e-6, max_iteration=scale.iterations)
-        if method == "symmetric":
-            result = reg.registration_symmetric_icp(
-                src, tgt, scale.max_distance, T, reg.TransformationEstimationSymmetric(loss), criteria
-            )
-        else:
-            result = reg.registration_icp(
-                src, tgt, scale.max_distance, T, reg.TransformationEstimationPointToPlane(loss), criteria
-            )
-        T = np.asarray(result.transformation).copy()
-    return IcpResult(T, float(result.fitness), float(result.inlier_rmse), len(result.correspondence_set))
-
-
 def rotation_angle(T: np.ndarray) -> float:
     """Rotation angle of the (4, 4) or (3, 3) transform [rad]."""
     return float(np.arccos(np.clip((np.trace(T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
@@ -223,6 +115,97 @@ def rotation_angle(T: np.ndarray) -> float:
 def displacement_at(T: np.ndarray, point: np.ndarray) -> float:
     """How far the (4, 4) transform moves `point` (3,) [m]."""
     return float(np.linalg.norm(T[:3, :3] @ point + T[:3, 3] - point))
+
+
+class ProjectiveTarget:
+    """The reference camera's object points, looked up by pixel.
+
+    points, normals: (M, 3) cell frame; pixels: (M,) flat pixel index of each point in
+    `frame`'s depth image; stride: the pixel grid the points were taken on.
+    """
+
+    def __init__(self, points: np.ndarray, normals: np.ndarray, pixels: np.ndarray, frame: Frame, stride: int) -> None:
+        self.points, self.normals, self.frame, self.stride = points, normals, frame, stride
+        h, w = frame.depth.shape
+        self.lookup = np.full(h * w, -1, dtype=np.int64)
+        self.lookup[pixels] = np.arange(len(pixels))
+
+    def pair(self, p: np.ndarray, n: np.ndarray, max_distance: float, min_normal_cos: float) -> tuple[np.ndarray, np.ndarray]:
+        """Indices (source, target) of the pairs: same pixel, within `max_distance`, compatible normals."""
+        h, w = self.frame.depth.shape
+        u, v, z = project(p, self.frame)
+        s = self.stride
+        col, row = np.rint(u / s).astype(np.int64) * s, np.rint(v / s).astype(np.int64) * s
+        inside = (z > 0) & (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        src = np.flatnonzero(inside)
+        tgt = self.lookup[row[src] * w + col[src]]
+        seen = tgt >= 0
+        src, tgt = src[seen], tgt[seen]
+        close = np.einsum("ij,ij->i", p[src] - self.points[tgt], p[src] - self.points[tgt]) < max_distance**2
+        src, tgt = src[close], tgt[close]
+        facing = np.einsum("ij,ij->i", n[src], self.normals[tgt]) >= min_normal_cos
+        return src[facing], tgt[facing]
+
+
+def refine_alignment(
+    source: np.ndarray,
+    source_normals: np.ndarray,
+    target: ProjectiveTarget,
+    pivot: np.ndarray,
+    T_init: np.ndarray | None = None,
+    scales: Sequence[IcpScale] = DEFAULT_SCALES,
+    prior: IcpPrior = IcpPrior(),
+) -> IcpResult:
+    """Projective point-to-plane ICP of (N, 3) `source` (normals (N, 3)) onto `target`.
+
+    pivot: (3,) [m], centre of the twist and of the prior (the object centre). Returns the
+    cell-frame transform mapping source points onto the target surfaces.
+    """
+    if len(scales) == 0:
+        raise IcpConvergenceError("ICP needs at least one scale (max distance, iterations), got none")
+    if len(source) < 6 or len(target.points) < 6:
+        raise IcpConvergenceError(f"ICP needs at least 6 points per cloud, got {len(source)} and {len(target.points)}")
+    T = np.eye(4) if T_init is None else np.asarray(T_init, dtype=np.float64).copy()
+    P = np.concatenate([np.full(3, 1.0 / prior.rotation**2), np.full(3, 1.0 / prior.translation**2)])
+    weight_scale = 1.0 / prior.noise**2
+    H_data = np.zeros((6, 6))
+    for scale in scales:
+        c = scale.max_distance
+        for _ in range(scale.iterations):
+            p, n = source @ T[:3, :3].T + T[:3, 3], source_normals @ T[:3, :3].T
+            src, tgt = target.pair(p, n, c, prior.min_normal_cos)
+            if len(src) < 6:
+                break
+            normal = target.normals[tgt]
+            r = np.einsum("ij,ij->i", normal, p[src] - target.points[tgt])  # (K,) point-to-plane
+            w = np.where(np.abs(r) < c, (1.0 - (r / c) ** 2) ** 2, 0.0) * weight_scale  # Tukey
+            J = np.concatenate([np.cross(p[src] - pivot, normal), normal], axis=1)  # (K, 6): d r / d (w, v)
+            H_data = (J * w[:, None]).T @ J
+            g = (J * w[:, None]).T @ r
+            current = np.concatenate([rotation_to_vector(T[:3, :3]), T[:3, :3] @ pivot + T[:3, 3] - pivot])
+            if prior.degenerate_std is None:
+                xi = -np.linalg.solve(H_data + np.diag(P), g + P * current)  # (rotation vector, pivot shift)
+            else:  # step only along directions the data pins to within degenerate_std
+                S = np.concatenate([np.full(3, prior.length), np.ones(3)])
+                values, vectors = np.linalg.eigh(H_data / np.outer(S, S))
+                seen = 1.0 / np.sqrt(np.maximum(values, 1e-30)) <= prior.degenerate_std
+                coeff = np.where(seen, -(vectors.T @ (g / S)) / np.maximum(values, 1e-30), 0.0)
+                xi = (vectors @ coeff) / S
+            step = np.eye(4)
+            step[:3, :3] = rotation_from_vector(xi[:3])
+            step[:3, 3] = xi[3:] + pivot - step[:3, :3] @ pivot
+            T = step @ T
+            if np.linalg.norm(xi[:3]) * prior.length < 1e-6 and np.linalg.norm(xi[3:]) < 1e-6:
+                break
+    p, n = source @ T[:3, :3].T + T[:3, 3], source_normals @ T[:3, :3].T
+    final = scales[-1].max_distance
+    src, tgt = target.pair(p, n, final, prior.min_normal_cos)
+    r = np.einsum("ij,ij->i", target.normals[tgt], p[src] - target.points[tgt])
+    rmse = float(np.sqrt(np.mean(r**2))) if len(r) else float("inf")
+    S = np.concatenate([np.full(3, prior.length), np.ones(3)])
+    values = np.linalg.eigvalsh(H_data / np.outer(S, S))
+    weakest = float(1.0 / np.sqrt(max(values[0], 1e-30)))
+    return IcpResult(T, len(src) / len(source), rmse, len(src), weakest)
 
 
 def check_convergence(

@@ -24,10 +24,18 @@ import numpy as np
 from perception.backproject import workspace_points
 from perception.errors import NoObjectError, RegistrationError
 from perception.frame import Frame
-from perception.icp import DEFAULT_SCALES, IcpMethod, IcpPrior, IcpScale, check_convergence, point_cloud, refine_alignment
+from perception.icp import (
+    DEFAULT_SCALES,
+    IcpPrior,
+    IcpScale,
+    ProjectiveTarget,
+    check_convergence,
+    point_cloud,
+    refine_alignment,
+)
 from perception.object_cloud import ObjectCloud
 from perception.sampling import farthest_point_sample, oriented_normals
-from perception.segmentation import select_object_cluster
+from perception.segmentation import check_inside_workspace, select_object_cluster
 from perception.table_plane import TablePlane, fit_table_plane
 
 @dataclass(frozen=True)
@@ -35,7 +43,6 @@ class RegistrationOptions:
     """Tuning of `register_object`; lengths in [m], angles in [deg]."""
 
     pixel_stride: int = 2  # back-project every 2nd pixel: ~6 mm spacing at 1.4 m, 4x fewer points
-    voxel_size: float = 0.0  # optional voxel thinning after the crop (0 = none)
     plane_threshold: float = 0.008  # RANSAC inlier distance to the table plane
     plane_iterations: int = 128
     max_table_tilt_deg: float = 10.0
@@ -44,14 +51,12 @@ class RegistrationOptions:
     cluster_voxel: float = 0.04  # gaps wider than about this split clusters
     min_object_points: int = 150
     large_cluster_fraction: float = 0.2  # a second cluster this big (vs the largest) is an object
-    border_margin: float = 0.01
+    border_margin: float = 0.005
     outlier_neighbours: int = 16
     outlier_std_ratio: float = 4.0
-    object_voxel: float = 0.005  # uniform density for ICP and sampling (nearer surfaces are denser)
     normal_neighbours: int = 16
     table_alignment: bool = True  # pre-align the second camera's table plane to the first's
     icp_scales: tuple[IcpScale, ...] = DEFAULT_SCALES
-    icp_method: IcpMethod = "regularised"
     icp_prior: IcpPrior = IcpPrior()
     min_icp_fitness: float = 0.05
     max_icp_rmse: float = 0.006
@@ -60,17 +65,16 @@ class RegistrationOptions:
 
 
 class CameraCloud(NamedTuple):
-    """One camera's share of the scene, cell frame: object points (K, 3), their outward normals, table plane."""
+    """One camera's share of the scene, cell frame: object points (K, 3), their outward
+    normals (K, 3), their flat pixel indices (K,), the table plane, the frame."""
 
     camera_name: str
     object_points: np.ndarray
     object_normals: np.ndarray
+    object_pixels: np.ndarray
     plane: TablePlane
     camera_position: np.ndarray
-
-
-def _voxel_down_sample(points: np.ndarray, voxel_size: float) -> np.ndarray:
-    return np.asarray(point_cloud(points).voxel_down_sample(voxel_size).points)
+    frame: Frame
 
 
 def _camera_cloud(
@@ -80,13 +84,12 @@ def _camera_cloud(
     options: RegistrationOptions,
     rng: np.random.Generator,
 ) -> CameraCloud:
-    cropped = workspace_points(frame, workspace_min, workspace_max, stride=options.pixel_stride)
-    if len(cropped) < options.min_object_points:
+    points, pixels = workspace_points(frame, workspace_min, workspace_max, stride=options.pixel_stride)
+    if len(points) < options.min_object_points:
         raise NoObjectError(
-            f"camera {frame.camera_name!r}: only {len(cropped)} points fall inside the workspace box "
+            f"camera {frame.camera_name!r}: only {len(points)} points fall inside the workspace box "
             f"{workspace_min.tolist()} .. {workspace_max.tolist()} m; is the camera pointed at the table?"
         )
-    points = _voxel_down_sample(cropped, options.voxel_size) if options.voxel_size > 0 else cropped
     plane = fit_table_plane(
         points,
         rng,
@@ -96,8 +99,8 @@ def _camera_cloud(
         max_height=options.max_table_height,
         camera_name=frame.camera_name,
     )
-    height = plane.signed_distance(points)
-    above = points[height > options.object_clearance]
+    above_table = plane.signed_distance(points) > options.object_clearance
+    above, above_pixels = points[above_table], pixels[above_table]
     index = select_object_cluster(
         above,
         voxel_size=options.cluster_voxel,
@@ -105,17 +108,14 @@ def _camera_cloud(
         large_fraction=options.large_cluster_fraction,
         workspace_min=workspace_min,
         workspace_max=workspace_max,
-        border_margin=options.border_margin,
         camera_name=frame.camera_name,
     )
-    obj = point_cloud(above[index])
-    obj, _ = obj.remove_statistical_outlier(options.outlier_neighbours, options.outlier_std_ratio)
-    if options.object_voxel > 0:
-        obj = obj.voxel_down_sample(options.object_voxel)
-    object_points = np.asarray(obj.points).copy()
+    _, kept = point_cloud(above[index]).remove_statistical_outlier(options.outlier_neighbours, options.outlier_std_ratio)
+    index = index[np.asarray(kept, dtype=np.int64)]
+    object_points = above[index]
     camera_position = frame.T_world_camera[:3, 3].copy()
     normals = oriented_normals(object_points, camera_position, options.normal_neighbours)
-    return CameraCloud(frame.camera_name, object_points, normals, plane, camera_position)
+    return CameraCloud(frame.camera_name, object_points, normals, above_pixels[index], plane, camera_position, frame)
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -195,16 +195,11 @@ def register_object(
     t1 = time.perf_counter()
     pivot = reference.object_points.mean(axis=0)
     T_init = table_alignment(second.plane, reference.plane, pivot) if options.table_alignment else np.eye(4)
+    target = ProjectiveTarget(
+        reference.object_points, reference.object_normals, reference.object_pixels, reference.frame, options.pixel_stride
+    )
     icp = refine_alignment(
-        second.object_points,
-        second.object_normals,
-        reference.object_points,
-        reference.object_normals,
-        T_init,
-        options.icp_scales,
-        options.icp_method,
-        options.icp_prior,
-        pivot,
+        second.object_points, second.object_normals, target, pivot, T_init, options.icp_scales, options.icp_prior
     )
     check_convergence(
         icp,
@@ -222,6 +217,7 @@ def register_object(
     t2 = time.perf_counter()
     merged = np.concatenate([reference.object_points, _transform(second.object_points, T_correction)])
     normals = np.concatenate([reference.object_normals, second.object_normals @ T_correction[:3, :3].T])
+    check_inside_workspace(merged, workspace_min, workspace_max, options.border_margin)
     points, normals, n_unique = farthest_point_sample(merged, normals, n_points, rng)
     timings["merge"] = time.perf_counter() - t2
     timings["total"] = time.perf_counter() - t0

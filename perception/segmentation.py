@@ -59,15 +59,13 @@ def select_object_cluster(
     large_fraction: float,
     workspace_min: np.ndarray,
     workspace_max: np.ndarray,
-    border_margin: float,
     camera_name: str = "?",
 ) -> np.ndarray:
     """Indices into (N, 3) above-table `points` of the one object standing on the table.
 
     Clusters smaller than `min_points` or `large_fraction` of the largest are noise and
     dropped. Raises `NoObjectError` if no cluster is large enough, `MultipleObjectsError`
-    if several are, and `ObjectOutsideWorkspaceError` if the object comes within
-    `border_margin` [m] of a side or the top of the workspace box (its cloud is cut there).
+    if several are. (workspace_min/max only name the box in the message.)
     """
     clusters = voxel_clusters(points, voxel_size)
     if not clusters or len(clusters[0].indices) < min_points:
@@ -85,14 +83,22 @@ def select_object_cluster(
             f"camera {camera_name!r}: {len(large)} separate objects on the table ({listing}). "
             "The cell lifts one object at a time; clear the table of the others."
         )
-    obj = large[0]
-    low, high = obj.box_min - workspace_min, workspace_max - obj.box_max
-    near = np.concatenate([low[:2], high]) < border_margin  # x-, y-, x+, y+, z+ (not the table side)
+    return large[0].indices
+
+
+def check_inside_workspace(
+    points: np.ndarray, workspace_min: np.ndarray, workspace_max: np.ndarray, border_margin: float
+) -> None:
+    """Raise `ObjectOutsideWorkspaceError` if the (N, 3) object `points` [m] come within
+    `border_margin` of a side or the top of the workspace box (the crop cut the object there)."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    near = np.concatenate([(lo - workspace_min)[:2], workspace_max - hi]) < border_margin  # not the table side
     if np.any(near):
         faces = np.array(["x min", "y min", "x max", "y max", "z max"])[near]
+        size = hi - lo
         raise ObjectOutsideWorkspaceError(
-            f"camera {camera_name!r}: the object ({_where(obj)}) reaches the workspace border at "
-            f"{', '.join(faces)} (box {np.round(workspace_min, 3).tolist()} .. "
-            f"{np.round(workspace_max, 3).tolist()} m), so part of it lies outside; move it toward the table centre"
+            f"the object ({size[0]:.2f} x {size[1]:.2f} x {size[2]:.2f} m, from {np.round(lo, 3).tolist()} to "
+            f"{np.round(hi, 3).tolist()} m) reaches the workspace border at {', '.join(faces)} (box "
+            f"{np.round(workspace_min, 3).tolist()} .. {np.round(workspace_max, 3).tolist()} m), so part of it "
+            "lies outside and its cloud is cut; move it toward the table centre"
         )
-    return obj.indices

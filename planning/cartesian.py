@@ -23,13 +23,9 @@ from typing import NamedTuple
 import numpy as np
 
 from planning import ik
-from planning.errors import PlanningError
+from planning.errors import CartesianError
 from robots import robotiq_2f140 as gripper
 from robots import ur5e
-
-
-class CartesianError(PlanningError):
-    """A straight-line segment cannot be followed (no IK on the branch, or a singular jump)."""
 
 
 class CartesianPath(NamedTuple):

@@ -31,6 +31,7 @@ from typing import Iterable, NamedTuple
 
 import fcl
 import numpy as np
+from scipy.spatial import cKDTree
 
 from planning.errors import PlanningError
 from planning.ik import link_frames_batch
@@ -160,6 +161,25 @@ def _segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.nda
     return np.linalg.norm(diff, axis=1)
 
 
+def _segments_clear_of(tree, p0: np.ndarray, p1: np.ndarray, clearance: np.ndarray, spacing: float = 0.02) -> np.ndarray:
+    """Which segments p0-p1 ((P, 3) each) are farther than clearance (P,) [m] from every tree point.
+
+    The segments are sampled every `spacing` [m] and the samples' nearest points looked up
+    in the KD-tree at once; a segment is clear when each sample is farther than its
+    clearance plus half the spacing (conservative: True is always right).
+    """
+    length = np.linalg.norm(p1 - p0, axis=1)
+    n = np.maximum(2, np.ceil(length / spacing).astype(int) + 1)
+    owner = np.repeat(np.arange(len(p0)), n)
+    first = np.cumsum(n) - n
+    t = (np.arange(len(owner)) - first[owner]) / (n - 1)[owner]
+    samples = p0[owner] + t[:, None] * (p1 - p0)[owner]
+    dist, _ = tree.query(samples, k=1)
+    nearest = np.full(len(p0), np.inf)
+    np.minimum.at(nearest, owner, dist)
+    return nearest > clearance + spacing / 2
+
+
 @dataclass
 class _Layout:
     """Static arrays for one pair of gripper openings and one allowed-collision set.
@@ -285,6 +305,8 @@ class CollisionWorld:
             self._object_manager.registerObjects(boxes)
         self._object_manager.setup()
         self._object_boxes = boxes
+        self._voxel_half_diagonal = np.sqrt(3.0) * side / 2
+        self._object_tree = cKDTree(centres) if len(centres) else None
         if len(centres):
             self._object_min = centres.min(0) - side
             self._object_max = centres.max(0) + side
@@ -414,6 +436,14 @@ class CollisionWorld:
             lo = np.minimum(p0, p1) - L.radius[:, None] - off
             hi = np.maximum(p0, p1) + L.radius[:, None] - off
             obj_cand = np.all((hi >= self._object_min) & (lo <= self._object_max), axis=-1) & L.object_check
+            bb, ss = np.nonzero(obj_cand)
+            if len(bb):
+                # Exact capsule-bound to voxel-centre distances drop the shapes that are
+                # near the object's box but clear of every voxel (most of them).
+                shift = off[bb, 0]
+                clear = _segments_clear_of(self._object_tree, p0[bb, ss] - shift, p1[bb, ss] - shift,
+                                           L.radius[ss] + self._voxel_half_diagonal)
+                obj_cand[bb[clear], ss[clear]] = False
         else:
             off = None
             obj_cand = np.zeros((B, len(L.names)), bool)

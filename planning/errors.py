@@ -19,3 +19,18 @@ class NoFeasiblePairError(PlanningError):
 
 class PlanValidationError(PlanningError):
     """A plan violates a joint, velocity, acceleration, collision or table limit."""
+
+
+class MotionPlanningError(PlanningError):
+    """No collision-free joint path was found (start/goal in collision, or out of time).
+
+    `report` is the `CollisionReport` behind it when a configuration was in collision.
+    """
+
+    def __init__(self, message: str, report=None):
+        super().__init__(message)
+        self.report = report
+
+
+class CartesianError(PlanningError):
+    """A straight-line segment cannot be followed (no IK on the branch, or a singular jump)."""

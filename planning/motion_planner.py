@@ -23,7 +23,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from planning.collision_world import NOTHING_ALLOWED, AllowedCollisions, CollisionReport, CollisionWorld
-from planning.errors import PlanningError
+from planning.errors import MotionPlanningError, PlanningError
 from robots import ur5e
 
 # Upper bounds [m/rad] on how far any point of the arm + gripper moves per radian of each
@@ -32,14 +32,6 @@ from robots import ur5e
 JOINT_LEVER = np.array([1.3, 1.3, 0.85, 0.45, 0.33, 0.12])
 OMPL_RESOLUTION = 0.08  # [rad] OMPL's own motion-check step (dense validation follows)
 PLANNER_RANGE = 1.0  # [rad] longest tree extension
-
-
-class MotionPlanningError(PlanningError):
-    """No collision-free joint path was found in the time budget."""
-
-    def __init__(self, message: str, report: CollisionReport | None = None):
-        super().__init__(message)
-        self.report = report
 
 
 class JointPath(NamedTuple):
@@ -65,6 +57,33 @@ def densify(waypoints: np.ndarray, max_step: float) -> np.ndarray:
         s = np.linspace(0.0, 1.0, n + 1)[1:, None]
         out.append(qa + s * (qb - qa))
     return np.concatenate(out)
+
+
+def resample(waypoints: np.ndarray, max_step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Configurations along a joint path (K, 12), `max_step` [m] apart in the lever metric.
+
+    The path is the piecewise-linear interpolation of the waypoints; the result holds its
+    two ends and points spaced so no gripper point moves more than `max_step` between
+    consecutive ones (the bound of `densify`), however the waypoints are spaced: dense
+    where the arms move fast, sparse where they stand still.
+
+    Returns:
+        Q: (M, 12) configurations; where: (M,) fractional waypoint index of each.
+    """
+    waypoints = np.asarray(waypoints, float)
+    if len(waypoints) == 1:
+        return waypoints.copy(), np.zeros(1)
+    dq = np.abs(np.diff(waypoints, axis=0)).reshape(-1, 2, 6)
+    step_len = (dq * JOINT_LEVER).sum(axis=2).max(axis=1)  # (K-1,) [m] bound per piece
+    arc = np.concatenate([[0.0], np.cumsum(step_len)])
+    n = max(1, int(np.ceil(arc[-1] / max_step - 1e-9)))
+    targets = np.linspace(0.0, arc[-1], n + 1)
+    # Fractional index of each target along the pieces (pieces of zero length are skipped).
+    where = np.interp(targets, arc, np.arange(len(waypoints)))
+    k = np.minimum(np.floor(where).astype(int), len(waypoints) - 2)
+    frac = (where - k)[:, None]
+    Q = waypoints[k] * (1 - frac) + waypoints[k + 1] * frac
+    return Q, where
 
 
 class JointSpacePlanner:
@@ -107,7 +126,9 @@ class JointSpacePlanner:
         """A collision-free path from q_start to q_goal (both (12,)), densely validated.
 
         Tried in order: the straight line; start -> route -> goal for each via route
-        (m, 12) (e.g. through the goal raised above the object); OMPL.
+        (m, 12) (e.g. through the goal raised above the object); for both arms, one arm
+        at a time (6-D, each the same way), then both moving together along their two
+        paths if that is free too; OMPL in the full space.
 
         Args:
             widths: (2,) gripper openings [m] held during the transit.
@@ -137,6 +158,10 @@ class JointSpacePlanner:
             candidate = np.concatenate([q_start[None], route, q_goal[None]])
             if self.path_collision(candidate, widths, allow) is None:
                 return JointPath(candidate, "via", time.perf_counter() - t0)
+        if arms == "both":
+            decoupled = self._one_arm_at_a_time(q_start, q_goal, widths, allow, time_limit, seed, via)
+            if decoupled is not None:
+                return JointPath(decoupled[0], decoupled[1], time.perf_counter() - t0)
         path = self._ompl(q_start, q_goal, widths, allow, active, time_limit, seed)
         hit = self.path_collision(path, widths, allow)
         if hit is not None:
@@ -145,16 +170,56 @@ class JointSpacePlanner:
             path = self._repair(path, widths, allow, active, time_limit, seed)
         return JointPath(path, self.planner, time.perf_counter() - t0)
 
-    def _repair(self, path, widths, allow, active, time_limit, seed) -> np.ndarray:
+    def _one_arm_at_a_time(self, q_start, q_goal, widths, allow, time_limit, seed, via) -> tuple[np.ndarray, str] | None:
+        """Plan the arms in turn (each 6-D, the other standing still); None when neither order works."""
+        for first, second in (("left", "right"), ("right", "left")):
+            idx = np.arange(6) if first == "left" else np.arange(6, 12)
+            mid = q_start.copy()
+            mid[idx] = q_goal[idx]
+            if not self.world.is_free(mid, widths, allow):
+                continue
+            try:
+                via_1 = tuple(np.where(np.isin(np.arange(12), idx), r, q_start) for r in via)
+                via_2 = tuple(np.where(np.isin(np.arange(12), idx), mid, r) for r in via)
+                leg_1 = self.plan(q_start, mid, widths, allow, first, time_limit / 2, seed, via_1).waypoints
+                leg_2 = self.plan(mid, q_goal, widths, allow, second, time_limit / 2, seed + 1, via_2).waypoints
+            except MotionPlanningError:
+                continue
+            # Both legs at once, each arm along its own leg, if that is free as well.
+            legs = ((leg_1, idx), (leg_2, np.setdiff1d(np.arange(12), idx)))
+            arcs = []
+            for leg, cols in legs:
+                arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(leg[:, cols], axis=0), axis=1))])
+                arcs.append(arc / arc[-1] if arc[-1] > 0 else np.linspace(0.0, 1.0, len(leg)))
+            s = np.unique(np.concatenate(arcs))  # every corner of both legs
+            together = np.empty((len(s), 12))
+            for (leg, cols), arc in zip(legs, arcs):
+                for c in cols:
+                    together[:, c] = np.interp(s, arc, leg[:, c])
+            if self.path_collision(together, widths, allow) is None:
+                return together, "decoupled"
+            return np.concatenate([leg_1, leg_2[1:]]), "sequential"
+        return None
+
+    def _repair(self, path, widths, allow, active, time_limit, seed, depth: int = 0) -> np.ndarray:
+        """Re-plan, at a finer OMPL resolution, each piece of `path` that fails the dense check.
+
+        A re-planned piece that still fails is repaired the same way, down to a tenth
+        and a fiftieth of the resolution; then the failure is reported.
+        """
+        resolution = (0.3, 0.1, 0.02)[depth]
         out = [path[0]]
         for k, (qa, qb) in enumerate(zip(path[:-1], path[1:])):
-            if self.path_collision(np.stack([qa, qb]), widths, allow) is None:
+            hit = self.path_collision(np.stack([qa, qb]), widths, allow)
+            if hit is None:
                 out.append(qb)
                 continue
-            piece = self._ompl(qa, qb, widths, allow, active, time_limit, seed + k + 1, resolution=0.3)
+            piece = self._ompl(qa, qb, widths, allow, active, time_limit, seed + 7 * k + 1, resolution=resolution)
             hit = self.path_collision(piece, widths, allow)
             if hit is not None:
-                raise MotionPlanningError(f"planned path collides on dense validation: {hit[1].reason()}", hit[1])
+                if depth == 2:
+                    raise MotionPlanningError(f"planned path collides on dense validation: {hit[1].reason()}", hit[1])
+                piece = self._repair(piece, widths, allow, active, time_limit, seed + 1, depth + 1)
             out.extend(piece[1:])
         return np.stack(out)
 

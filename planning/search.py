@@ -69,6 +69,19 @@ def check_start(q_start: np.ndarray) -> np.ndarray:
     return q
 
 
+def check_cloud(points: np.ndarray | None) -> np.ndarray | None:
+    """The object cloud as a finite (N, 3) float array with N >= 1 (None stays None), else `PlanningError`."""
+    if points is None:
+        return None
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
+        raise PlanningError(f"the object cloud must be a non-empty (N, 3) array [m], got shape {points.shape}")
+    if not np.all(np.isfinite(points)):
+        bad = int(np.count_nonzero(~np.all(np.isfinite(points), axis=1)))
+        raise PlanningError(f"the object cloud has {bad} non-finite points; pass finite points [m] (or None for no object)")
+    return points
+
+
 def open_width(grasp: Grasp, margin: float) -> float:
     """The opening [m] held while approaching `grasp`: its width plus a margin, within the stroke."""
     return float(min(grasp.width + margin, gripper.MAX_OPENING))
@@ -258,9 +271,10 @@ class PickLiftSearch:
     def via_routes(self, q_from: np.ndarray, q_pre: np.ndarray) -> tuple[np.ndarray, ...]:
         """Routes (m, 12) from q_from to the pre-grasp to try before OMPL.
 
-        Through the pre-grasp raised clear of the object's top (or 0.15 / 0.30 m), and
-        first turning each arm's shoulder pan to its goal angle with the rest of the arm
-        as it starts (a tucked arm turns in place).
+        Through the pre-grasp raised clear of the object's top (or 0.15 / 0.30 m); first
+        turning each arm's shoulder pan to its goal angle with the rest of the arm as it
+        starts (a tucked arm turns in place); first setting the wrists (so a wrist that
+        must swing far does so away from the object and the other arm).
         """
         tcp_z = self.world.tcp_positions(q_pre[None])[0, :, 2].max()
         heights = [0.15, 0.30]
@@ -269,11 +283,15 @@ class PickLiftSearch:
             if clear > 0.15:
                 heights.insert(0, clear)
         above = [q for h in heights if (q := self.raised(q_pre, h)) is not None]
-        turned = np.asarray(q_from, float).copy()
+        q_from = np.asarray(q_from, float)
+        turned = q_from.copy()
         turned[[0, 6]] = q_pre[[0, 6]]
+        wrists_first = q_from.copy()  # set the wrists while the arm is where it starts
+        wrists_first[[3, 4, 5, 9, 10, 11]] = q_pre[[3, 4, 5, 9, 10, 11]]
         routes = [np.stack([a]) for a in above[:2]]
         routes += [np.stack([turned, a]) for a in above]
-        routes.append(np.stack([turned]))
+        routes += [np.stack([turned]), np.stack([wrists_first])]
+        routes += [np.stack([wrists_first, a]) for a in above[:1]]
         return tuple(routes)
 
     def _lift_reason(self, lift: np.ndarray, grasp_w: np.ndarray) -> str:
@@ -377,6 +395,7 @@ def plan_pick_lift(
 
     t_begin = time.perf_counter()
     q_start = check_start(q_start)
+    object_points = check_cloud(object_points)
     pairs = list(pairs)
     if not pairs:
         raise PlanningError("no bimanual grasp pairs to plan for (the list is empty)")

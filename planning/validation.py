@@ -3,8 +3,8 @@
 `validate_plan` re-derives everything from the plan's samples, trusting none of the
 planner's bookkeeping: joint positions within the limits, velocities and accelerations
 within the UR5e limits (the reported `qd`/`qdd` and the finite differences of the
-samples), no collision anywhere, densely (consecutive samples subdivided so no gripper
-point moves more than `max_tcp_step`), with the allowed contacts and the carried object
+samples), no collision anywhere, densely (the sampled path resampled so no gripper point
+moves more than `max_tcp_step` between two checked configurations), with the allowed contacts and the carried object
 implied by each segment's name, and both TCPs above the table top.
 """
 
@@ -14,7 +14,7 @@ import numpy as np
 
 from planning.collision_world import FINGERS_ON_OBJECT, NOTHING_ALLOWED, CollisionWorld
 from planning.errors import PlanValidationError
-from planning.motion_planner import densify
+from planning.motion_planner import resample
 from planning.pick_lift_plan import PickLiftPlan
 from planning.planner_options import PlannerOptions
 from robots import ur5e
@@ -124,13 +124,12 @@ def validate_plan(
         allow = NOTHING_ALLOWED if seg.name in TRANSIT_SEGMENTS else FINGERS_ON_OBJECT
         for w in np.unique(plan.widths[idx], axis=0):
             part = idx[np.all(plan.widths[idx] == w, axis=1)]
-            dense = densify(plan.q[part], options.max_tcp_step)
+            dense, where = resample(plan.q[part], options.max_tcp_step)
             offsets = None
             if seg.name in CARRY_SEGMENTS and tcp_ref is not None:
                 offsets = world.tcp_positions(dense).mean(axis=1) - tcp_ref
             hit = world.first_collision(dense, w, allow, offsets)
             if hit is not None:
                 k_dense, report = hit
-                # Map back to the plan's clock: the sample just before the dense state.
-                t_hit = float(np.interp(k_dense, np.linspace(0, len(dense) - 1, len(part)), plan.t[part]))
+                t_hit = float(np.interp(where[k_dense], np.arange(len(part)), plan.t[part]))
                 raise PlanValidationError(f"at t = {t_hit:.3f} s (segment {seg.name}): {report.reason()}")

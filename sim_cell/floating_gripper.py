@@ -1,8 +1,11 @@
 """A free-floating Robotiq 2F-140 for grasp trials, as MJCF.
 
-The gripper is built from `robots.robotiq_2f140` geometry: a palm (housing plus the
-knuckle plate below the finger base) and two parallel fingers whose whole inner face is
-the contact pad, each on its own slide joint. The palm body has a free joint and is held
+The gripper is built from `robots.robotiq_2f140` geometry: the palm housing, and two
+parallel fingers (with their knuckle link below the finger base, which moves with the
+finger) whose whole inner face is the contact pad, each on its own slide joint. As in
+`robotiq_2f140.knuckle_boxes`, the space between the knuckles stays free, and the model
+lies within the gripper's collision boxes, so a grasp that they find collision-free starts
+free here too. The palm body has a free joint and is held
 by a weld constraint to a mocap body, so a trial moves the gripper by moving its mocap
 target; gravity compensation keeps the gripper's own weight off the weld.
 
@@ -128,7 +131,6 @@ def floating_gripper_xml(
     names = GripperNames(prefix)
     pad_friction = (friction, torsional_friction, 1e-4)
     palm_box = gripper.body_box()
-    plate_half = (gripper.BODY_SIZE[0] / 2, gripper.PAD_WIDTH / 2, KNUCKLE_DEPTH / 2)
     body = (
         f'<body name="{names.mocap}" mocap="true" pos="{_vec(T[:3, 3])}" quat="{_vec(quat)}"/>'
         f'<body name="{names.palm}" pos="{_vec(T[:3, 3])}" quat="{_vec(quat)}" gravcomp="1">'
@@ -136,8 +138,6 @@ def floating_gripper_xml(
         f'<inertial pos="{_vec(palm_box.T_grasp_box[:3, 3])}" mass="{PALM_MASS:.6g}" diaginertia="2e-3 2e-3 1e-3"/>'
         f'<geom name="{prefix}housing" type="box" size="{_vec(palm_box.half_extents)}" '
         f'pos="{_vec(palm_box.T_grasp_box[:3, 3])}" friction="{_vec(pad_friction)}" rgba="0.1 0.1 0.1 1"/>'
-        f'<geom name="{prefix}knuckle_plate" type="box" size="{_vec(plate_half)}" '
-        f'pos="0 0 {-KNUCKLE_DEPTH / 2:.6g}" friction="{_vec(pad_friction)}" rgba="0.5 0.5 0.5 1"/>'
         + _finger_xml(names, -1, pad_friction, condim, finger_damping)
         + _finger_xml(names, +1, pad_friction, condim, finger_damping)
         + "</body>"

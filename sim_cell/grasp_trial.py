@@ -454,7 +454,11 @@ class TrialRunner:
 
     def __enter__(self) -> "TrialRunner":
         if self.workers > 1:
-            self._pool = multiprocessing.get_context("spawn").Pool(self.workers)
+            # fork: no re-import of the caller's main module (scripts need no __main__
+            # guard); start the pool before loading torch models in this process.
+            methods = multiprocessing.get_all_start_methods()
+            context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+            self._pool = context.Pool(self.workers)
         return self
 
     def __exit__(self, *exc: object) -> None:

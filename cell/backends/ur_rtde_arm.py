@@ -71,8 +71,9 @@ class URRTDEArmConfig(ArmDeviceConfig):
     gain: float = 300.0
     stop_acceleration: float = 2.0
     servo_stop_acceleration: float = 10.0
-    control_factory: Callable[[str, float], Any] = field(default=_rtde_control, repr=False, compare=False)
-    receive_factory: Callable[[str, float], Any] = field(default=_rtde_receive, repr=False, compare=False)
+    # (host, frequency) -> interface; None: ur_rtde's own classes. Tests pass fakes here.
+    control_factory: Callable[[str, float], Any] | None = field(default=None, repr=False, compare=False)
+    receive_factory: Callable[[str, float], Any] | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not self.host:
@@ -102,8 +103,10 @@ class URRTDEArm(Arm):
     # -- lifecycle ----------------------------------------------------------------------
     def _connect(self) -> None:
         try:
-            self._receive = self.config.receive_factory(self.config.host, self.config.frequency)
-            self._control = self.config.control_factory(self.config.host, self.config.frequency)
+            receive_factory = self.config.receive_factory or _rtde_receive
+            control_factory = self.config.control_factory or _rtde_control
+            self._receive = receive_factory(self.config.host, self.config.frequency)
+            self._control = control_factory(self.config.host, self.config.frequency)
         except RuntimeError as error:
             raise DeviceConnectionError(f"cannot reach UR controller {self.config.host!r}: {error}") from None
         if not self._control.isConnected():

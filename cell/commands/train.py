@@ -22,6 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--val-every", type=int, default=100, help="validate and checkpoint every N steps")
     parser.add_argument("--log-every", type=int, default=10, help="log training losses every N steps")
     parser.add_argument("--bpm-warmup", type=int, default=300, help="steps on annotated pairs before the Bimanual Pair Matcher")
+    parser.add_argument("--target-singles", type=int, default=128, help="target single grasps per sample (paper: 128)")
     parser.add_argument("--no-bpm", action="store_true", help="train the generator on annotated pairs only")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
@@ -51,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         log_every=args.log_every,
         bpm=not args.no_bpm,
         bpm_warmup_steps=args.bpm_warmup,
+        n_target_singles=args.target_singles,
         seed=args.seed,
     )
     train_objects = load_training_objects(args.data, "train", progress=not args.json)

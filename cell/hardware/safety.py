@@ -76,15 +76,18 @@ def clamp_trajectory(
     q_clipped = np.clip(q_req, limits.q_min, limits.q_max)
 
     dt = np.diff(np.concatenate([[0.0], trajectory.t]))
+    moving = dt > 0
+    if np.any(moving):
+        steps = np.diff(np.concatenate([q_current[None], q_req]), axis=0)[moving]
+        velocity_excess = float(np.max(np.abs(steps) / dt[moving, None] - limits.qd_max))
+    else:
+        velocity_excess = 0.0
     sent = np.empty_like(q_clipped)
     previous = q_current
-    velocity_excess = 0.0
-    for i in range(len(dt)):
+    for i in range(len(dt)):  # sequential: each step is limited from the point actually sent before it
         step = q_clipped[i] - previous
         if dt[i] > 0:
-            max_step = limits.qd_max * dt[i]
-            velocity_excess = max(velocity_excess, float(np.max(np.abs(step) / dt[i] - limits.qd_max)))
-            step = np.clip(step, -max_step, max_step)
+            step = np.clip(step, -limits.qd_max * dt[i], limits.qd_max * dt[i])
         previous = previous + step
         sent[i] = previous
     return ClampedTrajectory(

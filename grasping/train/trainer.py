@@ -17,7 +17,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import NamedTuple
 
-import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
@@ -269,6 +268,9 @@ def train(
                     start, config.minutes
                 ) <= 0
                 done = any_rank(out_of_budget, ctx)
+                if done and running:
+                    n = running.pop("_n")
+                    last_train = mean_over_ranks({k: v / n for k, v in running.items()}, ctx)
                 if step % config.val_every == 0 or done:
                     if ctx.is_main:
                         val = evaluate(model, val_loader, criterion, val_pairs, step, ctx.device) if len(val_set) else {}
@@ -297,8 +299,3 @@ def _config_dict(config: TrainConfig) -> dict:
     d = asdict(config)
     d["augmentation"] = asdict(config.augmentation)
     return d
-
-
-def seed_everything(seed: int) -> None:
-    np.random.seed(seed)
-    torch.manual_seed(seed)

@@ -23,17 +23,19 @@ def cell():
     return load_cell()
 
 
-def _screenshot(html_path, tmp_path) -> np.ndarray:
+def _screenshot(html_path, tmp_path) -> tuple[np.ndarray, str]:
+    """The page rendered at 800 x 600 (RGB) and Chromium's log (JavaScript console lines included)."""
     png = tmp_path / f"{html_path.stem}.png"
     command = [
         CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        "--enable-logging=stderr", "--v=0",
         f"--user-data-dir={tmp_path / 'chromium-profile'}", f"--screenshot={png}", "--window-size=800,600",
         "--virtual-time-budget=5000", html_path.resolve().as_uri(),
     ]  # fmt: skip
-    subprocess.run(command, capture_output=True, timeout=90, check=False)
-    assert png.is_file(), "chromium wrote no screenshot"
-    return np.asarray(Image.open(png).convert("RGB"), dtype=np.float64)
+    done = subprocess.run(command, capture_output=True, text=True, timeout=90, check=False)
+    assert png.is_file(), f"chromium wrote no screenshot: {done.stderr[-2000:]}"
+    return np.asarray(Image.open(png).convert("RGB"), dtype=np.float64), done.stderr
 
 
 def _brown_fraction(image: np.ndarray) -> float:
@@ -49,23 +51,23 @@ def test_preview_page_draws_the_cell_in_chromium(cell, tmp_path):
     pair = bar_pair()
     worse = BimanualGrasp(Grasp(pair.first.pose, 0.08), Grasp(pair.second.pose, 0.08), 0.2)
     plan = scripted_plan(cell, [pair], points, cell.q_home)
-    content = PreviewContent(cell=cell, points=points, pairs=(pair, worse), chosen=pair, plan=plan)
+    content = PreviewContent(cell=cell, points=points, pairs=(pair, worse), chosen=pair, plan=plan, fps=4.0)
     page = tmp_path / "preview.html"
     counts = write_preview(page, content)
-    assert counts["points"] == 1500 and counts["pairs"] == 2 and counts["frames"] == int(plan.duration * 10) + 1
+    assert counts["points"] == 1500 and counts["pairs"] == 2 and counts["frames"] == int(plan.duration * 4) + 1
     html = page.read_text()
-    assert "<script" in html and "http://" not in html.split("<script")[0]  # self-contained, nothing fetched first
-    empty = tmp_path / "empty.html"
-    write_preview(empty, PreviewContent(cell=cell, q=cell.q_home))
+    assert "<script" in html and "src=\"http" not in html  # self-contained: no script fetched from a server
 
-    shot = _screenshot(page, tmp_path)
+    shot, log = _screenshot(page, tmp_path)
+    console = [line for line in log.splitlines() if ":CONSOLE" in line]
+    assert not [line for line in console if "Uncaught" in line or "rror" in line], console
     assert shot.shape == (600, 800, 3)
     assert shot.std(axis=(0, 1)).mean() > 10.0  # not a blank page
     assert _brown_fraction(shot) > 0.05  # the table is drawn
     cloud_blue = np.mean((shot[..., 2] > 150) & (shot[..., 0] < 90) & (shot[..., 1] > 90) & (shot[..., 1] < 190))
     assert cloud_blue > 0.0005  # the cloud / chosen pair is drawn
-    baseline = _screenshot(empty, tmp_path)
-    assert np.mean(np.abs(shot - baseline).max(axis=-1) > 30) > 0.002  # the animation moved the arms / the cloud shows
+    grey = np.mean((np.abs(shot[..., 0] - shot[..., 1]) < 8) & (np.abs(shot[..., 1] - shot[..., 2]) < 8) & (shot[..., 0] > 120))
+    assert grey > 0.01  # the arms are drawn
 
 
 def test_colours_and_gripper_lines():

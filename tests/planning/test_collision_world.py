@@ -55,7 +55,8 @@ def test_object_voxels_and_the_fingers_allowed_set(cell, q_home, box_points):
     T_deep[1, 3] -= 0.06
     q[:6] = arm_q(cell, "left", T_deep, q[:6])
     deep = world.check(q, widths, FINGERS_ON_OBJECT)
-    assert deep.collides and any("gripper_body" in a or "knuckle" not in a for a, _ in deep.pairs)
+    assert deep.collides and all(b == "object" for _, b in deep.pairs)
+    assert not any("finger" in a or "knuckle" in a for a, _ in deep.pairs)  # those are allowed
     # Carried 0.5 m up, the object no longer overlaps where the gripper is.
     assert not world.check(q, widths, FINGERS_ON_OBJECT, object_offset=np.array([0, 0, 0.5])).collides
 
@@ -78,7 +79,5 @@ def test_voxelize_and_bad_input():
     assert centres.shape == (2, 3)
     with pytest.raises(PlanningError, match="shape"):
         voxelize(np.zeros((4, 2)), 0.025)
-    world = CollisionWorld.__new__(CollisionWorld)
-    with pytest.raises(PlanningError):
+    with pytest.raises(PlanningError, match="voxel_size"):
         CollisionWorld(None, None, voxel_size=0.0)
-    del world

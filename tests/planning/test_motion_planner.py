@@ -66,3 +66,15 @@ def test_densify_bounds_the_gripper_step():
     steps = (np.abs(np.diff(dense, axis=0)).reshape(-1, 2, 6) * JOINT_LEVER).sum(-1).max(-1)
     assert steps.max() <= 0.01 + 1e-12
     assert np.allclose(dense[0], a) and np.allclose(dense[-1], b)
+
+
+def test_resample_spaces_by_motion_not_by_samples():
+    from planning.motion_planner import resample
+
+    still = np.zeros((50, 12))
+    moving = np.linspace(np.zeros(12), np.r_[np.full(6, 0.3), np.zeros(6)], 5)
+    Q, where = resample(np.concatenate([still, moving]), 0.01)
+    steps = (np.abs(np.diff(Q, axis=0)).reshape(-1, 2, 6) * JOINT_LEVER).sum(-1).max(-1)
+    assert steps.max() <= 0.01 + 1e-9
+    assert len(Q) < 50 + 5 + int(0.3 * JOINT_LEVER.sum() / 0.01) + 2  # the 50 still samples cost nothing
+    assert np.allclose(Q[-1], moving[-1]) and np.all(np.diff(where) >= 0)

@@ -87,3 +87,7 @@ def test_bad_input_raises_planning_errors(cell, box_points, q_home):
         plan_pick_lift(cell, [side_pair()], box_points, q_home[:6])
     with pytest.raises(PlanningError, match="planner"):
         PlannerOptions(planner="AStar")
+    with pytest.raises(PlanningError, match="non-finite"):
+        plan_pick_lift(cell, [side_pair()], np.vstack([box_points, [np.nan, 0.0, 0.0]]), q_home)
+    with pytest.raises(PlanningError, match="non-empty"):
+        plan_pick_lift(cell, [side_pair()], np.zeros((0, 3)), q_home)

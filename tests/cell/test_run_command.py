@@ -1,0 +1,126 @@
+"""`cell run` on "real" backends faked at their lowest layer: RTDE interface objects, the
+Robotiq URCap socket (a loopback server), and a recorded capture folder."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import cell.backends.ur_rtde_arm as ur_rtde_arm
+import cell.grasp_sources as grasp_sources
+import cell.pick_lift as pick_lift
+from cell.backends.sim import sim_bimanual_cell
+from cell.cli import main
+from perception.capture import write_capture
+from robots import load_cell
+from robots.cell_config import DEFAULT_CELL_FILE
+from sim_cell.sim_cell import SimCell
+from tests.cell.robotiq_loopback import LoopbackRobotiq
+from tests.cell.scripted_plan import bar_object, bar_pair, scripted_plan
+from tests.cell.test_ur_rtde_arm import FakeControl, FakeReceive
+
+
+@pytest.fixture()
+def real_cell(tmp_path, monkeypatch):
+    cell = load_cell()
+    world = SimCell(cell, bar_object(), np.eye(4))
+    world.advance(0.2)
+    sim = sim_bimanual_cell(world, camera_noise=False)
+    sim.connect()
+    write_capture(tmp_path / "capture", sim.capture())
+
+    controls: dict[str, FakeControl] = {}
+
+    def control(host: str, frequency: float) -> FakeControl:
+        side = "left" if host.endswith(".101") else "right"
+        controls[side] = FakeControl(cell.q_home[:6] if side == "left" else cell.q_home[6:])
+        return controls[side]
+
+    def receive(host: str, frequency: float) -> FakeReceive:
+        side = "left" if host.endswith(".101") else "right"
+        return FakeReceive(controls[side])
+
+    # The RTDE receive interface is opened first: make its fake from a control fake.
+    def receive_first(host: str, frequency: float) -> FakeReceive:
+        control(host, frequency)
+        return receive(host, frequency)
+
+    monkeypatch.setattr(ur_rtde_arm, "_rtde_receive", receive_first)
+    monkeypatch.setattr(ur_rtde_arm, "_rtde_control", lambda host, frequency: controls["left" if host.endswith(".101") else "right"])
+    monkeypatch.setattr(grasp_sources, "ModelGraspSource", lambda checkpoint=None: (lambda points: [bar_pair()]))
+    monkeypatch.setattr(pick_lift, "default_planner", lambda: scripted_plan)
+    import planning.validation
+
+    monkeypatch.setattr(planning.validation, "validate_plan", lambda *args, **kw: None)
+    servers = [LoopbackRobotiq(object_count=int(round(255 * (1 - 0.06 / 0.14)))) for _ in range(2)]
+    for server in servers:
+        server.__enter__()
+    from importlib import resources
+
+    text = resources.files("robots.data").joinpath(DEFAULT_CELL_FILE).read_text()
+    text += f"""
+[hardware.arms.left]
+kind = "ur_rtde"
+host = "192.168.1.101"
+[hardware.arms.right]
+kind = "ur_rtde"
+host = "192.168.1.102"
+[hardware.grippers.left]
+kind = "robotiq_socket"
+host = "127.0.0.1"
+port = {servers[0].port}
+poll_period = 0.002
+[hardware.grippers.right]
+kind = "robotiq_socket"
+host = "127.0.0.1"
+port = {servers[1].port}
+poll_period = 0.002
+[hardware.cameras.kinect_left]
+kind = "recorded"
+folder = "{tmp_path / 'capture'}"
+[hardware.cameras.kinect_right]
+kind = "recorded"
+folder = "{tmp_path / 'capture'}"
+"""
+    config = tmp_path / "cell.toml"
+    config.write_text(text)
+    yield config, controls, servers
+    for server in servers:
+        server.__exit__(None, None, None)
+
+
+def test_run_without_execute_plans_and_previews_but_moves_nothing(real_cell, tmp_path, capsys):
+    config, controls, servers = real_cell
+    preview = tmp_path / "preview.html"
+    code = main(["run", "--config", str(config), "--preview", str(preview), "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 0 and report["outcome"] == "planned" and not report["executed"]
+    assert preview.is_file() and preview.stat().st_size > 100_000
+    assert all(control.servo == [] for control in controls.values())  # no arm was commanded
+    assert all(not any(line.startswith("SET POS") for line in s.received) for s in servers)  # nor a gripper
+
+
+def test_run_with_execute_streams_to_both_arms_and_grips(real_cell, tmp_path, capsys):
+    config, controls, servers = real_cell
+    code = main(["run", "--config", str(config), "--execute", "--preview", str(tmp_path / "p.html"), "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 0, report["failure_reason"]
+    assert report["success"] and report["object_lift"] is None  # nothing measures the rise on a real cell
+    assert report["grip_widths"]["left"] == pytest.approx(0.06, abs=0.002)
+    for control in controls.values():
+        assert len(control.servo) > 1000 and "servoStop 10.0" in control.calls
+    cell = load_cell()
+    np.testing.assert_allclose(controls["left"].q, cell.q_home[:6], atol=1e-6)  # back home
+    for server in servers:
+        assert "SET POS 255 SPE 81 FOR 155 GTO 1" in server.received  # close: 0.1 m/s, 80 N (the plan's force)
+
+
+def test_run_needs_a_hardware_table(tmp_path, capsys):
+    from importlib import resources
+
+    config = tmp_path / "bare.toml"
+    config.write_text(resources.files("robots.data").joinpath(DEFAULT_CELL_FILE).read_text())
+    assert main(["run", "--config", str(config)]) == 2
+    assert "[hardware]" in capsys.readouterr().err
