@@ -127,6 +127,8 @@ def main(argv: list[str] | None = None) -> int:
             error_deg=float(np.rad2deg(angle)),
             surface_median_mm=float(np.median(distance) * 1000),
             fitness=cloud.icp_fitness,
+            free_space=cloud.free_space_violations,
+            mode=cloud.registration_mode,
             rmse_mm=cloud.icp_rmse * 1000,
             ms=ms,
             stages_ms={k: round(v * 1000, 1) for k, v in cloud.timings.items()},
@@ -135,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{i:3d} {family:14s} err {row['error_mm']:5.1f} mm {row['error_deg']:5.2f} deg  "
             f"surface {row['surface_median_mm']:4.1f} mm  fit {cloud.icp_fitness:.2f} rmse {row['rmse_mm']:4.1f} mm  "
+            f"free {cloud.free_space_violations:.2f} {cloud.registration_mode}  "
             f"{ms:4.0f} ms {row['stages_ms']}",
             file=sys.stderr,
         )

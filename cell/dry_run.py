@@ -179,6 +179,7 @@ def dry_run(
         planner=planner,
         lift_probe=world.object_lift,
         on_stage=stage_started,
+        clock=lambda: world.time,
     )
     with hardware:
         report = routine.run()

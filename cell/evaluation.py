@@ -181,6 +181,7 @@ class MethodSummary:
     diversity50: float
     seconds: float
     n_trials: int
+    n_pairs: float = math.nan  # mean ranked pairs a method gave per object
 
 
 def summarize(records: Sequence[EvalRecord]) -> list[MethodSummary]:
@@ -200,6 +201,7 @@ def summarize(records: Sequence[EvalRecord]) -> list[MethodSummary]:
             MethodSummary(
                 method, condition, len(rs), mean("top1"), mean("top30"), mean("top50"),
                 mean("diversity30"), mean("diversity50"), mean("seconds"), int(sum(r.n_trials for r in rs)),
+                mean("n_pairs"),
             )
         )  # fmt: skip
     return out
@@ -212,15 +214,15 @@ def markdown_table(summaries: Sequence[MethodSummary], note: str = "") -> str:
         lines += [
             f"**{condition}**",
             "",
-            "| Method | Top 1% | Top 30% | Top 50% | Div. Top 30% | Div. Top 50% | Time (s) | objects | trials |",
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+            "| Method | Top 1% | Top 30% | Top 50% | Div. Top 30% | Div. Top 50% | Time (s) | objects | pairs | trials |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
         ]
         for s in summaries:
             if s.condition != condition:
                 continue
             lines.append(
                 f"| {s.method} | {s.top1:.2f} | {s.top30:.2f} | {s.top50:.2f} | {s.diversity30:.2f} | "
-                f"{s.diversity50:.2f} | {s.seconds:.3f} | {s.n_objects} | {s.n_trials} |"
+                f"{s.diversity50:.2f} | {s.seconds:.3f} | {s.n_objects} | {s.n_pairs:.0f} | {s.n_trials} |"
             )
         lines.append("")
     if note:
@@ -378,7 +380,10 @@ def network_cloud(obj: "object", seed: int) -> tuple[np.ndarray, np.ndarray, str
 class NetworkMethod:
     """BiGraspFormer (`grasping.load_model`), loaded once."""
 
-    def __init__(self, checkpoint: str | None = None) -> None:
+    def __init__(self, checkpoint: str | None = None, predictor: "object | None" = None) -> None:
+        if predictor is not None:  # an already loaded `GraspPredictor`
+            self.model = predictor
+            return
         try:
             from grasping import load_model
         except ImportError as error:
@@ -450,6 +455,7 @@ def evaluate(
     checkpoint: str | None = None,
     progress: Callable[[str], None] | None = None,
     warn: Callable[[str], None] = lambda message: None,
+    predictor: "object | None" = None,
 ) -> list[EvalRecord]:
     """Run the benchmark; returns every record (resumed ones included).
 
@@ -458,6 +464,8 @@ def evaluate(
         methods: subset of `METHODS`.
         conditions: subset of ("normal", "disturbance").
         out: JSONL file to append each record to and to resume from.
+        checkpoint: BiGraspFormer checkpoint (default: the shipped one).
+        predictor: an already loaded `GraspPredictor` to use instead of `checkpoint`.
         progress: called with a label after each (object, method, condition).
         warn: called with a message when a method is dropped.
     """
@@ -480,7 +488,7 @@ def evaluate(
     with TrialRunner(workers) as runner:  # workers fork before torch is loaded here
         if "bigraspformer" in methods:
             try:
-                network = NetworkMethod(checkpoint)
+                network = NetworkMethod(checkpoint, predictor)
             except MethodUnavailable as error:
                 warn(str(error))
                 methods.remove("bigraspformer")
@@ -489,10 +497,10 @@ def evaluate(
             obj = None
             context = None
             for method in methods:
-                pending = [c for c in conditions if (_object_name(label), method, c, key) not in done]
+                pending = [c for c in conditions if (label, method, c, key) not in done]
                 for c in conditions:
                     if c not in pending:
-                        records.append(done[(_object_name(label), method, c, key)])
+                        records.append(done[(label, method, c, key)])
                         if progress:
                             progress(f"{label} {method} {c} (resumed)")
                 if not pending:
@@ -509,7 +517,7 @@ def evaluate(
                     results = runner.run(obj, tried, condition, params)
                     top1, top30, top50, d30, d50, reasons = score(obj, proposal, results, ranks, settings)
                     record = EvalRecord(
-                        _object_name(label), obj.family, method, condition, len(proposal.pairs), len(results),
+                        label, obj.family, method, condition, len(proposal.pairs), len(results),
                         top1, top30, top50, d30, d50, proposal.seconds, proposal.cloud, reasons, key,
                     )  # fmt: skip
                     records.append(record)
@@ -518,8 +526,3 @@ def evaluate(
                     if progress:
                         progress(f"{label} {method} {condition}")
     return records
-
-
-def _object_name(label: str) -> str:
-    """A stable record name for an object factory label (family:seed or a file path)."""
-    return label

@@ -28,7 +28,7 @@ class ModelGraspSource:
     """
 
     checkpoint: str | Path | None = None
-    top_k: int | None = 64
+    top_k: int | None = None  # the planner walks down the ranking itself
     device: str = "cpu"
 
     def __post_init__(self) -> None:

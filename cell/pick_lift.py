@@ -102,6 +102,8 @@ class PickLiftRoutine:
         perceive: `perception.registration.register_object` by default.
         lift_probe: () -> how far the object has risen [m], where it can be measured.
         on_stage: called with each stage's name as it starts (fault injection, logging).
+        clock: () -> the robot's time [s] (the simulation clock in a dry run); wall
+            time by default.
     """
 
     def __init__(
@@ -115,8 +117,10 @@ class PickLiftRoutine:
         validate: Callable[..., None] | None = None,
         lift_probe: Callable[[], float] | None = None,
         on_stage: Callable[[str], None] | None = None,
+        clock: Callable[[], float] | None = None,
     ) -> None:
         self.hardware = hardware
+        self.clock = time.monotonic if clock is None else clock
         self.cell = cell
         self.grasp_source = grasp_source
         self.options = options
@@ -133,13 +137,14 @@ class PickLiftRoutine:
     def _stage(self, name: str, fn: Callable[[], Any]) -> Any:
         if self.on_stage is not None:
             self.on_stage(name)
-        t0 = time.perf_counter()
+        t0, r0 = time.perf_counter(), self.clock()
         try:
             out = fn()
         except _Abort as abort:
-            self._stages.append(StageRecord(name, False, time.perf_counter() - t0, abort.reason))
+            self._stages.append(StageRecord(name, False, time.perf_counter() - t0, abort.reason, self.clock() - r0))
             raise
-        self._stages.append(StageRecord(name, True, time.perf_counter() - t0, self._state.pop("detail", "")))
+        detail = self._state.pop("detail", "")
+        self._stages.append(StageRecord(name, True, time.perf_counter() - t0, detail, self.clock() - r0))
         return out
 
     def _event(self, text: str) -> None:
@@ -241,12 +246,11 @@ class PickLiftRoutine:
             raise _Abort(stage, "arm_stopped", result.describe())
 
     def _pre_open(self, plan: Any) -> None:
-        """Open each gripper to the width the planner checked the approach with."""
+        """Open each gripper to the width the planner checked the approach with (fully without one)."""
         t_close = plan.segment("close").t0
         widths = {c.arm: c.width for c in plan.gripper_commands if c.action == "open" and c.t < t_close}
-        if widths:
-            opening = {s: widths.get(s, self.hardware.grippers[s].width) for s in SIDES}
-            self.hardware.grip(opening, None, self.options.grip_speed)
+        opening = {s: widths.get(s, robotiq_2f140.MAX_OPENING) for s in SIDES}
+        self.hardware.grip(opening, None, self.options.grip_speed)
 
     def _close(self, plan: Any) -> dict[str, Any]:
         forces = {c.arm: c.force for c in plan.gripper_commands if c.action == "close"}
@@ -271,12 +275,14 @@ class PickLiftRoutine:
             what = "closed on nothing" if fault == "gripper_empty" else "no longer holds the object"
             raise _Abort(stage, fault, " and ".join(f"{s} gripper" for s in empty) + f" {what}")
 
-    def _lift_monitor(self) -> Callable[[], str | None]:
+    def _hold_monitor(self, stage: str) -> Callable[[], str | None]:
+        """Polled while the arms move with the object: a gripper that lets go stops both."""
+
         def monitor() -> str | None:
             held = self.hardware.holding()
             lost = [s for s in SIDES if not held[s]]
             if lost:
-                return " and ".join(f"{s} gripper" for s in lost) + " lost the object during the lift"
+                return " and ".join(f"{s} gripper" for s in lost) + f" lost the object during {stage.replace('_', ' ')}"
             return None
 
         return monitor
@@ -319,7 +325,10 @@ class PickLiftRoutine:
             self._event(f"arms stopped; faults: {faults or 'none'}")
             return "arms stopped (" + (", ".join(f"{s}: {f}" for s, f in faults.items()) or "no fault") + ")"
         if abort.fault == "gripper_empty" and plan is not None:
-            hw.open_grippers()
+            try:
+                self._pre_open(plan)  # back to the opening the approach was checked with
+            except Exception as error:
+                return f"arms stopped; opening the grippers failed: {error}"
             try:
                 for names in (("approach",), ("approach_transit",)):
                     seg = plan.segment(names[0])
@@ -387,9 +396,8 @@ class PickLiftRoutine:
             self._stage("approach", approach)
             grip = self._stage("close", lambda: self._close(plan))
             self._stage("grasp_check", lambda: self._check_held("grasp_check", "gripper_empty", grip))
-            monitor = self._lift_monitor()
-            self._stage("lift", lambda: self._move("lift", plan, ("lift",), monitor))
-            self._stage("hold", lambda: self._move("hold", plan, ("hold",), monitor))
+            self._stage("lift", lambda: self._move("lift", plan, ("lift",), self._hold_monitor("lift")))
+            self._stage("hold", lambda: self._move("hold", plan, ("hold",), self._hold_monitor("hold")))
 
             def hold_check() -> None:
                 nonlocal object_lift
@@ -399,7 +407,7 @@ class PickLiftRoutine:
                 self._check_rise(planned_lift, object_lift)
 
             self._stage("hold_check", hold_check)
-            self._stage("set_down", lambda: self._move("set_down", plan, ("set_down",), monitor))
+            self._stage("set_down", lambda: self._move("set_down", plan, ("set_down",), self._hold_monitor("set_down")))
             self._stage("open", lambda: self._open(plan))
             self._stage("retreat", lambda: self._move("retreat", plan, ("retreat",)))
             self._stage("home_return", lambda: self._move("home_return", plan, ("home",)))

@@ -35,13 +35,35 @@ CLOUD_COLOR = (0.15, 0.55, 0.85)
 
 
 @dataclass(frozen=True)
+class MotionTrack:
+    """What happened, sampled over time (a simulated run): t (K,) [s], q (K, 12) [rad],
+    widths (K, 2) [m], T_world_object (K, 4, 4) or None."""
+
+    t: np.ndarray
+    q: np.ndarray
+    widths: np.ndarray
+    T_world_object: np.ndarray | None = None
+
+    @staticmethod
+    def from_samples(samples: list[Any]) -> "MotionTrack | None":
+        """From `sim_cell.sim_cell.TrackSample`s (None when there are none)."""
+        if not samples:
+            return None
+        poses = None if samples[0].T_world_object is None else np.stack([s.T_world_object for s in samples])
+        return MotionTrack(
+            np.array([s.t for s in samples]), np.stack([s.q for s in samples]), np.stack([s.widths for s in samples]), poses
+        )
+
+
+@dataclass(frozen=True)
 class PreviewContent:
     """What a preview shows; everything but `cell` is optional.
 
     cell: `robots.CellModel`. q: (12,) [rad] arm pose shown when there is no plan.
     points: (N, 3) object cloud [m]. pairs: ranked pairs (the best `top_n` are drawn).
     chosen: the pair the plan executes. plan: `planning.PickLiftPlan` (animated).
-    object_mesh: trimesh in the world frame.
+    track: what a simulated run did (animated instead of the plan, object included).
+    object_mesh: trimesh in the world frame, or in the object frame when `track` moves it.
     """
 
     cell: Any
@@ -51,6 +73,7 @@ class PreviewContent:
     chosen: BimanualGrasp | None = None
     plan: Any = None
     object_mesh: Any = None
+    track: MotionTrack | None = None
     top_n: int = 10
     fps: float = 10.0
 
@@ -123,21 +146,32 @@ def _add_arms(vis: Any, content: PreviewContent, q: np.ndarray, widths: tuple[fl
 
 
 def _animate(vis: Any, content: PreviewContent) -> int:
+    """The plan's motion, or the recorded track (arms, grippers, object), as a meshcat animation."""
     from meshcat.animation import Animation
 
-    plan = content.plan
-    times = np.arange(0.0, plan.duration + 1e-9, 1.0 / content.fps)
-    animation = Animation(default_framerate=content.fps)
-    for frame, t in enumerate(times):
-        q = plan.sample(float(t))
-        widths = tuple(float(np.interp(t, plan.t, plan.widths[:, k])) for k in range(2))
+    track = content.track
+    if track is not None:
+        fps = 1.0 / max(float(np.median(np.diff(track.t))), 1e-3) if len(track.t) > 1 else content.fps
+        samples = [(track.q[k], tuple(track.widths[k]), None if track.T_world_object is None else track.T_world_object[k])
+                   for k in range(len(track.t))]  # fmt: skip
+    else:
+        plan, fps = content.plan, content.fps
+        times = np.arange(0.0, plan.duration + 1e-9, 1.0 / fps)
+        samples = [
+            (plan.sample(float(t)), tuple(float(np.interp(t, plan.t, plan.widths[:, k])) for k in range(2)), None)
+            for t in times
+        ]
+    animation = Animation(default_framerate=fps)
+    for frame, (q, widths, T_object) in enumerate(samples):
         with animation.at_frame(vis, frame) as f:
             for arm, shapes in _arm_poses(content, q, widths).items():
                 for shape, T in shapes:
                     for part, T_part in _shape_transforms(shape, T):
                         f["cell"][arm][shape.name][part].set_transform(T_part)
+            if T_object is not None:
+                f["object"].set_transform(T_object)
     vis.set_animation(animation, play=True, repetitions=1000)
-    return len(times)
+    return len(samples)
 
 
 def _add_pairs(vis: Any, content: PreviewContent) -> None:
@@ -173,7 +207,9 @@ def build_scene(vis: Any, content: PreviewContent) -> dict[str, int]:
     vis["cell"]["table"].set_object(g.Box(2 * half), g.MeshLambertMaterial(color=TABLE_COLOR))
     vis["cell"]["table"].set_transform(T_table)
     plan = content.plan
-    if plan is not None:
+    if content.track is not None:
+        q0, w0 = content.track.q[0], tuple(float(w) for w in content.track.widths[0])
+    elif plan is not None:
         q0, w0 = plan.q[0], (float(plan.widths[0, 0]), float(plan.widths[0, 1]))
     else:
         q0 = cell.q_home if content.q is None else np.asarray(content.q, float)
@@ -191,8 +227,10 @@ def build_scene(vis: Any, content: PreviewContent) -> dict[str, int]:
             g.TriangularMeshGeometry(np.asarray(mesh.vertices), np.asarray(mesh.faces)),
             g.MeshLambertMaterial(color=OBJECT_COLOR, opacity=0.45, transparent=True),
         )
+        if content.track is not None and content.track.T_world_object is not None:
+            vis["object"].set_transform(content.track.T_world_object[0])
     _add_pairs(vis, content)
-    if plan is not None:
+    if plan is not None or content.track is not None:
         counts["frames"] = _animate(vis, content)
     return counts
 
@@ -236,8 +274,11 @@ def write_preview(path: str | Path, content: PreviewContent) -> dict[str, int]:
     return counts
 
 
-def content_from_report(cell: Any, report: Any, object_mesh: Any = None, top_n: int = 10) -> PreviewContent:
-    """The preview of what a routine `Report` computed (cloud, pairs, plan)."""
+def content_from_report(
+    cell: Any, report: Any, object_mesh: Any = None, top_n: int = 10, track: MotionTrack | None = None
+) -> PreviewContent:
+    """The preview of what a routine `Report` computed (cloud, pairs, plan) and, with
+    `track`, of what the simulated run did (`object_mesh` then in the object frame)."""
     artifacts = report.artifacts
     points = None if artifacts.cloud is None else np.asarray(artifacts.cloud.points)
     return PreviewContent(
@@ -247,5 +288,6 @@ def content_from_report(cell: Any, report: Any, object_mesh: Any = None, top_n: 
         chosen=None if artifacts.plan is None else artifacts.plan.pair,
         plan=artifacts.plan,
         object_mesh=object_mesh,
+        track=track,
         top_n=top_n,
     )

@@ -46,12 +46,14 @@ FAULTS: tuple[str, ...] = (
 
 @dataclass(frozen=True)
 class StageRecord:
-    """One stage as it ran: wall time [s], and simulated time [s] where there is a simulation."""
+    """One stage as it ran: wall time [s] (computing and waiting), and the robot's clock time
+    [s] it took (the simulation's clock in a dry run; equal to the wall time on the real cell)."""
 
     name: str
     ok: bool
     wall_time: float
     detail: str = ""
+    robot_time: float | None = None
 
 
 @dataclass(frozen=True)
@@ -106,6 +108,11 @@ class Report:
         """Wall time per stage [s]."""
         return {s.name: s.wall_time for s in self.stages}
 
+    @property
+    def robot_timings(self) -> dict[str, float]:
+        """Robot-clock time per stage [s] (simulated time in a dry run)."""
+        return {s.name: s.robot_time for s in self.stages if s.robot_time is not None}
+
     def summary(self) -> str:
         if self.success:
             lift = f", object rose {100 * self.object_lift:.1f} cm" if self.object_lift is not None else ""
@@ -139,6 +146,10 @@ class Report:
             "n_points": self.n_points,
             "n_pairs": self.n_pairs,
             "stage_timings": self.stage_timings,
-            "stages": [{"name": s.name, "ok": s.ok, "wall_time": s.wall_time, "detail": s.detail} for s in self.stages],
+            "robot_timings": self.robot_timings,
+            "stages": [
+                {"name": s.name, "ok": s.ok, "wall_time": s.wall_time, "robot_time": s.robot_time, "detail": s.detail}
+                for s in self.stages
+            ],
             "events": list(self.events),
         }

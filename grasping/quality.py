@@ -32,8 +32,10 @@ Where this differs from DA2's published definitions and code, and why:
 - Dexterity. DA2 takes the smallest singular value of G_v = (G G^T)^-1 G (G with torque
   rows in metres about the mesh origin), i.e. 1 / sigma_max(G), which depends on units
   and on where the mesh origin happens to be. Here it is the isotropy of the same
-  velocity-manipulability map, sigma_min(G) / sigma_max(G) (= that of G_v), with G about
-  the com and torque-scaled: 1 for a grasp that moves the object equally well in every
+  velocity-manipulability map, sigma_min(G) / sigma_max(G) (= that of G_v), with G
+  torque-scaled and taken about the contacts' centroid, so that it measures the grasp
+  itself rather than where a frame origin happens to be (and G G^T becomes
+  block-diagonal, a 3 x 3 eigenproblem): 1 for a grasp that moves the object equally well in every
   direction, 0 when some motion cannot be produced (contacts on one line).
 - Torque. DA2's code takes the eigenvectors of G_v G_v^T by row (`v[i, argmin, :]`),
   whereas numpy returns them as columns, so its "Torque_optimization" reads a mixture of
@@ -129,14 +131,16 @@ def antipodal(contacts: np.ndarray, normals: np.ndarray, friction: float = DEFAU
 
 
 def _epsilon(
-    contacts: np.ndarray, inward: np.ndarray, com: np.ndarray, scale: np.ndarray, friction: float, basis: np.ndarray
+    contacts: np.ndarray, inward: np.ndarray, com: np.ndarray, scale: np.ndarray, friction: float, axes: np.ndarray
 ) -> np.ndarray:
     """Inscribed radius of the grasp wrench space over the direction set, (P,).
 
-    Directions, both signs of each: the 6 eigenvectors `basis` (P, 6, 6) (columns) of the
-    pair's G G^T, which turn with the pair so that the score does not depend on the
-    frame, and the torque about each gripper's contact line (the one wrench two point
-    contacts cannot resist, where the wrench space is thinnest).
+    Directions, both signs of each: the eigenvectors of G G^T about the contacts'
+    centroid, i.e. forces and torques (about the centroid) along the principal axes
+    `axes` (P, 3, 3) (columns) of the contact spread, which turn with the pair so that
+    the score does not depend on the frame; and the torque about each gripper's contact
+    line (the one wrench two point contacts cannot resist, where the wrench space is
+    thinnest).
 
     The support of contact i's friction cone (unit forces, torque about the com divided
     by `scale`) along a wrench direction u = (u_f, u_t) is the best a force f in the cone
@@ -144,22 +148,45 @@ def _epsilon(
     exact for the circular cone (a linearised cone's edges lie on it).
     """
     r = (contacts - com) / scale[:, None, None]  # (P, 4, 3)
-    u_f = [np.swapaxes(basis[:, :3, :], 1, 2)]  # (P, 6, 3)
-    u_t = [np.swapaxes(basis[:, 3:, :], 1, 2)]
+    v = np.swapaxes(axes, 1, 2)  # (P, 3, 3) rows
+    # A torque about the centroid c is, about the com, the covector (delta x v, v), delta = c - com.
+    delta = r.mean(axis=1, keepdims=True)
+    torque_dirs = np.concatenate([_cross(delta, v), v], axis=2)
+    torque_dirs /= np.linalg.norm(torque_dirs, axis=2, keepdims=True)
+    directions = [np.concatenate([v, np.zeros_like(v)], axis=2), torque_dirs]
     for i, j in ((0, 1), (2, 3)):
         d = r[:, j] - r[:, i]
         d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
         f_part = -_cross(d, r[:, i])  # a pure rotation about the line through r_i along d
-        norm = np.sqrt(1.0 + np.einsum("pi,pi->p", f_part, f_part))[:, None]
-        u_f.append((f_part / norm)[:, None, :])
-        u_t.append((d / norm)[:, None, :])
-    uf, ut = np.concatenate(u_f, axis=1), np.concatenate(u_t, axis=1)  # (P, 8, 3)
-    a = uf[:, :, None, :] + _cross(ut[:, :, None, :], r[:, None, :, :])  # (P, 8, 4, 3)
-    a_n = np.einsum("pdic,pic->pdi", a, inward)
-    a_perp = np.sqrt(np.maximum(np.einsum("pdic,pdic->pdi", a, a) - a_n**2, 0.0))
-    support = np.maximum((a_n + friction * a_perp).max(axis=2), 0.0)
-    support = np.minimum(support, (-a_n + friction * a_perp).max(axis=2))  # (P, 8): both signs
+        u = np.concatenate([f_part, d], axis=1)
+        directions.append((u / np.linalg.norm(u, axis=1, keepdims=True))[:, None, :])
+    U = np.concatenate(directions, axis=1)  # (P, 8, 6)
+    uf, ut = U[..., :3], U[..., 3:]
+    rT = np.swapaxes(r, 1, 2)  # (P, 3, 4)
+    # a = uf + ut x r_i, evaluated through (P, 8, 4) products only:
+    # a . n = u . (n, r x n);  |a|^2 = |uf|^2 + 2 r . (uf x ut) + |ut|^2 |r|^2 - (ut . r)^2
+    wrench_n = np.concatenate([inward, _cross(r, inward)], axis=2)  # (P, 4, 6)
+    a_n = U @ np.swapaxes(wrench_n, 1, 2)
+    ut_r = ut @ rT
+    a_sq = (
+        _dot3(uf, uf)[..., None]
+        + 2.0 * (_cross(uf, ut) @ rT)
+        + _dot3(ut, ut)[..., None] * _dot3(r, r)[:, None, :]
+        - ut_r * ut_r
+    )
+    a_perp = friction * np.sqrt(np.maximum(a_sq - a_n * a_n, 0.0))
+    support = np.minimum(_max4(a_n + a_perp), _max4(a_perp - a_n))  # (P, 8): both signs
     return support.min(axis=1) / np.sqrt(1.0 + friction**2)
+
+
+def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot product over a last axis of length 3 (numpy reduces short trailing axes slowly)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def _max4(x: np.ndarray) -> np.ndarray:
+    """Maximum over a last axis of length 4 (one per contact)."""
+    return np.maximum(np.maximum(x[..., 0], x[..., 1]), np.maximum(x[..., 2], x[..., 3]))
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -173,48 +200,39 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _reference_epsilon(friction: float) -> float:
     """Epsilon of an ideal pair: two grasps squeezing through the com along x and along y."""
     contacts = np.array([[[-1.0, 0, 0], [1.0, 0, 0], [0, -1.0, 0], [0, 1.0, 0]]])
-    _, basis = _eigh(_gram(contacts, np.zeros(3), np.ones(1)))
-    return float(_epsilon(contacts, -contacts, np.zeros(3), np.ones(1), friction, basis)[0])
+    _, axes = _spread(contacts, np.ones(1))
+    return float(_epsilon(contacts, -contacts, np.zeros(3), np.ones(1), friction, axes)[0])
 
 
-def _gram(contacts: np.ndarray, com: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """G G^T (P, 6, 6) of the torque-scaled grasp matrix, in closed form:
-    [[n I, -[sum r]x], [[sum r]x, sum(|r|^2 I - r r^T)]]."""
-    r = (contacts - com) / scale[:, None, None]  # (P, 4, 3)
-    GGt = np.zeros((len(r), 6, 6))
-    GGt[:, :3, :3] = r.shape[1] * np.eye(3)
-    S = _skew(r.sum(axis=1))
-    GGt[:, 3:, :3] = S
-    GGt[:, :3, 3:] = -S
-    GGt[:, 3:, 3:] = (r * r).sum(axis=(1, 2))[:, None, None] * np.eye(3) - np.einsum("pni,pnj->pij", r, r)
-    return GGt
+def _spread(contacts: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigen-decomposition of the contacts' spread about their centroid, scaled by `scale`.
 
+    About the centroid c the grasp matrix's G G^T is block-diagonal: n I for forces and
+    D = sum_i (|q_i|^2 I - q_i q_i^T), q_i = (p_i - c) / scale, for torques; so its six
+    eigenvalues are n (three times) and D's, and a 3 x 3 decomposition gives them all.
 
-def _eigh(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Batched symmetric eigen-decomposition, ascending eigenvalues and column eigenvectors.
-
-    torch's batched LAPACK call is about twice as fast as numpy's on small matrices.
+    Returns:
+        D's eigenvalues (P, 3) ascending and eigenvectors (P, 3, 3) as columns.
     """
-    try:
-        import torch
-    except ImportError:  # torch is a dependency, but the metric does not need it
-        return np.linalg.eigh(M)
-    values, vectors = torch.linalg.eigh(torch.from_numpy(np.ascontiguousarray(M)))
-    return values.numpy(), vectors.numpy()
+    q = (contacts - contacts.mean(axis=1, keepdims=True)) / scale[:, None, None]
+    D = _dot3(q, q).sum(axis=1)[:, None, None] * np.eye(3) - np.swapaxes(q, 1, 2) @ q
+    return np.linalg.eigh(D)
 
 
 def _force_closure(
-    contacts: np.ndarray, normals: np.ndarray, com: np.ndarray, friction: float, scale: np.ndarray, basis: np.ndarray
+    contacts: np.ndarray, normals: np.ndarray, com: np.ndarray, friction: float, scale: np.ndarray, axes: np.ndarray
 ) -> np.ndarray:
-    eps = _epsilon(contacts, -normals, com, scale, friction, basis)
+    eps = _epsilon(contacts, -normals, com, scale, friction, axes)
     score = np.clip(eps / _reference_epsilon(float(friction)), 0.0, 1.0)
     score[eps <= 1e-6] = 0.0
     return np.where(antipodal(contacts, normals, friction), score, 0.0)
 
 
-def _dexterity(eigenvalues: np.ndarray) -> np.ndarray:
-    eig = np.clip(eigenvalues, 0.0, None)  # (P, 6) ascending, sigma^2 of G
-    return np.sqrt(eig[:, 0] / np.maximum(eig[:, -1], 1e-12))
+def _dexterity(spread_values: np.ndarray, n_contacts: int = 4) -> np.ndarray:
+    """sigma_min / sigma_max of G from the eigenvalues of G G^T: n and D's (see `_spread`)."""
+    low = np.minimum(np.clip(spread_values[:, 0], 0.0, None), n_contacts)
+    high = np.maximum(spread_values[:, -1], n_contacts)
+    return np.sqrt(low / high)
 
 
 def force_closure(
@@ -235,15 +253,18 @@ def force_closure(
     contacts, normals = _check_contacts(contacts, normals)
     com = np.asarray(com, dtype=np.float64).reshape(3)
     scale = _torque_scale(contacts, com, torque_scale)
-    _, basis = _eigh(_gram(contacts, com, scale))
-    return _force_closure(contacts, normals, com, friction, scale, basis)
+    _, axes = _spread(contacts, scale)
+    return _force_closure(contacts, normals, com, friction, scale, axes)
 
 
 def dexterity(contacts: np.ndarray, com: np.ndarray, torque_scale: float | np.ndarray | None = None) -> np.ndarray:
-    """Isotropy sigma_min / sigma_max of the grasp matrix about the com, (P,) in [0, 1]."""
+    """Isotropy sigma_min / sigma_max of the grasp matrix about the contacts' centroid, (P,) in [0, 1].
+
+    `com` only sets the default torque scale (the largest contact distance from it).
+    """
     contacts = np.asarray(contacts, dtype=np.float64)
     com = np.asarray(com, dtype=np.float64).reshape(3)
-    values, _ = _eigh(_gram(contacts, com, _torque_scale(contacts, com, torque_scale)))
+    values, _ = _spread(contacts, _torque_scale(contacts, com, torque_scale))
     return _dexterity(values)
 
 
@@ -282,8 +303,8 @@ def bimanual_quality(
     contacts, normals = _check_contacts(contacts, normals)
     com = np.asarray(com, dtype=np.float64).reshape(3)
     scale = _torque_scale(contacts, com, torque_scale)
-    values, basis = _eigh(_gram(contacts, com, scale))  # one decomposition for both metrics
-    fc = _force_closure(contacts, normals, com, friction, scale, basis)
+    values, axes = _spread(contacts, scale)  # one decomposition for both metrics
+    fc = _force_closure(contacts, normals, com, friction, scale, axes)
     dex = _dexterity(values)
     torque = torque_balance(contacts, com, gravity)
     w_fc, w_dex, w_torque = WEIGHTS

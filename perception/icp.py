@@ -48,7 +48,11 @@ class IcpPrior(NamedTuple):
     noise: std of a point-to-plane residual [m]; translation / rotation: 1 sigma of the
     extrinsic error [m], [rad]; min_normal_cos: pairs whose outward normals differ more
     are not the same surface; length: [m] that turns a rotation into a motion when the
-    observability of the fit is reported.
+    observability of the fit is reported and thresholded; degenerate_std: [m] a Gauss-Newton
+    step moves only along motions the shared surfaces pin to within this (eigen-directions
+    of the data Hessian), the others keep the calibration (measured on the simulated
+    Kinects: unpinned motions otherwise drift 1-4 cm from a perfect calibration); None
+    uses the Gaussian prior instead.
     """
 
     noise: float = 0.002
@@ -56,7 +60,7 @@ class IcpPrior(NamedTuple):
     rotation: float = float(np.deg2rad(3.0))
     min_normal_cos: float = float(np.cos(np.deg2rad(45.0)))
     length: float = 0.3
-    degenerate_std: float | None = None
+    degenerate_std: float | None = 0.0003
 
 
 class IcpResult(NamedTuple):
@@ -155,17 +159,24 @@ def refine_alignment(
     T_init: np.ndarray | None = None,
     scales: Sequence[IcpScale] = DEFAULT_SCALES,
     prior: IcpPrior = IcpPrior(),
+    max_points: int = 3000,
+    rng: np.random.Generator | None = None,
 ) -> IcpResult:
     """Projective point-to-plane ICP of (N, 3) `source` (normals (N, 3)) onto `target`.
 
-    pivot: (3,) [m], centre of the twist and of the prior (the object centre). Returns the
-    cell-frame transform mapping source points onto the target surfaces.
+    pivot: (3,) [m], centre of the twist and of the prior (the object centre). The
+    iterations use at most `max_points` source points (drawn with `rng`); the final fit is
+    measured on all. Returns the cell-frame transform mapping source onto the target.
     """
     if len(scales) == 0:
         raise IcpConvergenceError("ICP needs at least one scale (max distance, iterations), got none")
     if len(source) < 6 or len(target.points) < 6:
         raise IcpConvergenceError(f"ICP needs at least 6 points per cloud, got {len(source)} and {len(target.points)}")
     T = np.eye(4) if T_init is None else np.asarray(T_init, dtype=np.float64).copy()
+    all_source, all_normals = source, source_normals
+    if len(source) > max_points:
+        pick = (rng or np.random.default_rng(0)).choice(len(source), max_points, replace=False)
+        source, source_normals = source[pick], source_normals[pick]
     P = np.concatenate([np.full(3, 1.0 / prior.rotation**2), np.full(3, 1.0 / prior.translation**2)])
     weight_scale = 1.0 / prior.noise**2
     H_data = np.zeros((6, 6))
@@ -197,7 +208,7 @@ def refine_alignment(
             T = step @ T
             if np.linalg.norm(xi[:3]) * prior.length < 1e-6 and np.linalg.norm(xi[3:]) < 1e-6:
                 break
-    p, n = source @ T[:3, :3].T + T[:3, 3], source_normals @ T[:3, :3].T
+    p, n = all_source @ T[:3, :3].T + T[:3, 3], all_normals @ T[:3, :3].T
     final = scales[-1].max_distance
     src, tgt = target.pair(p, n, final, prior.min_normal_cos)
     r = np.einsum("ij,ij->i", target.normals[tgt], p[src] - target.points[tgt])
@@ -205,7 +216,7 @@ def refine_alignment(
     S = np.concatenate([np.full(3, prior.length), np.ones(3)])
     values = np.linalg.eigvalsh(H_data / np.outer(S, S))
     weakest = float(1.0 / np.sqrt(max(values[0], 1e-30)))
-    return IcpResult(T, len(src) / len(source), rmse, len(src), weakest)
+    return IcpResult(T, len(src) / len(all_source), rmse, len(src), weakest)
 
 
 def check_convergence(

@@ -22,7 +22,14 @@ class ObjectCloud:
     table_planes: each camera's table fit (tilt, height tell a calibration's health).
     points_per_camera: object points kept per camera (after outlier removal, before
     sampling). centre, extent: the object's axis-aligned box centre and size [m].
-    timings: [s] per stage.
+    n_unique: distinct points before padding (fewer than N only for small objects).
+    icp_weakest_std: how well the shared surfaces pin the least observed motion [m];
+    ICP corrects only motions pinned better than `IcpPrior.degenerate_std`, the rest keep
+    the calibration. registration_mode: "icp", or "table_only" when the cameras share too
+    little surface for ICP but agree on the object's footprint (only the table planes were
+    aligned). free_space_violations: fraction of one camera's object points lying where
+    the other camera sees through them (0 for consistent extrinsics; grows with offsets ICP
+    cannot observe). timings: [s] per stage.
     """
 
     points: np.ndarray
@@ -37,6 +44,9 @@ class ObjectCloud:
     centre: np.ndarray
     extent: np.ndarray
     n_unique: int
+    icp_weakest_std: float = float("nan")
+    registration_mode: str = "icp"
+    free_space_violations: float = 0.0
     timings: dict[str, float] = field(default_factory=dict, compare=False)
 
     def __len__(self) -> int:
@@ -72,7 +82,13 @@ class ObjectCloud:
                 "rotation_deg": float(np.rad2deg(self.correction_angle)),
                 "T_correction": self.T_correction.tolist(),
             },
-            "icp": {"fitness": self.icp_fitness, "rmse_mm": self.icp_rmse * 1000.0},
+            "icp": {
+                "mode": self.registration_mode,
+                "fitness": self.icp_fitness,
+                "rmse_mm": self.icp_rmse * 1000.0,
+                "weakest_std_mm": self.icp_weakest_std * 1000.0,
+                "free_space_violations": self.free_space_violations,
+            },
             "table_planes": {
                 name: {
                     "residual_mm": plane.residual * 1000.0,

@@ -1,28 +1,39 @@
 """Two depth frames -> one registered object cloud in the cell frame.
 
-Per camera: back-project the valid pixels into the cell frame and crop to the workspace
-box (first, so everything after works on few points); voxel-downsample; fit the table
-plane (RANSAC, horizontal prior) and keep what stands above it; keep the one object
-cluster (refusing no object, several objects, or an object cut by the workspace border);
-drop statistical outliers.
+Per camera (`_camera_cloud`): back-project every 2nd pixel into the cell frame and crop
+to the workspace box first, so everything after works on few points; fit the table plane
+(own vectorised RANSAC with a horizontal prior, least-squares refit; refuses a table
+tilted or shifted beyond the limits, i.e. a camera far off); keep what stands above it;
+keep the one object cluster (voxel connectivity; refuses no object or several); drop
+statistical outliers on the pixel grid; estimate normals facing the camera.
 
-Across cameras: the second camera's cloud is refined against the first's by multi-scale
-point-to-plane ICP, starting from the calibrated extrinsics (plus an alignment of the two
-table planes), on the object and the strip of table around it, which both cameras see.
-The fit is checked (fitness and rmse on the object, size of the correction) and a bad one
-raises `IcpConvergenceError`. The clouds are merged, normals estimated and oriented
-toward the cameras, and the result farthest-point sampled to `n_points`.
+Across cameras: the second camera is first aligned so its table plane matches the
+reference camera's (fixes tilt and height), then refined by projective point-to-plane
+ICP on the surfaces both cameras see (`perception.icp`: 5 -> 2 -> 1 cm, Tukey kernel;
+it moves only along motions those surfaces pin, the rest keep the calibration). A poor
+fit (rmse, size of the correction) or cameras that see through each other's points
+(`perception.consistency`) raise `IcpConvergenceError`; a scene whose views share
+almost no surface but agree on the footprint keeps the table alignment alone. The
+clouds are merged, the object checked against the workspace border, and the result
+farthest-point sampled to exactly `n_points` with unit normals.
+
+Measured on the simulated Kinects (benchmarks/bench_perception.py): with a 2 cm / 2 deg
+error in the second camera, tilt and height come back to < 0.1 deg / 1 mm, but sliding
+and yaw between two facing cameras are barely observed by the shared surfaces (their top
+faces), so they stay as calibrated; a good calibration is left within ~1-4 mm.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple, Sequence
 
 import numpy as np
+
 from perception.backproject import workspace_points
-from perception.errors import NoObjectError, RegistrationError
+from perception.consistency import free_space_violations
+from perception.errors import IcpConvergenceError, NoObjectError, RegistrationError
 from perception.frame import Frame
 from perception.icp import (
     DEFAULT_SCALES,
@@ -30,13 +41,14 @@ from perception.icp import (
     IcpScale,
     ProjectiveTarget,
     check_convergence,
-    point_cloud,
     refine_alignment,
 )
 from perception.object_cloud import ObjectCloud
+from perception.organized import PixelGrid, grid_inliers
 from perception.sampling import farthest_point_sample, oriented_normals
 from perception.segmentation import check_inside_workspace, select_object_cluster
 from perception.table_plane import TablePlane, fit_table_plane
+
 
 @dataclass(frozen=True)
 class RegistrationOptions:
@@ -44,7 +56,8 @@ class RegistrationOptions:
 
     pixel_stride: int = 2  # back-project every 2nd pixel: ~6 mm spacing at 1.4 m, 4x fewer points
     plane_threshold: float = 0.008  # RANSAC inlier distance to the table plane
-    plane_iterations: int = 128
+    plane_iterations: int = 100
+    plane_sample: int = 3000  # RANSAC scores candidate planes on this many points
     max_table_tilt_deg: float = 10.0
     max_table_height: float = 0.05
     object_clearance: float = 0.012  # points this far above the table plane belong to objects
@@ -52,13 +65,17 @@ class RegistrationOptions:
     min_object_points: int = 150
     large_cluster_fraction: float = 0.2  # a second cluster this big (vs the largest) is an object
     border_margin: float = 0.005
-    outlier_neighbours: int = 16
-    outlier_std_ratio: float = 4.0
+    outlier_std_ratio: float = 3.0  # on the mean distance to the 8 pixel-grid neighbours
     normal_neighbours: int = 16
+    outlier_radius: float = 0.02  # a missing grid neighbour counts as this far [m]
     table_alignment: bool = True  # pre-align the second camera's table plane to the first's
     icp_scales: tuple[IcpScale, ...] = DEFAULT_SCALES
     icp_prior: IcpPrior = IcpPrior()
-    min_icp_fitness: float = 0.05
+    icp_max_points: int = 3000
+    min_icp_fitness: float = 0.05  # below: too little shared surface for ICP
+    free_space_margin: float = 0.03  # a point this far in front of the other camera's surface is in its free space
+    explained_radius: float = 0.015  # ... unless this close to a point the other camera saw (thin parts)
+    max_free_space_violations: float = 0.25  # fraction of object points allowed there, unexplained (edges, noise)
     max_icp_rmse: float = 0.006
     max_correction_translation: float = 0.10
     max_correction_rotation_deg: float = 10.0
@@ -98,6 +115,7 @@ def _camera_cloud(
         max_tilt=np.deg2rad(options.max_table_tilt_deg),
         max_height=options.max_table_height,
         camera_name=frame.camera_name,
+        ransac_points=options.plane_sample,
     )
     above_table = plane.signed_distance(points) > options.object_clearance
     above, above_pixels = points[above_table], pixels[above_table]
@@ -110,8 +128,9 @@ def _camera_cloud(
         workspace_max=workspace_max,
         camera_name=frame.camera_name,
     )
-    _, kept = point_cloud(above[index]).remove_statistical_outlier(options.outlier_neighbours, options.outlier_std_ratio)
-    index = index[np.asarray(kept, dtype=np.int64)]
+    grid = PixelGrid(above[index], above_pixels[index], frame.depth.shape, options.pixel_stride)
+    keep = grid_inliers(grid, options.outlier_std_ratio, options.outlier_radius)
+    index = index[keep]
     object_points = above[index]
     camera_position = frame.T_world_camera[:3, 3].copy()
     normals = oriented_normals(object_points, camera_position, options.normal_neighbours)
@@ -141,6 +160,10 @@ def table_alignment(moving: TablePlane, fixed: TablePlane, pivot: np.ndarray) ->
     T[:3, :3], T[:3, 3] = R, foot - R @ foot
     T[:3, 3] -= fixed.signed_distance(foot[None])[0] * fixed.normal
     return T
+
+
+def _corrected(frame: Frame, T_correction: np.ndarray) -> Frame:
+    return replace(frame, T_world_camera=T_correction @ frame.T_world_camera)
 
 
 def _transform(points: np.ndarray, T: np.ndarray) -> np.ndarray:
@@ -185,6 +208,8 @@ def register_object(
     workspace_min = np.asarray(workspace_min, dtype=np.float64).reshape(-1)
     workspace_max = np.asarray(workspace_max, dtype=np.float64).reshape(-1)
     _check_inputs(frames, workspace_min, workspace_max)
+    if isinstance(n_points, bool) or not isinstance(n_points, (int, np.integer)) or n_points <= 0:
+        raise RegistrationError(f"n_points must be a positive integer, got {n_points!r}")
     if not isinstance(rng, np.random.Generator):
         rng = np.random.default_rng(0 if rng is None else rng)
 
@@ -199,23 +224,53 @@ def register_object(
         reference.object_points, reference.object_normals, reference.object_pixels, reference.frame, options.pixel_stride
     )
     icp = refine_alignment(
-        second.object_points, second.object_normals, target, pivot, T_init, options.icp_scales, options.icp_prior
-    )
-    check_convergence(
-        icp,
+        second.object_points,
+        second.object_normals,
+        target,
         pivot,
-        min_fitness=options.min_icp_fitness,
-        max_rmse=options.max_icp_rmse,
-        max_translation=options.max_correction_translation,
-        max_rotation=np.deg2rad(options.max_correction_rotation_deg),
-        camera_name=second.camera_name,
-        reference_name=reference.camera_name,
+        T_init,
+        options.icp_scales,
+        options.icp_prior,
+        max_points=options.icp_max_points,
+        rng=rng,
     )
-    T_correction = icp.transformation
+    shared_enough = icp.fitness >= options.min_icp_fitness
+    # Too little shared surface for ICP (an open bin's walls are seen from inside by one
+    # camera and from outside by the other): keep the table alignment, if consistent.
+    T_correction = icp.transformation if shared_enough else T_init
+    second_points = _transform(second.object_points, T_correction)
+    margin = options.free_space_margin
+    violations = max(
+        free_space_violations(second_points, reference.frame, margin, reference.object_points, options.explained_radius),
+        free_space_violations(
+            reference.object_points, _corrected(second.frame, T_correction), margin, second_points, options.explained_radius
+        ),
+    )
+    consistent = violations <= options.max_free_space_violations
+    if shared_enough:
+        check_convergence(
+            icp,
+            pivot,
+            min_fitness=options.min_icp_fitness,
+            max_rmse=options.max_icp_rmse,
+            max_translation=options.max_correction_translation,
+            max_rotation=np.deg2rad(options.max_correction_rotation_deg),
+            camera_name=second.camera_name,
+            reference_name=reference.camera_name,
+        )
+    if not consistent:
+        overlap = "" if shared_enough else f" and they share almost no surface (ICP fitness {icp.fitness:.3f})"
+        raise IcpConvergenceError(
+            f"cameras {reference.camera_name!r} and {second.camera_name!r} disagree: {violations:.0%} of one camera's "
+            f"object points lie where the other sees through to a farther surface, far from anything it saw (allowed: "
+            f"{options.max_free_space_violations:.0%}){overlap}. ICP did not converge to a consistent alignment; "
+            "the calibrations are off by more than it can correct (e.g. several cm sideways): recalibrate."
+        )
+    mode = "icp" if shared_enough else "table_only"
     timings["icp"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
-    merged = np.concatenate([reference.object_points, _transform(second.object_points, T_correction)])
+    merged = np.concatenate([reference.object_points, second_points])
     normals = np.concatenate([reference.object_normals, second.object_normals @ T_correction[:3, :3].T])
     check_inside_workspace(merged, workspace_min, workspace_max, options.border_margin)
     points, normals, n_unique = farthest_point_sample(merged, normals, n_points, rng)
@@ -229,6 +284,9 @@ def register_object(
         T_correction=T_correction,
         icp_fitness=icp.fitness,
         icp_rmse=icp.rmse,
+        icp_weakest_std=icp.weakest_std,
+        free_space_violations=violations,
+        registration_mode=mode,
         plane_residuals=tuple(c.plane.residual for c in clouds),
         table_planes=tuple(c.plane for c in clouds),
         points_per_camera=tuple(len(c.object_points) for c in clouds),

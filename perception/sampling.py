@@ -24,7 +24,7 @@ def oriented_normals(points: np.ndarray, viewpoint: np.ndarray, neighbours: int 
 
 
 def farthest_point_sample(
-    points: np.ndarray, normals: np.ndarray, n_points: int, rng: np.random.Generator, oversample: float = 4.0
+    points: np.ndarray, normals: np.ndarray, n_points: int, rng: np.random.Generator, oversample: float = 2.5
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Exactly `n_points` points (and their normals) spread by farthest-point sampling.
 

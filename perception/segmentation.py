@@ -44,6 +44,29 @@ def voxel_clusters(points: np.ndarray, voxel_size: float) -> list[Cluster]:
     return clusters
 
 
+def merge_stacked(clusters: list[Cluster], points: np.ndarray, margin: float) -> list[Cluster]:
+    """Join clusters whose x-y footprints (grown by `margin` [m]) overlap, largest first.
+
+    One object's parts can come apart in a view (a bench seat above legs whose tops it
+    hides); separate objects on a table stand side by side, not above one another.
+    """
+    merged: list[Cluster] = []
+    for cluster in clusters:
+        for k, other in enumerate(merged):
+            if np.all(cluster.box_min[:2] - margin <= other.box_max[:2]) and np.all(
+                other.box_min[:2] - margin <= cluster.box_max[:2]
+            ):
+                idx = np.concatenate([other.indices, cluster.indices])
+                p = points[idx]
+                merged[k] = Cluster(idx, p.mean(axis=0), p.min(axis=0), p.max(axis=0))
+                break
+        else:
+            merged.append(cluster)
+    if len(merged) < len(clusters):
+        return merge_stacked(sorted(merged, key=lambda c: len(c.indices), reverse=True), points, margin)
+    return merged
+
+
 def _where(cluster: Cluster) -> str:
     c, size = cluster.centroid, cluster.box_max - cluster.box_min
     return (
@@ -63,11 +86,11 @@ def select_object_cluster(
 ) -> np.ndarray:
     """Indices into (N, 3) above-table `points` of the one object standing on the table.
 
-    Clusters smaller than `min_points` or `large_fraction` of the largest are noise and
-    dropped. Raises `NoObjectError` if no cluster is large enough, `MultipleObjectsError`
+    Clusters one above the other are one object (`merge_stacked`). Clusters smaller than
+    `min_points` or `large_fraction` of the largest are noise and dropped. Raises `NoObjectError` if no cluster is large enough, `MultipleObjectsError`
     if several are. (workspace_min/max only name the box in the message.)
     """
-    clusters = voxel_clusters(points, voxel_size)
+    clusters = merge_stacked(voxel_clusters(points, voxel_size), points, voxel_size)
     if not clusters or len(clusters[0].indices) < min_points:
         found = f"the largest cluster has {len(clusters[0].indices)} points" if clusters else "no points"
         raise NoObjectError(

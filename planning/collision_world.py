@@ -19,8 +19,13 @@ Names: arm shapes are `<arm>_<link>` (`left_forearm`), gripper boxes
 An allowed-collision set is a set of (name-or-group, name-or-group) pairs, e.g.
 `FINGERS_ON_OBJECT` lets both hands' fingers touch the object during the grasp.
 
-A broad phase on bounding spheres (numpy, all pairs at once) leaves only the pairs that
-can touch for FCL's narrow phase, so a free configuration costs ~100 us.
+The broad phase is numpy over all shapes (and, batched, over many configurations) at
+once: every shape is bounded by a capsule (exact for the link capsules), pairs by sphere
+then segment distance (capsule-capsule pairs are decided right there), shapes against
+the table by their lowest point, shapes against the object by a KD-tree of the voxel
+centres. Only what survives goes to FCL's narrow phase (the voxel tree for the object:
+its per-pair Python callback made it the hot spot before the KD-tree filter). A free
+configuration costs ~35 us in a batch, ~0.3 ms alone (unloaded machine, 2 cores).
 """
 
 from __future__ import annotations
@@ -352,11 +357,12 @@ class CollisionWorld:
         return out
 
     # -- checks --------------------------------------------------------------------------
-    def _layout(self, widths: np.ndarray, allow: AllowedCollisions) -> "_Layout":
-        key = (int(round(widths[0] * 1e4)), int(round(widths[1] * 1e4)), allow)
+    def _layout(self, widths: np.ndarray, allow: AllowedCollisions, arms: tuple[str, ...] = ARMS) -> "_Layout":
+        key = (int(round(widths[0] * 1e4)), int(round(widths[1] * 1e4)), allow, arms)
         layout = self._layouts.get(key)
         if layout is None:
-            layout = _Layout.build(self.shapes(widths), self._self_skip, allow)
+            shapes = {arm: (s if arm in arms else []) for arm, s in self.shapes(widths).items()}
+            layout = _Layout.build(shapes, self._self_skip, allow)
             self._layouts[key] = layout
         return layout
 
@@ -392,13 +398,14 @@ class CollisionWorld:
         offsets: np.ndarray | None,
         first_only: bool,
         stop_at_collision: bool,
+        arms: tuple[str, ...] = ARMS,
     ) -> list[CollisionReport]:
         """Vectorised broad phase over B configurations (B, 12) at one pair of openings.
 
         With `stop_at_collision` the list ends at the first colliding configuration.
         """
         widths = np.asarray(widths, float).reshape(2)
-        L = self._layout(widths, allow)
+        L = self._layout(widths, allow, arms)
         B = len(Q)
         dh = link_frames_batch(Q.reshape(B, 2, 6))  # (B, 2, 6, 4, 4)
         frames = np.empty((B, 2, 8, 4, 4))
@@ -513,9 +520,14 @@ class CollisionWorld:
         allow: AllowedCollisions = NOTHING_ALLOWED,
         object_offsets: np.ndarray | None = None,
         first_only: bool = True,
+        arms: tuple[str, ...] = ARMS,
     ) -> list[CollisionReport]:
-        """Check configurations Q (B, 12) at openings (2,) or (B, 2), object offsets (B, 3)."""
-        return self._batched(Q, widths, allow, object_offsets, first_only, stop=False)
+        """Check configurations Q (B, 12) at openings (2,) or (B, 2), object offsets (B, 3).
+
+        `arms` limits the check to the shapes of those arms (("left",): the left arm and
+        gripper against the table, the object and itself; the right arm is ignored).
+        """
+        return self._batched(Q, widths, allow, object_offsets, first_only, stop=False, arms=arms)
 
     def first_collision(
         self,
@@ -551,7 +563,8 @@ class CollisionWorld:
                     return int(idx[k]), report
         return None
 
-    def _batched(self, Q, widths, allow, object_offsets, first_only: bool, stop: bool) -> list[CollisionReport]:
+    def _batched(self, Q, widths, allow, object_offsets, first_only: bool, stop: bool,
+                 arms: tuple[str, ...] = ARMS) -> list[CollisionReport]:
         Q = np.asarray(Q, float).reshape(-1, 12)
         if not np.all(np.isfinite(Q)):
             raise PlanningError("configurations to check hold non-finite joint values")
@@ -562,7 +575,8 @@ class CollisionWorld:
         change = np.flatnonzero(np.any(W[1:] != W[:-1], axis=1)) + 1
         bounds = [0, *change.tolist(), len(Q)]
         for start, end in zip(bounds[:-1], bounds[1:]):
-            part = self._check_many(Q[start:end], W[start], allow, None if O is None else O[start:end], first_only, stop)
+            part = self._check_many(Q[start:end], W[start], allow, None if O is None else O[start:end], first_only, stop,
+                                    arms)
             reports.extend(part)
             if stop and part and part[-1].collides:
                 break

@@ -122,6 +122,7 @@ class JointSpacePlanner:
         time_limit: float = 1.0,
         seed: int = 0,
         via: tuple[np.ndarray, ...] = (),
+        deadline: float | None = None,
     ) -> JointPath:
         """A collision-free path from q_start to q_goal (both (12,)), densely validated.
 
@@ -133,7 +134,8 @@ class JointSpacePlanner:
         Args:
             widths: (2,) gripper openings [m] held during the transit.
             arms: "left", "right" (the other arm stays at its start) or "both".
-            time_limit: OMPL budget [s].
+            time_limit: OMPL budget [s] per call.
+            deadline: `time.perf_counter()` time after which no more OMPL runs start.
         Raises:
             MotionPlanningError: start or goal in collision, or no path in the budget.
         """
@@ -158,8 +160,9 @@ class JointSpacePlanner:
             candidate = np.concatenate([q_start[None], route, q_goal[None]])
             if self.path_collision(candidate, widths, allow) is None:
                 return JointPath(candidate, "via", time.perf_counter() - t0)
+        self._deadline = deadline
         if arms == "both":
-            decoupled = self._one_arm_at_a_time(q_start, q_goal, widths, allow, time_limit, seed, via)
+            decoupled = self._one_arm_at_a_time(q_start, q_goal, widths, allow, time_limit, seed, via, deadline)
             if decoupled is not None:
                 return JointPath(decoupled[0], decoupled[1], time.perf_counter() - t0)
         path = self._ompl(q_start, q_goal, widths, allow, active, time_limit, seed)
@@ -170,7 +173,8 @@ class JointSpacePlanner:
             path = self._repair(path, widths, allow, active, time_limit, seed)
         return JointPath(path, self.planner, time.perf_counter() - t0)
 
-    def _one_arm_at_a_time(self, q_start, q_goal, widths, allow, time_limit, seed, via) -> tuple[np.ndarray, str] | None:
+    def _one_arm_at_a_time(self, q_start, q_goal, widths, allow, time_limit, seed, via,
+                           deadline) -> tuple[np.ndarray, str] | None:
         """Plan the arms in turn (each 6-D, the other standing still); None when neither order works."""
         for first, second in (("left", "right"), ("right", "left")):
             idx = np.arange(6) if first == "left" else np.arange(6, 12)
@@ -181,8 +185,8 @@ class JointSpacePlanner:
             try:
                 via_1 = tuple(np.where(np.isin(np.arange(12), idx), r, q_start) for r in via)
                 via_2 = tuple(np.where(np.isin(np.arange(12), idx), mid, r) for r in via)
-                leg_1 = self.plan(q_start, mid, widths, allow, first, time_limit / 2, seed, via_1).waypoints
-                leg_2 = self.plan(mid, q_goal, widths, allow, second, time_limit / 2, seed + 1, via_2).waypoints
+                leg_1 = self.plan(q_start, mid, widths, allow, first, time_limit / 2, seed, via_1, deadline).waypoints
+                leg_2 = self.plan(mid, q_goal, widths, allow, second, time_limit / 2, seed + 1, via_2, deadline).waypoints
             except MotionPlanningError:
                 continue
             # Both legs at once, each arm along its own leg, if that is free as well.
@@ -224,6 +228,12 @@ class JointSpacePlanner:
         return np.stack(out)
 
     def _ompl(self, q_start, q_goal, widths, allow, active, time_limit, seed, resolution: float = 1.0) -> np.ndarray:
+        deadline = getattr(self, "_deadline", None)
+        if deadline is not None:
+            left = deadline - time.perf_counter()
+            if left <= 0.0:
+                raise MotionPlanningError("the planning time budget is used up")
+            time_limit = min(time_limit, left)
         n = len(active)
         space = ob.RealVectorStateSpace(n)
         bounds = ob.RealVectorBounds(n)

@@ -29,13 +29,14 @@ class PlannerOptions:
     table_clearance: float = 0.01  # TCP and grasp origins must stay this far above the table
     shoulder_reach: float = 0.95  # grasp origins beyond this from the shoulder are rejected at once
     planner: str = "RRTConnect"
-    planning_time: float = 1.0  # OMPL budget per transit
+    planning_time: float = 1.0  # OMPL budget per call
+    time_budget: float = 10.0  # the whole search: no OMPL run starts, no new pair is tried after it
     seed: int = 0
     velocity_scale: float = 1.0  # share of the UR5e joint limits to use
     sample_rate: float = 125.0  # [Hz]
     cartesian_solver: str = "analytic"
     max_pairs: int | None = None  # only try the best N pairs
-    ik_branches_per_arm: int = 3  # nearest IK solutions per arm tried at each grasp (of up to 16)
+    ik_branches_per_arm: int = 4  # nearest collision-free IK solutions per arm tried at each grasp (of up to 16)
     plan_home: bool = True  # plan the final return to the start configuration
 
     def __post_init__(self) -> None:
@@ -46,7 +47,7 @@ class PlannerOptions:
                 f"cartesian_solver {self.cartesian_solver!r} is not supported. Available: {list(CARTESIAN_SOLVERS)}"
             )
         for name in ("pregrasp_offset", "lift_height", "cartesian_step", "max_tcp_step", "voxel_size",
-                     "planning_time", "sample_rate", "gripper_speed"):
+                     "planning_time", "time_budget", "sample_rate", "gripper_speed"):
             value = getattr(self, name)
             if not value > 0:
                 raise PlanningError(f"PlannerOptions.{name} must be > 0, got {value!r}")

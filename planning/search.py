@@ -6,13 +6,16 @@ reason:
 
 1. geometry: a grasp approaching from below (approach z up), a grasp, TCP or pre-grasp
    below the table top, a tool flange beyond the arm's reach from its shoulder;
-2. IK for the grasp and the pre-grasp (closed form, all branches);
-3. the straight approach from pre-grasp to grasp on one IK branch per arm;
-4. collision at the grasp (fingers may touch the object) and at the pre-grasp (nothing
-   may), gripper-gripper and arm-arm included, for the nearest few IK branch pairs;
-5. the dense approach line and the coordinated lift (both TCPs straight up together,
-   the object carried along) free of collision;
-6. collision-free transits start -> pre-grasp and pre-grasp -> start (OMPL).
+2. IK for the grasp and the pre-grasp (closed form, all branches, both grasp versions
+   turned 180 deg about the approach), kept where both lie on one branch;
+3. collision at the grasp (fingers may touch the object) and at the pre-grasp (nothing
+   may), gripper-gripper and arm-arm included, for the nearest few IK options per arm;
+4. the straight approach from pre-grasp to grasp on that branch (continuity), densely
+   free of collision with both arms moving together;
+5. the coordinated lift (both grasps straight up together, the object carried along)
+   on its branches and free of collision;
+6. collision-free transits start -> pre-grasp and pre-grasp -> start (direct, via
+   routes, one arm at a time, then OMPL).
 
 The first candidate through all of them is timed (Ruckig), assembled into a
 `PickLiftPlan` and validated. When none passes, `NoFeasiblePairError` lists the reason
@@ -95,6 +98,19 @@ def pregrasp_pose(grasp: Grasp, offset: float) -> np.ndarray:
 
 
 @dataclass
+class _ArmOption:
+    """One arm's IK solution for a grasp: pre-grasp and grasp joints on one branch."""
+
+    cost: float  # joint distance from the start [rad]
+    arm: int  # 0 left, 1 right
+    q_pre: np.ndarray  # (6,)
+    q_grasp: np.ndarray  # (6,)
+    T_grasp: np.ndarray  # (4, 4) the grasp pose used (maybe turned about its approach)
+    T_pre: np.ndarray  # (4, 4)
+    knots: np.ndarray | None = None  # (K, 6) approach, solved when first needed
+
+
+@dataclass
 class _Candidate:
     """Everything a candidate has passed so far."""
 
@@ -142,13 +158,14 @@ class PickLiftSearch:
         return None
 
     # -- stage 2-3: IK options per arm -------------------------------------------------
-    def arm_options(self, arm: int, grasp: Grasp, q0: np.ndarray) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray]], str]:
-        """IK branches (nearest q0 (6,) first) that reach the pre-grasp and follow the approach line.
+    def arm_options(self, arm: int, grasp: Grasp, q0: np.ndarray) -> tuple[list[_ArmOption], str]:
+        """IK solutions (nearest q0 (6,) first) reaching both the pre-grasp and the grasp on one branch.
 
         A parallel-jaw grasp turned 180 deg about its approach axis is the same grasp, so
         both versions are solved (this often saves half a turn of the last wrist joint).
-        Returns a list of (q_pre (6,), approach knots (K, 6), T_world_grasp used (4, 4))
-        and, when empty, the reason.
+        Options whose grasp or pre-grasp puts this arm into the table, the object or
+        itself are dropped (one batched check); up to `ik_branches_per_arm` of the rest
+        are returned, or, when none is left, the reason.
         """
         o = self.options
         name = ARMS[arm]
@@ -161,29 +178,40 @@ class PickLiftSearch:
             return [], f"{name} grasp unreachable (no IK solution within the joint limits)"
         if not sols.valid[2:].any():
             return [], f"{name} pre-grasp unreachable (no IK solution within the joint limits)"
-        found = []  # (cost, version, q_pre)
+        found: list[_ArmOption] = []
         for v in range(2):
             branches = np.flatnonzero(sols.valid[v] & sols.valid[2 + v])
             q_pre = ik.nearest_duplicate(sols.q[2 + v, branches], q0)
-            found.extend((float(np.abs(qp - q0).sum()), v, qp) for qp in q_pre)
+            for qp, b in zip(q_pre, branches):
+                q_grasp = ik.nearest_duplicate(sols.q[v, b], qp)
+                found.append(_ArmOption(float(np.abs(qp - q0).sum()), arm, qp, q_grasp, poses[v], pres[v]))
         if not found:
             return [], f"{name} grasp and pre-grasp share no IK branch"
-        found.sort(key=lambda f: f[0])
-        options, reason = [], ""
-        for _, v, qp in found[: 2 * o.ik_branches_per_arm]:
-            targets = line_targets(np.stack([pres[v]] * 2), np.stack([poses[v, :3, 3] - pres[v, :3, 3]] * 2),
-                                   o.cartesian_step)[:, 0]
-            try:
-                knots = self.cartesian.solve_arm(arm, targets, qp)
-            except CartesianError as error:
-                reason = str(error)
-                continue
-            options.append((qp, knots, poses[v]))
-            if len(options) == o.ik_branches_per_arm:
-                break
-        if not options:
-            return [], f"{name} approach line infeasible: {reason}"
-        return options, ""
+        found.sort(key=lambda f: f.cost)
+        # This arm alone against the table, the object and itself, all options at once.
+        q12 = np.zeros((len(found), 12))
+        q12[:, 6 * arm : 6 * arm + 6] = [f.q_grasp for f in found]
+        w = np.full(2, grasp.width)
+        at_grasp = self.world.check_batch(q12, w, FINGERS_ON_OBJECT, arms=(name,))
+        q12[:, 6 * arm : 6 * arm + 6] = [f.q_pre for f in found]
+        w = np.full(2, open_width(grasp, o.open_margin))
+        at_pre = self.world.check_batch(q12, w, NOTHING_ALLOWED, arms=(name,))
+        free = [f for f, g, p in zip(found, at_grasp, at_pre) if not g.collides and not p.collides]
+        if not free:
+            k = 0
+            if at_grasp[k].collides:
+                return [], f"at the grasp: {at_grasp[k].reason()}"
+            return [], f"at the pre-grasp: {at_pre[k].reason()}"
+        return free[: o.ik_branches_per_arm], ""
+
+    def approach_knots(self, option: "_ArmOption") -> np.ndarray:
+        """Joint knots (K, 6) of one arm's straight approach, pre-grasp to grasp (cached)."""
+        if option.knots is None:
+            o = self.options
+            targets = line_targets(np.stack([option.T_pre] * 2),
+                                   np.stack([option.T_grasp[:3, 3] - option.T_pre[:3, 3]] * 2), o.cartesian_step)[:, 0]
+            option.knots = self.cartesian.solve_arm(option.arm, targets, option.q_pre)
+        return option.knots
 
     # -- stage 4-5: the candidate ---------------------------------------------------------
     def screen(self, index: int, pair: BimanualGrasp, q_start: np.ndarray) -> Iterator[_Candidate | str]:
@@ -211,22 +239,12 @@ class PickLiftSearch:
                 continue
             open_w = np.array([open_width(g, o.open_margin) for g in grasps])
             grasp_w = np.array([g.width for g in grasps])
-            combos = sorted(
-                ((x, y) for x in arm_opts[0] for y in arm_opts[1]),
-                key=lambda xy: np.abs(xy[0][0] - q_start[:6]).sum() + np.abs(xy[1][0] - q_start[6:]).sum(),
-            )
+            combos = sorted(((x, y) for x in arm_opts[0] for y in arm_opts[1]), key=lambda xy: xy[0].cost + xy[1].cost)
             first_why = ""
-            for (ql, al, Tl), (qr, ar, Tr) in combos:
-                q_pre = np.concatenate([ql, qr])
-                approach = np.concatenate([al, ar], axis=1)
-                why = self._candidate_reason(q_pre, approach, open_w, grasp_w)
-                if not why:
-                    try:
-                        lift = self._lift(approach[-1], (Tl, Tr))
-                        why = self._lift_reason(lift, grasp_w)
-                    except CartesianError as error:
-                        why = f"lift infeasible: {error}"
-                if not why:
+            for left, right in combos:
+                why = self._candidate_reason(left, right, open_w, grasp_w)
+                if not isinstance(why, str):
+                    q_pre, approach, lift = why
                     yield _Candidate(index, pair, {"left": left_takes, "right": right_takes}, grasps,
                                      q_pre, approach, lift, open_w, grasp_w)
                     break
@@ -234,19 +252,33 @@ class PickLiftSearch:
             else:
                 yield f"{tag}: {first_why}"
 
-    def _candidate_reason(self, q_pre: np.ndarray, approach: np.ndarray, open_w: np.ndarray, grasp_w: np.ndarray) -> str:
-        """Collision at the grasp, the pre-grasp and along the approach ('' when free)."""
-        report = self.world.check(approach[-1], grasp_w, FINGERS_ON_OBJECT, first_only=True)
+    def _candidate_reason(self, left: "_ArmOption", right: "_ArmOption", open_w: np.ndarray,
+                          grasp_w: np.ndarray) -> str | tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stages 4-5 for one IK option per arm, cheapest first.
+
+        Returns the reason it fails, or (q_pre (12,), approach knots (K, 12), lift knots (K', 12)).
+        """
+        report = self.world.check(np.concatenate([left.q_grasp, right.q_grasp]), grasp_w, FINGERS_ON_OBJECT, first_only=True)
         if report.collides:
             return f"at the grasp: {report.reason()}"
+        q_pre = np.concatenate([left.q_pre, right.q_pre])
         report = self.world.check(q_pre, open_w, NOTHING_ALLOWED, first_only=True)
         if report.collides:
             return f"at the pre-grasp: {report.reason()}"
+        try:
+            approach = np.concatenate([self.approach_knots(left), self.approach_knots(right)], axis=1)
+        except CartesianError as error:
+            return f"approach line infeasible: {error}"
         hit = self.world.first_collision(densify(approach, self.options.max_tcp_step), open_w, FINGERS_ON_OBJECT,
                                          exact_order=False)
         if hit is not None:
             return f"on the approach: {hit[1].reason()}"
-        return ""
+        try:
+            lift = self._lift(approach[-1], (left.T_grasp, right.T_grasp))
+        except CartesianError as error:
+            return f"lift infeasible: {error}"
+        why = self._lift_reason(lift, grasp_w)
+        return why or (q_pre, approach, lift)
 
     def _lift(self, q_grasp: np.ndarray, T_world_grasp: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         up = np.array([0.0, 0.0, self.options.lift_height])
@@ -308,13 +340,15 @@ class PickLiftSearch:
         return tcp - self.world.tcp_positions(q_grasp[None]).mean(axis=1)
 
     # -- stage 6 and assembly ------------------------------------------------------------
-    def build_plan(self, c: _Candidate, q_start: np.ndarray, timings: dict[str, float]) -> PickLiftPlan:
+    def build_plan(self, c: _Candidate, q_start: np.ndarray, timings: dict[str, float],
+                   deadline: float | None = None) -> PickLiftPlan:
         """Transits (OMPL), timing (Ruckig) and the assembled plan of a screened candidate."""
         o = self.options
         t0 = time.perf_counter()
         try:
             transit = self.motion.plan(q_start, c.q_pre, c.open_widths, NOTHING_ALLOWED, "both",
-                                       o.planning_time, o.seed, via=self.via_routes(q_start, c.q_pre))
+                                       o.planning_time, o.seed, via=self.via_routes(q_start, c.q_pre),
+                                       deadline=deadline)
         except MotionPlanningError as error:
             raise MotionPlanningError(f"approach transit: {error}", error.report) from None
         home = None
@@ -322,7 +356,7 @@ class PickLiftSearch:
             try:
                 routes = tuple(r[::-1] for r in self.via_routes(q_start, c.q_pre))
                 home = self.motion.plan(c.q_pre, q_start, c.open_widths, NOTHING_ALLOWED, "both",
-                                        o.planning_time, o.seed + 1, via=routes)
+                                        o.planning_time, o.seed + 1, via=routes, deadline=deadline)
             except MotionPlanningError as error:
                 raise MotionPlanningError(f"home transit: {error}", error.report) from None
         timings["motion"] = timings.get("motion", 0.0) + time.perf_counter() - t0
@@ -408,7 +442,11 @@ def plan_pick_lift(
     start_report = search.world.check(q_start, np.full(2, gripper.MAX_OPENING), NOTHING_ALLOWED, first_only=True)
     if start_report.collides:
         raise PlanningError(f"the start configuration is in collision: {start_report.reason()}")
+    deadline = t_begin + options.time_budget
     for index, pair in enumerate(pairs):
+        if time.perf_counter() > deadline:
+            reasons.append(f"stopped before pair {index}: the time budget of {options.time_budget:.1f} s is used up")
+            break
         t_pair = time.perf_counter()
         for item in search.screen(index, pair, q_start):
             if isinstance(item, str):
@@ -418,7 +456,7 @@ def plan_pick_lift(
             timings.setdefault("first_feasible_pair", time.perf_counter() - t_begin)
             tag = f"pair {index} (left={item.assignment['left']})"
             try:
-                plan = search.build_plan(item, q_start, timings)
+                plan = search.build_plan(item, q_start, timings, deadline)
             except MotionPlanningError as error:
                 reasons.append(f"{tag}: {error}")
                 t_pair = time.perf_counter()

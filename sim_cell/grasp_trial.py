@@ -28,7 +28,7 @@ from __future__ import annotations
 import hashlib
 import multiprocessing
 from dataclasses import asdict, dataclass
-from typing import Iterable, Literal, Protocol, Sequence
+from typing import Callable, Iterable, Literal, Protocol, Sequence
 
 import numpy as np
 
@@ -476,7 +476,7 @@ class TrialRunner:
         pairs: Sequence[BimanualGrasp],
         condition: Condition = "normal",
         params: TrialParams = TrialParams(),
-        progress: "callable | None" = None,
+        progress: Callable[[int], None] | None = None,
     ) -> list[TrialResult]:
         """Trials of `pairs` (object frame) on `obj`, in the order of `pairs`.
 

@@ -47,6 +47,7 @@ class SimCellOptions:
     velocity_feedforward: command q_ref + (kv/kp) qd_ref so the position servos track a
         moving reference without lag (`robots.mjcf.servo_ctrl`), as servoJ's lookahead does.
     closed_width [m]: a gripper closed to less than this holds nothing.
+    record_period [s]: the state (arms, grippers, object) is appended to `track` this often.
     object_friction: sliding friction of the object's geoms (the pads have priority in
         their contacts, so their friction is what counts: see `set_object_friction`).
     """
@@ -55,6 +56,7 @@ class SimCellOptions:
     velocity_feedforward: bool = True
     closed_width: float = 0.004
     object_friction: float = 1.0
+    record_period: float = 0.1  # [s] how often `track` samples the state (0: never)
 
 
 @dataclass
@@ -72,6 +74,16 @@ class _Trigger:
     predicate: Callable[["SimCell"], bool]
     action: Callable[["SimCell"], None]
     once: bool = True
+
+
+@dataclass(frozen=True)
+class TrackSample:
+    """The simulated state at one time: t [s], q (12,) [rad], widths (2,) [m], T_world_object (4, 4) or None."""
+
+    t: float
+    q: np.ndarray
+    widths: np.ndarray
+    T_world_object: np.ndarray | None
 
 
 @dataclass(frozen=True)
@@ -152,6 +164,8 @@ class SimCell:
         self._triggers: list[_Trigger] = []
         self.blank_cameras = False
         self.events: list[tuple[float, str]] = []  # (time [s], what happened) for reports
+        self.track: list[TrackSample] = []
+        self._next_record = 0.0
         self.reset(q_start)
 
     # ---------------------------------------------------------------- model lookup
@@ -401,10 +415,20 @@ class SimCell:
                 if trigger.once:
                     self._triggers.remove(trigger)
 
+    def _record(self) -> None:
+        period = self.options.record_period
+        if period <= 0 or self.time + 1e-12 < self._next_record:
+            return
+        self._next_record = self.time + period
+        widths = np.array([self.gripper_width(s) for s in SIDES])
+        T = self.object_pose() if self.obj is not None else None
+        self.track.append(TrackSample(self.time, self.q(), widths, T))
+
     def step(self, n: int = 1) -> None:
         """Advance `n` physics steps."""
         mj = self._mujoco
         for _ in range(n):
+            self._record()
             self._check_faults()
             self._apply_servo_targets()
             mj.mj_step(self.model, self.data)

@@ -47,7 +47,8 @@ def print_report(report, as_json: bool, extra: dict | None = None) -> None:
     print(report.summary())
     for stage in report.stages:
         mark = "ok " if stage.ok else "FAIL"
-        print(f"  {mark} {stage.name:<12} {stage.wall_time:7.2f} s  {stage.detail}")
+        robot = f"  (robot {stage.robot_time:5.2f} s)" if stage.robot_time is not None else ""
+        print(f"  {mark} {stage.name:<12} {stage.wall_time:7.2f} s{robot}  {stage.detail}")
     for event in report.events:
         print(f"  event: {event}")
 
@@ -71,10 +72,10 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
     extra = {"object": scene.obj.name, "seed": args.seed, "grasp_source": resolved_source_name(setup)}
     if args.preview:
-        from cell.preview import content_from_report, write_preview
+        from cell.preview import MotionTrack, content_from_report, write_preview
 
-        mesh = scene.obj.mesh_in_world(scene.T_world_object)
-        write_preview(args.preview, content_from_report(scene.cell, report, mesh))
+        track = MotionTrack.from_samples(scene.world.track)  # what physics did, object included
+        write_preview(args.preview, content_from_report(scene.cell, report, scene.obj.mesh, track=track))
         extra["preview"] = args.preview
     print_report(report, args.json, extra)
     return 0 if report.success else 1

@@ -15,7 +15,10 @@ SAMPLING_NOTE = (
     "that, split between the rest of the top 30% and the rest of the top 50% in proportion to "
     "their sizes, evenly spaced within each (deterministic). Top-30/50% success is the "
     "stratum-weighted estimate; diversity counts the tried successful pairs only (a lower bound "
-    "under sampling). --max-trials 0 tries every top-50% rank."
+    "under sampling). --max-trials 0 tries every top-50% rank. Time: seconds per object to "
+    "propose the pairs (baselines: sampling 256 antipodal grasps + pairing; network: its forward "
+    "pass on the two-view cloud). Trials use cell.evaluation.EVAL_PARAMS (4 ms step, 10 cm lift "
+    "at 0.2 m/s, 0.5 s hold, 60 N, friction 1.0); see benchmarks/bench_trials.py."
 )
 
 
@@ -43,7 +46,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=2, help="trial processes (default 2)")
     parser.add_argument("--seed", type=int, default=0, help="seed of objects, sampling and poses (default 0)")
     parser.add_argument("--checkpoint", default=None, help="BiGraspFormer checkpoint (default: the shipped one)")
-    parser.add_argument("--timestep", type=float, default=None, help="trial time step [s] (default 0.002)")
+    parser.add_argument("--protocol", default="eval", choices=("eval", "full"),
+                        help="trial timing: 'eval' (default, cell.evaluation.EVAL_PARAMS: 4 ms step, 10 cm lift "
+                             "at 0.2 m/s, 0.5 s hold) or 'full' (sim_cell.grasp_trial.TrialParams(): 2 ms step, "
+                             "20 cm lift at 0.1 m/s, 1 s hold; about 5x slower)")
+    parser.add_argument("--timestep", type=float, default=None, help="trial time step [s] (overrides the protocol's)")
     parser.add_argument("--grip-force", type=float, default=None, help="grip force [N] within 10-125 (default 60)")
     parser.add_argument("--friction", type=float, default=None, help="pad/object friction (default 1.0)")
     parser.add_argument("--out", type=Path, default=None,
@@ -63,7 +70,12 @@ def run(args: argparse.Namespace) -> int:
         raise EvaluationError(f"--max-trials {args.max_trials} must be >= 0")
     if args.workers < 1:
         raise EvaluationError(f"--workers {args.workers} must be >= 1")
-    params = {
+    params: dict = {}
+    if args.protocol == "full":
+        from sim_cell.grasp_trial import TrialParams
+
+        params = asdict(TrialParams())
+    params |= {
         name: value
         for name, value in (("timestep", args.timestep), ("grip_force", args.grip_force), ("friction", args.friction))
         if value is not None

@@ -22,10 +22,12 @@ kind = "robotiq_socket"
 host = "192.168.1.102"
 [hardware.cameras.kinect_left]
 kind = "azure_kinect"
-serial = "000123456789"
+device_id = 0
+sync = "master"
 [hardware.cameras.kinect_right]
-kind = "recorded"          # or replay a capture folder
-folder = "captures/run_01"
+kind = "azure_kinect"      # or kind = "recorded" with folder = "captures/run_01" to replay
+device_id = 1
+sync = "subordinate"
 """
 
 

@@ -16,7 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=int, default=None, help="stop after this many steps (default: no limit)")
     parser.add_argument("--out", required=True, metavar="CKPT", help="checkpoint to write (rewritten at every validation)")
     parser.add_argument("--resume", default=None, metavar="CKPT", help="continue from this checkpoint")
-    parser.add_argument("--log", default=None, metavar="PATH", help="text log to append to (default: <out>.log)")
+    parser.add_argument("--log-file", default=None, metavar="PATH", help="text log to append to (default: <out>.log)")
     parser.add_argument("--batch-size", type=int, default=8, help="objects per step (per process under torchrun)")
     parser.add_argument("--lr", type=float, default=5e-4, help="AdamW learning rate (default: 5e-4, the paper's)")
     parser.add_argument("--val-every", type=int, default=100, help="validate and checkpoint every N steps")
@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     train_objects = load_training_objects(args.data, "train", progress=not args.json)
     val_objects = load_training_objects(args.data, "val", progress=not args.json)
     out = Path(args.out)
-    log_path = Path(args.log) if args.log else out.with_suffix(".log")
+    log_path = Path(args.log_file) if args.log_file else out.with_suffix(".log")
     result = train(
         train_objects,
         val_objects,

@@ -127,7 +127,9 @@ class BimanualCell:
 
     # -- lifecycle ----------------------------------------------------------------------
     def devices(self) -> list[Any]:
-        return [*(self.arms[s] for s in SIDES), *(self.grippers[s] for s in SIDES), *self.cameras]
+        """Every device in connection order (cameras by `connect_order`, then as listed)."""
+        cameras = sorted(self.cameras, key=lambda camera: camera.connect_order)
+        return [*(self.arms[s] for s in SIDES), *(self.grippers[s] for s in SIDES), *cameras]
 
     def connect(self) -> None:
         connected = []

@@ -37,6 +37,11 @@ class Camera(Device):
     @abc.abstractmethod
     def _capture(self) -> Frame: ...
 
+    @property
+    def connect_order(self) -> int:
+        """Cameras with a lower value are connected first (a sync subordinate before its master)."""
+        return 0
+
     def capture(self) -> Frame:
         """One depth frame. Raises `CameraError` when the frame has (almost) no depth."""
         self.require_connected()

@@ -106,3 +106,42 @@ def test_counted_objects_cycle_through_families() -> None:
     assert [label.split(":")[0] for label in labels] == list(FAMILIES[:3])
     assert labels == [f.label for f in resolve_objects("3", seed=1)]
     assert labels != [f.label for f in resolve_objects("3", seed=2)]
+
+
+def test_a_small_benchmark_runs_and_resumes(tmp_path) -> None:
+    from cell.evaluation import EvalSettings, evaluate
+
+    out = tmp_path / "results.jsonl"
+    settings = EvalSettings(n_pairs=16, max_trials=3, n_single=24, seed=0)
+    objects = resolve_objects("long_board")
+    records = evaluate(objects, ["distance", "random"], ["normal"], settings, workers=1, out=out)
+    assert [(r.method, r.condition, r.n_trials) for r in records] == [("distance", "normal", 3), ("random", "normal", 3)]
+    for r in records:
+        assert r.n_pairs == 16 and r.cloud == "mesh" and r.seconds > 0
+        assert sum(r.reasons.values()) == 3
+        assert 0.0 <= r.top1 <= 100.0 and 0.0 <= r.diversity30 <= r.diversity50 <= 100.0
+        assert (r.reasons.get("success", 0) == 0) <= (r.top1 == 0.0)  # no success, no rate
+    lines = out.read_text().splitlines()
+    assert len(lines) == 2
+    again = evaluate(objects, ["distance", "random"], ["normal"], settings, workers=1, out=out)
+    assert again == records and len(out.read_text().splitlines()) == 2  # resumed, nothing rerun
+
+
+def test_cell_eval_prints_json(tmp_path, capsys) -> None:
+    import json
+
+    from cell.cli import main
+
+    code = main(["eval", "--objects", "long_board", "--methods", "distance", "--pairs", "8", "--max-trials", "2",
+                 "--singles", "16", "--workers", "1", "--json", "--out", str(tmp_path / "r.jsonl")])  # fmt: skip
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert [s["method"] for s in result["summary"]] == ["distance"]
+    assert result["records"][0]["n_trials"] == 2 and "sampling" in result
+
+
+def test_cell_eval_rejects_unknown_methods(capsys) -> None:
+    from cell.cli import main
+
+    assert main(["eval", "--objects", "long_board", "--methods", "magic", "--workers", "1"]) == 2
+    assert "Available methods" in capsys.readouterr().err

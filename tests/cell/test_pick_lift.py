@@ -87,3 +87,48 @@ def test_each_injected_fault_is_caught(cell, fault):
     elif fault == "camera_empty":
         assert "valid depth" in report.failure_reason
         np.testing.assert_allclose(hardware.joint_positions(), cell.q_home, atol=1e-3)
+
+
+def test_a_blocked_homing_move_moves_nothing(cell):
+    q_start = cell.q_home.copy()
+    q_start[1], q_start[2] = -0.3, 1.6  # left forearm and wrist down in the table
+    world = SimCell(cell, bar_object(), np.eye(4), q_start=q_start)
+    hardware = sim_bimanual_cell(world, camera_noise=False)
+    hardware.connect()
+    report = PickLiftRoutine(hardware, cell, lambda points: [bar_pair()], planner=scripted_plan).run()
+    assert (report.failure_stage, report.fault, report.safe_state) == ("home", "home_blocked", "nothing moved")
+    assert "table" in report.failure_reason
+    np.testing.assert_allclose(hardware.joint_positions(), q_start, atol=1e-9)
+
+
+def test_the_network_as_grasp_source_runs_the_routine(cell, tmp_path):
+    """An (untrained) BiGraspFormer checkpoint through `ModelGraspSource`: ranked pairs in the
+    world frame reach the planner; whatever it decides, the report is a clean outcome."""
+    import torch
+
+    from cell.grasp_sources import ModelGraspSource
+    from grasping.model.bigraspformer import build_model
+    from grasping.model.checkpoint import save_checkpoint
+
+    torch.manual_seed(0)
+    checkpoint = tmp_path / "untrained.pt"
+    save_checkpoint(checkpoint, build_model("small"), "small")
+    source = ModelGraspSource(checkpoint)
+    seen = {}
+
+    def planner(cell_model, pairs, points, q_start):
+        seen["pairs"], seen["points"] = pairs, points
+        return scripted_plan(cell_model, [bar_pair()], points, q_start)
+
+    world = SimCell(cell, bar_object(), np.eye(4))
+    hardware = sim_bimanual_cell(world, camera_noise=False)
+    hardware.connect()
+    report = PickLiftRoutine(hardware, cell, source, planner=planner, validate=lambda *a: None,
+                             options=PickLiftOptions(execute=False)).run()  # fmt: skip
+    assert report.outcome == "planned"
+    qualities = [p.quality for p in seen["pairs"]]
+    assert len(qualities) == report.n_pairs > 10 and qualities == sorted(qualities, reverse=True)
+    centre = seen["points"].mean(axis=0)
+    # the poses come back in the world frame, around the cloud (not around the origin of a normalised frame)
+    distances = [np.linalg.norm(p.first.position - centre) for p in seen["pairs"]]
+    assert np.median(distances) < 1.0

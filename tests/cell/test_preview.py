@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import urllib.request
 
 import numpy as np
 import pytest
 from PIL import Image
 
 from cell.errors import CellError
-from cell.preview import PreviewContent, gripper_segments, quality_color, write_preview
+from cell.preview import PreviewContent, build_scene, gripper_segments, meshcat_visualizer, quality_color, write_preview
 from grasping.grasp import BimanualGrasp, Grasp
 from robots import load_cell
 from tests.cell.scripted_plan import BAR, bar_pair, scripted_plan
@@ -53,7 +54,15 @@ def test_preview_page_draws_the_cell_in_chromium(cell, tmp_path):
     plan = scripted_plan(cell, [pair], points, cell.q_home)
     content = PreviewContent(cell=cell, points=points, pairs=(pair, worse), chosen=pair, plan=plan, fps=4.0)
     page = tmp_path / "preview.html"
-    counts = write_preview(page, content)
+    with meshcat_visualizer() as vis:  # the live server (`--serve`) and the static page from the same scene
+        counts = build_scene(vis, content)
+        url = vis.url()
+        assert url.startswith("http://127.0.0.1:")
+        with urllib.request.urlopen(url, timeout=10) as live:
+            assert live.status == 200 and b"<html" in live.read(2000).lower()
+        page.write_text(vis.static_html())
+        server = vis.window.server_proc
+    assert server.poll() is not None  # the server was stopped
     assert counts["points"] == 1500 and counts["pairs"] == 2 and counts["frames"] == int(plan.duration * 4) + 1
     html = page.read_text()
     assert "<script" in html and "src=\"http" not in html  # self-contained: no script fetched from a server
@@ -80,3 +89,4 @@ def test_colours_and_gripper_lines():
     np.testing.assert_allclose(segments[4], (0.05, 0.2, 0.3))  # a finger base, width / 2 along x
     with pytest.raises(CellError, match="html"):
         write_preview("preview.png", PreviewContent(cell=None))
+

@@ -13,7 +13,8 @@ from perception.errors import (
     RegistrationError,
     TablePlaneError,
 )
-from perception.registration import register_object
+from perception.icp import rotation_to_vector
+from perception.registration import RegistrationOptions, register_object
 from tests.perception.conftest import BOX_POSE, BOX_SIZE
 from tests.perception.synthetic import perturbation, render_scene, residual_error, with_pose_error, yaw_pose
 
@@ -33,21 +34,33 @@ def _distance_to_box(points: np.ndarray, size, T_world_box: np.ndarray) -> np.nd
     return np.abs(outside + inside)
 
 
-def test_recovers_injected_calibration_error(cell, box_frames, box_centre) -> None:
-    # 2 cm / 2 deg off in the cell frame. Tolerance 5 mm at the box centre and 1 deg: with
-    # the cameras facing each other only the box top and edges overlap, so yaw is the
-    # weakest direction (0.1-0.5 deg measured); 1 deg moves the box's far corners 4 mm,
-    # under the ~1 cm spacing of a 2048-point network input.
-    rng = np.random.default_rng(11)
-    T_error = perturbation(0.02, np.deg2rad(2.0), rng)
+def _components(T: np.ndarray, pivot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation vector [deg] and displacement of `pivot` [mm] of a cell-frame transform."""
+    return np.rad2deg(rotation_to_vector(T[:3, :3])), (T[:3, :3] @ pivot + T[:3, 3] - pivot) * 1000
+
+
+@pytest.mark.parametrize("seed", [11, 13])
+def test_corrects_what_both_cameras_see(cell, box_frames, box_centre, seed) -> None:
+    # 2 cm / 2 deg off in the cell frame. The facing cameras share the box top and the
+    # table: they pin tilt (roll, pitch) and height, which must come back to < 0.1 deg and
+    # 1 mm (noise 1.5 mm over thousands of pairs); sliding and yaw are not observed by
+    # the shared surfaces, so those stay as calibrated (the benchmark reports them).
+    T_error = perturbation(0.02, np.deg2rad(2.0), np.random.default_rng(seed))
     frames = [box_frames[0], with_pose_error(box_frames[1], T_error)]
     cloud = _register(frames, cell, n_points=1024, rng=0)
-    before, _ = residual_error(np.eye(4), T_error, box_centre)
-    moved, angle = residual_error(cloud.T_correction, T_error, box_centre)
-    assert before > 0.015
-    assert moved < 0.005 and np.rad2deg(angle) < 1.0
-    assert cloud.correction_translation > 0.015 and np.rad2deg(cloud.correction_angle) > 1.5
-    assert cloud.icp_rmse < 0.006 and cloud.icp_fitness > 0.1
+    tilt_before, shift_before = _components(T_error, box_centre)
+    tilt_after, shift_after = _components(cloud.T_correction @ T_error, box_centre)
+    assert np.linalg.norm(tilt_before[:2]) > 0.3 or abs(shift_before[2]) > 5.0  # there was something to fix
+    assert np.all(np.abs(tilt_after[:2]) < 0.1) and abs(shift_after[2]) < 1.0
+    assert abs(tilt_after[2]) <= abs(tilt_before[2]) + 0.1  # yaw: no worse than calibrated
+    assert np.linalg.norm(shift_after[:2]) <= np.linalg.norm(shift_before[:2]) + 5.0
+    assert cloud.registration_mode == "icp" and cloud.icp_rmse < 0.006 and cloud.icp_fitness > 0.1
+
+
+def test_good_calibration_is_left_alone(cell, box_frames, box_centre) -> None:
+    cloud = _register(box_frames, cell, n_points=1024, rng=0)
+    tilt, shift = _components(cloud.T_correction, box_centre)
+    assert np.linalg.norm(tilt) < 0.1 and np.linalg.norm(shift) < 1.0
 
 
 def test_cloud_has_exactly_n_points_with_outward_unit_normals(cell, box_frames) -> None:
@@ -109,10 +122,22 @@ def test_two_objects_are_refused(cell) -> None:
 
 def test_calibration_far_off_does_not_converge(cell, box_frames) -> None:
     T_error = np.eye(4)
-    T_error[:3, 3] = (0.0, 0.25, 0.0)  # 25 cm sideways: the table still fits, the object does not
+    # 25 cm along the camera baseline: the table and the box top still fit their planes
+    # (ICP cannot see the slide), but the second camera now puts the box where the first
+    # sees through to the table.
+    T_error[:3, 3] = (0.0, 0.25, 0.0)
     frames = [box_frames[0], with_pose_error(box_frames[1], T_error)]
-    with pytest.raises(IcpConvergenceError, match="kinect_right.*did not converge"):
+    with pytest.raises(IcpConvergenceError, match="'kinect_right' disagree.*sees through.*did not converge"):
         _register(frames, cell)
+
+
+def test_large_correction_is_refused(cell, box_frames) -> None:
+    T_error = np.eye(4)
+    T_error[2, 3] = 0.04  # 4 cm up: the table plane still passes (< 5 cm), the correction does not (> 3 cm)
+    frames = [box_frames[0], with_pose_error(box_frames[1], T_error)]
+    options = RegistrationOptions(max_correction_translation=0.03)
+    with pytest.raises(IcpConvergenceError, match="correction moves the object 4.0 cm > 3 cm"):
+        register_object(frames, cell.workspace.min, cell.workspace.max, options=options)
 
 
 def test_tilted_camera_has_no_table(cell, box_frames) -> None:

@@ -96,6 +96,10 @@ def test_grip_lift_hold_and_slip(cell):
     world.advance(0.5)
     assert world.object_lift() == pytest.approx(0.10, abs=0.01)
     assert hardware.grippers["left"].object_detected
+    heights = np.array([s.T_world_object[2, 3] for s in world.track])  # the recorded track saw it rise
+    times = np.array([s.t for s in world.track])
+    assert np.all(np.diff(times) >= world.options.record_period - 1e-9)
+    assert heights[0] == pytest.approx(0.0, abs=2e-3) and heights[-1] == pytest.approx(0.10, abs=0.01)
     world.set_object_friction(0.0)  # the fault hook: the object slips out
     world.advance(1.0)
     assert world.object_lift() < 0.01
