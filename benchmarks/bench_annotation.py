@@ -46,8 +46,9 @@ def main() -> None:
 
     config = GenerationConfig()
     print(f"annotation, one process, {args.threads} thread(s); {config.n_grasps} grasps, {config.n_pairs} pairs per object")
-    print(f"{'object':<22}{'faces':>7}{'grasps':>8}{'pairs':>9}{'sample s':>10}{'score s':>9}{'annotate s':>12}{'full s':>8}")
-    annotate_times, full_times = [], []
+    print("(wall-clock seconds; on a shared machine the cpu column is the process's own CPU time)")
+    print(f"{'object':<22}{'faces':>7}{'grasps':>8}{'pairs':>9}{'sample s':>10}{'score s':>9}{'annotate s':>12}{'cpu s':>7}{'full s':>8}")
+    annotate_times, annotate_cpu, full_times = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.objects):
             obj = make_object(FAMILIES[k % len(FAMILIES)], 1000 + k)
@@ -58,17 +59,21 @@ def main() -> None:
             found = sample_antipodal(model, config.n_grasps, rng)
             t1 = time.perf_counter()
             scores = BimanualPairMatcher(model, obj.com, check_object_collision=False).score_pairs(found.grasps)
-            t2 = time.perf_counter()
+            t2, c2 = time.perf_counter(), time.process_time()
             annotate_object(obj.mesh, obj.com, T, np.random.default_rng(k), config)
-            t3 = time.perf_counter()
+            t3, c3 = time.perf_counter(), time.process_time()
+            annotate_cpu.append(c3 - c2)
             result = generate_object(k, 0, Path(tmp), None, config)
             annotate_times.append(t3 - t2)
             full_times.append(result.seconds)
             print(
                 f"{obj.name:<22}{len(obj.mesh.faces):>7}{len(found):>8}{len(scores.i):>9}"
-                f"{t1 - t0:>10.2f}{t2 - t1:>9.2f}{t3 - t2:>12.2f}{result.seconds:>8.2f}"
+                f"{t1 - t0:>10.2f}{t2 - t1:>9.2f}{t3 - t2:>12.2f}{c3 - c2:>7.2f}{result.seconds:>8.2f}"
             )
-    print(f"mean annotation {np.mean(annotate_times):.2f} s/object, full generation {np.mean(full_times):.2f} s/object")
+    print(
+        f"mean annotation {np.mean(annotate_times):.2f} s/object wall ({np.mean(annotate_cpu):.2f} s cpu), "
+        f"full generation {np.mean(full_times):.2f} s/object wall"
+    )
 
     print("\nBimanual Pair Matcher, K = 512 grasps (best of repeats)")
     obj = make_object("chair", 1)
@@ -78,9 +83,9 @@ def main() -> None:
     stages: dict[str, list[float]] = {}
 
     def timed(name: str, fn):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         out = fn()
-        stages.setdefault(name, []).append(time.perf_counter() - start)
+        stages.setdefault(name, []).append((time.perf_counter() - start, time.process_time() - cpu))
         return out
 
     for _ in range(args.repeats):
@@ -92,8 +97,10 @@ def main() -> None:
         pts = np.concatenate([contacts.points[ii], contacts.points[jj]], 1)
         nrm = np.concatenate([contacts.normals[ii], contacts.normals[jj]], 1)
         timed(f"DA2 quality, all {len(ii)} pairs", lambda: bimanual_quality(pts, nrm, obj.com, torque_scale=matcher.torque_scale))
+    print(f"  {'stage':<40}{'wall ms':>9}{'cpu ms':>9}")
     for name, values in stages.items():
-        print(f"  {name:<40}{1000 * min(values):>9.1f} ms")
+        wall, cpu = min(values)
+        print(f"  {name:<40}{1000 * wall:>9.1f}{1000 * cpu:>9.1f}")
     print(f"  anchors with a partner: {result.valid.sum()} / {len(grasps)}")
 
 

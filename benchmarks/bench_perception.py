@@ -8,9 +8,13 @@ the object centre, shift `--shift` in a random direction). Prints, per scene and
 
 - correction error: how far the refined correction is from undoing the injected error,
   measured at the object centre [mm] and as a rotation angle [deg] (goal 5 mm, 0.5 deg);
+  and split into tilt (roll, pitch) [deg] and height [mm], which the shared surfaces
+  observe, and yaw [deg] and horizontal slide [mm], which two facing cameras barely do;
 - cloud accuracy: median distance of the sampled cloud to the true mesh surface [mm]
   (goal 5 mm);
-- time of `register_object` on two 640 x 576 frames [ms] (goal 150 ms on 2 cores).
+- time of `register_object` on two 640 x 576 frames [ms] (goal 150 ms on 2 cores), the
+  fastest of `--repeat` runs, wall clock and this process's CPU time (the machine is
+  shared: with OMP_NUM_THREADS=1 the CPU time is what an idle machine's wall clock shows).
 
 Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_perception.py --scenes 36
 (Open3D's OpenMP threads spin when the 2 cores are shared; one thread is faster then.)
@@ -54,6 +58,20 @@ def _residual(T_correction: np.ndarray, T_error: np.ndarray, pivot: np.ndarray) 
     return moved, angle
 
 
+def _components(T: np.ndarray, pivot: np.ndarray) -> dict[str, float]:
+    """Residual split into what two facing cameras' shared surfaces observe and what not."""
+    angle = float(np.arccos(np.clip((np.trace(T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+    axis = np.array([T[2, 1] - T[1, 2], T[0, 2] - T[2, 0], T[1, 0] - T[0, 1]])
+    rotvec = axis / (2.0 * np.sin(angle)) * angle if angle > 1e-9 else axis / 2.0
+    shift = T[:3, :3] @ pivot + T[:3, 3] - pivot
+    return {
+        "tilt_deg": float(np.rad2deg(np.linalg.norm(rotvec[:2]))),
+        "height_mm": float(abs(shift[2]) * 1000),
+        "yaw_deg": float(np.rad2deg(abs(rotvec[2]))),
+        "slide_mm": float(np.linalg.norm(shift[:2]) * 1000),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=36)
@@ -65,8 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-noise", action="store_true", help="render ideal depth")
     parser.add_argument("--scales", default=None, help="ICP stages 'distance:iterations,...' [m] (default: the library's)")
     parser.add_argument("--prior", default=None, help="ICP prior 'translation_m:rotation_deg' (default: the library's)")
-    parser.add_argument("--degenerate", type=float, default=None, help="ICP: step only along directions with std below this [m]")
+    parser.add_argument("--degenerate", type=float, default=None, help="ICP: step only along directions with std below this [m]; 0: Gaussian prior instead")
     parser.add_argument("--noise", default=None, help="Kinect noise model overrides 'field=value,...' (e.g. field_max=0)")
+    parser.add_argument("--repeat", type=int, default=1, help="time each registration this many times, keep the fastest")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
 
@@ -93,8 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.scales:
         stages = tuple(IcpScale(float(d), int(n)) for d, n in (item.split(":") for item in args.scales.split(",")))
         options = replace(options, icp_scales=stages)
-    if args.degenerate:
-        options = replace(options, icp_prior=options.icp_prior._replace(degenerate_std=args.degenerate))
+    if args.degenerate is not None:
+        std = None if args.degenerate <= 0 else args.degenerate
+        options = replace(options, icp_prior=options.icp_prior._replace(degenerate_std=std))
     if args.prior:
         t, r = (float(x) for x in args.prior.split(":"))
         options = replace(options, icp_prior=options.icp_prior._replace(translation=t, rotation=float(np.deg2rad(r))))
@@ -110,27 +130,32 @@ def main(argv: list[str] | None = None) -> int:
         T_error = _error_transform(args.shift, np.deg2rad(args.angle), pivot, rng)
         frames = [frames[0], replace(frames[1], T_world_camera=T_error @ frames[1].T_world_camera)]
         row = {"scene": i, "family": family, "size_m": np.round(mesh.extents, 3).tolist()}
-        start = time.perf_counter()
         try:
-            cloud = register_object(frames, cell.workspace.min, cell.workspace.max, n_points=2048, rng=i, options=options)
+            ms = cpu_ms = np.inf
+            for _ in range(max(1, args.repeat)):  # the fastest run is the least disturbed by other load
+                start, cpu_start = time.perf_counter(), time.process_time()
+                cloud = register_object(frames, cell.workspace.min, cell.workspace.max, n_points=2048, rng=i, options=options)
+                ms = min(ms, (time.perf_counter() - start) * 1000)
+                cpu_ms = min(cpu_ms, (time.process_time() - cpu_start) * 1000)
         except PerceptionError as error:
-            row.update(ok=False, error=f"{type(error).__name__}: {error}", ms=(time.perf_counter() - start) * 1000)
+            row.update(ok=False, error=f"{type(error).__name__}: {error}")
             rows.append(row)
             print(f"{i:3d} {family:14s} FAILED {row['error'][:150]}", file=sys.stderr)
             continue
-        ms = (time.perf_counter() - start) * 1000
         moved, angle = _residual(cloud.T_correction, T_error, pivot)
         _, distance, _ = trimesh.proximity.closest_point(mesh, cloud.points)
         row.update(
             ok=True,
             error_mm=moved * 1000,
             error_deg=float(np.rad2deg(angle)),
+            **_components(cloud.T_correction @ T_error, pivot),
             surface_median_mm=float(np.median(distance) * 1000),
             fitness=cloud.icp_fitness,
             free_space=cloud.free_space_violations,
             mode=cloud.registration_mode,
             rmse_mm=cloud.icp_rmse * 1000,
             ms=ms,
+            cpu_ms=cpu_ms,
             stages_ms={k: round(v * 1000, 1) for k, v in cloud.timings.items()},
         )
         rows.append(row)
@@ -138,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{i:3d} {family:14s} err {row['error_mm']:5.1f} mm {row['error_deg']:5.2f} deg  "
             f"surface {row['surface_median_mm']:4.1f} mm  fit {cloud.icp_fitness:.2f} rmse {row['rmse_mm']:4.1f} mm  "
             f"free {cloud.free_space_violations:.2f} {cloud.registration_mode}  "
-            f"{ms:4.0f} ms {row['stages_ms']}",
+            f"{ms:4.0f} ms (cpu {cpu_ms:4.0f} ms) {row['stages_ms']}",
             file=sys.stderr,
         )
     ok = [r for r in rows if r["ok"]]
@@ -151,8 +176,13 @@ def main(argv: list[str] | None = None) -> int:
         summary.update(
             error_mm=stats("error_mm"),
             error_deg=stats("error_deg"),
+            tilt_deg=stats("tilt_deg"),
+            height_mm=stats("height_mm"),
+            yaw_deg=stats("yaw_deg"),
+            slide_mm=stats("slide_mm"),
             surface_median_mm=stats("surface_median_mm"),
             ms=stats("ms"),
+            cpu_ms=stats("cpu_ms"),
             within_goal=int(sum(r["error_mm"] <= 5.0 and r["error_deg"] <= 0.5 for r in ok)),
         )
     if args.json:

@@ -174,8 +174,12 @@ def bench_planners(seeds: int = 5) -> None:
 
 
 # -- scenes ----------------------------------------------------------------------------------
-def scene(index: int, cell, n_pairs: int = 50):
-    """(name, world cloud (N, 3), ranked pairs in the world frame, source of the pairs)."""
+def scene(index: int, cell, n_pairs: int = 50, pairs_from: str = "auto"):
+    """(name, world cloud (N, 3), ranked pairs in the world frame, source of the pairs).
+
+    pairs_from: "network" (`grasping.load_model()`), "analytic" (antipodal sampler + DA2
+    pairing on the mesh) or "auto" (the network when its checkpoint loads).
+    """
     import trimesh
 
     from sim_cell.objects import FAMILIES, make_object
@@ -190,13 +194,13 @@ def scene(index: int, cell, n_pairs: int = 50):
     points, _ = trimesh.sample.sample_surface(mesh, 2048, seed=index)
     points = points[points[:, 2] > 0.005]  # the face on the table is not seen
     pairs, source = None, "analytic"
-    try:
-        import grasping
-
-        predictor = grasping.load_model()
-        pairs, source = predictor.predict(points, top_k=n_pairs), "network"
-    except Exception:  # no checkpoint yet: the analytic pairs stand in
-        pairs = None
+    if pairs_from in ("auto", "network"):
+        try:
+            pairs, source = _predictor().predict(points, top_k=n_pairs), "network"
+        except Exception:  # no checkpoint yet: the analytic pairs stand in
+            if pairs_from == "network":
+                raise
+            pairs = None
     if pairs is None:
         from grasping.baselines import analytic_pairs
         from grasping.sampler import sample_antipodal
@@ -205,6 +209,17 @@ def scene(index: int, cell, n_pairs: int = 50):
         pairs = [p.transformed(T_world_object) for p in
                  analytic_pairs(sampled.grasps, obj.com, sampled.contacts, sampled.normals, n_pairs=n_pairs)]
     return obj.name, points, pairs, source
+
+
+_PREDICTOR = []
+
+
+def _predictor():
+    if not _PREDICTOR:
+        import grasping
+
+        _PREDICTOR.append(grasping.load_model())
+    return _PREDICTOR[0]
 
 
 def _category(reason: str) -> str:
@@ -217,17 +232,17 @@ def _category(reason: str) -> str:
     return text[:40]
 
 
-def bench_scenes(n_scenes: int = 50, exhaustive: bool = True) -> None:
+def bench_scenes(n_scenes: int = 50, exhaustive: bool = True, planner: str = "RRTConnect", pairs_from: str = "auto") -> None:
     from tqdm import tqdm
 
     cell = robots.load_cell()
     q0 = np.concatenate([cell.config.arm("left").home, cell.config.arm("right").home])
-    fast = PlannerOptions()
-    full = PlannerOptions(ik_branches_per_arm=16, planning_time=3.0)
+    fast = PlannerOptions(planner=planner)
+    full = PlannerOptions(planner=planner, ik_branches_per_arm=16, planning_time=3.0, time_budget=60.0)
     rows, reasons = [], Counter()
     sources = Counter()
     for index in tqdm(range(n_scenes), desc="scenes", file=sys.stderr):
-        name, points, pairs, source = scene(index, cell)
+        name, points, pairs, source = scene(index, cell, pairs_from=pairs_from)
         sources[source] += 1
         row = {"name": name, "pairs": len(pairs)}
         t0, c0 = time.perf_counter(), time.process_time()
@@ -250,7 +265,7 @@ def bench_scenes(n_scenes: int = 50, exhaustive: bool = True) -> None:
         rows.append(row)
 
     found = [r for r in rows if r["found"]]
-    print(f"\n== Scenes: {n_scenes} ({dict(sources)} pairs, up to 50 each; {_load()})")
+    print(f"\n== Scenes: {n_scenes} ({dict(sources)} pairs, up to 50 each; transits by {planner}; {_load()})")
     if exhaustive:
         exists = [r for r in rows if r.get("exists")]
         both = [r for r in exists if r["found"]]
@@ -280,6 +295,9 @@ def main() -> None:
     parser.add_argument("--only", nargs="+", choices=["ik", "cartesian", "planners", "scenes"], default=None)
     parser.add_argument("--scenes", type=int, default=50)
     parser.add_argument("--no-exhaustive", action="store_true")
+    parser.add_argument("--planner", default="RRTConnect", help="OMPL planner of the scenes' transits")
+    parser.add_argument("--pairs", choices=["auto", "network", "analytic"], default="auto",
+                        help="where the scenes' ranked pairs come from (auto: the network if its checkpoint loads)")
     args = parser.parse_args()
     sections = args.only or ["ik", "cartesian", "planners", "scenes"]
     if "ik" in sections:
@@ -289,7 +307,7 @@ def main() -> None:
     if "planners" in sections:
         bench_planners()
     if "scenes" in sections:
-        bench_scenes(args.scenes, exhaustive=not args.no_exhaustive)
+        bench_scenes(args.scenes, exhaustive=not args.no_exhaustive, planner=args.planner, pairs_from=args.pairs)
     sys.stdout.flush()
     os._exit(0)  # skip OMPL's nanobind leak report at teardown
 

@@ -23,17 +23,20 @@ def main() -> int:
     parser.add_argument("--grasp-source", default="auto", choices=("auto", "model", "analytic"))
     parser.add_argument("--checkpoint", default=None)
     parser.add_argument("--families", default=None, help="comma-separated subset of families")
+    parser.add_argument("--attempts", type=int, default=1, help="grasps tried when one closes on nothing")
     parser.add_argument("--json", default=None, metavar="OUT", help="write the per-object results here")
     args = parser.parse_args()
 
     from cell.dry_run import DryRunSetup, dry_run, resolved_source_name
+    from cell.pick_lift import PickLiftOptions
     from sim_cell.objects import FAMILIES
 
     families = args.families.split(",") if args.families else list(FAMILIES)
     rows = []
     for k in range(args.n):
         family, seed = families[k % len(families)], k // len(families)
-        setup = DryRunSetup(object=family, seed=seed, grasp_source=args.grasp_source, checkpoint=args.checkpoint)
+        setup = DryRunSetup(object=family, seed=seed, grasp_source=args.grasp_source, checkpoint=args.checkpoint,
+                            options=PickLiftOptions(attempts=args.attempts, seed=seed))
         t0 = time.perf_counter()
         try:
             report, scene = dry_run(setup)
@@ -45,6 +48,7 @@ def main() -> int:
                 "reason": report.failure_reason,
                 "lift_m": report.object_lift,
                 "pair_index": report.pair_index,
+                "attempts": report.attempts,
             }
         except Exception as error:  # a crash is a failure of the run, reported as such
             row = {"object": f"{family}_{seed:04d}", "success": False, "stage": "crash", "fault": type(error).__name__,

@@ -41,6 +41,7 @@ TOP_DIVERSITY = (0.30, 0.50)
 DEFAULT_MAX_TRIALS = 128
 TEST_SEED_OFFSET = 1_000_000  # procedural test objects use seeds far from training seeds
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
+TABLE_CROP_HEIGHT = 0.012  # [m] above the table top: clears the Kinect's depth noise on the table
 EVAL_PARAMS = TrialParams(timestep=0.004, lift_height=0.1, lift_speed=0.2, hold_time=0.5)
 """`cell eval`'s trial parameters: the full protocol, shortened to fit the 30-minute budget
 (4 ms step, 10 cm lift at 0.2 m/s, 0.5 s hold; 1.4 s simulated instead of 3.4 s).
@@ -82,6 +83,8 @@ def sample_ranks(n_pairs: int, max_trials: int | None = DEFAULT_MAX_TRIALS) -> n
     rest = max(0, int(max_trials) - (a1 - a0))
     size_b, size_c = b1 - b0, c1 - c0
     m_b = int(round(rest * size_b / max(1, size_b + size_c)))
+    if rest >= 2 and size_b and size_c:  # every stratum gets at least one trial
+        m_b = min(max(m_b, 1), rest - 1)
     m_c = rest - m_b
     return np.concatenate([np.arange(a0, a1), _even(b0, b1, m_b), _even(c0, c1, m_c)]).astype(np.int64)
 
@@ -103,7 +106,7 @@ def success_rates(n_pairs: int, ranks: np.ndarray, success: np.ndarray) -> tuple
     for n_strata in (1, 2, 3):
         r = np.array(rates[:n_strata])
         w = np.array(sizes[:n_strata], dtype=np.float64)
-        keep = w > 0
+        keep = (w > 0) & np.isfinite(r)  # untried strata drop out of the estimate
         out.append(100.0 * float(np.sum(r[keep] * w[keep]) / np.sum(w[keep])) if keep.any() else math.nan)
     return out[0], out[1], out[2]
 
@@ -129,7 +132,7 @@ class EvalRecord:
     seconds: float
     cloud: str  # where the method's input cloud came from
     reasons: dict[str, int] = field(default_factory=dict)
-    settings: str = ""
+    settings: str = ""  # EvalSettings.key() (+ ":<checkpoint hash>" for the network)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -347,7 +350,7 @@ def network_cloud(obj: "object", seed: int) -> tuple[np.ndarray, np.ndarray, str
     """The network's input: (points (N, 3) world, T_world_object, source).
 
     The two simulated Kinect views of the object on the table, cropped to the workspace
-    above the table top; if the simulated Kinect is not available, points sampled on the
+    and to `TABLE_CROP_HEIGHT` above the table top, 4000 random points at most; if the simulated Kinect is not available, points sampled on the
     mesh surface at the same table pose (source "mesh").
     """
     from robots.cell_config import load_cell_config
@@ -370,17 +373,29 @@ def network_cloud(obj: "object", seed: int) -> tuple[np.ndarray, np.ndarray, str
         return points, T_world_object, "mesh"
     frames = render_object_views(obj, T_world_object, config, rng)
     points = np.concatenate([world_points(f) for f in frames])
-    keep = config.workspace.contains(points) & (points[:, 2] > 0.005)  # table crop
+    keep = config.workspace.contains(points) & (points[:, 2] > TABLE_CROP_HEIGHT)  # table crop
     points = points[keep]
     if len(points) > 4000:
         points = points[rng.choice(len(points), 4000, replace=False)]
     return points, T_world_object, "kinect"
 
 
+def _checkpoint_fingerprint(checkpoint: str | None) -> str:
+    """A short hash of the checkpoint file's bytes, so records of other weights are not resumed."""
+    if checkpoint is None:
+        from grasping.predictor import default_checkpoint_path
+
+        path = default_checkpoint_path()
+    else:
+        path = Path(checkpoint)
+    return hashlib.sha1(path.read_bytes()).hexdigest()[:10]
+
+
 class NetworkMethod:
     """BiGraspFormer (`grasping.load_model`), loaded once."""
 
     def __init__(self, checkpoint: str | None = None, predictor: "object | None" = None) -> None:
+        self.fingerprint = "injected"
         if predictor is not None:  # an already loaded `GraspPredictor`
             self.model = predictor
             return
@@ -392,6 +407,7 @@ class NetworkMethod:
             self.model = load_model(checkpoint)
         except Exception as error:  # noqa: BLE001 - a missing/broken checkpoint just drops the method
             raise MethodUnavailable(f"bigraspformer: cannot load the checkpoint ({error})") from error
+        self.fingerprint = _checkpoint_fingerprint(checkpoint)
 
     def propose(self, context: ProposalContext, n_pairs: int) -> Proposal:
         points, T_world_object, source = network_cloud(context.obj, context.rng_seed + 2)
@@ -497,10 +513,11 @@ def evaluate(
             obj = None
             context = None
             for method in methods:
-                pending = [c for c in conditions if (label, method, c, key) not in done]
+                method_key = f"{key}:{network.fingerprint}" if method == "bigraspformer" else key
+                pending = [c for c in conditions if (label, method, c, method_key) not in done]
                 for c in conditions:
                     if c not in pending:
-                        records.append(done[(label, method, c, key)])
+                        records.append(done[(label, method, c, method_key)])
                         if progress:
                             progress(f"{label} {method} {c} (resumed)")
                 if not pending:
@@ -518,7 +535,7 @@ def evaluate(
                     top1, top30, top50, d30, d50, reasons = score(obj, proposal, results, ranks, settings)
                     record = EvalRecord(
                         label, obj.family, method, condition, len(proposal.pairs), len(results),
-                        top1, top30, top50, d30, d50, proposal.seconds, proposal.cloud, reasons, key,
+                        top1, top30, top50, d30, d50, proposal.seconds, proposal.cloud, reasons, method_key,
                     )  # fmt: skip
                     records.append(record)
                     if out is not None:

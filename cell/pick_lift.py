@@ -20,15 +20,16 @@ Whatever goes wrong stops the routine in a safe state and says so in the `Report
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from cell.errors import ArmFaultError, CameraError, GripperFaultError
+from cell.errors import ArmFaultError, CameraError, RoutineError, TrajectoryError
 from cell.hardware.bimanual_cell import SIDES, BimanualCell
+from cell.pair_filter import pairs_on_object
 from cell.report import Artifacts, Report, StageRecord
-from grasping.grasp import BimanualGrasp
+from grasping.grasp import BimanualGrasp, control_point_distance
 from robots import robotiq_2f140
 
 ARM_SEGMENTS = {
@@ -62,6 +63,7 @@ class PickLiftOptions:
         rise at least this fraction of the planned lift to count as lifted.
     execute: False plans and validates only; nothing is told to move.
     home_speed_scale: fraction of the joint limits for the initial homing move.
+    attempts: how many grasps to try when one closes on nothing (1: no retry).
     """
 
     top_k: int = 512
@@ -72,6 +74,18 @@ class PickLiftOptions:
     execute: bool = True
     home_speed_scale: float = 0.5
     seed: int = 0
+    attempts: int = 1
+    retry_exclusion: float = 0.03  # [m] control-point distance under which a pair counts as the failed one
+    min_points_between_fingers: int = 10  # pairs with fewer cloud points in a closing region are dropped (0: keep all)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.attempts, int) or self.attempts < 1:
+            raise RoutineError(f"attempts must be a whole number >= 1, got {self.attempts!r}")
+        lo, hi = robotiq_2f140.GRIP_FORCE_RANGE
+        if not lo <= self.grip_force <= hi:
+            raise RoutineError(f"grip_force {self.grip_force} N is outside the 2F-140's range [{lo}, {hi}] N")
+        if not 0.0 < self.min_lift_fraction <= 1.0:
+            raise RoutineError(f"min_lift_fraction must be in (0, 1], got {self.min_lift_fraction}")
 
 
 def default_planner() -> Planner:
@@ -199,7 +213,16 @@ class PickLiftRoutine:
             raise _Abort("predict", "no_grasps", str(error)) from None
         if not pairs:
             raise _Abort("predict", "no_grasps", "the grasp source proposed no pair for this cloud")
-        self._state["detail"] = f"{len(pairs)} pairs, best quality {pairs[0].quality:.3f}"
+        proposed = len(pairs)
+        pairs = pairs_on_object(pairs, points, self.options.min_points_between_fingers)
+        if not pairs:
+            raise _Abort(
+                "predict",
+                "no_grasps",
+                f"all {proposed} proposed pairs would close on air (fewer than "
+                f"{self.options.min_points_between_fingers} cloud points between the pads of a gripper)",
+            )
+        self._state["detail"] = f"{len(pairs)} of {proposed} pairs on the object, best quality {pairs[0].quality:.3f}"
         return pairs
 
     def _plan(self, pairs: list[BimanualGrasp], points: np.ndarray) -> Any:
@@ -240,6 +263,8 @@ class PickLiftRoutine:
             result = self.hardware.execute(t, q, monitor=monitor)
         except ArmFaultError as error:
             raise _Abort(stage, "arm_stopped", str(error)) from None
+        except TrajectoryError as error:  # e.g. the arm is not where the plan starts
+            raise _Abort(stage, "trajectory_rejected", str(error)) from None
         if result.aborted is not None:
             raise _Abort(stage, "object_slipped", result.aborted)
         if not result.completed:
@@ -352,8 +377,39 @@ class PickLiftRoutine:
 
     # ------------------------------------------------------------------ the routine
     def run(self) -> Report:
-        """One attempt; never raises for a fault the report can describe."""
-        self._stages, self._events, self._state = [], [], {}
+        """Pick and lift; never raises for a fault the report can describe.
+
+        With `options.attempts` > 1, a grasp that closed on nothing (the cell is then
+        released and home) is followed by a fresh attempt from the capture on, with the
+        failed pair and its near duplicates left out.
+        """
+        self._stages, self._events, self._failed_pairs = [], [], []
+        attempt = 1
+        while True:
+            report = self._attempt()
+            retry = report.fault == "gripper_empty" and report.safe_state == "released and home"
+            if report.success or not retry or attempt >= self.options.attempts:
+                return replace(report, attempts=attempt, stages=tuple(self._stages), events=tuple(self._events))
+            self._event(f"attempt {attempt}: {report.failure_stage} / {report.fault}: {report.failure_reason}")
+            self._failed_pairs.append(report.pair)
+            attempt += 1
+
+    def _exclude_failed(self, pairs: list[BimanualGrasp]) -> list[BimanualGrasp]:
+        """`pairs` without those within `retry_exclusion` [m] (control points) of a failed pair."""
+        if not self._failed_pairs:
+            return pairs
+        cp = np.array([[p.first.control_points(), p.second.control_points()] for p in pairs])  # (P, 2, 5, 3)
+        keep = np.ones(len(pairs), dtype=bool)
+        for failed in self._failed_pairs:
+            f = np.array([failed.first.control_points(), failed.second.control_points()])  # (2, 5, 3)
+            same = np.maximum(control_point_distance(cp[:, 0], f[0]), control_point_distance(cp[:, 1], f[1]))
+            swapped = np.maximum(control_point_distance(cp[:, 0], f[1]), control_point_distance(cp[:, 1], f[0]))
+            keep &= np.minimum(same, swapped) > self.options.retry_exclusion
+        return [p for p, k in zip(pairs, keep) if k]
+
+    def _attempt(self) -> Report:
+        """One attempt from homing to home."""
+        self._state = {}
         opts = self.options
         frames, cloud, pairs, plan = [], None, [], None
         planned_lift, object_lift = None, None
@@ -382,7 +438,7 @@ class PickLiftRoutine:
             frames = self._stage("capture", self._capture)
             cloud = self._stage("perceive", lambda: self._perceive(frames))
             points = np.asarray(cloud.points)
-            pairs = self._stage("predict", lambda: self._predict(points))
+            pairs = self._stage("predict", lambda: self._exclude_failed(self._predict(points)))
             plan = self._stage("plan", lambda: self._plan(pairs, points))
             self._stage("validate", lambda: self._validate(plan, points))
             planned_lift = self._planned_lift(plan)
@@ -421,7 +477,7 @@ class PickLiftRoutine:
                 failure_reason=abort.reason,
                 safe_state=safe,
             )
-        except (KeyboardInterrupt, GripperFaultError):
+        except BaseException:  # Ctrl-C, a lost connection, a bug: stop both arms before anything else
             self.hardware.stop()
             raise
         return partial(success=True, outcome="lifted", safe_state="home")

@@ -37,6 +37,7 @@ FAULTS: tuple[str, ...] = (
     "no_feasible_plan",  # no proposed pair could be planned
     "plan_invalid",  # the chosen plan failed validation
     "arm_stopped",  # an arm stopped mid-trajectory (protective stop, fault, Ctrl-C)
+    "trajectory_rejected",  # an arm refused a segment (it is not where the segment starts)
     "gripper_empty",  # a gripper closed on nothing
     "object_slipped",  # a gripper lost the object (or it did not rise) during lift/hold
     "gripper_fault",  # a gripper reported a fault
@@ -82,7 +83,8 @@ class Report:
     object_lift [m]: how far the object rose, measured (simulation only; None on the
         real cell). planned_lift [m]: how far the plan lifts the grippers.
     grip_widths [m]: each gripper's opening after closing.
-    stages: every stage run, in order, with its wall time.
+    attempts: how many grasps were tried (`PickLiftOptions.attempts`).
+    stages: every stage run, in order (over all attempts), with its times.
     """
 
     success: bool
@@ -99,19 +101,27 @@ class Report:
     grip_widths: dict[str, float] = field(default_factory=dict)
     n_points: int = 0
     n_pairs: int = 0
+    attempts: int = 1
     stages: tuple[StageRecord, ...] = ()
     events: tuple[str, ...] = ()
     artifacts: Artifacts = field(default_factory=Artifacts, repr=False, compare=False)
 
     @property
     def stage_timings(self) -> dict[str, float]:
-        """Wall time per stage [s]."""
-        return {s.name: s.wall_time for s in self.stages}
+        """Wall time per stage [s] (summed over attempts)."""
+        out: dict[str, float] = {}
+        for s in self.stages:
+            out[s.name] = out.get(s.name, 0.0) + s.wall_time
+        return out
 
     @property
     def robot_timings(self) -> dict[str, float]:
-        """Robot-clock time per stage [s] (simulated time in a dry run)."""
-        return {s.name: s.robot_time for s in self.stages if s.robot_time is not None}
+        """Robot-clock time per stage [s] (simulated time in a dry run; summed over attempts)."""
+        out: dict[str, float] = {}
+        for s in self.stages:
+            if s.robot_time is not None:
+                out[s.name] = out.get(s.name, 0.0) + s.robot_time
+        return out
 
     def summary(self) -> str:
         if self.success:
@@ -145,6 +155,7 @@ class Report:
             "grip_widths": self.grip_widths,
             "n_points": self.n_points,
             "n_pairs": self.n_pairs,
+            "attempts": self.attempts,
             "stage_timings": self.stage_timings,
             "robot_timings": self.robot_timings,
             "stages": [

@@ -176,9 +176,10 @@ def grippers_collide(
 ) -> np.ndarray:
     """(P,) bool: whether gripper a[p] and gripper b[p] overlap (separating-axis test).
 
-    Every box of one gripper against every box of the other (5 x 5 per pair), over the 15
-    candidate axes of each box pair. The boxes of one gripper share its rotation, so the
-    relative rotation is computed once per pair.
+    First each gripper's bounding box (all its boxes, in its grasp frame) against the
+    other's; for the pairs those do not separate, every box of one gripper against every
+    box of the other (5 x 5), over the 15 candidate axes of each box pair. The boxes of
+    one gripper share its rotation, so the relative rotation is computed once per pair.
 
     Args:
         poses_a, poses_b: (P, 4, 4) T_frame_grasp, in one common frame.
@@ -187,23 +188,45 @@ def grippers_collide(
     """
     poses_a = np.asarray(poses_a, np.float64)
     poses_b = np.asarray(poses_b, np.float64)
+    widths_a = np.asarray(widths_a, np.float64).reshape(-1)
+    widths_b = np.asarray(widths_b, np.float64).reshape(-1)
     if len(poses_a) == 0:
         return np.zeros(0, bool)
-    ca, ha = _box_world(poses_a, widths_a)  # (P, 5, 3)
-    cb, hb = _box_world(poses_b, widths_b)
-    ha = ha + margin
-    hb = hb + margin
+    ca, ha = gripper_boxes(widths_a)  # (P, 5, 3) grasp frame
+    cb, hb = gripper_boxes(widths_b)
+    ha, hb = ha + margin, hb + margin
+    hull = _overlap(poses_a, *_bounding_box(ca, ha), poses_b, *_bounding_box(cb, hb))[:, 0, 0]
+    collide = np.zeros(len(poses_a), bool)
+    near = np.flatnonzero(hull)
+    if len(near):
+        boxes = _overlap(poses_a[near], ca[near], ha[near], poses_b[near], cb[near], hb[near])
+        collide[near] = boxes.any(axis=(1, 2))
+    return collide
+
+
+def _bounding_box(centres: np.ndarray, halves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One axis-aligned box (N, 1, 3) around the boxes (N, B, 3) of each gripper."""
+    lo = (centres - halves).min(axis=1, keepdims=True)
+    hi = (centres + halves).max(axis=1, keepdims=True)
+    return 0.5 * (lo + hi), 0.5 * (hi - lo)
+
+
+def _overlap(
+    poses_a: np.ndarray, ca: np.ndarray, ha: np.ndarray, poses_b: np.ndarray, cb: np.ndarray, hb: np.ndarray
+) -> np.ndarray:
+    """(P, Na, Nb) bool: box k of a[p] overlaps box l of b[p] (boxes in their grasp frames)."""
     Ra = poses_a[:, :3, :3]
     Rb = poses_b[:, :3, :3]
-    R = np.einsum("pji,pjk->pik", Ra, Rb)  # (P, 3, 3): b's axes in a's frame
+    R = np.swapaxes(Ra, 1, 2) @ Rb  # (P, 3, 3): b's axes in a's frame
     absR = np.abs(R) + 1e-9
-    # Translation between every box pair, in a's frame: (P, 5, 5, 3).
+    # box centres in a's frame
+    ca_a = ca
+    cb_a = (cb @ np.swapaxes(R, 1, 2)) + ((poses_b[:, :3, 3] - poses_a[:, :3, 3])[:, None, :] @ Ra)
     n_a, n_b = ca.shape[1], cb.shape[1]
-    d = (cb[:, None, :, :] - ca[:, :, None, :]).reshape(len(R), n_a * n_b, 3)
-    t = (d @ Ra).reshape(len(R), n_a, n_b, 3)  # (P, 5, 5, 3)
-    A = ha[:, :, None, :]  # (P, 5, 1, 3)
-    B = hb[:, None, :, :]  # (P, 1, 5, 3)
-    # a's axes: b's half extents projected on them, (P, 1, 5, 3)
+    t = cb_a[:, None, :, :] - ca_a[:, :, None, :]  # (P, Na, Nb, 3)
+    A = ha[:, :, None, :]  # (P, Na, 1, 3)
+    B = hb[:, None, :, :]  # (P, 1, Nb, 3)
+    # a's axes: b's half extents projected on them
     rb = (hb @ np.swapaxes(absR, 1, 2))[:, None, :, :]
     separated = np.any(np.abs(t) > A + rb, axis=-1)
     # b's axes
@@ -229,7 +252,7 @@ def grippers_collide(
             )
             cross_separated |= lhs > rhs
     separated[p_idx, a_idx, b_idx] = cross_separated
-    return ~separated.all(axis=(1, 2))
+    return ~separated
 
 
 def grippers_collide_fcl(pose_a: np.ndarray, width_a: float, pose_b: np.ndarray, width_b: float) -> bool:

@@ -25,7 +25,7 @@ import trimesh
 from grasping.errors import GraspingError
 from grasping.grasp_set import GraspSet
 from grasping.gripper_collision import ObjectCollisionModel, _box_table, grippers_collide
-from grasping.quality import DEFAULT_FRICTION, WEIGHTS, dexterity, force_closure, torque_balance
+from grasping.quality import DEFAULT_FRICTION, bimanual_quality
 from robots import robotiq_2f140 as gripper
 
 DEFAULT_MIN_DISTANCE = 0.15  # [m] between grasp centres: room for two wrists side by side
@@ -102,11 +102,9 @@ def find_contacts(model: ObjectCollisionModel, grasps: GraspSet, tolerance: floa
 
 def _gripper_radius() -> float:
     """Radius [m] of a sphere about the grasp centre holding the gripper at full opening."""
-    grid, centres, halves = _box_table()
-    corners = np.abs(centres[-1]) + halves[-1]  # (5, 3) farthest corner per box, from the origin
-    corners = corners - np.array([0.0, 0.0, gripper.GRASP_DEPTH])
-    low = np.abs(centres[-1] - halves[-1] - np.array([0.0, 0.0, gripper.GRASP_DEPTH]))
-    return float(np.linalg.norm(np.maximum(np.abs(corners), low), axis=1).max())
+    _, centres, halves = _box_table()
+    offset = np.abs(centres[-1] - np.array([0.0, 0.0, gripper.GRASP_DEPTH])) + halves[-1]  # farthest corners
+    return float(np.linalg.norm(offset, axis=1).max())
 
 
 class BimanualPairMatcher:
@@ -182,11 +180,8 @@ class BimanualPairMatcher:
         if len(i) == 0:
             empty = np.zeros(0)
             return PairScores(i, j, empty, empty, empty, empty)
-        fc = force_closure(pts, nrm, self.com, self.friction, self.torque_scale)
-        dex = dexterity(pts, self.com, self.torque_scale)
-        torque = torque_balance(pts, self.com, self.gravity)
-        w_fc, w_dex, w_torque = WEIGHTS
-        return PairScores(i, j, fc, dex, torque, w_fc * fc + w_dex * dex + w_torque * torque)
+        q = bimanual_quality(pts, nrm, self.com, self.friction, self.gravity, self.torque_scale)
+        return PairScores(i, j, q.force_closure, q.dexterity, q.torque, q.quality)
 
     def match(self, grasps: GraspSet, contacts: GraspContacts | None = None) -> PairMatch:
         """For each anchor grasp its best collision-free partner (see `PairMatch`)."""

@@ -6,8 +6,11 @@ one frame together with the centre of mass `com` and the gravity direction. Each
 lies in [0, 1]; `bimanual_quality` combines them as DA2 does: 0.5 FC + 0.4 Dex + 0.1 Torque.
 
 Torques are taken about the centre of mass and divided by a length `torque_scale` [m]
-(by default each pair's largest contact distance from the com), so that wrench
-coordinates are unit-free and the metrics do not change with the object's size.
+(by default each pair's largest contact distance from the com; the Pair Matcher and the
+dataset use the object's radius about its com, one scale per object), so that wrench
+coordinates are unit-free and the metrics do not change with the object's size. Unlike
+DA2, the friction coefficient is a parameter (default mu = 0.5: rubber pads on wood,
+plastic or cardboard).
 
 Where this differs from DA2's published definitions and code, and why:
 
@@ -23,12 +26,18 @@ Where this differs from DA2's published definitions and code, and why:
   along its closing axis, so in addition each gripper's contact line must lie in both of
   its contacts' friction cones (antipodality); a pair that fails it scores 0.
 - Epsilon is evaluated over a direction set instead of from a convex hull (qhull per
-  pair is far too slow for 10^5 pairs): in both signs, the eigenvectors of the pair's
-  G G^T (which turn with the pair, so the score does not depend on the frame) and
-  the torque about each gripper's contact line (the one wrench two point contacts
-  cannot resist, hence where the wrench space is thinnest). This is an upper bound on
-  the true epsilon and exact in the degenerate case that matters: four contacts on one
+  pair is far too slow for 10^5 pairs, and unreliable on these nearly flat hulls): in
+  both signs, the eigenvectors of the pair's G G^T about the contacts' centroid (forces
+  and torques along the principal axes of the contact spread; they turn with the pair,
+  so the score does not depend on the frame) and the torque about each gripper's contact
+  line (the one wrench two point contacts cannot resist). This is an upper bound on the
+  true epsilon; checked against qhull on 16-edge cones it is within about 5-20 % on
+  object pairs, and exact in the degenerate case that matters: four contacts on one
   line leave a direction with zero support, so the score is 0.
+- Typical values. Two point-contact grippers far apart on a large object resist a twist
+  about the line between them only through their finger separation, so epsilon, and
+  with it FC, is small for every such pair (about 0.01-0.1 against the ideal grasp);
+  likewise Dex. The scores rank pairs correctly; standardise them before regressing.
 - Dexterity. DA2 takes the smallest singular value of G_v = (G G^T)^-1 G (G with torque
   rows in metres about the mesh origin), i.e. 1 / sigma_max(G), which depends on units
   and on where the mesh origin happens to be. Here it is the isotropy of the same

@@ -1,23 +1,23 @@
 """Projective point-to-plane ICP refining the second camera against the reference camera.
 
 Both clouds are already in the cell frame through the calibrated extrinsics, so ICP only
-corrects the calibration error, coarse to fine (correspondence distance 5 -> 2 -> 1 cm).
+corrects the calibration error, coarse to fine (correspondence distance 5 -> 2 -> 1 cm,
+Tukey kernel as wide as the stage's distance).
 
-Why projective association and not nearest neighbours: the two cameras face each other
-and share little of the object (its top, faces seen edge-on, thin parts). Measured on the
-simulated Kinects, nearest-neighbour ICP (Open3D point-to-plane or symmetric) pairs
-points of different parts that happen to lie close (a leg's front with the seat edge, the
-two sides of a board) and slides 1-4 cm away from a perfect calibration. Here each
-second-camera point is projected into the reference camera's image and paired with the
-reference point seen through that pixel: a pair exists only where the reference camera
-sees the same surface (depth within the correspondence distance, normals within 45 deg),
-which is exactly the overlap region. It is also O(N), no k-d tree.
+Pairs are found by projection, not nearest neighbours: each second-camera point is
+projected into the reference camera's image and paired with the reference point seen
+through that pixel, if it lies within the stage's distance and its outward normal is
+within 45 deg. So a pair exists only where the reference camera sees the same surface:
+the overlap region. It is O(N), no k-d tree.
 
-Each Gauss-Newton step minimises  sum_i w_i (n_i . (T p_i - q_i))^2 / noise^2 + prior(T):
-w_i is a Tukey weight as wide as the stage's distance; the prior (a Gaussian on the twist
-of T about the object centre, 1 sigma = `translation`, `rotation`) keeps T near the
-calibrated extrinsics in directions the shared surfaces do not observe (for two facing
-cameras these are horizontal sliding and yaw when the shared part is a flat top).
+The two cameras face each other (y = +-1.15 m) and share mostly horizontal surfaces (the
+object's top), which pin tilt and height but barely observe sliding and yaw. Measured on
+the simulated Kinects (noise and per-camera depth bias), a plain Gauss-Newton / Open3D
+point-to-plane or symmetric ICP then slides 1-4 cm away from a perfect calibration. Each
+step here is therefore taken only along the eigen-directions of the data Hessian that the
+pairs pin to better than `IcpPrior.degenerate_std` (rotations scaled to motion at
+`IcpPrior.length`); the other directions keep the calibrated extrinsics. With
+`degenerate_std=None` a Gaussian prior on the twist is used instead.
 """
 
 from __future__ import annotations

@@ -74,7 +74,7 @@ class RegistrationOptions:
     icp_max_points: int = 3000
     min_icp_fitness: float = 0.05  # below: too little shared surface for ICP
     free_space_margin: float = 0.03  # a point this far in front of the other camera's surface is in its free space
-    explained_radius: float = 0.015  # ... unless this close to a point the other camera saw (thin parts)
+    explained_radius: float = 0.025  # ... unless this close to a point the other camera saw (thin parts)
     max_free_space_violations: float = 0.25  # fraction of object points allowed there, unexplained (edges, noise)
     max_icp_rmse: float = 0.006
     max_correction_translation: float = 0.10

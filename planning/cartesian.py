@@ -6,8 +6,10 @@ A segment is a sequence of tool0 targets for both arms, one per path-parameter k
 - "analytic" (the default): the closed-form IK of `planning.ik` at every knot, keeping
   each arm on the IK branch it started on and taking the +-2 pi copy nearest the last
   knot. Every knot is reached exactly (FK error < 1e-9), so during the lift the two TCPs'
-  relative pose is the grasp's to ~1e-12 m at the knots; a jump larger than
-  `max_joint_step` between knots (a singularity on the way) rejects the segment.
+  relative pose is the grasp's to ~1e-12 m at the knots. Where the closed form jumps
+  (near the wrist singularity it splits wrist 1 / wrist 3 arbitrarily) damped Newton
+  steps from the last knot take over (knots to 1e-6); a jump larger than
+  `max_joint_step` that they cannot avoid either rejects the segment.
 - "mink": differential IK over both arms at once on the cell's MuJoCo model
   (`CellModel.mjcf()`): a FrameTask per grasp site, ConfigurationLimit and
   VelocityLimit, solved with daqp, integrated until each knot converges. Kept for the
@@ -87,6 +89,12 @@ class AnalyticCartesianSolver:
             cand = ik.nearest_duplicate(sols.q[k], prev)  # (8, 6)
             step = np.where(sols.valid[k], np.abs(cand - prev).max(axis=1), np.inf)
             best = int(np.argmin(step))
+            if not np.isfinite(step[best]) or step[best] > self.max_joint_step:
+                # Near the wrist singularity the closed form splits wrist 1 / wrist 3
+                # arbitrarily; damped Newton steps from the last knot follow the line.
+                tracked = self._track(T_base_tool0, q0)
+                if tracked is not None:
+                    return tracked
             if not np.isfinite(step[best]):
                 raise CartesianError(f"{name} arm: no IK solution at knot {k}/{K - 1} of the straight line")
             if step[best] > self.max_joint_step:
@@ -97,6 +105,31 @@ class AnalyticCartesianSolver:
             q[k] = cand[best]
             prev = cand[best]
         return q
+
+    def _track(self, T_base_tool0: np.ndarray, q0: np.ndarray, damping: float = 1e-3,
+               tolerance: float = 1e-6) -> np.ndarray | None:
+        """Damped-least-squares tracking of tool0 targets (K, 4, 4) from q0 (6,); None if it fails.
+
+        Each knot starts from the last one's solution, so the path stays continuous; a
+        knot must reach `tolerance` (twist norm) within the step and joint limits.
+        """
+        q = np.asarray(q0, float).copy()
+        out = np.empty((len(T_base_tool0), 6))
+        for k, T in enumerate(T_base_tool0):
+            start = q.copy()
+            for _ in range(8):
+                J, T_now = ik.jacobian_batch(q)
+                e = ik.pose_error(T, T_now)
+                if np.linalg.norm(e) < tolerance * 1e-3:
+                    break
+                q = q + J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), e)
+            err = np.linalg.norm(ik.pose_error(T, ik.fk_batch(q)))
+            if err > tolerance or np.abs(q - start).max() > self.max_joint_step:
+                return None
+            if np.any(q < ur5e.Q_MIN) or np.any(q > ur5e.Q_MAX):
+                return None
+            out[k] = q
+        return out
 
     def _follow_branch(self, sols: ik.IKSolutions, q0: np.ndarray) -> np.ndarray | None:
         """Vectorised common case: knot 0's branch index stays valid and continuous to the end.

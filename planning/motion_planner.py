@@ -160,17 +160,16 @@ class JointSpacePlanner:
             candidate = np.concatenate([q_start[None], route, q_goal[None]])
             if self.path_collision(candidate, widths, allow) is None:
                 return JointPath(candidate, "via", time.perf_counter() - t0)
-        self._deadline = deadline
         if arms == "both":
             decoupled = self._one_arm_at_a_time(q_start, q_goal, widths, allow, time_limit, seed, via, deadline)
             if decoupled is not None:
                 return JointPath(decoupled[0], decoupled[1], time.perf_counter() - t0)
-        path = self._ompl(q_start, q_goal, widths, allow, active, time_limit, seed)
+        path = self._ompl(q_start, q_goal, widths, allow, active, time_limit, seed, deadline)
         hit = self.path_collision(path, widths, allow)
         if hit is not None:
             # The coarse OMPL checks missed a thin contact: plan once more with the
             # densely-validated pieces kept and the bad piece re-planned.
-            path = self._repair(path, widths, allow, active, time_limit, seed)
+            path = self._repair(path, widths, allow, active, time_limit, seed, deadline)
         return JointPath(path, self.planner, time.perf_counter() - t0)
 
     def _one_arm_at_a_time(self, q_start, q_goal, widths, allow, time_limit, seed, via,
@@ -205,7 +204,7 @@ class JointSpacePlanner:
             return np.concatenate([leg_1, leg_2[1:]]), "sequential"
         return None
 
-    def _repair(self, path, widths, allow, active, time_limit, seed, depth: int = 0) -> np.ndarray:
+    def _repair(self, path, widths, allow, active, time_limit, seed, deadline, depth: int = 0) -> np.ndarray:
         """Re-plan, at a finer OMPL resolution, each piece of `path` that fails the dense check.
 
         A re-planned piece that still fails is repaired the same way, down to a tenth
@@ -218,17 +217,17 @@ class JointSpacePlanner:
             if hit is None:
                 out.append(qb)
                 continue
-            piece = self._ompl(qa, qb, widths, allow, active, time_limit, seed + 7 * k + 1, resolution=resolution)
+            piece = self._ompl(qa, qb, widths, allow, active, time_limit, seed + 7 * k + 1, deadline, resolution)
             hit = self.path_collision(piece, widths, allow)
             if hit is not None:
                 if depth == 2:
                     raise MotionPlanningError(f"planned path collides on dense validation: {hit[1].reason()}", hit[1])
-                piece = self._repair(piece, widths, allow, active, time_limit, seed + 1, depth + 1)
+                piece = self._repair(piece, widths, allow, active, time_limit, seed + 1, deadline, depth + 1)
             out.extend(piece[1:])
         return np.stack(out)
 
-    def _ompl(self, q_start, q_goal, widths, allow, active, time_limit, seed, resolution: float = 1.0) -> np.ndarray:
-        deadline = getattr(self, "_deadline", None)
+    def _ompl(self, q_start, q_goal, widths, allow, active, time_limit, seed, deadline=None,
+              resolution: float = 1.0) -> np.ndarray:
         if deadline is not None:
             left = deadline - time.perf_counter()
             if left <= 0.0:

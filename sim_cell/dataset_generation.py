@@ -29,7 +29,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -39,6 +39,12 @@ from grasping.pair_matcher import DEFAULT_MIN_DISTANCE, BimanualPairMatcher, Gra
 from grasping.quality import DEFAULT_FRICTION
 from grasping.sampler import AntipodalGrasps, sample_antipodal
 from sim_cell.errors import SimCellError
+
+if TYPE_CHECKING:
+    import trimesh
+
+    from robots.cell_config import CellConfig
+    from sim_cell.objects import SimObject
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
 MESH_SIZE_RANGE = (0.4, 1.0)  # [m] largest extent of an imported mesh
@@ -124,7 +130,9 @@ def select_pairs(scores: PairScores, n_pairs: int) -> np.ndarray:
     return np.concatenate([order[:n_best], spread])
 
 
-def object_cloud(obj, T_world_object: np.ndarray, cell_config, rng: np.random.Generator, config: GenerationConfig) -> tuple[np.ndarray, np.ndarray]:
+def object_cloud(
+    obj: SimObject, T_world_object: np.ndarray, cell_config: CellConfig, rng: np.random.Generator, config: GenerationConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """Two-view world-frame cloud of the object, (N, 3) [m], and each point's camera index (N,)."""
     from sim_cell.kinect import frame_points, render_object_views
 
@@ -146,7 +154,8 @@ def object_cloud(obj, T_world_object: np.ndarray, cell_config, rng: np.random.Ge
 
 
 def annotate_object(
-    mesh, com: np.ndarray, T_world_object: np.ndarray, rng: np.random.Generator, config: GenerationConfig = GenerationConfig()
+    mesh: trimesh.Trimesh,
+    com: np.ndarray, T_world_object: np.ndarray, rng: np.random.Generator, config: GenerationConfig = GenerationConfig()
 ) -> tuple[AntipodalGrasps, PairScores, np.ndarray]:
     """The analytic labels of one object at one pose (object frame).
 
@@ -172,7 +181,7 @@ def annotate_object(
     return found, scores, select_pairs(scores, config.n_pairs)
 
 
-def make_dataset_object(index: int, seed: int, mesh_paths: list[Path] | None):
+def make_dataset_object(index: int, seed: int, mesh_paths: list[Path] | None) -> SimObject:
     """Object number `index` of a dataset with `seed` (procedural family or imported mesh)."""
     from sim_cell.objects import FAMILIES, load_mesh_object, make_object
 
@@ -261,7 +270,7 @@ def generate_dataset(
         raise DatasetGenerationError(f"seed must be a non-negative integer, got {seed!r}")
     if config.n_grasps < 2 or config.n_pairs < 1 or config.n_cloud_points < 1:
         raise DatasetGenerationError(f"need n_grasps >= 2, n_pairs >= 1, n_cloud_points >= 1; got {asdict(config)}")
-    workers = os.cpu_count() or 1 if workers is None else int(workers)
+    workers = (os.cpu_count() or 1) if workers is None else int(workers)
     if workers < 1:
         raise DatasetGenerationError(f"workers must be >= 1, got {workers}")
     out = Path(out)

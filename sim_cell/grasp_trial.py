@@ -486,8 +486,8 @@ class TrialRunner:
         if len(poses) == 0:
             return []
         xml = trial_model_xml(obj, condition, params)
-        key = hashlib.sha1(xml.encode()).hexdigest()
         params_dict = asdict(params)
+        key = hashlib.sha1((xml + repr(sorted(params_dict.items()))).encode()).hexdigest()
         tasks = [
             (key, xml, params_dict, poses[i : i + self.chunk], widths[i : i + self.chunk])
             for i in range(0, len(poses), self.chunk)

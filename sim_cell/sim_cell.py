@@ -33,6 +33,7 @@ from robots.mjcf import servo_ctrl
 from sim_cell.errors import SimCellError
 
 SIDES = ("left", "right")
+_OBJECT_ROLE = 4  # in `SimCell._geom_role`; fingers are 0..3
 
 
 class SimCellModelError(SimCellError):
@@ -48,6 +49,9 @@ class SimCellOptions:
         moving reference without lag (`robots.mjcf.servo_ctrl`), as servoJ's lookahead does.
     closed_width [m]: a gripper closed to less than this holds nothing.
     record_period [s]: the state (arms, grippers, object) is appended to `track` this often.
+    contact_debounce [s]: a pad that chatters on the object (contacts come and go between
+        steps while it is squeezed) still holds it if it touched within this time, as the
+        2F-140's object detection (the fingers stalled on something) does not flicker.
     object_friction: sliding friction of the object's geoms (the pads have priority in
         their contacts, so their friction is what counts: see `set_object_friction`).
     """
@@ -57,6 +61,7 @@ class SimCellOptions:
     closed_width: float = 0.004
     object_friction: float = 1.0
     record_period: float = 0.1  # [s] how often `track` samples the state (0: never)
+    contact_debounce: float = 0.05  # [s] pads that touched the object this recently still hold it
 
 
 @dataclass
@@ -157,6 +162,11 @@ class SimCell:
             joint = self._id(mujoco.mjtObj.mjOBJ_JOINT, f"{self.OBJECT_BODY}_free")
             self._object_qpos = int(self.model.jnt_qposadr[joint])
             self.model.geom_friction[self._object_geoms, 0] = options.object_friction
+        self._geom_role = np.full(self.model.ngeom, -1, dtype=int)
+        for k, side in enumerate(SIDES):
+            for f, geoms in enumerate(self.arms[side].finger_geoms):
+                self._geom_role[geoms] = 2 * k + f
+        self._geom_role[self._object_geoms] = _OBJECT_ROLE
         self._gripper_ramp: dict[str, tuple[float, float]] = {s: (robotiq_2f140.MAX_OPENING, 0.1) for s in SIDES}
         self._motions: dict[str, _ArmMotion | None] = {s: None for s in SIDES}
         self._protective: dict[str, bool] = {s: False for s in SIDES}
@@ -165,6 +175,7 @@ class SimCell:
         self.blank_cameras = False
         self.events: list[tuple[float, str]] = []  # (time [s], what happened) for reports
         self.track: list[TrackSample] = []
+        self._last_grip: dict[str, float] = {s: -np.inf for s in SIDES}
         self._next_record = 0.0
         self.reset(q_start)
 
@@ -256,23 +267,32 @@ class SimCell:
         """How fast the opening changes [m/s]."""
         return float(abs(self.data.actuator_velocity[self.arms[side].gripper_actuator]))
 
+    def _touching_fingers(self) -> np.ndarray:
+        """(4,) bool: which finger (left_l, left_r, right_l, right_r) touches the object now."""
+        n = self.data.ncon
+        touched = np.zeros(4, dtype=bool)
+        if n == 0 or self._object_geoms.size == 0:
+            return touched
+        r1 = self._geom_role[self.data.contact.geom1[:n]]
+        r2 = self._geom_role[self.data.contact.geom2[:n]]
+        # role: -1 other, 0..3 a finger, 4 the object
+        fingers = np.concatenate([r1[r2 == _OBJECT_ROLE], r2[r1 == _OBJECT_ROLE]])
+        touched[fingers[fingers >= 0]] = True
+        return touched
+
     def finger_contacts(self, side: str) -> tuple[bool, bool]:
         """Whether each finger (l, r) of `side` touches the object now."""
-        if self._object_geoms.size == 0:
-            return False, False
-        g1 = self.data.contact.geom1[: self.data.ncon]
-        g2 = self.data.contact.geom2[: self.data.ncon]
-        in_object_1, in_object_2 = np.isin(g1, self._object_geoms), np.isin(g2, self._object_geoms)
-        out = []
-        for finger in self.arms[side].finger_geoms:
-            touch = (np.isin(g1, finger) & in_object_2) | (np.isin(g2, finger) & in_object_1)
-            out.append(bool(np.any(touch)))
-        return out[0], out[1]
+        touched = self._touching_fingers()
+        k = 2 * SIDES.index(side)
+        return bool(touched[k]), bool(touched[k + 1])
 
     def holding(self, side: str) -> bool:
-        """Both fingers on the object and the gripper not fully closed."""
+        """Both fingers on the object (within `contact_debounce`) and the gripper not fully closed."""
         left, right = self.finger_contacts(side)
-        return left and right and self.gripper_width(side) > self.options.closed_width
+        if left and right:
+            self._last_grip[side] = self.time
+        recent = self.time - self._last_grip[side] <= self.options.contact_debounce
+        return recent and self.gripper_width(side) > self.options.closed_width
 
     def object_pose(self) -> np.ndarray:
         """T_world_object (4, 4) now."""
@@ -382,7 +402,8 @@ class SimCell:
             goal, speed = self._gripper_ramp[side]
             act = self.arms[side].gripper_actuator
             current = float(self.data.ctrl[act])
-            self.data.ctrl[act] = current + float(np.clip(goal - current, -speed * dt, speed * dt))
+            step = speed * dt
+            self.data.ctrl[act] = current + min(max(goal - current, -step), step)
         for side in SIDES:
             motion = self._motions[side]
             if motion is None or motion.status != "running":
@@ -432,6 +453,10 @@ class SimCell:
             self._check_faults()
             self._apply_servo_targets()
             mj.mj_step(self.model, self.data)
+            touched = self._touching_fingers()
+            for k, side in enumerate(SIDES):
+                if touched[2 * k] and touched[2 * k + 1]:
+                    self._last_grip[side] = self.time
             if not np.all(np.isfinite(self.data.qpos)):
                 raise SimCellError(f"the simulation became unstable at t = {self.time:.3f} s")
 

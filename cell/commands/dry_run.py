@@ -21,6 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", default=None, metavar="PATH", help="model checkpoint (default: the shipped one)")
     parser.add_argument("--inject", default=None, choices=SIM_FAULTS, help="inject a fault to see it caught")
     parser.add_argument("--no-noise", action="store_true", help="noise-free simulated depth cameras")
+    parser.add_argument("--attempts", type=int, default=1, metavar="N",
+                        help="grasps to try when one closes on nothing (default: 1)")
     parser.add_argument("--preview", default=None, metavar="OUT.html", help="also write the meshcat preview page")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
@@ -55,6 +57,7 @@ def print_report(report, as_json: bool, extra: dict | None = None) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from cell.dry_run import DryRunSetup, dry_run, resolved_source_name
+    from cell.pick_lift import PickLiftOptions
     from cell.report import STAGES
 
     setup = DryRunSetup(
@@ -64,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         checkpoint=args.checkpoint,
         fault=args.inject,
         camera_noise=not args.no_noise,
+        options=PickLiftOptions(attempts=args.attempts, seed=args.seed),
     )
     bar, on_stage = progress_bar(len(STAGES))
     try:

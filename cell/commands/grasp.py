@@ -13,6 +13,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--top", type=int, default=10, metavar="K", help="how many pairs to print (default: 10)")
     parser.add_argument("--checkpoint", default=None, metavar="PATH", help="model checkpoint (default: the shipped one)")
     parser.add_argument("--device", default="cpu", help="cpu or cuda")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     parser.add_argument("--json", action="store_true", help="print the pairs as JSON")
 
 
@@ -44,8 +45,12 @@ def _grasp_json(grasp) -> dict:
 def run(args: argparse.Namespace) -> int:
     import time
 
+    import torch
+
     import grasping
 
+    if args.threads:
+        torch.set_num_threads(args.threads)
     points = read_cloud(args.cloud)
     predictor = grasping.load_model(args.checkpoint, device=args.device)
     start = time.perf_counter()

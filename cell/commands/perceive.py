@@ -44,7 +44,11 @@ def _print_text(summary: dict, out: str | None) -> None:
         f"correction       {correction['translation_mm']:.1f} mm, {correction['rotation_deg']:.2f} deg "
         "(second camera, at the object centre)"
     )
-    print(f"icp              fitness {summary['icp']['fitness']:.3f}, rmse {summary['icp']['rmse_mm']:.2f} mm")
+    icp = summary["icp"]
+    print(
+        f"icp              {icp['mode']}: fitness {icp['fitness']:.3f}, rmse {icp['rmse_mm']:.2f} mm, "
+        f"weakest direction pinned to {icp['weakest_std_mm']:.2f} mm, free-space violations {icp['free_space_violations']:.1%}"
+    )
     for name, plane in summary["table_planes"].items():
         print(
             f"table ({name})  residual {plane['residual_mm']:.2f} mm, tilt {plane['tilt_deg']:.2f} deg, "

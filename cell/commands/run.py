@@ -38,6 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preview", default="cell_run_preview.html", metavar="OUT.html",
                         help="where to write the preview page (default: cell_run_preview.html)")
     parser.add_argument("--grip-force", type=float, default=100.0, metavar="N", help="grip force [N] (10-125)")
+    parser.add_argument("--attempts", type=int, default=1, metavar="N",
+                        help="grasps to try when one closes on nothing (default: 1)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
@@ -59,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         )
     hardware = BimanualCell.from_hardware_table(cell.config.hardware, cell.config)
     source = ModelGraspSource(args.checkpoint)
-    options = PickLiftOptions(execute=args.execute, grip_force=args.grip_force)
+    options = PickLiftOptions(execute=args.execute, grip_force=args.grip_force, attempts=args.attempts)
     routine_stages = STAGES if args.execute else STAGES[1:6]
     bar, on_stage = progress_bar(len(routine_stages))
     with hardware, stop_on_interrupt(hardware):

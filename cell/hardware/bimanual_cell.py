@@ -24,8 +24,9 @@ from cell.hardware.factory import (
     make_gripper,
 )
 from cell.hardware.gripper import Gripper, GripResult
-from cell.hardware.trajectory import JointTrajectory
+from cell.hardware.trajectory import JointTrajectory, min_jerk_trajectory
 from perception.frame import Frame
+from robots import ur5e
 from robots.cell_config import CellConfig
 
 SIDES: tuple[str, str] = ("left", "right")
@@ -218,9 +219,6 @@ class BimanualCell:
 
     def move_to(self, q_goal: np.ndarray, speed_scale: float = 0.5) -> BimanualExecution:
         """Both arms to `q_goal` (12,) [rad] along straight joint lines, arriving together."""
-        from cell.hardware.trajectory import min_jerk_trajectory
-        from robots import ur5e
-
         q_now = self.joint_positions()
         limits_qd = np.concatenate([ur5e.QD_MAX, ur5e.QD_MAX]) * speed_scale
         limits_qdd = np.concatenate([ur5e.QDD_MAX, ur5e.QDD_MAX]) * speed_scale

@@ -26,7 +26,6 @@ from grasping.model import BiGraspFormer, ModelConfig, build_model, get_preset, 
 from grasping.model.checkpoint import load_checkpoint, save_checkpoint
 from grasping.train.augmentation import NO_AUGMENTATION, AugmentationConfig
 from grasping.train.distributed import (
-    DistributedContext,
     any_rank,
     cleanup_distributed,
     mean_over_ranks,

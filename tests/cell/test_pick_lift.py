@@ -132,3 +132,14 @@ def test_the_network_as_grasp_source_runs_the_routine(cell, tmp_path):
     # the poses come back in the world frame, around the cloud (not around the origin of a normalised frame)
     distances = [np.linalg.norm(p.first.position - centre) for p in seen["pairs"]]
     assert np.median(distances) < 1.0
+
+
+def test_a_second_attempt_follows_a_grasp_on_nothing(cell):
+    report, world, hardware = _run(cell, "gripper_empty", PickLiftOptions(attempts=2))
+    assert report.attempts == 2
+    assert any(e.startswith("attempt 1: grasp_check / gripper_empty") for e in report.events)
+    assert [s.name for s in report.stages].count("capture") == 2
+    # the object now lies on the floor, outside the workspace: the second attempt sees nothing to grasp
+    assert report.failure_stage == "perceive" and report.fault == "perception_failed"
+    with pytest.raises(Exception, match="attempts"):
+        PickLiftOptions(attempts=0)

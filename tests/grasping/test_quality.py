@@ -96,3 +96,17 @@ def test_bad_shapes_raise():
         force_closure(np.zeros((2, 3, 3)), np.ones((2, 3, 3)), COM)
     with pytest.raises(GraspingError):
         force_closure(BOX_CONTACTS, np.zeros_like(BOX_NORMALS), COM)
+
+
+def test_dexterity_equals_the_singular_values_of_the_grasp_matrix():
+    from grasping.quality import grasp_matrix
+
+    rng = np.random.default_rng(4)
+    contacts = rng.uniform(-0.3, 0.3, (10, 4, 3))
+    centroid = contacts.mean(axis=1)
+    scale = np.full(10, 0.5)
+    expected = []
+    for k in range(10):
+        sigma = np.linalg.svd(grasp_matrix(contacts[[k]], centroid[k], scale[[k]])[0], compute_uv=False)
+        expected.append(sigma.min() / sigma.max())
+    assert np.allclose(dexterity(contacts, COM, torque_scale=0.5), expected)

@@ -103,17 +103,17 @@ def test_a_tiny_model_overfits_one_object(tmp_path):
     torch.manual_seed(0)
     obj = board_object(0)
     config = TrainConfig(
-        batch_size=1, lr=1e-3, minutes=None, max_steps=250, val_every=50, log_every=25,
+        batch_size=1, lr=1e-3, minutes=None, max_steps=160, val_every=40, log_every=20,
         n_target_singles=12, n_target_pairs=12, bpm=False, augmentation=NO_AUGMENTATION,
     )
     result = train([obj], [obj], config, tmp_path / "tiny.pt", log_path=tmp_path / "log.txt", progress=False, model_config=TINY)
     first, last = result.history[0]["val"], result.history[-1]["val"]
-    assert result.steps == 250 and len(result.history) == 5
+    assert result.steps == 160 and len(result.history) == 4
     # single grasps from ~0.3 m off at random init to a couple of cm
     assert last["single"] < 0.03 and last["single"] < 0.5 * first["single"]
     assert last["total"] < 0.6 * first["total"]
     log = (tmp_path / "log.txt").read_text()
-    assert "val step 250" in log
+    assert "val step 160" in log
 
 
 def test_checkpoint_round_trip_and_resume(tmp_path):

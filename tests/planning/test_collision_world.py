@@ -37,6 +37,9 @@ def test_grippers_in_each_other_are_named(cell, q_home):
     report = world.check(q, OPEN, first_only=True)
     assert report.collides
     assert report.reason().startswith("grippers collide with each other")
+    # Each arm on its own is free: the contact is between the two.
+    for arm in ("left", "right"):
+        assert not world.check_batch(q[None], OPEN, arms=(arm,))[0].collides
 
 
 def test_object_voxels_and_the_fingers_allowed_set(cell, q_home, box_points):

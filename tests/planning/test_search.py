@@ -91,3 +91,9 @@ def test_bad_input_raises_planning_errors(cell, box_points, q_home):
         plan_pick_lift(cell, [side_pair()], np.vstack([box_points, [np.nan, 0.0, 0.0]]), q_home)
     with pytest.raises(PlanningError, match="non-empty"):
         plan_pick_lift(cell, [side_pair()], np.zeros((0, 3)), q_home)
+
+
+def test_time_budget_stops_the_search_with_that_reason(cell, box_points, q_home):
+    with pytest.raises(NoFeasiblePairError) as info:
+        plan_pick_lift(cell, [side_pair()], box_points, q_home, PlannerOptions(time_budget=1e-9))
+    assert "time budget" in info.value.reasons[-1]

@@ -69,3 +69,19 @@ def test_bad_arguments_raise(tmp_path):
         generate_dataset(tmp_path, 0, seed=1, progress=False)
     with pytest.raises(DatasetGenerationError):
         generate_dataset(tmp_path, 1, seed=1, mesh_dir=tmp_path / "nowhere", progress=False)
+
+
+def test_pair_selection_keeps_the_best_half_and_spreads_the_rest():
+    from grasping.pair_matcher import PairScores
+    from sim_cell.dataset_generation import select_pairs
+
+    quality = np.random.default_rng(0).random(1000)
+    zeros = np.zeros(1000)
+    scores = PairScores(np.arange(1000), np.arange(1000) + 1, zeros, zeros, zeros, quality)
+    keep = select_pairs(scores, 101)
+    assert len(keep) == 101 and len(np.unique(keep)) == 101
+    best = np.argsort(-quality)[:51]
+    assert set(best) <= set(keep)
+    rest = quality[np.setdiff1d(keep, best)]
+    assert rest.min() == quality.min()  # the spread reaches down to the worst pair
+    assert np.array_equal(np.sort(select_pairs(scores, 5000)), np.arange(1000))  # fewer than asked: all

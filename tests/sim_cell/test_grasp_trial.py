@@ -135,3 +135,15 @@ def test_bad_parameters_and_conditions_raise() -> None:
         TrialParams(timestep=0.0)
     with pytest.raises(TrialError, match="Allowed conditions"):
         run_trial(BOARD, both_ends(BOARD), "windy")  # type: ignore[arg-type]
+
+
+def test_a_procedural_object_is_lifted_by_its_ends() -> None:
+    """H2's SimObject (primitive geoms, explicit inertia) in the same trial."""
+    from sim_cell.objects import make_object
+
+    board = make_object("long_board", 0)
+    (x0, _, z0), (x1, _, z1) = board.mesh.bounds
+    th = z1 - z0
+    pair = BimanualGrasp(end_grasp(x0, 0, th / 2, 1, th + 0.01), end_grasp(x1, 0, th / 2, -1, th + 0.01), 1.0)
+    result = run_trial(board, pair, "disturbance")
+    assert result.success, result
