@@ -10,8 +10,8 @@ the object centre, shift `--shift` in a random direction). Prints, per scene and
   measured at the object centre [mm] and as a rotation angle [deg] (goal 5 mm, 0.5 deg);
   and split into tilt (roll, pitch) [deg] and height [mm], which the shared surfaces
   observe, and yaw [deg] and horizontal slide [mm], which two facing cameras barely do;
-- cloud accuracy: median distance of the sampled cloud to the true mesh surface [mm]
-  (goal 5 mm);
+- cloud accuracy: median (goal 5 mm) and 90th percentile distance of the sampled cloud
+  to the true mesh surface [mm];
 - time of `register_object` on two 640 x 576 frames [ms] (goal 150 ms on 2 cores), the
   fastest of `--repeat` runs, wall clock and this process's CPU time (the machine is
   shared: with OMP_NUM_THREADS=1 the CPU time is what an idle machine's wall clock shows).
@@ -150,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
             error_deg=float(np.rad2deg(angle)),
             **_components(cloud.T_correction @ T_error, pivot),
             surface_median_mm=float(np.median(distance) * 1000),
+            surface_p90_mm=float(np.percentile(distance, 90) * 1000),
             fitness=cloud.icp_fitness,
             free_space=cloud.free_space_violations,
             mode=cloud.registration_mode,
@@ -181,6 +182,7 @@ def main(argv: list[str] | None = None) -> int:
             yaw_deg=stats("yaw_deg"),
             slide_mm=stats("slide_mm"),
             surface_median_mm=stats("surface_median_mm"),
+            surface_p90_mm=stats("surface_p90_mm"),
             ms=stats("ms"),
             cpu_ms=stats("cpu_ms"),
             within_goal=int(sum(r["error_mm"] <= 5.0 and r["error_deg"] <= 0.5 for r in ok)),

@@ -1,9 +1,9 @@
 """The pick-lift routine: the same steps on the real cell and in simulation.
 
-home -> capture both cameras -> perceive (register the two clouds) -> predict pairs ->
-plan the first feasible pair -> validate -> approach -> close both grippers -> check
-both hold the object -> lift -> hold -> check it is still held -> set down -> open ->
-retreat -> home.
+home -> capture both cameras -> perceive (register the two clouds) -> predict pairs
+(dropping those whose pads would close on air, `cell.pair_filter`) -> plan the first
+feasible pair -> validate -> approach -> close both grippers -> check both hold the
+object -> lift -> hold -> check it is still held -> set down -> open -> retreat -> home.
 
 Whatever goes wrong stops the routine in a safe state and says so in the `Report`:
 

@@ -22,7 +22,7 @@ Where this differs from DA2's published definitions and code, and why:
   the origin must lie inside the grasp wrench space spanned by the four friction cones
   (circular cones, whose support is exact in closed form, rather than 8-edge
   linearisations), and its score is that wrench space's inscribed radius
-  (Ferrari-Canny epsilon) relative to an ideal four-contact grasp. Each gripper squeezes
+  (Ferrari-Canny epsilon) relative to a reference pair (below). Each gripper squeezes
   along its closing axis, so in addition each gripper's contact line must lie in both of
   its contacts' friction cones (antipodality); a pair that fails it scores 0.
 - Epsilon is evaluated over a direction set instead of from a convex hull (qhull per
@@ -34,18 +34,22 @@ Where this differs from DA2's published definitions and code, and why:
   true epsilon; checked against qhull on 16-edge cones it is within about 5-20 % on
   object pairs, and exact in the degenerate case that matters: four contacts on one
   line leave a direction with zero support, so the score is 0.
-- Typical values. Two point-contact grippers far apart on a large object resist a twist
-  about the line between them only through their finger separation, so epsilon, and
-  with it FC, is small for every such pair (about 0.01-0.1 against the ideal grasp);
-  likewise Dex. The scores rank pairs correctly; standardise them before regressing.
+- Normalisation. Epsilon and the isotropy below are divided by those of a reference
+  pair (`_ideal_pairs`): the best two 2F-140s can do on an object of this torque scale,
+  far apart at +-scale, perpendicular closing axes, contacts a full stroke apart; the
+  ratio is clipped to 1. (Against an ideal four-contact grasp with contacts spread over
+  the whole object, every parallel-jaw pair would score ~0.01-0.1, since two point-contact
+  grippers resist a twist about the line between them only through their finger
+  separation; DA2 does not state its normalisation.)
 - Dexterity. DA2 takes the smallest singular value of G_v = (G G^T)^-1 G (G with torque
   rows in metres about the mesh origin), i.e. 1 / sigma_max(G), which depends on units
   and on where the mesh origin happens to be. Here it is the isotropy of the same
   velocity-manipulability map, sigma_min(G) / sigma_max(G) (= that of G_v), with G
   torque-scaled and taken about the contacts' centroid, so that it measures the grasp
   itself rather than where a frame origin happens to be (and G G^T becomes
-  block-diagonal, a 3 x 3 eigenproblem): 1 for a grasp that moves the object equally well in every
-  direction, 0 when some motion cannot be produced (contacts on one line).
+  block-diagonal, a 3 x 3 eigenproblem), relative to the reference pair: 1 for a pair
+  as well-conditioned as the reference, 0 when some motion cannot be produced (contacts
+  on one line).
 - Torque. DA2's code takes the eigenvectors of G_v G_v^T by row (`v[i, argmin, :]`),
   whereas numpy returns them as columns, so its "Torque_optimization" reads a mixture of
   eigenvector components; and what it means (the best-resisted wrench's force part
@@ -66,6 +70,7 @@ from typing import NamedTuple
 import numpy as np
 
 from grasping.errors import GraspingError
+from robots import robotiq_2f140 as gripper
 
 DEFAULT_FRICTION = 0.5
 WEIGHTS = (0.5, 0.4, 0.1)  # DA2: force closure, dexterity, torque
@@ -205,12 +210,39 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+def _ideal_pairs(half_stroke: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The reference pairs (P, 4, 3) and outward normals: on an object of radius 1 about
+    its com, one gripper at +x closing along y and one at -x closing along z, each with
+    its contacts `half_stroke` (P,) from its centre (the best a pair of parallel grippers
+    of that stroke can hold an object of that size: far apart, perpendicular axes)."""
+    h = np.asarray(half_stroke, dtype=np.float64)
+    one, zero = np.ones_like(h), np.zeros_like(h)
+    contacts = np.stack(
+        [np.stack([one, -h, zero], -1), np.stack([one, h, zero], -1), np.stack([-one, zero, -h], -1), np.stack([-one, zero, h], -1)],
+        axis=1,
+    )
+    normals = np.zeros_like(contacts)
+    normals[:, 0, 1], normals[:, 1, 1], normals[:, 2, 2], normals[:, 3, 2] = -1.0, 1.0, -1.0, 1.0
+    return contacts, normals
+
+
+_REFERENCE_GRID = np.linspace(0.0, 1.0, 401)  # half stroke / torque scale
+
+
 @lru_cache(maxsize=16)
-def _reference_epsilon(friction: float) -> float:
-    """Epsilon of an ideal pair: two grasps squeezing through the com along x and along y."""
-    contacts = np.array([[[-1.0, 0, 0], [1.0, 0, 0], [0, -1.0, 0], [0, 1.0, 0]]])
-    _, axes = _spread(contacts, np.ones(1))
-    return float(_epsilon(contacts, -contacts, np.zeros(3), np.ones(1), friction, axes)[0])
+def _reference_table(friction: float) -> tuple[np.ndarray, np.ndarray]:
+    """Epsilon and dexterity of the reference pairs over `_REFERENCE_GRID`."""
+    contacts, normals = _ideal_pairs(np.maximum(_REFERENCE_GRID, 1e-3))
+    scale = np.ones(len(contacts))
+    values, axes = _spread(contacts, scale)
+    return _epsilon(contacts, -normals, np.zeros(3), scale, friction, axes), _dexterity_raw(values)
+
+
+def _reference(friction: float, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reference epsilon and dexterity (P,) for pairs whose torques are divided by `scale`."""
+    eps, dex = _reference_table(float(friction))
+    ratio = np.clip(0.5 * gripper.MAX_OPENING / scale, 0.0, 1.0)
+    return np.interp(ratio, _REFERENCE_GRID, eps), np.interp(ratio, _REFERENCE_GRID, dex)
 
 
 def _spread(contacts: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -232,16 +264,20 @@ def _force_closure(
     contacts: np.ndarray, normals: np.ndarray, com: np.ndarray, friction: float, scale: np.ndarray, axes: np.ndarray
 ) -> np.ndarray:
     eps = _epsilon(contacts, -normals, com, scale, friction, axes)
-    score = np.clip(eps / _reference_epsilon(float(friction)), 0.0, 1.0)
+    score = np.clip(eps / _reference(friction, scale)[0], 0.0, 1.0)
     score[eps <= 1e-6] = 0.0
     return np.where(antipodal(contacts, normals, friction), score, 0.0)
 
 
-def _dexterity(spread_values: np.ndarray, n_contacts: int = 4) -> np.ndarray:
+def _dexterity_raw(spread_values: np.ndarray, n_contacts: int = 4) -> np.ndarray:
     """sigma_min / sigma_max of G from the eigenvalues of G G^T: n and D's (see `_spread`)."""
     low = np.minimum(np.clip(spread_values[:, 0], 0.0, None), n_contacts)
     high = np.maximum(spread_values[:, -1], n_contacts)
     return np.sqrt(low / high)
+
+
+def _dexterity(spread_values: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    return np.clip(_dexterity_raw(spread_values) / _reference(DEFAULT_FRICTION, scale)[1], 0.0, 1.0)
 
 
 def force_closure(
@@ -273,8 +309,9 @@ def dexterity(contacts: np.ndarray, com: np.ndarray, torque_scale: float | np.nd
     """
     contacts = np.asarray(contacts, dtype=np.float64)
     com = np.asarray(com, dtype=np.float64).reshape(3)
-    values, _ = _spread(contacts, _torque_scale(contacts, com, torque_scale))
-    return _dexterity(values)
+    scale = _torque_scale(contacts, com, torque_scale)
+    values, _ = _spread(contacts, scale)
+    return _dexterity(values, scale)
 
 
 def torque_balance(
@@ -314,7 +351,7 @@ def bimanual_quality(
     scale = _torque_scale(contacts, com, torque_scale)
     values, axes = _spread(contacts, scale)  # one decomposition for both metrics
     fc = _force_closure(contacts, normals, com, friction, scale, axes)
-    dex = _dexterity(values)
+    dex = _dexterity(values, scale)
     torque = torque_balance(contacts, com, gravity)
     w_fc, w_dex, w_torque = WEIGHTS
     return PairQuality(fc, dex, torque, w_fc * fc + w_dex * dex + w_torque * torque)

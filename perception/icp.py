@@ -219,6 +219,17 @@ def refine_alignment(
     return IcpResult(T, len(src) / len(all_source), rmse, len(src), weakest)
 
 
+def correction_problems(T: np.ndarray, pivot: np.ndarray, max_translation: float, max_rotation: float) -> list[str]:
+    """What is implausible about a cell-frame correction T, measured at `pivot` (3,) [m]."""
+    moved, angle = displacement_at(T, pivot), rotation_angle(T)
+    problems = []
+    if moved > max_translation:
+        problems.append(f"correction moves the object {moved * 100:.1f} cm > {max_translation * 100:.0f} cm")
+    if angle > max_rotation:
+        problems.append(f"correction rotates {np.rad2deg(angle):.1f} deg > {np.rad2deg(max_rotation):.0f} deg")
+    return problems
+
+
 def check_convergence(
     result: IcpResult,
     pivot: np.ndarray,
@@ -234,17 +245,12 @@ def check_convergence(
     The correction's size is measured at `pivot` (3,) [m] (the object's centre), since a
     rotation about the cell origin moves points far from it more than points near it.
     """
-    T = result.transformation
-    moved, angle = displacement_at(T, pivot), rotation_angle(T)
     problems = []
     if not result.fitness >= min_fitness:
         problems.append(f"fitness {result.fitness:.3f} < {min_fitness:.3f} (too little overlap)")
     if not result.rmse <= max_rmse:
         problems.append(f"rmse {result.rmse * 1000:.1f} mm > {max_rmse * 1000:.1f} mm")
-    if moved > max_translation:
-        problems.append(f"correction moves the object {moved * 100:.1f} cm > {max_translation * 100:.0f} cm")
-    if angle > max_rotation:
-        problems.append(f"correction rotates {np.rad2deg(angle):.1f} deg > {np.rad2deg(max_rotation):.0f} deg")
+    problems += correction_problems(result.transformation, pivot, max_translation, max_rotation)
     if problems:
         raise IcpConvergenceError(
             f"ICP of camera {camera_name!r} against {reference_name!r} did not converge: {'; '.join(problems)}. "

@@ -17,10 +17,11 @@ almost no surface but agree on the footprint keeps the table alignment alone. Th
 clouds are merged, the object checked against the workspace border, and the result
 farthest-point sampled to exactly `n_points` with unit normals.
 
-Measured on the simulated Kinects (benchmarks/bench_perception.py): with a 2 cm / 2 deg
-error in the second camera, tilt and height come back to < 0.1 deg / 1 mm, but sliding
-and yaw between two facing cameras are barely observed by the shared surfaces (their top
-faces), so they stay as calibrated; a good calibration is left within ~1-4 mm.
+Measured on the simulated Kinects (benchmarks/bench_perception.py, 36 scenes): with a
+2 cm / 2 deg error in the second camera, tilt and height come back to 0.11 deg / 0.6 mm
+(median), but horizontal sliding and yaw between two facing cameras are barely observed
+by the shared surfaces (mostly the object's top), so they stay as calibrated (median
+16 mm / 1.1 deg left); a good calibration is left alone (median 0.9 mm / 0.11 deg).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from perception.icp import (
     IcpScale,
     ProjectiveTarget,
     check_convergence,
+    correction_problems,
     refine_alignment,
 )
 from perception.object_cloud import ObjectCloud
@@ -247,6 +249,7 @@ def register_object(
         ),
     )
     consistent = violations <= options.max_free_space_violations
+    max_rotation = np.deg2rad(options.max_correction_rotation_deg)
     if shared_enough:
         check_convergence(
             icp,
@@ -254,9 +257,14 @@ def register_object(
             min_fitness=options.min_icp_fitness,
             max_rmse=options.max_icp_rmse,
             max_translation=options.max_correction_translation,
-            max_rotation=np.deg2rad(options.max_correction_rotation_deg),
+            max_rotation=max_rotation,
             camera_name=second.camera_name,
             reference_name=reference.camera_name,
+        )
+    elif problems := correction_problems(T_init, pivot, options.max_correction_translation, max_rotation):
+        raise IcpConvergenceError(
+            f"the table planes of {second.camera_name!r} and {reference.camera_name!r} need a correction that is too "
+            f"large ({'; '.join(problems)}) and the views share too little surface to check it: recalibrate."
         )
     if not consistent:
         overlap = "" if shared_enough else f" and they share almost no surface (ICP fitness {icp.fitness:.3f})"

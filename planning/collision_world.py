@@ -148,22 +148,22 @@ def _always_touching_pairs(n_samples: int = 300, seed: int = 0) -> frozenset[tup
 def _segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
     """Distances (P,) between segments a0-a1 and b0-b1 (each (P, 3)), by clamped closest points."""
     d1, d2, r = a1 - a0, b1 - b0, a0 - b0
-    a = np.einsum("ij,ij->i", d1, d1)
-    e = np.einsum("ij,ij->i", d2, d2)
-    f = np.einsum("ij,ij->i", d2, r)
-    c = np.einsum("ij,ij->i", d1, r)
-    b = np.einsum("ij,ij->i", d1, d2)
-    denom = a * e - b * b
+    a = (d1 * d1).sum(1)
+    e = (d2 * d2).sum(1)
+    f = (d2 * r).sum(1)
+    c = (d1 * r).sum(1)
+    b = (d1 * d2).sum(1)
     eps = 1e-12
+    a_ok = a > eps
+    denom = a * e - b * b
     s = np.where(denom > eps, np.clip((b * f - c * e) / np.maximum(denom, eps), 0.0, 1.0), 0.0)
-    s = np.where(a > eps, s, 0.0)
-    t = np.where(e > eps, (b * s + f) / np.maximum(e, eps), 0.0)
-    # Re-clamp t and recompute s where t left [0, 1].
+    t = (b * s + f) / np.maximum(e, eps)
+    # Re-clamp t and recompute s where t left [0, 1] (degenerate segments fall out right).
     t_clamped = np.clip(t, 0.0, 1.0)
-    s = np.where(t != t_clamped, np.where(a > eps, np.clip((t_clamped * b - c) / np.maximum(a, eps), 0.0, 1.0), 0.0), s)
-    t = t_clamped
-    diff = (a0 + d1 * s[:, None]) - (b0 + d2 * t[:, None])
-    return np.linalg.norm(diff, axis=1)
+    redo = t != t_clamped
+    s = np.where(redo & a_ok, np.clip((t_clamped * b - c) / np.maximum(a, eps), 0.0, 1.0), np.where(a_ok, s, 0.0))
+    diff = r + d1 * s[:, None] - d2 * t_clamped[:, None]
+    return np.sqrt((diff * diff).sum(1))
 
 
 def _segments_clear_of(tree, p0: np.ndarray, p1: np.ndarray, clearance: np.ndarray, spacing: float = 0.02) -> np.ndarray:
@@ -209,6 +209,12 @@ class _Layout:
     jj: np.ndarray
     table_check: np.ndarray  # (S,) bool
     object_check: np.ndarray  # (S,) bool
+    bound2: np.ndarray = None  # (P,) squared sum of the pair's bounding-sphere radii
+    rsum: np.ndarray = None  # (P,) sum of the pair's capsule radii
+
+    def __post_init__(self) -> None:
+        self.bound2 = (self.bound[self.ii] + self.bound[self.jj]) ** 2
+        self.rsum = self.radius[self.ii] + self.radius[self.jj]
 
     @staticmethod
     def build(shapes: dict[str, list[_Shape]], self_skip: frozenset, allow: AllowedCollisions) -> "_Layout":
@@ -419,8 +425,9 @@ class CollisionWorld:
         p1 = (R @ L.seg1[:, :, None])[..., 0] + t
 
         # Table: the lowest point of each shape (exact for capsules and boxes) below the top.
-        low = np.minimum(p0[..., 2], p1[..., 2]) - L.radius
-        if np.any(L.box):
+        low = np.minimum(p0[..., 2], p1[..., 2]) - L.radius  # exact for capsules, a bound for boxes
+        near_top = low < 0.0
+        if near_top[:, L.box].any():
             z = np.einsum("bsj,skj->bsk", R[:, L.box, 2, :], L.corners[L.box]) + t[:, L.box, 2:3]
             low[:, L.box] = z.min(axis=-1)
         mid = (p0 + p1) / 2
@@ -430,12 +437,12 @@ class CollisionWorld:
         # Shape pairs: segment distances bound every pair (exact for two capsules).
         # Bounding spheres first, so only nearby pairs pay for the segment distance.
         mid_gap = mid[:, L.ii] - mid[:, L.jj]
-        sphere = np.einsum("bpi,bpi->bp", mid_gap, mid_gap) < (L.bound[L.ii] + L.bound[L.jj]) ** 2
+        sphere = np.einsum("bpi,bpi->bp", mid_gap, mid_gap) < L.bound2
         pair_cand = np.zeros_like(sphere)
         bb, pp = np.nonzero(sphere)
         if len(bb):
             d = _segment_distance(p0[bb, L.ii[pp]], p1[bb, L.ii[pp]], p0[bb, L.jj[pp]], p1[bb, L.jj[pp]])
-            pair_cand[bb, pp] = d < L.radius[L.ii[pp]] + L.radius[L.jj[pp]]
+            pair_cand[bb, pp] = d < L.rsum[pp]
 
         # Object: shapes whose bound meets the object's box.
         if self._object_min is not None:

@@ -307,15 +307,3 @@ def solve(
 def solve_grasp(T_base_grasp: np.ndarray, q_ref: np.ndarray | None = None, duplicates: bool = True) -> np.ndarray:
     """IK for a grasp-frame pose (4, 4) in `base_link`: the flange is `T_FLANGE_GRASP` behind it."""
     return solve(np.asarray(T_base_grasp, float) @ T_GRASP_FLANGE, q_ref, duplicates)
-
-
-def branch_of(q: np.ndarray) -> np.ndarray:
-    """Branch index 0..7 (shoulder, wrist, elbow bits as in `solve_batch`) of (..., 6) q.
-
-    Recomputed by matching the closed-form solutions of q's own FK, so it follows the same
-    sign conventions; used to keep a Cartesian path on one branch.
-    """
-    q = np.asarray(q, float).reshape(-1, 6)
-    sols = solve_batch(fk_batch(q), q6_default=q[:, 5])
-    diff = np.abs(_wrap(sols.q - _wrap(q)[:, None]))
-    return np.argmin(np.where(sols.valid, diff.max(-1), np.inf), axis=1)

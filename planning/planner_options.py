@@ -34,7 +34,7 @@ class PlannerOptions:
     seed: int = 0
     velocity_scale: float = 1.0  # share of the UR5e joint limits to use
     sample_rate: float = 125.0  # [Hz]
-    cartesian_solver: str = "analytic"
+    cartesian_solver: str = "analytic"  # of the coordinated lift: "analytic" or "mink" (see planning.cartesian)
     max_pairs: int | None = None  # only try the best N pairs
     ik_branches_per_arm: int = 4  # nearest collision-free IK solutions per arm tried at each grasp (of up to 16)
     plan_home: bool = True  # plan the final return to the start configuration

@@ -32,7 +32,7 @@ import numpy as np
 
 from grasping.grasp import BimanualGrasp, Grasp
 from planning import ik
-from planning.cartesian import AnalyticCartesianSolver, CartesianError, line_targets
+from planning.cartesian import AnalyticCartesianSolver, CartesianError, MinkCartesianSolver, line_targets
 from planning.cartesian import grasp_poses as cartesian_grasp_poses
 from planning.collision_world import FINGERS_ON_OBJECT, NOTHING_ALLOWED, CollisionWorld
 from planning.errors import NoFeasiblePairError, PlanningError
@@ -136,6 +136,11 @@ class PickLiftSearch:
         self.T_base_world = np.linalg.inv(self.T_world_base)
         self.shoulders = (self.T_world_base @ np.array([0.0, 0.0, ur5e.DH_D[0], 1.0]))[:, :3]
         self.cartesian = AnalyticCartesianSolver(self.T_world_base)
+        self.lift_solver = self.cartesian
+        if options.cartesian_solver == "mink":
+            if not hasattr(cell, "mjcf"):
+                raise PlanningError("cartesian_solver='mink' needs the CellModel (its MJCF), not only a CellConfig")
+            self.lift_solver = MinkCartesianSolver(cell.mjcf())
         self.motion = JointSpacePlanner(self.world, options.planner, options.max_tcp_step)
         self.limits = JointLimits.ur5e_pair(options.velocity_scale)
 
@@ -283,7 +288,7 @@ class PickLiftSearch:
     def _lift(self, q_grasp: np.ndarray, T_world_grasp: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         up = np.array([0.0, 0.0, self.options.lift_height])
         targets = line_targets(np.stack(T_world_grasp), np.stack([up, up]), self.options.cartesian_step)
-        return self.cartesian.solve(targets, q_grasp).q
+        return self.lift_solver.solve(targets, q_grasp).q
 
     def raised(self, q12: np.ndarray, height: float) -> np.ndarray | None:
         """q12 with both grippers `height` [m] higher, same orientation, nearest IK; None if unreachable."""

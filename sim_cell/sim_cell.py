@@ -10,8 +10,10 @@ with ctrl = opening width) plus the object's `<body>` from the object library.
   `robots.mjcf.servo_ctrl`), as the UR controller does with the streamed servoJ points.
   The arm bodies carry `gravcomp` (the controller compensates the arm's own weight), so
   the servos only fight what is held.
-- A gripper holds something when both of its fingers touch the object and it has not
-  closed fully.
+- A gripper holds something when both of its fingers have touched the object within
+  the last `contact_debounce` and it has not closed fully.
+- `track` records arms, gripper openings and the object pose every `record_period` of
+  simulated time (the dry-run preview animates it).
 - Fault hooks: a protective stop of an arm at a time, a teleport of the object (the
   gripper then closes on nothing), a friction change (the object slips), blank cameras,
   and `call_when(predicate, action)` for anything else; all checked every step.
@@ -23,7 +25,7 @@ simulated time.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np

@@ -129,8 +129,11 @@ class SimGripper(Gripper):
 
         done = self.world.run_until(stopped, timeout)
         width = self.world.gripper_width(side)
-        fault = None if done else f"fingers still moving after {timeout} s"
-        return GripResult(self.world.holding(side), width, command, fault)
+        holding = self.world.holding(side)
+        # Fingers that still creep while both pads press on the object (it is being pushed
+        # along the table) hold it all the same; only fingers moving on nothing are a fault.
+        fault = None if done or holding else f"fingers still moving after {timeout} s"
+        return GripResult(holding, width, command, fault)
 
     def _read_width(self) -> float:
         return self.world.gripper_width(self.side)

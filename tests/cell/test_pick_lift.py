@@ -124,7 +124,7 @@ def test_the_network_as_grasp_source_runs_the_routine(cell, tmp_path):
     hardware = sim_bimanual_cell(world, camera_noise=False)
     hardware.connect()
     report = PickLiftRoutine(hardware, cell, source, planner=planner, validate=lambda *a: None,
-                             options=PickLiftOptions(execute=False)).run()  # fmt: skip
+                             options=PickLiftOptions(execute=False, min_points_between_fingers=0)).run()  # fmt: skip
     assert report.outcome == "planned"
     qualities = [p.quality for p in seen["pairs"]]
     assert len(qualities) == report.n_pairs > 10 and qualities == sorted(qualities, reverse=True)

@@ -9,6 +9,7 @@ from grasping.gripper_collision import ObjectCollisionModel, grippers_collide_fc
 from grasping.pair_matcher import BimanualPairMatcher, find_contacts
 from grasping.quality import bimanual_quality
 from grasping.sampler import sample_antipodal
+from robots import robotiq_2f140 as gripper
 
 
 @pytest.fixture(scope="module")
@@ -80,3 +81,24 @@ def test_pairs_closer_than_the_minimum_distance_are_dropped(board, grasps):
 def test_no_grasps_no_pairs(board):
     result = BimanualPairMatcher(board, np.zeros(3)).match(GraspSet.empty())
     assert len(result.partner) == 0
+
+
+def test_a_grasp_whose_fingers_do_not_both_reach_the_surface_is_invalid(board):
+    model = ObjectCollisionModel(board)
+    down = np.diag([1.0, -1.0, -1.0, 1.0])  # approach along -z, closing along x
+    across = down.copy()
+    across[:3, 3] = (0.18, 0.0, gripper.GRASP_DEPTH)  # centre on the board's +x edge face
+    narrow = down.copy()
+    narrow[:3, 3] = (0.0, 0.0, gripper.GRASP_DEPTH)  # pads start inside the 0.36 m board
+    edge = down.copy()
+    edge[:3, 3] = (0.15, 0.0, 0.03 + gripper.GRASP_DEPTH - 0.01)  # only the left pad meets the board
+    grasps = GraspSet(np.stack([across, narrow, edge]), np.array([0.1, 0.1, 0.1]))
+    contacts = find_contacts(model, grasps)
+    assert contacts.valid.tolist() == [False, False, False]
+    # turned so that it closes across the 6 cm thickness, the same spot is valid
+    side = np.eye(4)
+    side[:3, :3] = np.column_stack([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # x up, z towards -x
+    side[:3, 3] = (0.18 + gripper.GRASP_DEPTH - 0.02, 0.0, 0.0)
+    ok = find_contacts(model, GraspSet(side[None], np.array([0.08])))
+    assert ok.valid[0]
+    assert np.allclose(np.sort(ok.points[0, :, 2]), [-0.03, 0.03], atol=1e-6)

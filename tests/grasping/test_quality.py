@@ -98,15 +98,21 @@ def test_bad_shapes_raise():
         force_closure(BOX_CONTACTS, np.zeros_like(BOX_NORMALS), COM)
 
 
-def test_dexterity_equals_the_singular_values_of_the_grasp_matrix():
-    from grasping.quality import grasp_matrix
+def test_dexterity_is_the_grasp_matrix_isotropy_relative_to_the_reference_pair():
+    from grasping.quality import _dexterity_raw, _reference, _spread, grasp_matrix
 
     rng = np.random.default_rng(4)
     contacts = rng.uniform(-0.3, 0.3, (10, 4, 3))
+    contacts[:, 1] = contacts[:, 0] + rng.uniform(-0.05, 0.05, (10, 3))  # gripper-like pairs
+    contacts[:, 3] = contacts[:, 2] + rng.uniform(-0.05, 0.05, (10, 3))
     centroid = contacts.mean(axis=1)
     scale = np.full(10, 0.5)
     expected = []
     for k in range(10):
         sigma = np.linalg.svd(grasp_matrix(contacts[[k]], centroid[k], scale[[k]])[0], compute_uv=False)
         expected.append(sigma.min() / sigma.max())
-    assert np.allclose(dexterity(contacts, COM, torque_scale=0.5), expected)
+    raw = _dexterity_raw(_spread(contacts, scale)[0])
+    assert np.allclose(raw, expected)
+    reference = _reference(0.5, scale)[1]
+    assert np.allclose(dexterity(contacts, COM, torque_scale=0.5), np.minimum(1.0, raw / reference))
+    assert dexterity(contacts, COM, torque_scale=0.5).min() < 1.0
