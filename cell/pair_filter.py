@@ -15,10 +15,12 @@ from grasping.grasp import BimanualGrasp
 from robots import robotiq_2f140 as gripper
 
 
-def points_between_fingers(poses: np.ndarray, widths: np.ndarray, points: np.ndarray, margin: float = 0.005) -> np.ndarray:
+def points_between_fingers(poses: np.ndarray, widths: np.ndarray, points: np.ndarray, margin: float = 0.01) -> np.ndarray:
     """How many of `points` (N, 3) lie in each grasp's closing region: (G, 4, 4), (G,) -> (G,).
 
-    margin [m] widens the region on every side (cloud noise).
+    margin [m] widens the region on every side: the registered cloud is sparse (2048
+    points over a ~1 m object are ~2-3 cm apart) and noisy, so a thin wall between the
+    pads may hold only a few points.
     """
     poses = np.asarray(poses, dtype=np.float64)
     counts = np.zeros(len(poses), dtype=int)
@@ -30,7 +32,7 @@ def points_between_fingers(poses: np.ndarray, widths: np.ndarray, points: np.nda
     return counts
 
 
-def pairs_on_object(pairs: list[BimanualGrasp], points: np.ndarray, min_points: int = 10) -> list[BimanualGrasp]:
+def pairs_on_object(pairs: list[BimanualGrasp], points: np.ndarray, min_points: int = 3) -> list[BimanualGrasp]:
     """The pairs (order kept) whose two grasps each have >= `min_points` cloud points between the pads."""
     if min_points <= 0 or not pairs:
         return list(pairs)

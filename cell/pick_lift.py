@@ -57,7 +57,8 @@ class PickLiftOptions:
     """Routine settings.
 
     top_k: how many of the best pairs the planner may try.
-    grip_force [N], grip_speed [m/s]: closing command (2F-140: 10-125 N, 0.03-0.25 m/s).
+    grip_force [N]: closing force (2F-140: 10-125 N); None: the plan's (its gripper
+        commands), or 60 N without one. grip_speed [m/s]: 0.03-0.25.
     n_points: points of the registered cloud given to the network.
     min_lift_fraction: where the object's rise can be measured (simulation), it must
         rise at least this fraction of the planned lift to count as lifted.
@@ -67,7 +68,7 @@ class PickLiftOptions:
     """
 
     top_k: int = 512
-    grip_force: float = 100.0
+    grip_force: float | None = None
     grip_speed: float = 0.1
     n_points: int = 2048
     min_lift_fraction: float = 0.5
@@ -76,13 +77,16 @@ class PickLiftOptions:
     seed: int = 0
     attempts: int = 1
     retry_exclusion: float = 0.03  # [m] control-point distance under which a pair counts as the failed one
-    min_points_between_fingers: int = 10  # pairs with fewer cloud points in a closing region are dropped (0: keep all)
+    max_settle: float = 0.3  # [rad] arms up to this far off a lift's or retreat's start blend into it
+    settle_time: float = 1.0  # [s] over which that blend happens
+    set_down_release_height: float = 0.05  # [m] a grip lost this close above the set-down pose is the table taking the object
+    min_points_between_fingers: int = 3  # pairs with fewer cloud points in a closing region are dropped (0: keep all)
 
     def __post_init__(self) -> None:
         if not isinstance(self.attempts, int) or self.attempts < 1:
             raise RoutineError(f"attempts must be a whole number >= 1, got {self.attempts!r}")
         lo, hi = robotiq_2f140.GRIP_FORCE_RANGE
-        if not lo <= self.grip_force <= hi:
+        if self.grip_force is not None and not lo <= self.grip_force <= hi:
             raise RoutineError(f"grip_force {self.grip_force} N is outside the 2F-140's range [{lo}, {hi}] N")
         if not 0.0 < self.min_lift_fraction <= 1.0:
             raise RoutineError(f"min_lift_fraction must be in (0, 1], got {self.min_lift_fraction}")
@@ -100,9 +104,9 @@ def default_planner() -> Planner:
 class _Abort(Exception):
     """Internal: a stage failed; carries the fault class and reason."""
 
-    def __init__(self, stage: str, fault: str, reason: str) -> None:
+    def __init__(self, stage: str, fault: str, reason: str, t_plan: float | None = None) -> None:
         super().__init__(reason)
-        self.stage, self.fault, self.reason = stage, fault, reason
+        self.stage, self.fault, self.reason, self.t_plan = stage, fault, reason, t_plan
 
 
 class PickLiftRoutine:
@@ -251,14 +255,38 @@ class PickLiftRoutine:
         except PlanningError as error:
             raise _Abort("validate", "plan_invalid", str(error)) from None
 
-    def _move(self, stage: str, plan: Any, names: tuple[str, ...], monitor: Callable[[], str | None] | None = None) -> None:
-        """Execute the plan's segments `names` (consecutive) as one arm motion."""
+    def _move(
+        self,
+        stage: str,
+        plan: Any,
+        names: tuple[str, ...],
+        monitor: Callable[[], str | None] | None = None,
+        t_from: float | None = None,
+        settle: bool = False,
+    ) -> None:
+        """Execute the plan's segments `names` (consecutive) as one arm motion (from plan time `t_from`).
+
+        With `settle`, arms that ended up to `max_settle` [rad] away from where the motion
+        starts (pushed by the grip, or while setting the object down) start from where
+        they are and blend into the planned motion over its first `settle_time` [s],
+        instead of first pushing back to the planned start.
+        """
         segments = [plan.segment(n) for n in names]
-        t0, t1 = segments[0].t0, segments[-1].t1
-        inside = (plan.t >= t0 - 1e-9) & (plan.t <= t1 + 1e-9)
-        t, q = plan.t[inside] - plan.t[inside][0], plan.q[inside]
+        t0, t1 = segments[0].t0 if t_from is None else t_from, segments[-1].t1
+        inside = (plan.t > t0 + 1e-9) & (plan.t <= t1 + 1e-9)
+        t = np.concatenate([[t0], plan.t[inside]]) - t0
+        q = np.concatenate([plan.sample(t0)[None], plan.q[inside]])
         if t.size < 2:
             return
+        if settle:
+            offset = self.hardware.joint_positions() - q[0]
+            if float(np.max(np.abs(offset))) > self.options.max_settle:
+                raise _Abort(
+                    stage, "trajectory_rejected", f"the arms are {np.max(np.abs(offset)):.3f} rad away from where {stage} starts"
+                )
+            s_blend = np.clip(t / min(self.options.settle_time, t[-1]), 0.0, 1.0)
+            fade = 1.0 - (10 * s_blend**3 - 15 * s_blend**4 + 6 * s_blend**5)  # 1 -> 0, smooth
+            q = q + fade[:, None] * offset
         try:
             result = self.hardware.execute(t, q, monitor=monitor)
         except ArmFaultError as error:
@@ -266,9 +294,25 @@ class PickLiftRoutine:
         except TrajectoryError as error:  # e.g. the arm is not where the plan starts
             raise _Abort(stage, "trajectory_rejected", str(error)) from None
         if result.aborted is not None:
-            raise _Abort(stage, "object_slipped", result.aborted)
+            t_abort = t0 + max(r.t_end for r in result.results.values())
+            raise _Abort(stage, "object_slipped", result.aborted, t_abort)
         if not result.completed:
             raise _Abort(stage, "arm_stopped", result.describe())
+
+    def _set_down(self, plan: Any) -> None:
+        """Lower the object; a gripper letting go in the last `set_down_release_height` is the table taking it."""
+        try:
+            self._move("set_down", plan, ("set_down",), self._hold_monitor("set_down"))
+        except _Abort as abort:
+            if abort.fault != "object_slipped" or abort.t_plan is None:
+                raise
+            seg = plan.segment("set_down")
+            above = float(np.mean([T[2, 3] for T in self.cell.tool_poses(plan.sample(abort.t_plan))]))
+            final = float(np.mean([T[2, 3] for T in self.cell.tool_poses(plan.sample(seg.t1))]))
+            if above - final > self.options.set_down_release_height:
+                raise  # it fell from a height: a drop
+            self._event(f"{abort.reason} {100 * (above - final):.1f} cm above the set-down pose: the table holds it")
+            self._move("set_down", plan, ("set_down",), t_from=abort.t_plan)
 
     def _pre_open(self, plan: Any) -> None:
         """Open each gripper to the width the planner checked the approach with (fully without one)."""
@@ -281,9 +325,8 @@ class PickLiftRoutine:
         forces = {c.arm: c.force for c in plan.gripper_commands if c.action == "close"}
         results = {}
         for side in SIDES:
-            self.hardware.grippers[side].command(
-                robotiq_2f140.MIN_OPENING, forces.get(side, self.options.grip_force), self.options.grip_speed
-            )
+            force = self.options.grip_force if self.options.grip_force is not None else forces.get(side, 60.0)
+            self.hardware.grippers[side].command(robotiq_2f140.MIN_OPENING, force, self.options.grip_speed)
         for side in SIDES:
             results[side] = self.hardware.grippers[side].wait()
         faults = {s: r.fault for s, r in results.items() if r.fault}
@@ -452,7 +495,8 @@ class PickLiftRoutine:
             self._stage("approach", approach)
             grip = self._stage("close", lambda: self._close(plan))
             self._stage("grasp_check", lambda: self._check_held("grasp_check", "gripper_empty", grip))
-            self._stage("lift", lambda: self._move("lift", plan, ("lift",), self._hold_monitor("lift")))
+            # The grip can push the arms a little off the plan: the lift starts where they are.
+            self._stage("lift", lambda: self._move("lift", plan, ("lift",), self._hold_monitor("lift"), settle=True))
             self._stage("hold", lambda: self._move("hold", plan, ("hold",), self._hold_monitor("hold")))
 
             def hold_check() -> None:
@@ -463,10 +507,10 @@ class PickLiftRoutine:
                 self._check_rise(planned_lift, object_lift)
 
             self._stage("hold_check", hold_check)
-            self._stage("set_down", lambda: self._move("set_down", plan, ("set_down",), self._hold_monitor("set_down")))
+            self._stage("set_down", lambda: self._set_down(plan))
             self._stage("open", lambda: self._open(plan))
-            self._stage("retreat", lambda: self._move("retreat", plan, ("retreat",)))
-            self._stage("home_return", lambda: self._move("home_return", plan, ("home",)))
+            self._stage("retreat", lambda: self._move("retreat", plan, ("retreat",), settle=True))
+            self._stage("home_return", lambda: self._move("home_return", plan, ("home",), settle=True))
         except _Abort as abort:
             safe = self._recover(abort, plan) if moved else "nothing moved"
             return partial(

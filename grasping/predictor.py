@@ -2,8 +2,16 @@
 
 The wrapper owns the input normalisation (the same as in training): a deterministic
 subsample to the network's N points, centring at the centroid and scaling into the unit
-ball. Grasps come back in the caller's frame: translations scaled back and the centroid
+ball. It also turns the cloud about the vertical so that its principal horizontal axis
+is +x (`canonical_yaw`): the network is not rotation-equivariant by construction, and it
+was trained on every yaw, so feeding it one canonical yaw per object makes the predictor
+exactly equivariant to turning the object on the table, as centring makes it to moving
+it. Grasps come back in the caller's frame: rotated back, scaled back, the centroid
 added, rotations re-orthonormalised in float64.
+
+Frames: "caller" is the frame of the input points (z must be the table normal for the
+yaw canonicalisation to mean "turning the object on the table"); "canonical" is the
+normalised, yaw-turned frame the network sees.
 """
 
 from __future__ import annotations
@@ -40,6 +48,29 @@ class Prediction(NamedTuple):
     quality: np.ndarray
     single_poses: np.ndarray
     single_widths: np.ndarray
+
+
+def canonical_yaw(points: np.ndarray) -> float:
+    """Yaw [rad] of the principal horizontal axis of centred points (N, 3).
+
+    The axis is the leading eigenvector of the xy covariance, its sign chosen so that
+    the points' third moment along it is positive; the result turns with the cloud, so
+    R_z(-yaw) maps a cloud and any yawed copy of it onto the same canonical cloud
+    (up to degenerate cases: a round or four-fold symmetric footprint, or a footprint
+    symmetric about its minor axis, where any of the candidate yaws is as good).
+    """
+    xy = points[:, :2]
+    _, vectors = np.linalg.eigh(xy.T @ xy / len(xy))
+    axis = vectors[:, 1]
+    if np.sum((xy @ axis) ** 3) < 0:
+        axis = -axis
+    return float(np.arctan2(axis[1], axis[0]))
+
+
+def yaw_rotation(yaw: float) -> np.ndarray:
+    """R_z(yaw), (3, 3)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def check_cloud(points: np.ndarray) -> np.ndarray:
@@ -80,13 +111,23 @@ class GraspPredictor:
         seed: seeds the subsample of the input cloud; the same cloud gives the same
             grasps on every call.
         checkpoint: metadata of the checkpoint it came from (informational).
+        use_canonical_yaw: turn the cloud to its canonical yaw before the network (see
+            the module docstring); False feeds the caller's yaw as is.
     """
 
-    def __init__(self, model: BiGraspFormer, device: str | torch.device = "cpu", seed: int = 0, checkpoint: dict | None = None):
+    def __init__(
+        self,
+        model: BiGraspFormer,
+        device: str | torch.device = "cpu",
+        seed: int = 0,
+        checkpoint: dict | None = None,
+        use_canonical_yaw: bool = True,
+    ):
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.seed = seed
         self.checkpoint = checkpoint or {}
+        self.use_canonical_yaw = use_canonical_yaw
 
     @property
     def n_points(self) -> int:
@@ -97,12 +138,15 @@ class GraspPredictor:
         """Predict on one (N, 3) cloud [m] in any frame; results in that frame."""
         points = check_cloud(points)
         cloud = normalize(subsample(points, self.n_points, np.random.default_rng(self.seed)))
-        x = torch.as_tensor(cloud.points, dtype=torch.float32, device=self.device)[None]
+        R_caller_canonical = yaw_rotation(canonical_yaw(cloud.points)) if self.use_canonical_yaw else np.eye(3)
+        canonical = cloud.points @ R_caller_canonical  # rows: R^T p
+        x = torch.as_tensor(canonical, dtype=torch.float32, device=self.device)[None]
         out = self.model(x)
         quality = out["pair_quality"][0].double().cpu().numpy()
         order = np.argsort(-quality, kind="stable")
-        pair_poses = self._poses(out["pair_rotation"][0], out["pair_translation"][0], cloud.centre, cloud.scale)
-        single_poses = self._poses(out["single_rotation"][0], out["single_translation"][0], cloud.centre, cloud.scale)
+        frame = (R_caller_canonical, cloud.centre, cloud.scale)
+        pair_poses = self._poses(out["pair_rotation"][0], out["pair_translation"][0], *frame)
+        single_poses = self._poses(out["single_rotation"][0], out["single_translation"][0], *frame)
         return Prediction(
             pair_poses=pair_poses[order],
             pair_widths=self._widths(out["pair_width"][0])[order],
@@ -134,9 +178,13 @@ class GraspPredictor:
         ]
 
     @staticmethod
-    def _poses(rotation: torch.Tensor, translation: torch.Tensor, centre: np.ndarray, scale: float) -> np.ndarray:
-        R = orthonormalize(rotation.double().cpu().numpy())
-        t = translation.double().cpu().numpy() * scale + centre
+    def _poses(
+        rotation: torch.Tensor, translation: torch.Tensor, R_caller_canonical: np.ndarray, centre: np.ndarray, scale: float
+    ) -> np.ndarray:
+        """Canonical-frame rotations (..., 3, 3) and normalised translations (..., 3) ->
+        T_caller_grasp (..., 4, 4)."""
+        R = R_caller_canonical @ orthonormalize(rotation.double().cpu().numpy())
+        t = (translation.double().cpu().numpy() * scale) @ R_caller_canonical.T + centre
         T = np.zeros((*R.shape[:-2], 4, 4))
         T[..., :3, :3] = R
         T[..., :3, 3] = t

@@ -146,7 +146,10 @@ def _always_touching_pairs(n_samples: int = 300, seed: int = 0) -> frozenset[tup
 
 
 def _segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
-    """Distances (P,) between segments a0-a1 and b0-b1 (each (P, 3)), by clamped closest points."""
+    """Distances (P,) between segments a0-a1 and b0-b1 (each (P, 3)), by clamped closest points.
+
+    Ericson, "Real-Time Collision Detection", 5.1.9, vectorised (degenerate segments too).
+    """
     d1, d2, r = a1 - a0, b1 - b0, a0 - b0
     a = (d1 * d1).sum(1)
     e = (d2 * d2).sum(1)
@@ -154,15 +157,21 @@ def _segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.nda
     c = (d1 * r).sum(1)
     b = (d1 * d2).sum(1)
     eps = 1e-12
-    a_ok = a > eps
+    a_safe, e_safe = np.maximum(a, eps), np.maximum(e, eps)
     denom = a * e - b * b
     s = np.where(denom > eps, np.clip((b * f - c * e) / np.maximum(denom, eps), 0.0, 1.0), 0.0)
-    t = (b * s + f) / np.maximum(e, eps)
-    # Re-clamp t and recompute s where t left [0, 1] (degenerate segments fall out right).
-    t_clamped = np.clip(t, 0.0, 1.0)
-    redo = t != t_clamped
-    s = np.where(redo & a_ok, np.clip((t_clamped * b - c) / np.maximum(a, eps), 0.0, 1.0), np.where(a_ok, s, 0.0))
-    diff = r + d1 * s[:, None] - d2 * t_clamped[:, None]
+    t = (b * s + f) / e_safe
+    # t outside [0, 1]: clamp it and take the s closest to that end of the second segment.
+    s = np.where(t < 0.0, np.clip(-c / a_safe, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / a_safe, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    # Degenerate segments (points).
+    point_b = e <= eps
+    s = np.where(point_b, np.clip(-c / a_safe, 0.0, 1.0), s)
+    t = np.where(point_b, 0.0, t)
+    point_a = a <= eps
+    s = np.where(point_a, 0.0, s)
+    t = np.where(point_a, np.where(point_b, 0.0, np.clip(f / e_safe, 0.0, 1.0)), t)
+    diff = r + d1 * s[:, None] - d2 * t[:, None]
     return np.sqrt((diff * diff).sum(1))
 
 

@@ -131,8 +131,10 @@ class SimGripper(Gripper):
         width = self.world.gripper_width(side)
         holding = self.world.holding(side)
         # Fingers that still creep while both pads press on the object (it is being pushed
-        # along the table) hold it all the same; only fingers moving on nothing are a fault.
-        fault = None if done or holding else f"fingers still moving after {timeout} s"
+        # along the table), or that jitter at their target, are not a fault; fingers that
+        # are still far from where they were sent, on nothing, are.
+        far = abs(width - command.width) > 0.01
+        fault = None if done or holding or not far else f"fingers still moving after {timeout} s, {1000 * width:.0f} mm open"
         return GripResult(holding, width, command, fault)
 
     def _read_width(self) -> float:

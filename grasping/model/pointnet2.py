@@ -127,8 +127,24 @@ class SetAbstraction(nn.Module):
         neighbours = ball_query(xyz, centres, self.radius, self.n_neighbours)  # (B, S, k)
         offsets = (gather_points(xyz, neighbours) - centres.unsqueeze(2)) / self.radius  # (B, S, k, 3)
         grouped = offsets if features is None else torch.cat([offsets, gather_points(features, neighbours)], -1)
-        x = self.mlp(grouped.permute(0, 3, 1, 2))  # (B, C_out, S, k)
-        return x.max(dim=-1).values.transpose(1, 2)  # (B, S, C_out)
+        if self.training:
+            x = self.mlp(grouped.permute(0, 3, 1, 2))  # (B, C_out, S, k)
+            return x.max(dim=-1).values.transpose(1, 2)  # (B, S, C_out)
+        return self._folded_mlp(grouped).max(dim=2).values  # (B, S, C_out)
+
+    def _folded_mlp(self, x: torch.Tensor) -> torch.Tensor:
+        """The eval-mode MLP with each batch norm folded into its 1x1 convolution, applied
+        channels-last: the same function, several times faster on a CPU.
+
+        x (B, S, k, C_in) -> (B, S, k, C_out).
+        """
+        layers = list(self.mlp)
+        for conv, norm in zip(layers[0::3], layers[1::3]):
+            gain = norm.weight / torch.sqrt(norm.running_var + norm.eps)  # (C_out,)
+            weight = conv.weight[:, :, 0, 0] * gain[:, None]  # (C_out, C_in)
+            bias = norm.bias - norm.running_mean * gain
+            x = torch.relu(torch.nn.functional.linear(x, weight, bias))
+        return x
 
 
 class PointNet2Encoder(nn.Module):

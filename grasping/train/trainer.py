@@ -199,7 +199,8 @@ def train(
         if ctx.enabled:
             sampler = DistributedSampler(train_set, ctx.world_size, ctx.rank, shuffle=True, seed=config.seed)
         else:
-            sampler = RandomSampler(train_set, generator=torch.Generator().manual_seed(config.seed))
+            # seeded by the epoch too, so that a resumed run does not replay epoch 0's order
+            sampler = RandomSampler(train_set, generator=torch.Generator().manual_seed(config.seed * 1000 + epoch))
         batch_size = min(config.batch_size, max(len(train_set) // ctx.world_size, 1))
         loader = DataLoader(train_set, batch_size=batch_size, sampler=sampler, collate_fn=collate, drop_last=True)
         val_loader = DataLoader(val_set, batch_size=config.batch_size, shuffle=False, collate_fn=collate)

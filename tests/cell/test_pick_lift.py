@@ -143,3 +143,34 @@ def test_a_second_attempt_follows_a_grasp_on_nothing(cell):
     assert report.failure_stage == "perceive" and report.fault == "perception_failed"
     with pytest.raises(Exception, match="attempts"):
         PickLiftOptions(attempts=0)
+
+
+def _run_with_slip_in_set_down(cell, when_lift_below: float):
+    """The bar leaves the pads during the set-down once it is `when_lift_below` [m] above the table."""
+    world = SimCell(cell, bar_object(), np.eye(4))
+    world.advance(0.2)
+    hardware = sim_bimanual_cell(world, camera_noise=False)
+    aside = np.eye(4)
+    aside[0, 3] = 0.15  # on the table, beside the grippers
+
+    def on_stage(stage: str) -> None:
+        if stage == "set_down":
+            world.call_when(lambda w: w.object_lift() < when_lift_below, lambda w: w.move_object(aside))
+
+    routine = PickLiftRoutine(hardware, cell, lambda points: [bar_pair()], planner=scripted_plan,
+                              validate=lambda *a: None, lift_probe=world.object_lift, on_stage=on_stage)  # fmt: skip
+    hardware.connect()
+    return routine.run(), world, hardware
+
+
+def test_a_grip_lost_just_above_the_table_is_the_table_taking_the_object(cell):
+    report, world, hardware = _run_with_slip_in_set_down(cell, when_lift_below=0.005)
+    assert report.success, report.summary()
+    assert any("the table holds it" in e for e in report.events)
+    np.testing.assert_allclose(hardware.joint_positions(), cell.q_home, atol=5e-3)
+
+
+def test_a_grip_lost_high_in_the_set_down_is_a_drop(cell):
+    report, world, hardware = _run_with_slip_in_set_down(cell, when_lift_below=0.09)
+    assert (report.failure_stage, report.fault) == ("set_down", "object_slipped")
+    assert "grippers open" in report.safe_state

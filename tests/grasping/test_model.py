@@ -150,3 +150,17 @@ def test_rotation_6d_round_trip_and_control_points_match_numpy():
 def test_preset_config_round_trip(preset):
     config = PRESETS[preset]
     assert ModelConfig.from_dict(config.to_dict()) == config
+
+
+def test_eval_set_abstraction_with_folded_batch_norm_equals_the_training_path():
+    torch.manual_seed(3)
+    model = build_model(TINY)
+    with torch.no_grad():
+        model.train()
+        for _ in range(3):  # non-trivial running statistics
+            model(torch.rand(4, TINY.n_points, 3) * 2 - 1)
+        model.eval()
+        sa = model.encoder.pointnet.sa2
+        grouped = torch.rand(2, 10, 8, 3 + model.encoder.pointnet.sa1.out_features)
+        reference = sa.mlp(grouped.permute(0, 3, 1, 2)).permute(0, 2, 3, 1)  # eval-mode conv + BN
+        assert torch.allclose(sa._folded_mlp(grouped), reference, atol=1e-5)

@@ -12,7 +12,7 @@ from torch import nn
 from grasping.errors import CheckpointError, InvalidCloudError
 from grasping.model import ModelConfig, build_model
 from grasping.model.checkpoint import save_checkpoint
-from grasping.predictor import GraspPredictor, default_checkpoint_path, load_model
+from grasping.predictor import GraspPredictor, canonical_yaw, default_checkpoint_path, load_model
 from tests.grasping.synthetic_board import board_object
 
 
@@ -141,30 +141,51 @@ def test_rotated_and_translated_cloud_moves_the_grasps_with_it(cloud):
     assert np.linalg.norm(position - cloud.mean(0)) > 0.95 * radii.max()
 
 
-def test_shipped_checkpoint_is_roughly_yaw_equivariant():
-    """The trained network is not equivariant by construction; yaw augmentation teaches
-    it. Tolerance: after undoing a 90 deg yaw, the best pairs' grasp centres lie within
-    12 cm (a quarter of the board's length) of the unrotated prediction's, and closer
-    than when the rotation is not undone."""
+def _assert_moved_with(a, b, T: np.ndarray, atol: float) -> None:
+    """Pairs `b` (predicted on the cloud moved by T) equal pairs `a` moved by T."""
+    assert np.allclose(b.pair_poses, T @ a.pair_poses, atol=atol)
+    assert np.allclose(b.quality, a.quality, atol=1e-6)
+    assert np.allclose(b.single_poses, T @ a.single_poses, atol=atol)
+
+
+def _yawed(cloud: np.ndarray, angle: float, pivot: np.ndarray, shift: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    T = np.eye(4)
+    T[:3, :3] = _yaw(angle)
+    T[:3, 3] = pivot - _yaw(angle) @ pivot + shift
+    return cloud @ T[:3, :3].T + T[:3, 3], T
+
+
+def test_learned_network_turns_with_the_cloud_through_the_canonical_yaw(predictor, cloud):
+    """The network itself is not rotation-equivariant; the wrapper turns every cloud to its
+    canonical yaw (principal horizontal axis) first. The same subsample indices are drawn
+    for the turned cloud, so the network sees the same canonical input up to float32
+    rounding (~1e-7 relative) and the grasps must turn with the cloud to within 0.1 mm
+    (1e-4 m), for any weights."""
+    a = predictor.predict_arrays(cloud)
+    for angle in (0.7, np.pi / 2, -2.5):
+        moved, T = _yawed(cloud, angle, np.array([0.1, -0.2, 0.0]), np.array([0.25, 0.1, 0.0]))
+        _assert_moved_with(a, predictor.predict_arrays(moved), T, atol=1e-4)
+    # Without the canonical yaw the same network does not follow the turn: the check has teeth.
+    plain = GraspPredictor(predictor.model, use_canonical_yaw=False)
+    moved, T = _yawed(cloud, np.pi / 2, cloud.mean(0), np.zeros(3))
+    a, b = plain.predict_arrays(cloud), plain.predict_arrays(moved)
+    assert np.abs(b.pair_poses[..., :3, 3] - (T @ a.pair_poses)[..., :3, 3]).max() > 1e-2
+
+
+def test_canonical_yaw_turns_with_the_cloud(cloud):
+    centred = cloud - cloud.mean(0)
+    for angle in (0.3, 2.0, -1.2):
+        turned = centred @ _yaw(angle).T
+        difference = canonical_yaw(turned) - canonical_yaw(centred) - angle
+        assert np.isclose(np.angle(np.exp(1j * difference)), 0.0, atol=1e-9)
+
+
+def test_shipped_checkpoint_turns_and_moves_with_the_cloud(cloud):
     if not default_checkpoint_path().is_file():
         pytest.skip("no shipped checkpoint")
     predictor = load_model()
-    cloud = board_object(3).cloud
-    R = _yaw(np.pi / 2)
-    centre = cloud.mean(0)
-    a = predictor.predict_arrays(cloud)
-    b = predictor.predict_arrays((cloud - centre) @ R.T + centre)
-    top = 16
-    pa = a.pair_poses[:top, :, :3, 3].reshape(-1, 3)
-    pb = b.pair_poses[:top, :, :3, 3].reshape(-1, 3)
-    undone = (pb - centre) @ R + centre
-
-    def chamfer(p, q):
-        d = np.linalg.norm(p[:, None] - q[None], axis=-1)
-        return 0.5 * (d.min(0).mean() + d.min(1).mean())
-
-    assert chamfer(pa, undone) < 0.12
-    assert chamfer(pa, undone) < chamfer(pa, pb)
+    moved, T = _yawed(cloud, 2.2, np.array([0.0, 0.3, 0.0]), np.array([-0.2, 0.15, 0.0]))
+    _assert_moved_with(predictor.predict_arrays(cloud), predictor.predict_arrays(moved), T, atol=1e-4)
 
 
 def test_load_model_by_path_and_default(tmp_path, cloud):

@@ -84,3 +84,20 @@ def test_voxelize_and_bad_input():
         voxelize(np.zeros((4, 2)), 0.025)
     with pytest.raises(PlanningError, match="voxel_size"):
         CollisionWorld(None, None, voxel_size=0.0)
+
+
+def test_segment_distance_matches_brute_force_including_degenerate_segments():
+    from planning.collision_world import _segment_distance
+
+    rng = np.random.default_rng(0)
+    a0, a1, b0, b1 = (rng.normal(size=(300, 3)) for _ in range(4))
+    b1[:40] = b0[:40]  # second segment a point
+    a1[40:80] = a0[40:80]  # first segment a point
+    a1[80:120] = a0[80:120] + 0.5 * (b1[80:120] - b0[80:120])  # parallel
+    s = np.linspace(0.0, 1.0, 400)
+    A = a0[:, None] + s[None, :, None] * (a1 - a0)[:, None]
+    B = b0[:, None] + s[None, :, None] * (b1 - b0)[:, None]
+    brute = np.linalg.norm(A[:, :, None] - B[:, None], axis=-1).min(axis=(1, 2))
+    d = _segment_distance(a0, a1, b0, b1)
+    assert np.all(d <= brute + 1e-12)  # never more than the true distance
+    assert np.all(brute - d < 5e-3)  # and as close as the sampling resolves
