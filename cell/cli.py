@@ -40,7 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
             if error.name != f"cell.commands.{module_name}":
                 raise
             continue  # not built yet
-        sub = subparsers.add_parser(_command_name(module_name), help=module.HELP, description=module.HELP)
+        help_text = module.HELP.replace("%", "%%")  # argparse formats help strings with %
+        sub = subparsers.add_parser(_command_name(module_name), help=help_text, description=module.HELP)
         module.add_arguments(sub)
         sub.set_defaults(handler=module.run)
     return parser

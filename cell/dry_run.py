@@ -116,7 +116,13 @@ def fault_injector(world: Any, fault: str | None) -> Callable[[str], None]:
 
 
 def make_grasp_source(setup: DryRunSetup, scene: SimScene) -> Callable[[np.ndarray], list]:
-    from cell.grasp_sources import AnalyticGraspSource, ModelGraspSource, analytic_source_for, model_checkpoint_available
+    from cell.grasp_sources import (
+        AnalyticGraspSource,
+        ModelGraspSource,
+        analytic_source_for,
+        model_checkpoint_available,
+        shoulder_positions,
+    )
 
     source = setup.grasp_source
     if callable(source):
@@ -124,7 +130,7 @@ def make_grasp_source(setup: DryRunSetup, scene: SimScene) -> Callable[[np.ndarr
     if source == "auto":
         source = "model" if model_checkpoint_available(setup.checkpoint) else "analytic"
     if source == "model":
-        return ModelGraspSource(setup.checkpoint)
+        return ModelGraspSource(setup.checkpoint, shoulders=shoulder_positions(scene.cell.config))
     if source == "analytic":
         return analytic_source_for(scene.obj, scene.world.object_pose(), scene.cell.config, seed=setup.seed)
     raise RoutineError(f"grasp source {source!r} does not exist. Available: 'auto', 'model', 'analytic'")

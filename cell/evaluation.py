@@ -35,7 +35,10 @@ from cell.errors import EvaluationError
 from grasping.grasp import BimanualGrasp
 from sim_cell.grasp_trial import TrialParams
 
-METHODS: tuple[str, ...] = ("bigraspformer", "analytic", "distance", "approach", "random")
+METHODS: tuple[str, ...] = ("bigraspformer", "bigraspformer_refined", "analytic", "distance", "approach", "random")
+"""`bigraspformer_refined` is the network as the cell deploys it: its pairs snapped onto the
+cloud by `grasping.refinement` (pairs it cannot snap are dropped, so it may rank fewer)."""
+NETWORK_METHODS: tuple[str, ...] = ("bigraspformer", "bigraspformer_refined")
 TOP_SUCCESS = (0.01, 0.30, 0.50)
 TOP_DIVERSITY = (0.30, 0.50)
 DEFAULT_MAX_TRIALS = 128
@@ -409,10 +412,14 @@ class NetworkMethod:
             raise MethodUnavailable(f"bigraspformer: cannot load the checkpoint ({error})") from error
         self.fingerprint = _checkpoint_fingerprint(checkpoint)
 
-    def propose(self, context: ProposalContext, n_pairs: int) -> Proposal:
+    def propose(self, context: ProposalContext, n_pairs: int, refine: bool = False) -> Proposal:
         points, T_world_object, source = network_cloud(context.obj, context.rng_seed + 2)
         t0 = time.perf_counter()
         pairs = self.model.predict(points, top_k=n_pairs)
+        if refine:
+            from grasping.refinement import refine_pairs
+
+            pairs = refine_pairs(pairs, points)
         seconds = time.perf_counter() - t0
         T_object_world = np.linalg.inv(T_world_object)
         return Proposal([p.transformed(T_object_world) for p in pairs[:n_pairs]], seconds, source)
@@ -502,18 +509,18 @@ def evaluate(
     network: NetworkMethod | None = None
     methods = list(methods)
     with TrialRunner(workers) as runner:  # workers fork before torch is loaded here
-        if "bigraspformer" in methods:
+        if any(m in NETWORK_METHODS for m in methods):
             try:
                 network = NetworkMethod(checkpoint, predictor)
             except MethodUnavailable as error:
                 warn(str(error))
-                methods.remove("bigraspformer")
+                methods = [m for m in methods if m not in NETWORK_METHODS]
         for index, factory in enumerate(object_factories):
             label = getattr(factory, "label", str(index))
             obj = None
             context = None
             for method in methods:
-                method_key = f"{key}:{network.fingerprint}" if method == "bigraspformer" else key
+                method_key = f"{key}:{network.fingerprint}" if method in NETWORK_METHODS else key
                 pending = [c for c in conditions if (label, method, c, method_key) not in done]
                 for c in conditions:
                     if c not in pending:
@@ -525,7 +532,9 @@ def evaluate(
                 if obj is None:
                     obj = factory()
                     context = ProposalContext(obj, settings.seed * 7919 + index, settings.n_single)
-                proposal = network.propose(context, settings.n_pairs) if method == "bigraspformer" else (
+                proposal = network.propose(context, settings.n_pairs, refine=method == "bigraspformer_refined") if (
+                    method in NETWORK_METHODS
+                ) else (
                     propose_baseline(method, context, settings.n_pairs)
                 )  # fmt: skip
                 ranks = sample_ranks(len(proposal.pairs), settings.max_trials)

@@ -30,6 +30,10 @@ class ModelGraspSource:
     checkpoint: str | Path | None = None
     top_k: int | None = None  # the planner walks down the ranking itself
     device: str = "cpu"
+    refine: bool = True  # snap the predicted grasps onto the cloud (grasping.refinement)
+    max_refined_pairs: int | None = 32
+    shoulders: np.ndarray | None = None  # (2, 3) [m]; pairs beyond reach are dropped before refining
+    reach: float = 0.95  # [m] shoulder to grasp origin, with the refinement's slack
 
     def __post_init__(self) -> None:
         import grasping
@@ -37,7 +41,22 @@ class ModelGraspSource:
         self.predictor = grasping.load_model(self.checkpoint, self.device)
 
     def __call__(self, points: np.ndarray) -> list[BimanualGrasp]:
-        return self.predictor.predict(points, top_k=self.top_k)
+        pairs = self.predictor.predict(points, top_k=self.top_k)
+        if self.shoulders is not None:
+            pairs = [p for p in pairs if self._reachable(p)]
+        if not self.refine:
+            return pairs
+        from grasping.refinement import refine_pairs
+
+        return refine_pairs(pairs, points, max_pairs=self.max_refined_pairs)
+
+
+    def _reachable(self, pair: BimanualGrasp) -> bool:
+        """Whether one arm can reach each grasp, the two arms taking different grasps."""
+        positions = np.stack([pair.first.position, pair.second.position])  # (2, 3)
+        d = np.linalg.norm(positions[:, None] - np.asarray(self.shoulders)[None], axis=-1)  # (grasp, arm)
+        ok = d <= self.reach
+        return bool((ok[0, 0] and ok[1, 1]) or (ok[0, 1] and ok[1, 0]))
 
 
 @dataclass

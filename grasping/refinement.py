@@ -3,10 +3,10 @@
 The network regresses grasp poses to a few centimetres, while the 2F-140's pads are
 27 mm wide and a finger driven into the object stops the robot. So, as deployed
 grasping stacks do, each predicted grasp seeds a small local search on the measured
-cloud, keeping its approach direction:
+cloud, near its pose:
 
 1. candidates: the seed shifted across its approach axis (a grid in the grasp's x-y
-   plane) and turned about it by a few angles;
+   plane), turned about it by a few angles and its approach tilted a little;
 2. per candidate, the points in the slab the pads sweep (pad width in y) are found; the
    candidate slides along its approach axis until the nearest of them sits
    `palm_clearance` in front of the finger base (deep in the pads, clear of the palm),
@@ -14,7 +14,8 @@ cloud, keeping its approach direction:
 3. a candidate is valid when that extent fits the stroke, enough points lie between the
    pads (the fingers would not close on nothing), no point is left inside a finger or
    the palm, and the fingertips stay above the table;
-4. the valid candidate nearest the seed wins; a grasp with none is dropped.
+4. the valid candidate nearest the seed wins (shift plus a cost per radian turned); a
+   grasp with none is dropped.
 
 Pairs keep the network's ranking; a pair is dropped when either grasp is, or when the
 two refined grasps collapse onto the same spot.
@@ -37,7 +38,9 @@ class RefinementParams:
 
     lateral_range: float = 0.06  # half side of the x-y search grid
     lateral_step: float = 0.03
-    rotations: tuple[float, ...] = (0.0, -0.35, 0.35, np.pi / 2)
+    depth_range: float = 0.06  # how far back along the approach the snap may pull the gripper
+    rotations: tuple[float, ...] = (0.0, -0.35, 0.35, np.pi / 2)  # about the approach axis
+    tilts: tuple[float, ...] = (0.0, -0.5, 0.5)  # of the approach axis, about the grasp's y axis
     width_clearance: float = 0.012  # opening beyond the object's extent, per side
     palm_clearance: float = 0.010  # finger base to the object's nearest point
     min_points: int = 4  # cloud points between the pads needed to call it a grasp
@@ -47,6 +50,7 @@ class RefinementParams:
     table_z: float | None = 0.0  # fingertips stay this high (world z); None: no table
     table_clearance: float = 0.008
     min_pair_separation: float = 0.15  # refined grasp centres of a pair at least this far apart
+    rotation_cost: float = 0.08  # [m/rad]: how much shift one radian of turn is worth
 
 
 def _rotation_z(angle: float) -> np.ndarray:
@@ -54,28 +58,41 @@ def _rotation_z(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _candidate_frames(pose: np.ndarray, params: RefinementParams) -> tuple[np.ndarray, np.ndarray]:
-    """Rotations (C, 3, 3) and origins (C, 3) of the search candidates around `pose`."""
+def _rotation_y(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _candidate_frames(pose: np.ndarray, params: RefinementParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rotations (C, 3, 3), origins (C, 3) and turn away from the seed (C,) [rad] of the candidates."""
     steps = np.arange(-params.lateral_range, params.lateral_range + 1e-9, params.lateral_step)
     gx, gy = np.meshgrid(steps, steps, indexing="ij")
     offsets = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)  # (G, 3) grasp frame
     R0, t0 = pose[:3, :3], pose[:3, 3]
-    rotations = np.stack([R0 @ _rotation_z(a) for a in params.rotations])  # (A, 3, 3)
+    rotations = np.stack([R0 @ _rotation_y(b) @ _rotation_z(a) for b in params.tilts for a in params.rotations])
+    turns = np.array([abs(b) + abs(a) for b in params.tilts for a in params.rotations])
     origins = t0 + offsets @ R0.T  # (G, 3)
     R = np.repeat(rotations[None], len(origins), axis=0).reshape(-1, 3, 3)
     t = np.repeat(origins, len(rotations), axis=0)
-    return R, t
+    return R, t, np.tile(turns, len(origins))
 
 
 def refine_grasp(grasp: Grasp, points: np.ndarray, params: RefinementParams = RefinementParams()) -> Grasp | None:
     """The valid candidate nearest `grasp` on the cloud `points` (N, 3), or None."""
-    R, t = _candidate_frames(grasp.pose, params)
+    # Only points near the seed can end up in or around the gripper.
+    radius = 1.5 * params.lateral_range + gripper.FINGER_LENGTH + gripper.BODY_SIZE[2] + 0.05
+    points = points[np.linalg.norm(points - grasp.position, axis=1) < radius]
+    if len(points) < params.min_points:
+        return None
+    R, t, turns = _candidate_frames(grasp.pose, params)
     p = np.einsum("nk,ckj->cnj", points, R) - np.einsum("ck,ckj->cj", t, R)[:, None]  # (C, N, 3)
     half_stroke = gripper.MAX_OPENING / 2
     in_slab = np.abs(p[..., 1]) < gripper.PAD_WIDTH / 2 + 0.004
     across = np.abs(p[..., 0]) < half_stroke  # could end up between the fingers
     # Depth: nearest slab point across the opening, then where the pads reach.
-    near = np.where(in_slab & across, p[..., 2], np.inf).min(axis=1)  # (C,)
+    # Points further behind than depth_range stay behind: they end up in the palm check.
+    ahead = p[..., 2] > -params.depth_range
+    near = np.where(in_slab & across & ahead, p[..., 2], np.inf).min(axis=1)  # (C,)
     z = p[..., 2] - np.where(np.isfinite(near), near - params.palm_clearance, 0.0)[:, None]
     between = in_slab & across & (z < gripper.FINGER_LENGTH)
     count = between.sum(axis=1)
@@ -111,8 +128,8 @@ def refine_grasp(grasp: Grasp, points: np.ndarray, params: RefinementParams = Re
         ok &= lowest > params.table_z + params.table_clearance
     if not ok.any():
         return None
-    shift = np.linalg.norm(origins - grasp.position, axis=1)
-    best = int(np.argmin(np.where(ok, shift, np.inf)))
+    cost = np.linalg.norm(origins - grasp.position, axis=1) + params.rotation_cost * turns
+    best = int(np.argmin(np.where(ok, cost, np.inf)))
     pose = np.eye(4)
     pose[:3, :3], pose[:3, 3] = R[best], origins[best]
     return Grasp(pose, float(min(width[best], gripper.MAX_OPENING)))

@@ -27,8 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.epilog = SAMPLING_NOTE
     parser.add_argument(
-        "--methods", default="bigraspformer,analytic,distance,approach,random",
-        help="comma-separated methods: bigraspformer, analytic, distance, approach, random",
+        "--methods", default="bigraspformer,bigraspformer_refined,analytic,distance,approach,random",
+        help="comma-separated methods: bigraspformer, bigraspformer_refined (snapped onto the cloud, as the cell deploys it), analytic, distance, approach, random",
     )  # fmt: skip
     parser.add_argument("--condition", default="normal", choices=("normal", "disturbance", "both"),
                         help="trial condition; 'disturbance' drops a 1 kg cube from 60 cm during the lift")

@@ -47,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from cell.commands.dry_run import print_report, progress_bar
     from cell.errors import HardwareConfigError
-    from cell.grasp_sources import ModelGraspSource
+    from cell.grasp_sources import ModelGraspSource, shoulder_positions
     from cell.hardware.bimanual_cell import BimanualCell
     from cell.interrupt import stop_on_interrupt
     from cell.pick_lift import PickLiftOptions, PickLiftRoutine
@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
             f"{args.config} has no [hardware] table: the real cell needs its devices, e.g.\n{EXAMPLE_HARDWARE}"
         )
     hardware = BimanualCell.from_hardware_table(cell.config.hardware, cell.config)
-    source = ModelGraspSource(args.checkpoint)
+    source = ModelGraspSource(args.checkpoint, shoulders=shoulder_positions(cell.config))
     options = PickLiftOptions(execute=args.execute, grip_force=args.grip_force, attempts=args.attempts)
     routine_stages = STAGES if args.execute else STAGES[1:6]
     bar, on_stage = progress_bar(len(routine_stages))

@@ -113,7 +113,7 @@ def test_the_network_as_grasp_source_runs_the_routine(cell, tmp_path):
     torch.manual_seed(0)
     checkpoint = tmp_path / "untrained.pt"
     save_checkpoint(checkpoint, build_model("small"), "small")
-    source = ModelGraspSource(checkpoint)
+    source = ModelGraspSource(checkpoint, refine=False)  # the raw network output (untrained: nothing survives refining)
     seen = {}
 
     def planner(cell_model, pairs, points, q_start):
@@ -125,7 +125,7 @@ def test_the_network_as_grasp_source_runs_the_routine(cell, tmp_path):
     hardware.connect()
     report = PickLiftRoutine(hardware, cell, source, planner=planner, validate=lambda *a: None,
                              options=PickLiftOptions(execute=False, min_points_between_fingers=0)).run()  # fmt: skip
-    assert report.outcome == "planned"
+    assert report.outcome == "planned", report.summary()
     qualities = [p.quality for p in seen["pairs"]]
     assert len(qualities) == report.n_pairs > 10 and qualities == sorted(qualities, reverse=True)
     centre = seen["points"].mean(axis=0)

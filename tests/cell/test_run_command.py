@@ -49,7 +49,7 @@ def real_cell(tmp_path, monkeypatch):
 
     monkeypatch.setattr(ur_rtde_arm, "_rtde_receive", receive_first)
     monkeypatch.setattr(ur_rtde_arm, "_rtde_control", lambda host, frequency: controls["left" if host.endswith(".101") else "right"])
-    monkeypatch.setattr(grasp_sources, "ModelGraspSource", lambda checkpoint=None: (lambda points: [bar_pair()]))
+    monkeypatch.setattr(grasp_sources, "ModelGraspSource", lambda checkpoint=None, **kw: (lambda points: [bar_pair()]))
     monkeypatch.setattr(pick_lift, "default_planner", lambda: scripted_plan)
     import planning.validation
 
