@@ -2,8 +2,8 @@
 
     .venv/bin/python benchmarks/dry_run_success.py [--n 20] [--grasp-source auto|model|analytic] [--json OUT]
 
-Object k is family FAMILIES[k % 16] with seed k // 16, so 20 objects cover every family
-once and four twice. Each runs the full routine in the simulated cell (noisy cameras,
+Object k is family FAMILIES[k % F] with seed k // F (F = number of families), so 20
+objects cover every family once and the first two twice. Each runs the full routine in the simulated cell (noisy cameras,
 registration, grasp source, planner, MuJoCo); success means the object rose with both
 grippers holding it.
 """
@@ -23,7 +23,7 @@ def main() -> int:
     parser.add_argument("--grasp-source", default="auto", choices=("auto", "model", "analytic"))
     parser.add_argument("--checkpoint", default=None)
     parser.add_argument("--families", default=None, help="comma-separated subset of families")
-    parser.add_argument("--attempts", type=int, default=1, help="grasps tried when one closes on nothing")
+    parser.add_argument("--attempts", type=int, default=2, help="grasps tried when one closes on nothing (as cell dry-run)")
     parser.add_argument("--json", default=None, metavar="OUT", help="write the per-object results here")
     args = parser.parse_args()
 

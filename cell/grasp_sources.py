@@ -31,7 +31,7 @@ class ModelGraspSource:
     top_k: int | None = None  # the planner walks down the ranking itself
     device: str = "cpu"
     refine: bool = True  # snap the predicted grasps onto the cloud (grasping.refinement)
-    max_refined_pairs: int | None = 32
+    max_refined_pairs: int | None = 48
     shoulders: np.ndarray | None = None  # (2, 3) [m]; pairs beyond reach are dropped before refining
     reach: float = 0.95  # [m] shoulder to grasp origin, with the refinement's slack
 

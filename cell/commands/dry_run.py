@@ -21,8 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", default=None, metavar="PATH", help="model checkpoint (default: the shipped one)")
     parser.add_argument("--inject", default=None, choices=SIM_FAULTS, help="inject a fault to see it caught")
     parser.add_argument("--no-noise", action="store_true", help="noise-free simulated depth cameras")
-    parser.add_argument("--attempts", type=int, default=1, metavar="N",
-                        help="grasps to try when one closes on nothing (default: 1)")
+    parser.add_argument("--attempts", type=int, default=2, metavar="N",
+                        help="grasps to try when one closes on nothing (default: 2)")
     parser.add_argument("--preview", default=None, metavar="OUT.html", help="also write the meshcat preview page")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 

@@ -39,8 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where to write the preview page (default: cell_run_preview.html)")
     parser.add_argument("--grip-force", type=float, default=None, metavar="N",
                         help="grip force [N] (10-125; default: the plan's)")
-    parser.add_argument("--attempts", type=int, default=1, metavar="N",
-                        help="grasps to try when one closes on nothing (default: 1)")
+    parser.add_argument("--attempts", type=int, default=2, metavar="N",
+                        help="grasps to try when one closes on nothing (default: 2)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
