@@ -33,7 +33,7 @@ class ModelGraspSource:
     refine: bool = True  # snap the predicted grasps onto the cloud (grasping.refinement)
     max_refined_pairs: int | None = 48
     shoulders: np.ndarray | None = None  # (2, 3) [m]; pairs beyond reach are dropped before refining
-    reach: float = 0.95  # [m] shoulder to grasp origin, with the refinement's slack
+    reach: float = 0.95  # [m] shoulder to tool flange (planning.PlannerOptions.shoulder_reach)
 
     def __post_init__(self) -> None:
         import grasping
@@ -48,12 +48,16 @@ class ModelGraspSource:
             return pairs
         from grasping.refinement import refine_pairs
 
-        return refine_pairs(pairs, points, max_pairs=self.max_refined_pairs)
+        refined = refine_pairs(pairs, points, max_pairs=None if self.max_refined_pairs is None else 2 * self.max_refined_pairs)
+        if self.shoulders is not None:  # the snap may have moved a grasp out of reach
+            refined = [p for p in refined if self._reachable(p)]
+        return refined[: self.max_refined_pairs]
 
 
     def _reachable(self, pair: BimanualGrasp) -> bool:
         """Whether one arm can reach each grasp, the two arms taking different grasps."""
-        positions = np.stack([pair.first.position, pair.second.position])  # (2, 3)
+        # The planner's reach test is on the tool flange, FLANGE_TO_BASE behind the grasp.
+        positions = np.stack([g.position - gripper.FLANGE_TO_BASE * g.approach for g in (pair.first, pair.second)])
         d = np.linalg.norm(positions[:, None] - np.asarray(self.shoulders)[None], axis=-1)  # (grasp, arm)
         ok = d <= self.reach
         return bool((ok[0, 0] and ok[1, 1]) or (ok[0, 1] and ok[1, 0]))

@@ -88,9 +88,26 @@ def convex_pieces(mesh: trimesh.Trimesh, max_pieces: int = 16, threshold: float 
         preprocess_resolution=30,
         seed=seed,
     )
-    hulls = [trimesh.Trimesh(v, f).convex_hull for v, f in pieces if len(v) >= 4]
-    hulls = [h for h in hulls if h.volume > 0]
+    hulls = [_snap_inside(trimesh.Trimesh(v, f).convex_hull, mesh) for v, f in pieces if len(v) >= 4]
+    hulls = [h for h in hulls if h is not None and h.volume > 0]
     return hulls or [hull]
+
+
+def _snap_inside(piece: trimesh.Trimesh, mesh: trimesh.Trimesh) -> trimesh.Trimesh | None:
+    """The piece with its vertices outside `mesh` moved onto its surface, re-hulled.
+
+    CoACD remeshes its input at a coarse resolution first, so its pieces stand a few
+    millimetres proud of the real surface; a gripper placed against the real surface
+    would then start inside the physics shape.
+    """
+    vertices = np.asarray(piece.vertices).copy()
+    outside = ~mesh.contains(vertices)
+    if outside.any():
+        vertices[outside], _, _ = trimesh.proximity.closest_point(mesh, vertices[outside])
+    try:
+        return trimesh.Trimesh(vertices).convex_hull
+    except Exception:  # noqa: BLE001 - qhull rejects a piece flattened to a sheet: drop it
+        return None
 
 
 def mesh_object(

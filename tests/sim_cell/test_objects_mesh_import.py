@@ -49,6 +49,17 @@ def test_concave_mesh_is_decomposed_and_compiles_in_mujoco(tmp_path: Path) -> No
     assert model.body_mass[model.body("object").id] == pytest.approx(2.0, rel=1e-6)
 
 
+def test_convex_pieces_do_not_stand_proud_of_the_surface() -> None:
+    # A gripper placed against the real surface must not start inside the physics shape.
+    obj = mesh_object(_l_shape(), target_size=0.8, max_pieces=8)
+    assert len(obj.convex_pieces) >= 2
+    vertices = np.concatenate([piece.vertices for piece in obj.convex_pieces])
+    outside = vertices[~obj.mesh.contains(vertices)]
+    if len(outside):
+        _, distance, _ = trimesh.proximity.closest_point(obj.mesh, outside)
+        assert distance.max() < 1e-3
+
+
 def test_missing_empty_open_and_bad_files_raise(tmp_path: Path) -> None:
     with pytest.raises(ObjectError, match="does not exist"):
         load_mesh_object(tmp_path / "nothing.obj", 0.5)
