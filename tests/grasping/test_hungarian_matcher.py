@@ -13,14 +13,6 @@ from grasping.hungarian_matcher import HungarianMatcher, optimal_assignment, pai
 from robots import robotiq_2f140 as gripper
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Two cores shared by many processes: torch's thread pool only adds contention."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
 
 def _random_cp(n: int, rng: np.random.Generator) -> torch.Tensor:
     q, _ = np.linalg.qr(rng.normal(size=(n, 3, 3)))

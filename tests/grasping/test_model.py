@@ -19,14 +19,6 @@ from grasping.grasp import control_point_distance
 from robots import robotiq_2f140 as gripper
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Two cores shared by many processes: torch's thread pool only adds contention."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
 TINY = ModelConfig(
     n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32, heads=2,
     ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, single_queries=16, bimanual_queries=12,

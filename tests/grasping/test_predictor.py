@@ -16,14 +16,6 @@ from grasping.predictor import GraspPredictor, canonical_yaw, default_checkpoint
 from tests.grasping.synthetic_board import board_object
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Two cores shared by many processes: torch's thread pool only adds contention."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
 
 TINY = ModelConfig(
     n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32, heads=2,
