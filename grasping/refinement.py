@@ -93,14 +93,14 @@ def refine_grasp(grasp: Grasp, points: np.ndarray, params: RefinementParams = Re
     # Points further behind than depth_range stay behind: they end up in the palm check.
     ahead = p[..., 2] > -params.depth_range
     near = np.where(in_slab & across & ahead, p[..., 2], np.inf).min(axis=1)  # (C,)
-    z = p[..., 2] - np.where(np.isfinite(near), near - params.palm_clearance, 0.0)[:, None]
+    near = np.where(np.isfinite(near), near, params.palm_clearance)  # no point: no shift
+    dz = near - params.palm_clearance
+    z = p[..., 2] - dz[:, None]
     between = in_slab & across & (z < gripper.FINGER_LENGTH)
     count = between.sum(axis=1)
     has_points = count > 0
     x_lo = np.where(has_points, np.where(between, p[..., 0], np.inf).min(axis=1), 0.0)
     x_hi = np.where(has_points, np.where(between, p[..., 0], -np.inf).max(axis=1), 0.0)
-    near = np.where(np.isfinite(near), near, 0.0)
-    dz = near - params.palm_clearance
     width = x_hi - x_lo + 2 * params.width_clearance
     dx = (x_lo + x_hi) / 2
     ok = (count >= params.min_points) & (width <= gripper.MAX_OPENING)
@@ -158,18 +158,10 @@ def refine_pairs(
         InvalidCloudError: the cloud is not a finite (N, 3) array with points.
     """
     points = check_refinement_cloud(points)
-    cache: dict[int, Grasp | None] = {}
-
-    def refined(grasp: Grasp) -> Grasp | None:
-        key = id(grasp)
-        if key not in cache:
-            cache[key] = refine_grasp(grasp, points, params)
-        return cache[key]
-
     out: list[BimanualGrasp] = []
     for pair in pairs:
-        first = refined(pair.first)
-        second = refined(pair.second) if first is not None else None
+        first = refine_grasp(pair.first, points, params)
+        second = refine_grasp(pair.second, points, params) if first is not None else None
         if first is None or second is None:
             continue
         if np.linalg.norm(first.center - second.center) < params.min_pair_separation:
