@@ -9,7 +9,10 @@ the object centre, shift `--shift` in a random direction). Prints, per scene and
 - correction error: how far the refined correction is from undoing the injected error,
   measured at the object centre [mm] and as a rotation angle [deg] (goal 5 mm, 0.5 deg);
   and split into tilt (roll, pitch) [deg] and height [mm], which the shared surfaces
-  observe, and yaw [deg] and horizontal slide [mm], which two facing cameras barely do;
+  observe, and yaw [deg] and horizontal slide [mm], which two facing cameras barely do
+  and the table edges pin (the table size is passed; `--no-table-edges` leaves it out);
+- table edges: each camera's fit status ("fitted", "partial": an object hides the far
+  edge, y not pinned, ...) and how far the edges say the reference camera is off;
 - cloud accuracy: median (goal 5 mm) and 90th percentile distance of the sampled cloud
   to the true mesh surface [mm];
 - time of `register_object` on two 640 x 576 frames [ms] (goal 150 ms on 2 cores), the
@@ -36,6 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from perception.errors import PerceptionError  # noqa: E402
 from perception.icp import IcpScale  # noqa: E402
 from perception.registration import RegistrationOptions, register_object  # noqa: E402
+from perception.table_edges import TableRectangle  # noqa: E402
 
 
 def _error_transform(shift: float, angle: float, pivot: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -85,6 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--prior", default=None, help="ICP prior 'translation_m:rotation_deg' (default: the library's)")
     parser.add_argument("--degenerate", type=float, default=None, help="ICP: step only along directions with std below this [m]; 0: Gaussian prior instead")
     parser.add_argument("--noise", default=None, help="Kinect noise model overrides 'field=value,...' (e.g. field_max=0)")
+    parser.add_argument("--no-table-edges", action="store_true", help="do not give the table size (slide and yaw keep the calibration)")
     parser.add_argument("--repeat", type=int, default=1, help="time each registration this many times, keep the fastest")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
@@ -118,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.prior:
         t, r = (float(x) for x in args.prior.split(":"))
         options = replace(options, icp_prior=options.icp_prior._replace(translation=t, rotation=float(np.deg2rad(r))))
+    table = None if args.no_table_edges else TableRectangle(*cell.table.size)
     rng = np.random.default_rng(args.seed)
     rows = []
     for i in range(args.scenes):
@@ -134,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
             ms = cpu_ms = np.inf
             for _ in range(max(1, args.repeat)):  # the fastest run is the least disturbed by other load
                 start, cpu_start = time.perf_counter(), time.process_time()
-                cloud = register_object(frames, cell.workspace.min, cell.workspace.max, n_points=2048, rng=i, options=options)
+                cloud = register_object(frames, cell.workspace.min, cell.workspace.max, n_points=2048, rng=i, options=options, table=table)
                 ms = min(ms, (time.perf_counter() - start) * 1000)
                 cpu_ms = min(cpu_ms, (time.process_time() - cpu_start) * 1000)
         except PerceptionError as error:
@@ -154,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
             fitness=cloud.icp_fitness,
             free_space=cloud.free_space_violations,
             mode=cloud.registration_mode,
+            table_edges=[fit.status for fit in cloud.table_edges],
+            reference_offset=_components(cloud.table_edges[0].T_correction, pivot),
             rmse_mm=cloud.icp_rmse * 1000,
             ms=ms,
             cpu_ms=cpu_ms,
@@ -163,16 +171,19 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{i:3d} {family:14s} err {row['error_mm']:5.1f} mm {row['error_deg']:5.2f} deg  "
             f"surface {row['surface_median_mm']:4.1f} mm  fit {cloud.icp_fitness:.2f} rmse {row['rmse_mm']:4.1f} mm  "
-            f"free {cloud.free_space_violations:.2f} {cloud.registration_mode}  "
+            f"free {cloud.free_space_violations:.2f} {cloud.registration_mode} edges {'/'.join(row['table_edges'])}  "
             f"{ms:4.0f} ms (cpu {cpu_ms:4.0f} ms) {row['stages_ms']}",
             file=sys.stderr,
         )
     ok = [r for r in rows if r["ok"]]
     summary = {"scenes": len(rows), "registered": len(ok), "shift_m": args.shift, "angle_deg": args.angle}
     if ok:
-        def stats(key: str) -> dict:
-            v = np.array([r[key] for r in ok])
+        def stats_of(values: list[float]) -> dict:
+            v = np.array(values)
             return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90)), "max": float(v.max())}
+
+        def stats(key: str) -> dict:
+            return stats_of([r[key] for r in ok])
 
         summary.update(
             error_mm=stats("error_mm"),
@@ -185,6 +196,9 @@ def main(argv: list[str] | None = None) -> int:
             surface_p90_mm=stats("surface_p90_mm"),
             ms=stats("ms"),
             cpu_ms=stats("cpu_ms"),
+            table_edges_second={s: sum(r["table_edges"][1] == s for r in ok) for s in sorted({r["table_edges"][1] for r in ok})},
+            reference_offset_mm=stats_of([r["reference_offset"]["slide_mm"] for r in ok]),
+            reference_offset_deg=stats_of([r["reference_offset"]["yaw_deg"] for r in ok]),
             within_goal=int(sum(r["error_mm"] <= 5.0 and r["error_deg"] <= 0.5 for r in ok)),
         )
     if args.json:

@@ -2,6 +2,8 @@
 
     .venv/bin/python benchmarks/dry_run_success.py [--n 20] [--grasp-source auto|model|analytic] [--json OUT]
 
+`--start K --n M` runs objects K .. K+M-1 only, so that two processes can share the set.
+
 Object k is family FAMILIES[k % F] with seed k // F (F = number of families), so 20
 objects cover every family once and the first two twice. Each runs the full routine in the simulated cell (noisy cameras,
 registration, grasp source, planner, MuJoCo); success means the object rose with both
@@ -20,6 +22,7 @@ import time
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=20)
+    parser.add_argument("--start", type=int, default=0, help="index of the first object")
     parser.add_argument("--grasp-source", default="auto", choices=("auto", "model", "analytic"))
     parser.add_argument("--checkpoint", default=None)
     parser.add_argument("--families", default=None, help="comma-separated subset of families")
@@ -33,7 +36,7 @@ def main() -> int:
 
     families = args.families.split(",") if args.families else list(FAMILIES)
     rows = []
-    for k in range(args.n):
+    for k in range(args.start, args.start + args.n):
         family, seed = families[k % len(families)], k // len(families)
         setup = DryRunSetup(object=family, seed=seed, grasp_source=args.grasp_source, checkpoint=args.checkpoint,
                             options=PickLiftOptions(attempts=args.attempts, seed=seed))

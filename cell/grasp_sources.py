@@ -25,20 +25,25 @@ class ModelGraspSource:
     """BiGraspFormer (`grasping.load_model`) on the registered cloud.
 
     checkpoint: a checkpoint file (None: the shipped one). top_k: pairs kept.
+    views: yaw turns of the cloud whose pairs are pooled (`grasping.GraspPredictor`): the
+        reach filter drops most of one view's pairs for a big object, so the planner gets
+        more reachable candidates from several.
     """
 
     checkpoint: str | Path | None = None
     top_k: int | None = None  # the planner walks down the ranking itself
     device: str = "cpu"
+    views: int = 4
     refine: bool = True  # snap the predicted grasps onto the cloud (grasping.refinement)
     max_refined_pairs: int | None = 48
+    max_refine_tries: int = 256  # pairs tried at most: a cloud nothing snaps onto fails in seconds
     shoulders: np.ndarray | None = None  # (2, 3) [m]; pairs beyond reach are dropped before refining
     reach: float = 0.95  # [m] shoulder to tool flange (planning.PlannerOptions.shoulder_reach)
 
     def __post_init__(self) -> None:
         import grasping
 
-        self.predictor = grasping.load_model(self.checkpoint, self.device)
+        self.predictor = grasping.load_model(self.checkpoint, self.device, views=self.views)
 
     def __call__(self, points: np.ndarray) -> list[BimanualGrasp]:
         pairs = self.predictor.predict(points, top_k=self.top_k)
@@ -48,11 +53,14 @@ class ModelGraspSource:
             return pairs
         from grasping.refinement import refine_pairs
 
-        refined = refine_pairs(pairs, points, max_pairs=None if self.max_refined_pairs is None else 2 * self.max_refined_pairs)
+        refined = refine_pairs(
+            pairs[: self.max_refine_tries],
+            points,
+            max_pairs=None if self.max_refined_pairs is None else 2 * self.max_refined_pairs,
+        )
         if self.shoulders is not None:  # the snap may have moved a grasp out of reach
             refined = [p for p in refined if self._reachable(p)]
         return refined[: self.max_refined_pairs]
-
 
     def _reachable(self, pair: BimanualGrasp) -> bool:
         """Whether one arm can reach each grasp, the two arms taking different grasps."""

@@ -198,10 +198,17 @@ class PickLiftRoutine:
         perceive = self.perceive
         if perceive is None:
             from perception.registration import register_object as perceive
+        from perception.table_edges import TableRectangle
+
         ws = self.cell.config.workspace
         try:
             cloud = perceive(
-                frames, ws.min, ws.max, n_points=self.options.n_points, rng=np.random.default_rng(self.options.seed)
+                frames,
+                ws.min,
+                ws.max,
+                n_points=self.options.n_points,
+                rng=np.random.default_rng(self.options.seed),
+                table=TableRectangle(*self.cell.config.table.size),
             )
         except PerceptionError as error:
             raise _Abort("perceive", "perception_failed", str(error)) from None

@@ -14,11 +14,12 @@ if TYPE_CHECKING:
 __all__ = ["BimanualGrasp", "Grasp", "GraspingError", "load_model"]
 
 
-def load_model(path: str | Path | None = None, device: str = "cpu") -> GraspPredictor:
+def load_model(path: str | Path | None = None, device: str = "cpu", views: int = 1) -> GraspPredictor:
     """`GraspPredictor` of a checkpoint (default: the shipped `small` weights).
 
+    views: yaw turns of the cloud whose pairs are pooled (`grasping.predictor`).
     Imported lazily so that `import grasping` does not import torch.
     """
     from grasping.predictor import load_model as _load_model
 
-    return _load_model(path, device)
+    return _load_model(path, device, views=views)

@@ -9,6 +9,12 @@ exactly equivariant to turning the object on the table, as centring makes it to 
 it. Grasps come back in the caller's frame: rotated back, scaled back, the centroid
 added, rotations re-orthonormalised in float64.
 
+More views (`views` > 1) run the network as a batch on copies of the canonical cloud
+turned by 2 pi k / views about the vertical and pool their pairs, ranked by predicted
+quality: each turn is a different sample of the learnt grasp distribution (the network
+saw every yaw in training), so the ranking holds more distinct pairs for a planner to
+walk, at the cost of one batched forward pass.
+
 Frames: "caller" is the frame of the input points (z must be the table normal for the
 yaw canonicalisation to mean "turning the object on the table"); "canonical" is the
 normalised, yaw-turned frame the network sees.
@@ -113,6 +119,7 @@ class GraspPredictor:
         checkpoint: metadata of the checkpoint it came from (informational).
         use_canonical_yaw: turn the cloud to its canonical yaw before the network (see
             the module docstring); False feeds the caller's yaw as is.
+        views: yaw turns of the cloud whose predictions are pooled (module docstring).
     """
 
     def __init__(
@@ -122,7 +129,11 @@ class GraspPredictor:
         seed: int = 0,
         checkpoint: dict | None = None,
         use_canonical_yaw: bool = True,
+        views: int = 1,
     ):
+        if views < 1:
+            raise InvalidCloudError(f"views must be a positive number of yaw turns, got {views}")
+        self.views = int(views)
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.seed = seed
@@ -138,21 +149,25 @@ class GraspPredictor:
         """Predict on one (N, 3) cloud [m] in any frame; results in that frame."""
         points = check_cloud(points)
         cloud = normalize(subsample(points, self.n_points, np.random.default_rng(self.seed)))
-        R_caller_canonical = yaw_rotation(canonical_yaw(cloud.points)) if self.use_canonical_yaw else np.eye(3)
-        canonical = cloud.points @ R_caller_canonical  # rows: R^T p
-        x = torch.as_tensor(canonical, dtype=torch.float32, device=self.device)[None]
-        out = self.model(x)
-        quality = out["pair_quality"][0].double().cpu().numpy()
-        order = np.argsort(-quality, kind="stable")
-        frame = (R_caller_canonical, cloud.centre, cloud.scale)
-        pair_poses = self._poses(out["pair_rotation"][0], out["pair_translation"][0], *frame)
-        single_poses = self._poses(out["single_rotation"][0], out["single_translation"][0], *frame)
+        yaw = canonical_yaw(cloud.points) if self.use_canonical_yaw else 0.0
+        turns = [yaw_rotation(yaw + 2.0 * np.pi * k / self.views) for k in range(self.views)]
+        x = torch.as_tensor(np.stack([cloud.points @ R for R in turns]), dtype=torch.float32, device=self.device)
+        out = self.model(x, torch.full((self.views,), cloud.scale, dtype=torch.float32, device=self.device))
+        views = [self._view(out, k, (R, cloud.centre, cloud.scale)) for k, R in enumerate(turns)]
+        pooled = Prediction(*(np.concatenate(field) for field in zip(*views)))
+        order = np.argsort(-pooled.quality, kind="stable")
+        return pooled._replace(
+            pair_poses=pooled.pair_poses[order], pair_widths=pooled.pair_widths[order], quality=pooled.quality[order]
+        )
+
+    def _view(self, out: dict[str, torch.Tensor], k: int, frame: tuple) -> Prediction:
+        """Batch element k of the network's output in the caller's frame, unsorted."""
         return Prediction(
-            pair_poses=pair_poses[order],
-            pair_widths=self._widths(out["pair_width"][0])[order],
-            quality=quality[order],
-            single_poses=single_poses,
-            single_widths=self._widths(out["single_width"][0]),
+            pair_poses=self._poses(out["pair_rotation"][k], out["pair_translation"][k], *frame),
+            pair_widths=self._widths(out["pair_width"][k]),
+            quality=out["pair_quality"][k].double().cpu().numpy(),
+            single_poses=self._poses(out["single_rotation"][k], out["single_translation"][k], *frame),
+            single_widths=self._widths(out["single_width"][k]),
         )
 
     def predict(self, points: np.ndarray, top_k: int | None = None) -> list[BimanualGrasp]:
@@ -201,7 +216,7 @@ def default_checkpoint_path() -> Path:
     return Path(str(resources.files("grasping.checkpoints").joinpath(DEFAULT_CHECKPOINT)))
 
 
-def load_model(path: str | Path | None = None, device: str = "cpu", seed: int = 0) -> GraspPredictor:
+def load_model(path: str | Path | None = None, device: str = "cpu", seed: int = 0, views: int = 1) -> GraspPredictor:
     """A `GraspPredictor` from a checkpoint: the shipped `small` one by default."""
     path = default_checkpoint_path() if path is None else Path(path)
     if not path.is_file():
@@ -211,4 +226,4 @@ def load_model(path: str | Path | None = None, device: str = "cpu", seed: int = 
         )
     loaded = load_checkpoint(path, device)
     meta = {k: v for k, v in loaded.data.items() if k not in ("model", "optimizer")}
-    return GraspPredictor(loaded.model, device, seed, meta)
+    return GraspPredictor(loaded.model, device, seed, meta, views=views)

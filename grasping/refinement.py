@@ -10,7 +10,9 @@ cloud, near its pose:
 2. per candidate, the points in the slab the pads sweep (pad width in y) are found; the
    candidate slides along its approach axis until the nearest of them sits
    `palm_clearance` in front of the finger base (deep in the pads, clear of the palm),
-   re-centres between the fingers and opens to the points' extent plus a clearance;
+   re-centres between the fingers and opens to the points' extent plus a clearance; a
+   candidate pointing down whose fingertips would then dip into the table backs off
+   along its approach by up to `max_table_backoff` (a low rim is held by less pad);
 3. a candidate is valid when that extent fits the stroke, enough points lie between the
    pads (the fingers would not close on nothing), no point is left inside a finger or
    the palm, and the fingertips stay above the table;
@@ -49,6 +51,7 @@ class RefinementParams:
     keep_out_margin: float = 0.012
     table_z: float | None = 0.0  # fingertips stay this high (world z); None: no table
     table_clearance: float = 0.008
+    max_table_backoff: float = 0.025  # the pads still reach 30 mm over the object's nearest point
     min_pair_separation: float = 0.15  # refined grasp centres of a pair at least this far apart
     rotation_cost: float = 0.08  # [m/rad]: how much shift one radian of turn is worth
 
@@ -77,6 +80,19 @@ def _candidate_frames(pose: np.ndarray, params: RefinementParams) -> tuple[np.nd
     return R, t, np.tile(turns, len(origins))
 
 
+def _table_backoff(t: np.ndarray, R: np.ndarray, dz: np.ndarray, params: RefinementParams) -> np.ndarray:
+    """(C,) how far each candidate backs off along its approach so that its fingertips
+    clear the table: only candidates pointing down, at most `max_table_backoff`."""
+    tips_z = t[:, 2] + R[:, 2, 2] * (dz + gripper.FINGER_LENGTH)
+    lowest = tips_z - np.abs(R[:, 2, 0]) * (gripper.MAX_OPENING / 2 + gripper.FINGER_THICKNESS) - np.abs(
+        R[:, 2, 1]
+    ) * (gripper.PAD_WIDTH / 2)
+    deficit = params.table_z + params.table_clearance - lowest
+    down = -R[:, 2, 2]
+    backoff = np.where((deficit > 0) & (down > 0.5), deficit / np.maximum(down, 1e-6), 0.0)
+    return np.minimum(backoff, params.max_table_backoff)
+
+
 def refine_grasp(grasp: Grasp, points: np.ndarray, params: RefinementParams = RefinementParams()) -> Grasp | None:
     """The valid candidate nearest `grasp` on the cloud `points` (N, 3), or None."""
     # Only points near the seed can end up in or around the gripper.
@@ -95,6 +111,8 @@ def refine_grasp(grasp: Grasp, points: np.ndarray, params: RefinementParams = Re
     near = np.where(in_slab & across & ahead, p[..., 2], np.inf).min(axis=1)  # (C,)
     near = np.where(np.isfinite(near), near, params.palm_clearance)  # no point: no shift
     dz = near - params.palm_clearance
+    if params.table_z is not None:
+        dz = dz - _table_backoff(t, R, dz, params)
     z = p[..., 2] - dz[:, None]
     between = in_slab & across & (z < gripper.FINGER_LENGTH)
     count = between.sum(axis=1)

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from perception.table_edges import TableEdgeFit
 from perception.table_plane import TablePlane
 
 
@@ -15,8 +16,8 @@ class ObjectCloud:
 
     points: (N, 3) [m], cell frame, farthest-point sampled; normals: (N, 3) unit,
     pointing out of the object (toward the camera that saw the point).
-    T_correction: (4, 4) cell-frame correction that ICP applied to the second camera
-    (its refined pose is T_correction @ T_world_camera). icp_fitness: fraction of the
+    T_correction: (4, 4) cell-frame correction applied to the second camera (its refined
+    pose is T_correction @ T_world_camera): plane alignment, then the table-edge fit, then ICP. icp_fitness: fraction of the
     second camera's object points that found a partner; icp_rmse: [m].
     plane_residuals: RMS distance of each camera's table inliers to its plane [m];
     table_planes: each camera's table fit (tilt, height tell a calibration's health).
@@ -29,7 +30,12 @@ class ObjectCloud:
     little surface for ICP but agree on the object's footprint (only the table planes were
     aligned). free_space_violations: fraction of one camera's object points lying where
     the other camera sees through them (0 for consistent extrinsics; grows with offsets ICP
-    cannot observe). timings: [s] per stage.
+    cannot observe). table_edges: each camera's fit of the known table rectangle
+    (`perception.table_edges.TableEdgeFit`): for the second camera the in-plane part of
+    T_correction (slide, yaw); for the reference camera how far its own calibration is
+    off the table in-plane (not applied: it is the reference). Its status says what the
+    edges pinned: "fitted", "partial", "not_visible", "poor_fit", or "no_table_given".
+    timings: [s] per stage.
     """
 
     points: np.ndarray
@@ -47,6 +53,7 @@ class ObjectCloud:
     icp_weakest_std: float = float("nan")
     registration_mode: str = "icp"
     free_space_violations: float = 0.0
+    table_edges: tuple[TableEdgeFit, ...] = ()
     timings: dict[str, float] = field(default_factory=dict, compare=False)
 
     def __len__(self) -> int:
@@ -98,5 +105,6 @@ class ObjectCloud:
                 }
                 for name, plane in zip(self.camera_names, self.table_planes)
             },
+            "table_edges": {name: fit.summary() for name, fit in zip(self.camera_names, self.table_edges)},
             "timings_ms": {k: v * 1000.0 for k, v in self.timings.items()},
         }

@@ -8,20 +8,25 @@ keep the one object cluster (voxel connectivity; refuses no object or several); 
 statistical outliers on the pixel grid; estimate normals facing the camera.
 
 Across cameras: the second camera is first aligned so its table plane matches the
-reference camera's (fixes tilt and height), then refined by projective point-to-plane
-ICP on the surfaces both cameras see (`perception.icp`: 5 -> 2 -> 1 cm, Tukey kernel;
-it moves only along motions those surfaces pin, the rest keep the calibration). A poor
-fit (rmse, size of the correction) or cameras that see through each other's points
-(`perception.consistency`) raise `IcpConvergenceError`; a scene whose views share
-almost no surface but agree on the footprint keeps the table alignment alone. The
-clouds are merged, the object checked against the workspace border, and the result
-farthest-point sampled to exactly `n_points` with unit normals.
+reference camera's (fixes tilt and height); then, given the table's size, each camera's
+view of the table edges fits the known rectangle (`perception.table_edges`), which fixes
+the second camera's in-plane slide and yaw and tells how far the reference camera is off;
+then projective point-to-plane ICP refines on the surfaces both cameras see
+(`perception.icp`: 5 -> 2 -> 1 cm, Tukey kernel; it moves only along motions those
+surfaces pin, the rest keep the table-based correction). A poor fit (rmse, size of the
+correction) or cameras that see through each other's points (`perception.consistency`)
+raise `IcpConvergenceError`; a scene whose views share almost no surface but agree on the
+footprint keeps the table alignment alone. The clouds are merged, the object checked
+against the workspace border, and the result farthest-point sampled to exactly
+`n_points` with unit normals.
 
-Measured on the simulated Kinects (benchmarks/bench_perception.py, 36 scenes): with a
-2 cm / 2 deg error in the second camera, tilt and height come back to 0.11 deg / 0.6 mm
-(median), but horizontal sliding and yaw between two facing cameras are barely observed
-by the shared surfaces (mostly the object's top), so they stay as calibrated (median
-16 mm / 1.1 deg left); a good calibration is left alone (median 0.9 mm / 0.11 deg).
+Measured on the simulated Kinects (benchmarks/bench_perception.py, 36 scenes, 2 cm / 2 deg
+error in the second camera): tilt and height come back from the shared surfaces, slide
+and yaw from the table edges (see the benchmark's printout for the figures). Without the
+table size, slide and yaw between two facing cameras stay as calibrated (median 16 mm /
+1.1 deg left). What remains is mostly y: it is seen only at each camera's far table edge,
+2.1 m away at 26 deg, where the Kinect's systematic depth error (a few mm) slides the edge
+along the ray; where an object hides the far edge, y keeps the calibration ("partial").
 """
 
 from __future__ import annotations
@@ -44,11 +49,14 @@ from perception.icp import (
     check_convergence,
     correction_problems,
     refine_alignment,
+    rotation_from_vector,
+    rotation_to_vector,
 )
 from perception.object_cloud import ObjectCloud
 from perception.organized import PixelGrid, grid_inliers
 from perception.sampling import farthest_point_sample, oriented_normals
 from perception.segmentation import check_inside_workspace, select_object_cluster
+from perception.table_edges import TableEdgeFit, TableEdgeOptions, TableRectangle, fit_table_edges, no_table_fit
 from perception.table_plane import TablePlane, fit_table_plane
 
 
@@ -71,6 +79,7 @@ class RegistrationOptions:
     normal_neighbours: int = 16
     outlier_radius: float = 0.02  # a missing grid neighbour counts as this far [m]
     table_alignment: bool = True  # pre-align the second camera's table plane to the first's
+    table_edges: TableEdgeOptions = TableEdgeOptions()  # fit of the known table rectangle (slide, yaw)
     icp_scales: tuple[IcpScale, ...] = DEFAULT_SCALES
     icp_prior: IcpPrior = IcpPrior()
     icp_max_points: int = 3000
@@ -164,6 +173,39 @@ def table_alignment(moving: TablePlane, fixed: TablePlane, pivot: np.ndarray) ->
     return T
 
 
+def _table_edge_fits(
+    clouds: Sequence[CameraCloud],
+    T_planes: Sequence[np.ndarray],
+    table: TableRectangle | None,
+    pivot: np.ndarray,
+    options: TableEdgeOptions,
+) -> tuple[TableEdgeFit, ...]:
+    """Each camera's in-plane fit of the known table rectangle, after its plane alignment."""
+    if table is None:
+        return tuple(no_table_fit("no_table_given") for _ in clouds)
+    return tuple(fit_table_edges(c.frame, c.plane, T, table, pivot, options) for c, T in zip(clouds, T_planes))
+
+
+def _keep_edge_pinned(T_icp: np.ndarray, T_init: np.ndarray, edges: TableEdgeFit, pivot: np.ndarray) -> np.ndarray:
+    """T_icp with the motions the table edges pinned (x, y, yaw at `pivot`) put back to T_init's.
+
+    Facing cameras' shared surfaces observe slide and yaw poorly (a flat top, a thin
+    frame): where the edges saw them, ICP's estimate of them is the worse one.
+    """
+    if not any(edges.pinned):
+        return T_icp
+    delta = T_icp @ np.linalg.inv(T_init)
+    rotation = rotation_to_vector(delta[:3, :3])
+    shift = delta[:3, :3] @ pivot + delta[:3, 3] - pivot
+    x, y, yaw = edges.pinned
+    rotation[2] = 0.0 if yaw else rotation[2]
+    shift[0], shift[1] = (0.0 if x else shift[0]), (0.0 if y else shift[1])
+    kept = np.eye(4)
+    kept[:3, :3] = rotation_from_vector(rotation)
+    kept[:3, 3] = pivot + shift - kept[:3, :3] @ pivot
+    return kept @ T_init
+
+
 def _corrected(frame: Frame, T_correction: np.ndarray) -> Frame:
     return replace(frame, T_world_camera=T_correction @ frame.T_world_camera)
 
@@ -195,13 +237,17 @@ def register_object(
     n_points: int = 2048,
     rng: np.random.Generator | int | None = None,
     options: RegistrationOptions = RegistrationOptions(),
+    table: TableRectangle | None = None,
 ) -> ObjectCloud:
     """Register two frames into one `ObjectCloud` of exactly `n_points` points.
 
     frames: (reference camera, second camera); their T_world_camera are the calibrated
     extrinsics, the initial guess for ICP. workspace_min/max: (3,) corners of the crop box
     in the cell frame [m]. rng: seeds RANSAC and sampling (an int seed, a Generator, or
-    None for seed 0, so the same frames give the same cloud).
+    None for seed 0, so the same frames give the same cloud). table: the table top's size
+    (centred on the cell origin, axis-aligned, top at z = 0); with it each camera's view of
+    the table edges fixes its in-plane slide and yaw (`perception.table_edges`), without it
+    those keep the calibration (the fits' status is "no_table_given").
     Raises a `RegistrationError` subclass (no table, no object, several objects, object
     cut by the workspace border, ICP not converged) or `CaptureError` (empty depth).
     """
@@ -222,6 +268,8 @@ def register_object(
     t1 = time.perf_counter()
     pivot = reference.object_points.mean(axis=0)
     T_init = table_alignment(second.plane, reference.plane, pivot) if options.table_alignment else np.eye(4)
+    edge_fits = _table_edge_fits(clouds, (np.eye(4), T_init), table, pivot, options.table_edges)
+    T_init = edge_fits[1].T_correction @ T_init  # the identity where the edges pin nothing
     target = ProjectiveTarget(
         reference.object_points, reference.object_normals, reference.object_pixels, reference.frame, options.pixel_stride
     )
@@ -236,6 +284,7 @@ def register_object(
         max_points=options.icp_max_points,
         rng=rng,
     )
+    icp = icp._replace(transformation=_keep_edge_pinned(icp.transformation, T_init, edge_fits[1], pivot))
     shared_enough = icp.fitness >= options.min_icp_fitness
     # Too little shared surface for ICP (an open bin's walls are seen from inside by one
     # camera and from outside by the other): keep the table alignment, if consistent.
@@ -297,6 +346,7 @@ def register_object(
         registration_mode=mode,
         plane_residuals=tuple(c.plane.residual for c in clouds),
         table_planes=tuple(c.plane for c in clouds),
+        table_edges=edge_fits,
         points_per_camera=tuple(len(c.object_points) for c in clouds),
         camera_names=tuple(c.camera_name for c in clouds),
         centre=(lo + hi) / 2.0,

@@ -13,6 +13,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--top", type=int, default=10, metavar="K", help="how many pairs to print (default: 10)")
     parser.add_argument("--checkpoint", default=None, metavar="PATH", help="model checkpoint (default: the shipped one)")
     parser.add_argument("--device", default="cpu", help="cpu or cuda")
+    parser.add_argument("--views", type=int, default=1, metavar="V", help="pool the pairs of V yaw turns of the cloud (default: 1)")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     parser.add_argument("--json", action="store_true", help="print the pairs as JSON")
 
@@ -52,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     points = read_cloud(args.cloud)
-    predictor = grasping.load_model(args.checkpoint, device=args.device)
+    predictor = grasping.load_model(args.checkpoint, device=args.device, views=args.views)
     start = time.perf_counter()
     pairs = predictor.predict(points, top_k=args.top)
     seconds = time.perf_counter() - start

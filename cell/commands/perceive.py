@@ -54,6 +54,12 @@ def _print_text(summary: dict, out: str | None) -> None:
             f"table ({name})  residual {plane['residual_mm']:.2f} mm, tilt {plane['tilt_deg']:.2f} deg, "
             f"height {plane['height_mm']:.1f} mm"
         )
+    for name, edges in summary["table_edges"].items():
+        x, y = edges["shift_mm"]
+        print(
+            f"table edges ({name})  {edges['status']}: in-plane offset x {x:.1f} mm, y {y:.1f} mm, "
+            f"yaw {edges['yaw_deg']:.2f} deg, rmse {edges['rmse_mm']:.2f} mm"
+        )
     print(f"time             {summary['timings_ms']['total']:.0f} ms")
     if out:
         print(f"wrote            {out}")
@@ -63,13 +69,17 @@ def run(args: argparse.Namespace) -> int:
     from cell.errors import CellError
     from perception.capture import read_capture
     from perception.registration import register_object
+    from perception.table_edges import TableRectangle
     from robots import load_cell_config
 
     if args.points <= 0:
         raise CellError(f"--points must be a positive integer, got {args.points}")
     config = load_cell_config(args.config)
     frames = read_capture(args.frames)
-    cloud = register_object(frames, config.workspace.min, config.workspace.max, n_points=args.points, rng=args.seed)
+    table = TableRectangle(*config.table.size)
+    cloud = register_object(
+        frames, config.workspace.min, config.workspace.max, n_points=args.points, rng=args.seed, table=table
+    )
     if args.out:
         _write_ply(args.out, cloud.points, cloud.normals)
     summary = {"frames": str(args.frames), **cloud.summary(), "out": args.out}

@@ -4,6 +4,14 @@ The network works in a normalised frame (the wrapper centres the cloud at its ce
 and scales it into the unit ball): translations come out in normalised units, widths in
 metres, rotations are frame-independent. `to_metric` turns translations back into
 metres about the centroid, the frame the losses use.
+
+One difference from the paper, on by default (`ModelConfig.pointers`): the heads
+correct what attention pointers pick instead of regressing grasps from the query alone.
+A single grasp's pad centre is a pointer over the encoder's centres; each grasp of a
+bimanual pair starts as a pointer blend of the single proposals (`grasping.model.heads`).
+The queries, SGB attention and decoders are the paper's; the pointers are what let the
+`small` preset learn grasps that touch the object in CPU hours
+(grasping/checkpoints/TRAINING.md).
 """
 
 from __future__ import annotations
@@ -11,7 +19,14 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from grasping.model.heads import BimanualGraspHead, SingleGraspHead
+from grasping.model.heads import (
+    BimanualGraspHead,
+    ContactPointer,
+    ProposalPointer,
+    SingleGraspHead,
+    origin_behind_pads,
+    proposal_parameters,
+)
 from grasping.model.pointnet2 import PointNet2Encoder
 from grasping.model.presets import ModelConfig, get_preset
 from grasping.model.transformer import BimanualDecoderBlock, DecoderBlock, EncoderBlock, SGBAttention
@@ -65,17 +80,24 @@ class SingleGraspProposer(nn.Module):
         )
         self.norm = nn.LayerNorm(config.width)
         self.head = SingleGraspHead(config.width, n_layers=3)
+        self.pointer = ContactPointer(config.width, 1) if config.pointers else None
 
-    def forward(self, objects: torch.Tensor, object_pos: torch.Tensor) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
-        """objects, object_pos (B, N', C) -> grasps {translation (B, K', 3), rotation (B, K', 3, 3),
-        width (B, K')} and the per-query features F_sgp (B, K', C)."""
+    def forward(self, objects: torch.Tensor, object_pos: torch.Tensor, centres: torch.Tensor, scale: torch.Tensor) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        """objects, object_pos (B, N', C), centres (B, N', 3), scale (B,) -> grasps
+        {translation (B, K', 3), rotation (B, K', 3, 3), width (B, K')} and the per-query
+        features F_sgp (B, K', C)."""
         B = objects.shape[0]
         x = self.queries.weight.unsqueeze(0).expand(B, -1, -1)
         pos = self.query_pos.weight.unsqueeze(0).expand(B, -1, -1)
         for block in self.blocks:
             x = block(x, pos, objects, object_pos)
         features = self.norm(x)
-        return self.head(features), features
+        if self.pointer is None:
+            return self.head(features), features
+        contact, head_input = self.pointer(features, objects, centres)
+        grasps = self.head(head_input)
+        grasps["translation"] = origin_behind_pads(contact[:, :, 0] + grasps["translation"], grasps["rotation"], scale)
+        return grasps, features
 
 
 class BimanualGraspGenerator(nn.Module):
@@ -92,25 +114,39 @@ class BimanualGraspGenerator(nn.Module):
             for _ in range(config.bgg_blocks)
         )
         self.norm = nn.LayerNorm(config.width)
-        self.head = BimanualGraspHead(config.width, n_layers=7)
+        self.head = BimanualGraspHead(config.width, n_layers=7, corrections=config.pointers)
+        self.pointer = ProposalPointer(config.width) if config.pointers else None
 
     def forward(
-        self, single_features: torch.Tensor, objects: torch.Tensor, object_pos: torch.Tensor
+        self,
+        single_features: torch.Tensor,
+        objects: torch.Tensor,
+        object_pos: torch.Tensor,
+        singles: dict[str, torch.Tensor],
+        scale: torch.Tensor,
     ) -> dict[str, torch.Tensor]:
-        """-> {translation (B, M', 2, 3), rotation (B, M', 2, 3, 3), width (B, M', 2), quality (B, M')}."""
+        """single_features (B, K', C), objects, object_pos (B, N', C), singles: the
+        proposer's grasps, scale (B,) -> {translation (B, M', 2, 3), rotation (B, M', 2,
+        3, 3), width (B, M', 2), quality (B, M')}."""
         B = objects.shape[0]
         x = self.queries.weight.unsqueeze(0).expand(B, -1, -1)
         pos = self.query_pos.weight.unsqueeze(0).expand(B, -1, -1)
         sgb = self.sgb(x + pos, single_features)  # F_sgb (B, M', C)
         for block in self.blocks:
             x = block(x, pos, sgb, objects, object_pos)
-        return self.head(self.norm(x))
+        features = self.norm(x)
+        if self.pointer is None:
+            return self.head(features)
+        blends, head_input = self.pointer(features, single_features, proposal_parameters(singles, scale))
+        pairs = self.head(head_input, blends)
+        pairs["translation"] = origin_behind_pads(pairs["translation"], pairs["rotation"], scale)
+        return pairs
 
 
 class BiGraspFormer(nn.Module):
     """The whole network on normalised clouds.
 
-    forward(points (B, N, 3) normalised) -> dict:
+    forward(points (B, N, 3) normalised, scale (B,) metres per unit, default 1) -> dict:
         single_translation (B, K', 3) normalised units, single_rotation (B, K', 3, 3),
         single_width (B, K') [m], pair_translation (B, M', 2, 3), pair_rotation
         (B, M', 2, 3, 3), pair_width (B, M', 2) [m], pair_quality (B, M') in [0, 1].
@@ -123,10 +159,12 @@ class BiGraspFormer(nn.Module):
         self.proposer = SingleGraspProposer(config)
         self.generator = BimanualGraspGenerator(config)
 
-    def forward(self, points: torch.Tensor) -> dict[str, torch.Tensor]:
-        _, objects, object_pos = self.encoder(points)
-        singles, single_features = self.proposer(objects, object_pos)
-        pairs = self.generator(single_features, objects, object_pos)
+    def forward(self, points: torch.Tensor, scale: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        if scale is None:
+            scale = points.new_ones(points.shape[0])
+        centres, objects, object_pos = self.encoder(points)
+        singles, single_features = self.proposer(objects, object_pos, centres, scale)
+        pairs = self.generator(single_features, objects, object_pos, singles, scale)
         out = {f"single_{k}": v for k, v in singles.items()}
         out.update({f"pair_{k}": v for k, v in pairs.items()})
         return out

@@ -34,6 +34,11 @@ class ModelConfig:
         single_queries: K', learned single-grasp queries.
         bimanual_queries: M', learned bimanual queries.
         dropout: dropout inside the transformer blocks.
+        pointers: True: each single grasp's pad centre is an attention pointer over the
+            encoder's centres and each bimanual grasp starts as an attention blend of the
+            single proposals, the heads adding corrections (`grasping.model.heads`; what
+            lets the `small` preset learn in CPU hours). False: the heads regress every
+            parameter from the query alone, as the paper describes.
     """
 
     n_points: int = 2048
@@ -51,6 +56,7 @@ class ModelConfig:
     single_queries: int = 512
     bimanual_queries: int = 512
     dropout: float = 0.0
+    pointers: bool = True
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -58,6 +64,7 @@ class ModelConfig:
     @classmethod
     def from_dict(cls, data: dict) -> "ModelConfig":
         known = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
+        known.setdefault("pointers", False)  # checkpoints from before the pointers
         for key in ("sa_radii", "sa_samples", "sa_mlp1", "sa_mlp2"):
             if key in known:
                 known[key] = tuple(known[key])

@@ -4,7 +4,10 @@ For each object of a split: predict on its recorded two-view cloud (world frame)
 the top-k pairs by predicted quality, move them into the object frame and score each
 with the Bimanual Pair Matcher's DA2 metrics: a pair is admissible when both grasps
 touch the object from outside with both pads, neither gripper collides with the object,
-the grasps are at least `min_distance` apart and the grippers do not overlap.
+the grasps are at least `min_distance` apart and the grippers do not overlap. Also the
+precision of the predictions: how far each grasp's pad centre is from the nearest
+labelled grasp's (median per object, then over objects), and the share of the top-k
+pairs' grasps that approach from above (a network that collapses onto one mode shows it).
 
     .venv/bin/python -m grasping.train.pair_evaluation --data DIR [--split val] [--checkpoint CKPT] [--top 10] [--open]
 """
@@ -23,6 +26,17 @@ from grasping.train.pair_targets import default_matcher_factory
 from robots import robotiq_2f140 as gripper
 
 
+def pad_centres(poses: np.ndarray) -> np.ndarray:
+    """(..., 3) pad centres (TCP) of grasp poses (..., 4, 4)."""
+    return poses[..., :3, 3] + gripper.GRASP_DEPTH * poses[..., :3, 2]
+
+
+def distance_to_labels(poses: np.ndarray, label_poses: np.ndarray) -> float:
+    """Median over grasps (N, 4, 4) of the pad-centre distance to the nearest label [m]."""
+    d = np.linalg.norm(pad_centres(poses)[:, None] - pad_centres(label_poses)[None], axis=-1)
+    return float(np.median(d.min(axis=1)))
+
+
 def evaluate_pairs(predictor, objects, top_k: int = 10, open_width: bool = False) -> dict[str, float]:
     """Mean over objects of: admissible fraction of the top-k, their mean analytic
     quality (0 for inadmissible pairs), and the best annotated quality for reference.
@@ -31,6 +45,7 @@ def evaluate_pairs(predictor, objects, top_k: int = 10, open_width: bool = False
     width (the gripper approaches open and closes until contact, so the predicted width
     only matters for clearance)."""
     admissible, quality, annotated_best, annotated_mean, single_valid = [], [], [], [], []
+    single_precision, pair_precision, from_above = [], [], []
     for obj in objects:
         matcher = default_matcher_factory(obj)
         T_object_world = np.linalg.inv(obj.T_world_object)
@@ -48,6 +63,10 @@ def evaluate_pairs(predictor, objects, top_k: int = 10, open_width: bool = False
             q.append(float(scores.quality[0]) if len(scores.quality) else 0.0)
         singles = GraspSet(T_object_world @ prediction.single_poses, prediction.single_widths)
         single_valid.append(float(matcher.grasp_validity(singles)[1].mean()))
+        top = prediction.pair_poses[:top_k].reshape(-1, 4, 4)
+        single_precision.append(distance_to_labels(prediction.single_poses, obj.single_poses))
+        pair_precision.append(distance_to_labels(top, obj.single_poses))
+        from_above.append(float(np.mean(top[:, 2, 2] < -0.5)))
         admissible.append(np.mean(ok))
         quality.append(np.mean(q))
         annotated_best.append(float(obj.pair_quality.max()))
@@ -59,6 +78,9 @@ def evaluate_pairs(predictor, objects, top_k: int = 10, open_width: bool = False
         "admissible_fraction": float(np.mean(admissible)),
         "mean_quality_topk": float(np.mean(quality)),
         "single_valid_fraction": float(np.mean(single_valid)),
+        "single_pad_to_label_mm": 1000 * float(np.median(single_precision)),
+        "pair_pad_to_label_mm": 1000 * float(np.median(pair_precision)),
+        "pair_grasps_from_above": float(np.mean(from_above)),
         "annotated_best_quality": float(np.mean(annotated_best)),
         "annotated_mean_quality": float(np.mean(annotated_mean)),
     }

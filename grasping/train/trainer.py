@@ -94,7 +94,7 @@ def run_step(
     """Forward + losses for one batch; returns the losses and pair-target statistics."""
     points = batch["points"].to(device)
     scale = batch["scale"].to(device)
-    outputs = to_metric(model(points), scale)
+    outputs = to_metric(model(points, scale), scale)
     pairs = pair_source(step, batch, outputs)
     losses = criterion(outputs, _targets(batch, pairs, device))
     stats = {"bpm_samples": pairs.from_matcher / len(batch["index"])}
@@ -186,6 +186,8 @@ def train(
         if resumed is not None:
             if resumed.data.get("optimizer") is not None:
                 optimizer.load_state_dict(resumed.data["optimizer"])
+                for group in optimizer.param_groups:  # this run's --lr wins: a resume can anneal
+                    group["lr"] = config.lr
             step, epoch = int(resumed.data["step"]), int(resumed.data["epoch"])
             history = list(resumed.data.get("history", []))
         net = DistributedDataParallel(model) if ctx.enabled else model

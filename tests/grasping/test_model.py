@@ -156,3 +156,53 @@ def test_eval_set_abstraction_with_folded_batch_norm_equals_the_training_path():
         grouped = torch.rand(2, 10, 8, 3 + model.encoder.pointnet.sa1.out_features)
         reference = sa.mlp(grouped.permute(0, 3, 1, 2)).permute(0, 2, 3, 1)  # eval-mode conv + BN
         assert torch.allclose(sa._folded_mlp(grouped), reference, atol=1e-5)
+
+
+def _zero_translation_correction(head_linear: torch.nn.Linear, grasps: int) -> None:
+    """Zero the rows of a head's last layer that give each grasp's translation correction."""
+    with torch.no_grad():
+        for g in range(grasps):
+            head_linear.weight[10 * g : 10 * g + 3] = 0.0
+            head_linear.bias[10 * g : 10 * g + 3] = 0.0
+
+
+def test_pointers_put_the_pads_on_the_object_at_any_scale():
+    model = build_model(TINY).eval()
+    assert TINY.pointers
+    _zero_translation_correction(model.proposer.head.mlp.last, 1)
+    _zero_translation_correction(model.generator.head.mlp.last, 2)
+    cloud = torch.rand(1, TINY.n_points, 3) * torch.tensor([1.0, 0.4, 0.2]) - 0.3
+    lo, hi = cloud[0].min(0).values, cloud[0].max(0).values
+    with torch.no_grad():
+        outputs = [model(cloud, torch.tensor([s])) for s in (0.5, 2.0)]
+    for out, s in zip(outputs, (0.5, 2.0)):
+        for prefix in ("single", "pair"):
+            R, t = out[f"{prefix}_rotation"], out[f"{prefix}_translation"]
+            pads = t + R[..., :, 2] * (gripper.GRASP_DEPTH / s)  # the pad centre, normalised units
+            assert (pads >= lo - 1e-5).all() and (pads <= hi + 1e-5).all()
+    # the scale moves the origin along the approach only; orientation does not change
+    assert torch.allclose(outputs[0]["pair_rotation"], outputs[1]["pair_rotation"])
+    assert not torch.allclose(outputs[0]["pair_translation"], outputs[1]["pair_translation"])
+
+
+def test_bimanual_grasps_start_from_the_single_proposals():
+    # One single proposal and no corrections: every bimanual grasp is that proposal.
+    model = build_model(TINY.with_changes(single_queries=1)).eval()
+    with torch.no_grad():
+        model.generator.head.mlp.last.weight[:20] = 0.0
+        model.generator.head.mlp.last.bias[:20] = 0.0
+        out = model(torch.rand(2, TINY.n_points, 3) - 0.5, torch.tensor([0.4, 0.7]))
+    M = TINY.bimanual_queries
+    for key in ("translation", "rotation", "width"):
+        single = out[f"single_{key}"][:, :, None].expand_as(out[f"pair_{key}"])
+        assert torch.allclose(out[f"pair_{key}"], single, atol=1e-5), key
+    assert out["pair_translation"].shape == (2, M, 2, 3)
+
+
+def test_without_pointers_the_heads_are_the_papers_plain_regression():
+    model = build_model(TINY.with_changes(pointers=False))
+    assert model.proposer.pointer is None and model.generator.pointer is None
+    with torch.no_grad():
+        _check_outputs(model.eval()(torch.rand(2, TINY.n_points, 3)), 2, TINY.single_queries, TINY.bimanual_queries)
+    # checkpoints written before the pointers existed load as the plain heads
+    assert not ModelConfig.from_dict({k: v for k, v in TINY.to_dict().items() if k != "pointers"}).pointers

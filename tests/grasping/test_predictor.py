@@ -96,7 +96,7 @@ class _FarthestPointGrasper(nn.Module):
         super().__init__()
         self.config = config
 
-    def forward(self, points: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(self, points: torch.Tensor, scale: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         B, K, M = points.shape[0], 4, 3
         far = points[torch.arange(B), (points**2).sum(-1).argmax(-1)]  # (B, 3)
         x = torch.nn.functional.normalize(torch.stack([-far[:, 1], far[:, 0], torch.zeros(B)], -1), dim=-1)
@@ -162,6 +162,28 @@ def test_learned_network_turns_with_the_cloud_through_the_canonical_yaw(predicto
     moved, T = _yawed(cloud, np.pi / 2, cloud.mean(0), np.zeros(3))
     a, b = plain.predict_arrays(cloud), plain.predict_arrays(moved)
     assert np.abs(b.pair_poses[..., :3, 3] - (T @ a.pair_poses)[..., :3, 3]).max() > 1e-2
+
+
+def test_views_pool_the_predictions_on_turned_copies_of_the_cloud(cloud):
+    torch.manual_seed(0)
+    model = build_model(TINY)
+    pooled = GraspPredictor(model, views=3, use_canonical_yaw=False).predict_arrays(cloud)
+    single_view = GraspPredictor(model, use_canonical_yaw=False)
+    M = TINY.bimanual_queries
+    assert pooled.pair_poses.shape == (3 * M, 2, 4, 4) and len(pooled.single_poses) == 3 * TINY.single_queries
+    assert np.all(np.diff(pooled.quality) <= 0)
+    for k in range(3):
+        # view k sees the cloud turned by -2 pi k / 3; its grasps come back turned by +2 pi k / 3
+        R = _yaw(2 * np.pi * k / 3)
+        T = np.eye(4)
+        T[:3, :3] = R
+        expected = single_view.predict_arrays(cloud @ R)  # rows R^T p
+        for pose, quality in zip(T @ expected.pair_poses, expected.quality):
+            i = int(np.argmin(np.abs(pooled.quality - quality)))
+            assert pooled.quality[i] == pytest.approx(quality, abs=1e-5)
+            assert np.allclose(pooled.pair_poses[i], pose, atol=1e-4)
+    with pytest.raises(InvalidCloudError, match="views"):
+        GraspPredictor(model, views=0)
 
 
 def test_canonical_yaw_turns_with_the_cloud(cloud):

@@ -87,3 +87,19 @@ def test_pair_collapsing_onto_one_spot_is_dropped():
 def test_bad_cloud_is_refused(cloud):
     with pytest.raises(InvalidCloudError):
         refine_pairs([], cloud)
+
+
+def test_low_rim_is_held_higher_on_the_pads_clear_of_the_table():
+    # a 6 cm wall: reaching down to the usual depth would put the fingertips 5 mm into the table
+    rim_height = 0.06
+    wall = trimesh.creation.box(extents=(0.02, 0.5, rim_height))
+    wall.apply_translation((0.0, 0.0, rim_height / 2))
+    points = np.asarray(trimesh.sample.sample_surface_even(wall, 4000, seed=0)[0])
+    params = RefinementParams()
+    refined = refine_grasp(top_down_grasp(0.0, 0.0, rim_height + 0.02), points, params)
+    assert refined is not None
+    tips_z = refined.position[2] - gripper.FINGER_LENGTH
+    assert tips_z >= params.table_z + params.table_clearance - 1e-6
+    # still deep enough: the pads reach at least 30 mm down the wall
+    assert rim_height - tips_z >= 0.03
+    assert refine_grasp(top_down_grasp(0.0, 0.0, rim_height + 0.02), points, RefinementParams(max_table_backoff=0.0)) is None

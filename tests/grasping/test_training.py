@@ -103,7 +103,7 @@ def test_a_tiny_model_overfits_one_object(tmp_path):
     assert result.steps == 160 and len(result.history) == 4
     # single grasps from ~0.3 m off at random init to a couple of cm
     assert last["single"] < 0.03 and last["single"] < 0.5 * first["single"]
-    assert last["total"] < 0.6 * first["total"]
+    assert last["pair"] < 0.5 * first["pair"]
     log = (tmp_path / "log.txt").read_text()
     assert "val step 160" in log
 
@@ -133,8 +133,11 @@ def test_checkpoint_round_trip_and_resume(tmp_path):
         c = load_checkpoint(tmp_path / "copy.pt").model.eval()(x)
     assert all(torch.equal(a[k], c[k]) for k in a)
     # resume continues the step count
-    result = train([obj], [obj], TrainConfig(**{**config.__dict__, "max_steps": 9}), out, resume=out, progress=False)
-    assert result.steps == 9 and load_checkpoint(out).data["step"] == 9
+    result = train([obj], [obj], TrainConfig(**{**config.__dict__, "max_steps": 9, "lr": 1e-5}), out, resume=out, progress=False)
+    resumed = load_checkpoint(out).data
+    assert result.steps == 9 and resumed["step"] == 9
+    # and anneals at the learning rate it was given, not the saved one
+    assert [g["lr"] for g in resumed["optimizer"]["param_groups"]] == [1e-5]
 
 
 def test_bad_checkpoints_raise(tmp_path):
@@ -153,3 +156,17 @@ def test_bad_checkpoints_raise(tmp_path):
     torch.save(data, tmp_path / "bad.pt")
     with pytest.raises(CheckpointError, match="does not fit"):
         load_checkpoint(tmp_path / "bad.pt")
+
+
+def test_precision_is_the_pad_distance_to_the_nearest_label():
+    from grasping.train.pair_evaluation import distance_to_labels, pad_centres
+
+    obj = board_object(0)
+    labels = obj.single_poses
+    assert distance_to_labels(labels, labels) == pytest.approx(0.0, abs=1e-12)
+    shifted = labels.copy()
+    shifted[:, :3, 3] += np.array([0.0, 0.0, 0.5])  # far above every label: the nearest is 0.5 m off or less
+    d = distance_to_labels(shifted, labels)
+    assert 0.0 < d <= 0.5 + 1e-9
+    # the pad centre is GRASP_DEPTH along the approach from the grasp origin
+    assert np.allclose(pad_centres(labels) - labels[:, :3, 3], 0.04 * labels[:, :3, 2])

@@ -11,6 +11,7 @@ from typing import Sequence
 
 import numpy as np
 import open3d as o3d
+from scipy.ndimage import maximum_filter, minimum_filter
 
 from perception.frame import CameraIntrinsics, Frame
 from robots.cell_config import CameraConfig, CellConfig, load_cell_config
@@ -45,8 +46,13 @@ def render_depth(
     rng: np.random.Generator | None = None,
     noise_std: float = 0.0015,
     dropout: float = 0.01,
+    invalidate_edges: bool = True,
 ) -> Frame:
-    """Depth frame of `meshes` (cell frame) seen by `camera`, with Gaussian depth noise [m]."""
+    """Depth frame of `meshes` (cell frame) seen by `camera`, with Gaussian depth noise [m].
+
+    invalidate_edges: drop mixed pixels, as a Kinect does: every pixel with a depth jump
+    (> 2 % + 1 cm) or a pixel without return in its 3 x 3 neighbourhood.
+    """
     scene = o3d.t.geometry.RaycastingScene()
     for mesh in meshes:
         scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
@@ -61,6 +67,13 @@ def render_depth(
     depth[~np.isfinite(depth)] = 0.0
     lo, hi = camera.depth_range
     depth[(depth < lo) | (depth > hi)] = 0.0
+    if invalidate_edges:
+        image = depth.reshape(camera.height, camera.width)
+        hit = image > 0
+        high = maximum_filter(np.where(hit, image, np.inf), size=3, mode="nearest")
+        low = minimum_filter(image, size=3, mode="nearest")
+        jump = np.maximum(high - image, image - low) > 0.02 * image + 0.01
+        depth[(hit & (~np.isfinite(high) | jump)).reshape(-1)] = 0.0
     if rng is not None:
         valid = depth > 0
         depth[valid] += rng.normal(0.0, noise_std, size=int(valid.sum())) * (depth[valid] / 1.5)

@@ -30,6 +30,7 @@ def test_perceive_text_output(tmp_path: Path, box_frames, capsys) -> None:
     assert main(["perceive", "--frames", str(tmp_path), "--points", "128"]) == 0
     text = capsys.readouterr().out
     assert "points kept" in text and "correction" in text and "table (kinect_left)" in text
+    assert "table edges (kinect_right)  fitted" in text
 
 
 def test_perceive_reports_a_missing_capture(tmp_path: Path, capsys) -> None:
