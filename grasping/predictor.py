@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from grasping.errors import CheckpointError, InvalidCloudError
+from grasping.errors import CheckpointError, GraspingError, InvalidCloudError
 from grasping.grasp import BimanualGrasp, Grasp
 from grasping.model.bigraspformer import BiGraspFormer
 from grasping.model.checkpoint import load_checkpoint
@@ -132,7 +132,7 @@ class GraspPredictor:
         views: int = 1,
     ):
         if views < 1:
-            raise InvalidCloudError(f"views must be a positive number of yaw turns, got {views}")
+            raise GraspingError(f"views must be a positive number of yaw turns, got {views}")
         self.views = int(views)
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()

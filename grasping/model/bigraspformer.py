@@ -80,7 +80,7 @@ class SingleGraspProposer(nn.Module):
         )
         self.norm = nn.LayerNorm(config.width)
         self.head = SingleGraspHead(config.width, n_layers=3)
-        self.pointer = ContactPointer(config.width, 1) if config.pointers else None
+        self.pointer = ContactPointer(config.width) if config.pointers else None
 
     def forward(self, objects: torch.Tensor, object_pos: torch.Tensor, centres: torch.Tensor, scale: torch.Tensor) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
         """objects, object_pos (B, N', C), centres (B, N', 3), scale (B,) -> grasps
@@ -96,7 +96,7 @@ class SingleGraspProposer(nn.Module):
             return self.head(features), features
         contact, head_input = self.pointer(features, objects, centres)
         grasps = self.head(head_input)
-        grasps["translation"] = origin_behind_pads(contact[:, :, 0] + grasps["translation"], grasps["rotation"], scale)
+        grasps["translation"] = origin_behind_pads(contact + grasps["translation"], grasps["rotation"], scale)
         return grasps, features
 
 

@@ -97,34 +97,29 @@ class BimanualGraspHead(nn.Module):
 
 
 class ContactPointer(nn.Module):
-    """Where each of a query's grasps closes: an attention-weighted mean of the centres.
+    """Where a query's single grasp closes: an attention-weighted mean of the centres.
 
     Regressing a translation straight from a learned query is what makes DETR-style set
     prediction slow to converge; pointing at the encoder's centres puts every proposal
     on the object from the first step, and the head only learns a small correction.
-    The points are embedded and added to the query feature the head reads, so that
+    The point is embedded and added to the query feature the head reads, so that
     rotation, width and quality are predicted knowing where the grasp is.
     """
 
-    def __init__(self, width: int, grasps_per_query: int):
+    def __init__(self, width: int):
         super().__init__()
-        self.grasps_per_query = grasps_per_query
-        self.query = nn.Linear(width, grasps_per_query * width)
+        self.query = nn.Linear(width, width)
         self.key = nn.Linear(width, width)
-        self.embed = nn.Sequential(
-            nn.Linear(3 * grasps_per_query, width), nn.ReLU(inplace=True), nn.Linear(width, width)
-        )
+        self.embed = nn.Sequential(nn.Linear(3, width), nn.ReLU(inplace=True), nn.Linear(width, width))
 
     def forward(
         self, x: torch.Tensor, objects: torch.Tensor, centres: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """x (B, Q, C), objects (B, N', C), centres (B, N', 3) -> points (B, Q, G, 3) and
+        """x (B, Q, C), objects (B, N', C), centres (B, N', 3) -> points (B, Q, 3) and
         the head's input x + embedding of the points (B, Q, C)."""
-        B, Q, C = x.shape
-        q = self.query(x).view(B, Q * self.grasps_per_query, C)
-        weights = torch.softmax(q @ self.key(objects).transpose(1, 2) / math.sqrt(C), dim=-1)
-        points = (weights @ centres).view(B, Q, self.grasps_per_query, 3)
-        return points, x + self.embed(points.flatten(-2))
+        weights = torch.softmax(self.query(x) @ self.key(objects).transpose(1, 2) / math.sqrt(x.shape[-1]), dim=-1)
+        points = weights @ centres
+        return points, x + self.embed(points)
 
 
 def origin_behind_pads(pads: torch.Tensor, rotation: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:

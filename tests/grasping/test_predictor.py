@@ -9,7 +9,7 @@ import pytest
 import torch
 from torch import nn
 
-from grasping.errors import CheckpointError, InvalidCloudError
+from grasping.errors import CheckpointError, GraspingError, InvalidCloudError
 from grasping.model import ModelConfig, build_model
 from grasping.model.checkpoint import save_checkpoint
 from grasping.predictor import GraspPredictor, canonical_yaw, default_checkpoint_path, load_model
@@ -182,7 +182,7 @@ def test_views_pool_the_predictions_on_turned_copies_of_the_cloud(cloud):
             i = int(np.argmin(np.abs(pooled.quality - quality)))
             assert pooled.quality[i] == pytest.approx(quality, abs=1e-5)
             assert np.allclose(pooled.pair_poses[i], pose, atol=1e-4)
-    with pytest.raises(InvalidCloudError, match="views"):
+    with pytest.raises(GraspingError, match="views"):
         GraspPredictor(model, views=0)
 
 
