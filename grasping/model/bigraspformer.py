@@ -82,7 +82,9 @@ class SingleGraspProposer(nn.Module):
         self.head = SingleGraspHead(config.width, n_layers=3)
         self.pointer = ContactPointer(config.width) if config.pointers else None
 
-    def forward(self, objects: torch.Tensor, object_pos: torch.Tensor, centres: torch.Tensor, scale: torch.Tensor) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+    def forward(
+        self, objects: torch.Tensor, object_pos: torch.Tensor, centres: torch.Tensor, scale: torch.Tensor
+    ) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
         """objects, object_pos (B, N', C), centres (B, N', 3), scale (B,) -> grasps
         {translation (B, K', 3), rotation (B, K', 3, 3), width (B, K')} and the per-query
         features F_sgp (B, K', C)."""

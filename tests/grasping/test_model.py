@@ -14,6 +14,7 @@ from grasping.model.grasp_geometry import (
     pairwise_control_point_distance,
     rotation_6d_to_matrix,
 )
+from grasping.model.heads import GRASP_PARAMETERS
 from grasping.model.pointnet2 import ball_query, farthest_point_sample
 from grasping.grasp import control_point_distance
 from robots import robotiq_2f140 as gripper
@@ -162,8 +163,9 @@ def _zero_translation_correction(head_linear: torch.nn.Linear, grasps: int) -> N
     """Zero the rows of a head's last layer that give each grasp's translation correction."""
     with torch.no_grad():
         for g in range(grasps):
-            head_linear.weight[10 * g : 10 * g + 3] = 0.0
-            head_linear.bias[10 * g : 10 * g + 3] = 0.0
+            rows = slice(GRASP_PARAMETERS * g, GRASP_PARAMETERS * g + 3)
+            head_linear.weight[rows] = 0.0
+            head_linear.bias[rows] = 0.0
 
 
 def test_pointers_put_the_pads_on_the_object_at_any_scale():
@@ -189,8 +191,8 @@ def test_bimanual_grasps_start_from_the_single_proposals():
     # One single proposal and no corrections: every bimanual grasp is that proposal.
     model = build_model(TINY.with_changes(single_queries=1)).eval()
     with torch.no_grad():
-        model.generator.head.mlp.last.weight[:20] = 0.0
-        model.generator.head.mlp.last.bias[:20] = 0.0
+        model.generator.head.mlp.last.weight[: 2 * GRASP_PARAMETERS] = 0.0
+        model.generator.head.mlp.last.bias[: 2 * GRASP_PARAMETERS] = 0.0
         out = model(torch.rand(2, TINY.n_points, 3) - 0.5, torch.tensor([0.4, 0.7]))
     M = TINY.bimanual_queries
     for key in ("translation", "rotation", "width"):
