@@ -5,13 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from grasping.candidates import GraspCandidates
 from grasping.errors import GraspingError
 from grasping.grasp import BimanualGrasp, Grasp
 
 if TYPE_CHECKING:
     from grasping.predictor import GraspPredictor
 
-__all__ = ["BimanualGrasp", "Grasp", "GraspingError", "load_model"]
+__all__ = ["BimanualGrasp", "Grasp", "GraspCandidates", "GraspingError", "load_model"]
 
 
 def load_model(path: str | Path | None = None, device: str = "cpu", views: int = 1) -> GraspPredictor:
