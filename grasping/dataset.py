@@ -17,6 +17,12 @@ Ours (absent from DA2 files; the reader returns None for each):
     object/vertices (V, 3), object/faces (F, 3), object/com (3,), object/mass, object/name,
     object/family, object/seed, object/T_world_object (4, 4)
     cloud/points (N, 3) world frame [m], cloud/camera (N,) index of the camera that saw each
+    dense/point_index (L,) which cloud points are labelled; dense/contact, dense/partner
+    (L, 3) [m]; dense/normals (L, 2, 3); dense/width (L,) [m]; dense/valid (L, R) uint8;
+    dense/surface_distance (L,) [m]; dense/pair_index (P, 2) into the L labels;
+    dense/pair_force_closure, dense/pair_dexterity, dense/pair_torque, dense/pair_quality (P,)
+    (`grasping.dense_labels`: the grasps anchored on each observed point, and DA2 scores of
+    random pairs of them)
 
 Frames: the mesh, every grasp and every contact are in the object frame; the point cloud
 is in the cell ("world") frame, as the network sees it at run time; `T_world_object` maps
@@ -38,6 +44,7 @@ import h5py
 import numpy as np
 import trimesh
 
+from grasping.dense_labels import DenseLabels, LabelPairs
 from grasping.errors import DatasetError
 from grasping.grasp_set import GraspSet
 from grasping.quality import WEIGHTS
@@ -47,6 +54,23 @@ FORMAT_VERSION = 1
 QUALITY_KEYS = ("Force_closure", "Dexterity", "Torque_optimization")
 SPLITS = ("train", "val", "test")
 SPLITS_FILE = "splits.json"
+
+
+@dataclass(frozen=True, eq=False)
+class DenseRecord:
+    """Dense labels of some of an object's cloud points (object frame, see module doc).
+
+    point_index: (L,) indices into the record's cloud of the labelled points.
+    labels: their `DenseLabels`; pairs: scored pairs of them (indices into the L labels).
+    """
+
+    point_index: np.ndarray
+    labels: DenseLabels
+    pairs: LabelPairs
+
+
+DENSE_LABEL_KEYS = ("contact", "partner", "normals", "width", "valid", "surface_distance")
+DENSE_PAIR_KEYS = ("force_closure", "dexterity", "torque", "quality")
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,6 +104,7 @@ class ObjectRecord:
     grasp_normals: np.ndarray | None = field(default=None, repr=False)
     cloud_points: np.ndarray | None = field(default=None, repr=False)
     cloud_camera: np.ndarray | None = field(default=None, repr=False)
+    dense: DenseRecord | None = field(default=None, repr=False)
 
     @property
     def n_pairs(self) -> int:
@@ -154,6 +179,8 @@ def write_object_file(path: str | Path, record: ObjectRecord) -> Path:
             "cloud/points": record.cloud_points,
             "cloud/camera": record.cloud_camera,
         }
+        if record.dense is not None:
+            optional.update(_dense_arrays(record.dense))
         for key, value in optional.items():
             if value is not None:
                 f.create_dataset(key, data=np.asarray(value), compression="gzip", compression_opts=4)
@@ -165,6 +192,31 @@ def write_object_file(path: str | Path, record: ObjectRecord) -> Path:
                 obj[key] = value
     os.replace(tmp, path)
     return path
+
+
+def _dense_arrays(dense: DenseRecord) -> dict[str, np.ndarray]:
+    arrays = {"dense/point_index": np.asarray(dense.point_index, np.int32)}
+    for key in DENSE_LABEL_KEYS:
+        value = getattr(dense.labels, key)
+        arrays[f"dense/{key}"] = value.astype(np.uint8) if key == "valid" else np.asarray(value, np.float32)
+    arrays["dense/pair_index"] = np.stack([dense.pairs.i, dense.pairs.j], axis=1).astype(np.int32)
+    for key in DENSE_PAIR_KEYS:
+        arrays[f"dense/pair_{key}"] = np.asarray(getattr(dense.pairs, key), np.float32)
+    return arrays
+
+
+def _read_dense(f: h5py.File) -> DenseRecord | None:
+    if "dense/point_index" not in f:
+        return None
+    read = {key: np.asarray(f[f"dense/{key}"][()]) for key in DENSE_LABEL_KEYS}
+    labels = DenseLabels(
+        **{k: (v.astype(bool) if k == "valid" else v.astype(np.float64)) for k, v in read.items()}
+    )
+    index = np.asarray(f["dense/pair_index"][()], np.int64).reshape(-1, 2)
+    pairs = LabelPairs(
+        index[:, 0], index[:, 1], *(np.asarray(f[f"dense/pair_{k}"][()], np.float64) for k in DENSE_PAIR_KEYS)
+    )
+    return DenseRecord(np.asarray(f["dense/point_index"][()], np.int64), labels, pairs)
 
 
 def read_object_file(path: str | Path) -> ObjectRecord:
@@ -219,6 +271,7 @@ def read_object_file(path: str | Path) -> ObjectRecord:
             grasp_normals=get("single/normals"),
             cloud_points=get("cloud/points"),
             cloud_camera=get("cloud/camera"),
+            dense=_read_dense(f),
         )
 
 

@@ -14,7 +14,10 @@ so a file does not depend on the number of workers or on which objects were done
 5. every admissible pair scored with the DA2 metrics (`BimanualPairMatcher.score_pairs`,
    gravity taken from the pose), and `n_pairs` of them kept: the best half by combined
    quality, the other half spread evenly over the quality ranks of the rest (a
-   quality-stratified sample like DA2's, so the network also sees mediocre pairs).
+   quality-stratified sample like DA2's, so the network also sees mediocre pairs);
+6. dense labels (`grasping.dense_labels`) of `dense_points` random cloud points: the
+   grasps anchored on each observed point, those whose gripper would go into the table
+   removed, and DA2 scores of `dense_partners` random partners per graspable point.
 
 Files are DIR/object_00000.h5 ... (format in `grasping.dataset`), each written under a
 temporary name and renamed when complete; a rerun skips existing files, so an interrupted
@@ -33,7 +36,8 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from grasping.dataset import ObjectRecord, split_objects, write_object_file, write_splits
+from grasping.dataset import DenseRecord, ObjectRecord, split_objects, write_object_file, write_splits
+from grasping.dense_labels import DEFAULT_ROTATIONS, label_points, sample_label_pairs
 from grasping.gripper_collision import ObjectCollisionModel, gripper_boxes
 from grasping.pair_matcher import DEFAULT_MIN_DISTANCE, BimanualPairMatcher, GraspContacts, PairScores
 from grasping.quality import DEFAULT_FRICTION
@@ -69,6 +73,9 @@ class GenerationConfig:
     min_distance: float = DEFAULT_MIN_DISTANCE  # [m] between the two grasp centres
     tip_probability: float = 0.2  # chance of resting on another stable face than upright
     noise: bool = True  # Kinect noise model on the depth images
+    dense_points: int = 2048  # cloud points given dense labels (0: none)
+    dense_rotations: int = DEFAULT_ROTATIONS  # approach directions labelled per point
+    dense_partners: int = 16  # scored random partners per graspable labelled point
 
 
 class ObjectResult(NamedTuple):
@@ -154,7 +161,7 @@ def object_cloud(
 
 
 def annotate_object(
-    mesh: trimesh.Trimesh,
+    mesh: trimesh.Trimesh | ObjectCollisionModel,
     com: np.ndarray, T_world_object: np.ndarray, rng: np.random.Generator, config: GenerationConfig = GenerationConfig()
 ) -> tuple[AntipodalGrasps, PairScores, np.ndarray]:
     """The analytic labels of one object at one pose (object frame).
@@ -163,7 +170,7 @@ def annotate_object(
         the single grasps (with contacts), the scores of every admissible pair over them,
         and the indices into those scores of the `n_pairs` pairs kept.
     """
-    model = ObjectCollisionModel(mesh)
+    model = mesh if isinstance(mesh, ObjectCollisionModel) else ObjectCollisionModel(mesh)
     # Oversample: some grasps will be lost to the table at this pose.
     found = sample_antipodal(model, int(config.n_grasps * 1.5), rng, config.friction, config.rotations)
     if len(found):
@@ -179,6 +186,32 @@ def annotate_object(
     contacts = GraspContacts(found.contacts, found.normals, np.ones(len(found), bool))
     scores = matcher.score_pairs(found.grasps, contacts)
     return found, scores, select_pairs(scores, config.n_pairs)
+
+
+def dense_labels(
+    model: ObjectCollisionModel,
+    com: np.ndarray,
+    T_world_object: np.ndarray,
+    points_world: np.ndarray,
+    rng: np.random.Generator,
+    config: GenerationConfig = GenerationConfig(),
+) -> DenseRecord | None:
+    """Dense labels of `config.dense_points` random points of the cloud (N, 3) (see module doc)."""
+    if config.dense_points <= 0 or len(points_world) == 0:
+        return None
+    n = min(config.dense_points, len(points_world))
+    index = np.sort(rng.choice(len(points_world), size=n, replace=False))
+    points_object = (points_world[index] - T_world_object[:3, 3]) @ T_world_object[:3, :3]
+    labels = label_points(model, points_object, config.dense_rotations, config.friction)
+    poses = T_world_object @ labels.grasp_poses().reshape(-1, 4, 4)
+    above = table_free(poses, np.repeat(labels.width, config.dense_rotations)).reshape(n, -1)
+    labels = labels._replace(valid=labels.valid & above)
+    gravity_object = T_world_object[:3, :3].T @ np.array([0.0, 0.0, -1.0])
+    torque_scale = float(np.linalg.norm(model.mesh.vertices - com, axis=1).max())
+    pairs = sample_label_pairs(
+        labels, com, gravity_object, torque_scale, config.dense_partners, rng, config.min_distance, config.friction
+    )
+    return DenseRecord(index, labels, pairs)
 
 
 def make_dataset_object(index: int, seed: int, mesh_paths: list[Path] | None) -> SimObject:
@@ -206,7 +239,9 @@ def generate_object(
     cell_config = load_cell_config()
     T_world_object = random_table_pose(obj, rng, cell_config, tip_probability=config.tip_probability)
     points, cameras = object_cloud(obj, T_world_object, cell_config, rng, config)
-    found, scores, keep = annotate_object(obj.mesh, obj.com, T_world_object, rng, config)
+    model = ObjectCollisionModel(obj.mesh)
+    found, scores, keep = annotate_object(model, obj.com, T_world_object, rng, config)
+    dense = dense_labels(model, obj.com, T_world_object, points.astype(np.float64), rng, config)
     i, j = scores.i[keep], scores.j[keep]
     poses, widths = found.grasps.poses, found.grasps.widths
     source = str(mesh_paths[index % len(mesh_paths)].name) if mesh_paths else f"{obj.name}.procedural"
@@ -234,6 +269,7 @@ def generate_object(
         grasp_normals=found.normals,
         cloud_points=points,
         cloud_camera=cameras,
+        dense=dense,
     )
     write_object_file(out / name, record)
     return ObjectResult(index, name, time.perf_counter() - start, len(found), len(keep), len(points), "")

@@ -18,6 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--grasps", type=int, default=512, metavar="K", help="single grasps per object (default 512)")
     parser.add_argument("--pairs", type=int, default=2001, metavar="M", help="bimanual pairs per object (default 2001)")
     parser.add_argument("--points", type=int, default=4096, metavar="N", help="cloud points per object (default 4096)")
+    parser.add_argument("--dense-points", type=int, default=2048, metavar="L", help="cloud points given dense labels (default 2048; 0: none)")
+    parser.add_argument("--dense-partners", type=int, default=16, metavar="P", help="scored partners per densely labelled point (default 16)")
     parser.add_argument("--friction", type=float, default=0.5, help="pad friction coefficient (default 0.5)")
     parser.add_argument("--no-noise", action="store_true", help="render depth without the Kinect noise model")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -34,6 +36,8 @@ def run(args: argparse.Namespace) -> int:
         n_cloud_points=args.points,
         friction=args.friction,
         noise=not args.no_noise,
+        dense_points=args.dense_points,
+        dense_partners=args.dense_partners,
     )
     summary = generate_dataset(
         args.out, args.objects, args.seed, mesh_dir=args.mesh_dir, workers=args.workers, config=config,
