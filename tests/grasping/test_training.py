@@ -151,7 +151,7 @@ def test_bad_checkpoints_raise(tmp_path):
         load_checkpoint(tmp_path / "other.pt")
     model = build_model(TINY)
     save_checkpoint(tmp_path / "ok.pt", model, "tiny")
-    data = torch.load(tmp_path / "ok.pt", weights_only=False)
+    data = torch.load(tmp_path / "ok.pt", weights_only=True)
     data["model_config"]["width"] = 64
     torch.save(data, tmp_path / "bad.pt")
     with pytest.raises(CheckpointError, match="does not fit"):
