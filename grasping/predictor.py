@@ -24,20 +24,27 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 import torch
 
+from grasping.candidates import GraspCandidates
 from grasping.errors import CheckpointError, GraspingError, InvalidCloudError
-from grasping.grasp import BimanualGrasp, Grasp
-from grasping.model.bigraspformer import BiGraspFormer
+from grasping.grasp import BimanualGrasp
+from grasping.model.bigraspformer import Network
 from grasping.model.checkpoint import load_checkpoint
 from grasping.model.grasp_geometry import orthonormalize
-from grasping.model.normalization import normalize, subsample
+from grasping.model.normalization import NormalizedCloud, normalize, subsample
+from grasping.pair_selection import PairSelection, admissible_pairs, candidate_grasps, rank_pairs
 from robots import robotiq_2f140 as gripper
 
+ArmFilter = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""(poses (K, 4, 4) T_frame_grasp, widths (K,) [m]) -> (K, 2) bool: which of the two arms
+can take each grasp (the planner's cheap per-grasp checks: reach, approach, table)."""
+
 DEFAULT_CHECKPOINT = "bigraspformer_small.pt"
+DEFAULT_WIDTH_MARGIN = 0.005  # [m] per side, beyond the labels' own 5 mm: the cloud's noise and bias
 MIN_POINTS = 64
 EXTENT_RANGE = (0.1, 3.0)  # [m], largest side of the bounding box (see check_cloud)
 
@@ -112,44 +119,117 @@ class GraspPredictor:
     """A trained BiGraspFormer ready for inference (eval mode, no gradients).
 
     Args:
-        model: the network.
+        model: the network (either head, `grasping.model.build_model`).
         device: where it runs.
         seed: seeds the subsample of the input cloud; the same cloud gives the same
             grasps on every call.
         checkpoint: metadata of the checkpoint it came from (informational).
         use_canonical_yaw: turn the cloud to its canonical yaw before the network (see
             the module docstring); False feeds the caller's yaw as is.
-        views: yaw turns of the cloud whose predictions are pooled (module docstring).
+        views: DETR heads: yaw turns of the cloud whose predictions are pooled (module
+            docstring). The anchored heads take one view: their proposals sit on the
+            cloud's own points whatever the yaw.
+        selection: anchored heads: how pairs are chosen among the proposals
+            (`grasping.pair_selection`).
+        width_margin: anchored heads: [m] opened beyond the predicted width on each side.
     """
 
     def __init__(
         self,
-        model: BiGraspFormer,
+        model: Network,
         device: str | torch.device = "cpu",
         seed: int = 0,
         checkpoint: dict | None = None,
         use_canonical_yaw: bool = True,
         views: int = 1,
+        selection: PairSelection = PairSelection(),
+        width_margin: float = DEFAULT_WIDTH_MARGIN,
     ):
         if views < 1:
             raise GraspingError(f"views must be a positive number of yaw turns, got {views}")
+        if not (np.isfinite(width_margin) and 0 <= width_margin <= 0.03):
+            raise GraspingError(f"width_margin must be within [0, 0.03] m per side, got {width_margin!r}")
         self.views = int(views)
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.seed = seed
         self.checkpoint = checkpoint or {}
         self.use_canonical_yaw = use_canonical_yaw
+        self.selection = selection
+        self.width_margin = float(width_margin)
 
     @property
     def n_points(self) -> int:
         return self.model.config.n_points
 
-    @torch.no_grad()
-    def predict_arrays(self, points: np.ndarray) -> Prediction:
-        """Predict on one (N, 3) cloud [m] in any frame; results in that frame."""
+    @property
+    def anchored(self) -> bool:
+        return self.model.config.head == "anchored"
+
+    def _canonical(self, points: np.ndarray) -> tuple[NormalizedCloud, float]:
+        """The checked, subsampled, normalised cloud and its canonical yaw [rad]."""
         points = check_cloud(points)
         cloud = normalize(subsample(points, self.n_points, np.random.default_rng(self.seed)))
-        yaw = canonical_yaw(cloud.points) if self.use_canonical_yaw else 0.0
+        return cloud, canonical_yaw(cloud.points) if self.use_canonical_yaw else 0.0
+
+    @torch.no_grad()
+    def predict_candidates(
+        self, points: np.ndarray, n_pairs: int | None = None, arm_filter: ArmFilter | None = None
+    ) -> GraspCandidates:
+        """Ranked bimanual pairs for one (N, 3) cloud [m] in any frame, in that frame.
+
+        Args:
+            n_pairs: at most this many pairs (None: all the network ranks).
+            arm_filter: anchored heads: which arm can take each proposal (`ArmFilter`);
+                pairs no arm assignment can execute are not ranked. None: no filter.
+        """
+        if n_pairs is not None and n_pairs < 1:
+            raise InvalidCloudError(f"n_pairs must be a positive number of pairs or None, got {n_pairs}")
+        if self.anchored:
+            return self._anchored_candidates(points, n_pairs, arm_filter)
+        p = self.predict_arrays(points)
+        return GraspCandidates(p.pair_poses, p.pair_widths, np.clip(p.quality, 0.0, 1.0), "bigraspformer").top(n_pairs)
+
+    def _anchored_candidates(self, points: np.ndarray, n_pairs: int | None, arm_filter: ArmFilter | None) -> GraspCandidates:
+        cloud, yaw = self._canonical(points)
+        R = yaw_rotation(yaw)
+        x = torch.as_tensor((cloud.points @ R)[None], dtype=torch.float32, device=self.device)
+        scale = torch.full((1,), cloud.scale, dtype=torch.float32, device=self.device)
+        out = self.model(x, scale)
+        frame = (R, cloud.centre, cloud.scale)
+        poses = self._poses(out["single_rotation"][0], out["single_translation"][0], *frame)  # (A, 4, 4)
+        widths = np.minimum(self._widths(out["single_width"][0]) + 2 * self.width_margin, gripper.MAX_OPENING)
+        centres = (out["single_centre"][0].double().cpu().numpy() * cloud.scale) @ R.T + cloud.centre
+        score = torch.sigmoid(out["single_score"][0]).double().cpu().numpy()
+        arm_ok = None if arm_filter is None else np.asarray(arm_filter(poses, widths), bool).reshape(len(poses), 2)
+        usable = np.ones(len(poses), bool) if arm_ok is None else arm_ok.any(axis=1)
+        chosen = candidate_grasps(score, usable, self.selection)
+        ii, jj = np.triu_indices(len(chosen), k=1)
+        i, j = chosen[ii], chosen[jj]
+        ok = admissible_pairs(poses, widths, centres, i, j, arm_ok, self.selection.min_distance)
+        i, j = i[ok], j[ok]
+        if len(i) == 0:
+            return GraspCandidates.empty("bigraspformer")
+        pair_index = [torch.as_tensor(v[None], dtype=torch.long, device=self.device) for v in (i, j)]
+        quality = torch.sigmoid(self.model.pair_logits(out, *pair_index, scale))[0].double().cpu().numpy()
+        ranking = quality * score[i] * score[j]
+        keep = rank_pairs(i, j, ranking, n_pairs or len(i), self.selection.max_pairs_per_grasp)
+        i, j = i[keep], j[keep]
+        return GraspCandidates(
+            np.stack([poses[i], poses[j]], axis=1), np.stack([widths[i], widths[j]], axis=1),
+            np.clip(ranking[keep], 0.0, 1.0), "bigraspformer",
+        )  # fmt: skip
+
+    @torch.no_grad()
+    def predict_arrays(self, points: np.ndarray) -> Prediction:
+        """Predict on one (N, 3) cloud [m] in any frame; results in that frame.
+
+        With anchored heads the pairs are `predict_candidates`' and the singles every
+        anchor's proposal.
+        """
+        if self.anchored:
+            return self._anchored_arrays(points)
+        cloud, yaw = self._canonical(points)
         turns = [yaw_rotation(yaw + 2.0 * np.pi * k / self.views) for k in range(self.views)]
         x = torch.as_tensor(np.stack([cloud.points @ R for R in turns]), dtype=torch.float32, device=self.device)
         out = self.model(x, torch.full((self.views,), cloud.scale, dtype=torch.float32, device=self.device))
@@ -159,6 +239,15 @@ class GraspPredictor:
         return pooled._replace(
             pair_poses=pooled.pair_poses[order], pair_widths=pooled.pair_widths[order], quality=pooled.quality[order]
         )
+
+    def _anchored_arrays(self, points: np.ndarray) -> Prediction:
+        pairs = self._anchored_candidates(points, None, None)
+        cloud, yaw = self._canonical(points)
+        R = yaw_rotation(yaw)
+        x = torch.as_tensor((cloud.points @ R)[None], dtype=torch.float32, device=self.device)
+        out = self.model(x, torch.full((1,), cloud.scale, dtype=torch.float32, device=self.device))
+        singles = self._poses(out["single_rotation"][0], out["single_translation"][0], R, cloud.centre, cloud.scale)
+        return Prediction(pairs.poses, pairs.widths, pairs.quality, singles, self._widths(out["single_width"][0]))
 
     def _view(self, out: dict[str, torch.Tensor], k: int, frame: tuple) -> Prediction:
         """Batch element k of the network's output in the caller's frame, unsorted."""
@@ -175,22 +264,13 @@ class GraspPredictor:
 
         Args:
             points: (N, 3) object points [m] in the caller's frame (e.g. world).
-            top_k: keep only the best k (None: all M').
+            top_k: keep only the best k (None: all the network ranks).
         Returns:
             `BimanualGrasp`s with poses T_frame_grasp in the caller's frame.
         """
         if top_k is not None and top_k < 1:
             raise InvalidCloudError(f"top_k must be a positive number of pairs or None, got {top_k}")
-        p = self.predict_arrays(points)
-        n = len(p.quality) if top_k is None else min(top_k, len(p.quality))
-        return [
-            BimanualGrasp(
-                Grasp(p.pair_poses[i, 0], float(p.pair_widths[i, 0])),
-                Grasp(p.pair_poses[i, 1], float(p.pair_widths[i, 1])),
-                float(p.quality[i]),
-            )
-            for i in range(n)
-        ]
+        return self.predict_candidates(points, top_k).to_pairs()
 
     @staticmethod
     def _poses(

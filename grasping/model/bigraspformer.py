@@ -27,45 +27,10 @@ from grasping.model.heads import (
     origin_behind_pads,
     proposal_parameters,
 )
-from grasping.model.pointnet2 import PointNet2Encoder
+from grasping.model.anchored import AnchoredBiGraspFormer
+from grasping.model.encoder import ObjectEncoder
 from grasping.model.presets import ModelConfig, get_preset
-from grasping.model.transformer import BimanualDecoderBlock, DecoderBlock, EncoderBlock, SGBAttention
-
-
-class PositionEmbedding(nn.Module):
-    """Learned embedding of 3D positions (normalised units) -> (..., C)."""
-
-    def __init__(self, width: int):
-        super().__init__()
-        self.net = nn.Sequential(nn.Linear(3, width), nn.ReLU(inplace=True), nn.Linear(width, width))
-
-    def forward(self, xyz: torch.Tensor) -> torch.Tensor:
-        return self.net(xyz)
-
-
-class ObjectEncoder(nn.Module):
-    """PointNet++ (two SA layers) followed by transformer encoder blocks."""
-
-    def __init__(self, config: ModelConfig):
-        super().__init__()
-        self.pointnet = PointNet2Encoder(
-            config.n_centres, config.sa_radii, config.sa_samples, config.sa_mlp1, config.sa_mlp2
-        )
-        self.project = nn.Linear(self.pointnet.out_features, config.width)
-        self.position = PositionEmbedding(config.width)
-        self.blocks = nn.ModuleList(
-            EncoderBlock(config.width, config.heads, config.ffn, config.dropout) for _ in range(config.encoder_blocks)
-        )
-        self.norm = nn.LayerNorm(config.width)
-
-    def forward(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """points (B, N, 3) -> centres (B, N', 3), features F'_g (B, N', C), their positions (B, N', C)."""
-        centres, local = self.pointnet(points)
-        x = self.project(local)
-        pos = self.position(centres)
-        for block in self.blocks:
-            x = block(x, pos)
-        return centres, self.norm(x), pos
+from grasping.model.transformer import BimanualDecoderBlock, DecoderBlock, SGBAttention
 
 
 class SingleGraspProposer(nn.Module):
@@ -172,23 +137,33 @@ class BiGraspFormer(nn.Module):
         return out
 
 
+METRIC_KEYS = ("single_translation", "pair_translation", "single_contact", "single_centre")
+"""Outputs that are points in normalised units (the rest are directions, widths, scores)."""
+
+
 def to_metric(outputs: dict[str, torch.Tensor], scale: torch.Tensor) -> dict[str, torch.Tensor]:
-    """Translations from normalised units to metres about the centroid.
+    """Points from normalised units to metres about the centroid (`METRIC_KEYS`).
 
     Args:
-        outputs: `BiGraspFormer.forward` output.
+        outputs: the `forward` output of either network.
         scale: (B,) the normalisation scale [m per normalised unit].
     """
     out = dict(outputs)
-    out["single_translation"] = outputs["single_translation"] * scale[:, None, None]
-    out["pair_translation"] = outputs["pair_translation"] * scale[:, None, None, None]
+    for key in METRIC_KEYS:
+        if key in outputs:
+            value = outputs[key]
+            out[key] = value * scale.view(-1, *[1] * (value.dim() - 1))
     return out
 
 
-def build_model(preset: str | ModelConfig = "small") -> BiGraspFormer:
-    """BiGraspFormer from a preset name ("paper", "small") or a `ModelConfig`."""
+Network = BiGraspFormer | AnchoredBiGraspFormer
+
+
+def build_model(preset: str | ModelConfig = "small") -> Network:
+    """The network of a preset name (`grasping.model.presets.PRESETS`) or a `ModelConfig`:
+    `BiGraspFormer` for the paper's DETR heads, `AnchoredBiGraspFormer` for anchored ones."""
     config = get_preset(preset) if isinstance(preset, str) else preset
-    return BiGraspFormer(config)
+    return AnchoredBiGraspFormer(config) if config.head == "anchored" else BiGraspFormer(config)
 
 
 def count_parameters(model: nn.Module) -> int:

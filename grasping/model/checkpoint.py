@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from grasping.errors import CheckpointError
-from grasping.model.bigraspformer import BiGraspFormer
+from grasping.model.bigraspformer import Network, build_model
 from grasping.model.normalization import NORMALIZATION
 from grasping.model.presets import ModelConfig
 
@@ -39,7 +39,7 @@ _NOT_METADATA = ("model", "optimizer")  # state dicts, checked by torch's weight
 
 
 class LoadedCheckpoint(NamedTuple):
-    model: BiGraspFormer
+    model: Network
     config: ModelConfig
     data: dict[str, Any]
 
@@ -69,7 +69,7 @@ def plain_metadata(value: Any, where: str = "metadata") -> Any:
 
 def save_checkpoint(
     path: str | Path,
-    model: BiGraspFormer,
+    model: Network,
     preset: str,
     optimizer: torch.optim.Optimizer | None = None,
     step: int = 0,
@@ -133,7 +133,7 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Loa
         config = ModelConfig.from_dict(data["model_config"])
     except (TypeError, ValueError) as error:
         raise CheckpointError(f"checkpoint {str(path)!r} has a bad model_config: {error}") from error
-    model = BiGraspFormer(config)
+    model = build_model(config)
     state = {k.removeprefix("module."): v for k, v in weights.items()}
     try:
         model.load_state_dict(state)

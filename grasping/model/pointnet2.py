@@ -9,6 +9,8 @@ layer's centres cost nothing extra.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import torch
 from torch import nn
@@ -28,7 +30,7 @@ def farthest_point_sample(xyz: torch.Tensor, n_samples: int) -> torch.Tensor:
     """
     B, N, _ = xyz.shape
     if xyz.device.type == "cpu" and B == 1:
-        return torch.from_numpy(_farthest_point_sample_numpy(xyz[0].detach().numpy(), n_samples))[None]
+        return torch.from_numpy(farthest_point_sample_numpy(xyz[0].detach().numpy(), n_samples))[None]
     batch = torch.arange(B, device=xyz.device)
     indices = torch.empty(B, n_samples, dtype=torch.long, device=xyz.device)
     centroid = xyz.mean(dim=1, keepdim=True)  # (B, 1, 3)
@@ -42,18 +44,25 @@ def farthest_point_sample(xyz: torch.Tensor, n_samples: int) -> torch.Tensor:
     return indices
 
 
-def _farthest_point_sample_numpy(xyz: np.ndarray, n_samples: int) -> np.ndarray:
+def farthest_point_sample_numpy(xyz: np.ndarray, n_samples: int) -> np.ndarray:
     """The same greedy ordering for one (N, 3) cloud; numpy's per-op overhead is a few
-    times lower than torch's, which matters for the 512-step loop of a single inference."""
-    xyz = xyz.astype(np.float64)
+    times lower than torch's, which matters for the 512-step loop of a single inference
+    and for the training data, which computes every sample's order."""
+    x, y, z = (np.ascontiguousarray(c, dtype=np.float64) for c in np.asarray(xyz).T)
     indices = np.empty(n_samples, dtype=np.int64)
-    min_sq_dist = np.full(len(xyz), np.inf)
-    offsets = xyz - xyz.mean(0)
-    farthest = int(np.einsum("ij,ij->i", offsets, offsets).argmax())
+    min_sq_dist = np.full(len(x), np.inf)
+    d = (x - x.mean()) ** 2 + (y - y.mean()) ** 2 + (z - z.mean()) ** 2
+    farthest = int(d.argmax())
+    dx, dy, dz = np.empty_like(x), np.empty_like(x), np.empty_like(x)
     for i in range(n_samples):
         indices[i] = farthest
-        offsets = xyz - xyz[farthest]
-        np.minimum(min_sq_dist, np.einsum("ij,ij->i", offsets, offsets), out=min_sq_dist)
+        np.subtract(x, x[farthest], out=dx)
+        np.subtract(y, y[farthest], out=dy)
+        np.subtract(z, z[farthest], out=dz)
+        np.multiply(dx, dx, out=dx)
+        dx += dy * dy
+        dx += dz * dz
+        np.minimum(min_sq_dist, dx, out=min_sq_dist)
         farthest = int(min_sq_dist.argmax())
     return indices
 
@@ -147,6 +156,21 @@ class SetAbstraction(nn.Module):
         return x
 
 
+class EncodedLevels(NamedTuple):
+    """Both set-abstraction levels of a batch.
+
+    order: (B, 2N') indices of the first level's centres into the input points (greedy
+    FPS order); centres1 (B, 2N', 3) and features1 (B, 2N', C1); centres2 (B, N', 3) =
+    centres1[:, :N'] and features2 (B, N', C2).
+    """
+
+    order: torch.Tensor
+    centres1: torch.Tensor
+    features1: torch.Tensor
+    centres2: torch.Tensor
+    features2: torch.Tensor
+
+
 class PointNet2Encoder(nn.Module):
     """Two set-abstraction layers: N points -> 2 N' centres -> N' centres with features."""
 
@@ -172,11 +196,17 @@ class PointNet2Encoder(nn.Module):
         Returns:
             centres (B, N', 3) and their features (B, N', C_sa).
         """
+        levels = self.levels(xyz)
+        return levels.centres2, levels.features2
+
+    def levels(self, xyz: torch.Tensor, order: torch.Tensor | None = None) -> EncodedLevels:
+        """Both levels; `order` (B, >= 2N') is a precomputed FPS order of `xyz` (the
+        training data computes it once per sample), None computes it here."""
         n_first = min(2 * self.n_centres, xyz.shape[1])
-        order = farthest_point_sample(xyz, n_first)  # (B, 2N')
+        order = farthest_point_sample(xyz, n_first) if order is None else order[:, :n_first]  # (B, 2N')
         centres1 = gather_points(xyz, order)  # (B, 2N', 3)
         features1 = self.sa1(xyz, None, centres1)  # (B, 2N', C1)
         n_second = min(self.n_centres, n_first)
         centres2 = centres1[:, :n_second]  # FPS prefix (see module docstring)
         features2 = self.sa2(centres1, features1, centres2)  # (B, N', C2)
-        return centres2, features2
+        return EncodedLevels(order, centres1, features1, centres2, features2)

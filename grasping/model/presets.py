@@ -1,10 +1,15 @@
-"""BiGraspFormer sizes: the paper's and a small one that trains on a 2-core CPU.
+"""BiGraspFormer sizes and heads: the paper's, and the anchored ones the cell deploys.
 
-A preset is data: a frozen `ModelConfig`, picked by name. `paper` follows the paper's
-Implementation Details (N = 2048 input points, N' = 512 centres, C = 512, K' = M' = 512
-queries, 6 encoder / 6 SGP / 6 BGG blocks). `small` keeps the structure and shrinks
-widths and depths so that it trains in about half an hour on two CPU cores and infers
-in well under 60 ms.
+A preset is data: a frozen `ModelConfig`, picked by name.
+
+- `paper`: the paper as published: N = 2048 input points, N' = 512 centres, C = 512,
+  K' = M' = 512 DETR-style queries, 6 encoder / 6 SGP / 6 BGG blocks, plain regression
+  heads (`head="detr"`, `pointers=False`).
+- `small`: the deployed network: anchored heads (`grasping.model.anchored`) at a size
+  that trains in CPU hours and infers in tens of milliseconds on two cores.
+- `large`: the anchored heads at the paper's sizes, for GPUs.
+- `small_detr`: the earlier shipped design (DETR heads with attention pointers), kept
+  so its checkpoints and experiments stay reproducible.
 """
 
 from __future__ import annotations
@@ -34,11 +39,16 @@ class ModelConfig:
         single_queries: K', learned single-grasp queries.
         bimanual_queries: M', learned bimanual queries.
         dropout: dropout inside the transformer blocks.
-        pointers: True: each single grasp's pad centre is an attention pointer over the
-            encoder's centres and each bimanual grasp starts as an attention blend of the
-            single proposals, the heads adding corrections (`grasping.model.heads`; what
-            lets the `small` preset learn in CPU hours). False: the heads regress every
-            parameter from the query alone, as the paper describes.
+        pointers: DETR heads only. True: each single grasp's pad centre is an attention
+            pointer over the encoder's centres and each bimanual grasp starts as an
+            attention blend of the single proposals, the heads adding corrections
+            (`grasping.model.heads`). False: the heads regress every parameter from the
+            query alone, as the paper describes.
+        head: "detr", the paper's query decoders (`grasping.model.bigraspformer`), or
+            "anchored", one grasp per observed anchor point and pairs chosen among them
+            (`grasping.model.anchored`; `single_queries`/`bimanual_queries` unused: the
+            2 N' first-level centres are the proposals).
+        pair_hidden: hidden width of the anchored pair-quality head.
     """
 
     n_points: int = 2048
@@ -56,7 +66,13 @@ class ModelConfig:
     single_queries: int = 512
     bimanual_queries: int = 512
     dropout: float = 0.0
-    pointers: bool = True
+    pointers: bool = False
+    head: str = "detr"
+    pair_hidden: int = 64
+
+    def __post_init__(self) -> None:
+        if self.head not in HEADS:
+            raise GraspingError(f"model head {self.head!r} does not exist. Available heads: {list(HEADS)}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -65,6 +81,7 @@ class ModelConfig:
     def from_dict(cls, data: dict) -> "ModelConfig":
         known = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
         known.setdefault("pointers", False)  # checkpoints from before the pointers
+        known.setdefault("head", "detr")  # checkpoints from before the anchored heads
         for key in ("sa_radii", "sa_samples", "sa_mlp1", "sa_mlp2"):
             if key in known:
                 known[key] = tuple(known[key])
@@ -74,24 +91,28 @@ class ModelConfig:
         return replace(self, **changes)
 
 
+HEADS = ("detr", "anchored")
+
+_SMALL_SIZES = dict(
+    n_points=1024,
+    n_centres=256,
+    sa_radii=(0.1, 0.25),
+    sa_samples=(16, 16),
+    sa_mlp1=(32, 64),
+    sa_mlp2=(64, 128),
+    width=128,
+    heads=4,
+    ffn=256,
+    encoder_blocks=2,
+    sgp_blocks=2,
+    bgg_blocks=2,
+)
+
 PRESETS: dict[str, ModelConfig] = {
     "paper": ModelConfig(),
-    "small": ModelConfig(
-        n_points=1024,
-        n_centres=256,
-        sa_radii=(0.1, 0.25),
-        sa_samples=(16, 16),
-        sa_mlp1=(32, 64),
-        sa_mlp2=(64, 128),
-        width=128,
-        heads=4,
-        ffn=256,
-        encoder_blocks=2,
-        sgp_blocks=2,
-        bgg_blocks=2,
-        single_queries=128,
-        bimanual_queries=128,
-    ),
+    "small": ModelConfig(head="anchored", **_SMALL_SIZES),
+    "large": ModelConfig(head="anchored", pair_hidden=128),
+    "small_detr": ModelConfig(single_queries=128, bimanual_queries=128, pointers=True, **_SMALL_SIZES),
 }
 
 

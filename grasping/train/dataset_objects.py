@@ -48,17 +48,33 @@ def record_to_training_object(record: ObjectRecord, name: str) -> TrainingObject
         mesh_faces=np.asarray(record.faces, dtype=np.int64),
         com=np.asarray(record.com, dtype=np.float64).reshape(3),
         T_world_object=T_world_object,
+        cloud_camera=None if record.cloud_camera is None else np.asarray(record.cloud_camera, dtype=np.int64),
+        dense_index=None if record.dense is None else record.dense.point_index,
+        dense_labels=None if record.dense is None else record.dense.labels,
+        dense_pairs=None if record.dense is None else record.dense.pairs,
     )
 
 
-def load_training_objects(root: str | Path, split: str, progress: bool = False) -> list[TrainingObject]:
-    """Every object of `split` in the dataset folder, skipping those without labels."""
+def load_training_objects(
+    roots: str | Path | list[str | Path], split: str, progress: bool = False, dense: bool = False
+) -> list[TrainingObject]:
+    """Every object of `split` in one or several dataset folders, skipping those without
+    labels (with `dense`: without dense labels or without a graspable labelled point).
+
+    Objects are named `<folder name>/<file stem>`, so folders may share file names.
+    """
     from tqdm import tqdm
 
-    files = DatasetIndex(root).files(split)
+    roots = [roots] if isinstance(roots, (str, Path)) else list(roots)
+    files = [path for root in roots for path in DatasetIndex(root).files(split)]
     objects = []
     for path in tqdm(files, desc=f"reading {split}", disable=not progress, leave=False):
-        obj = record_to_training_object(read_object_file(path), path.stem)
-        if len(obj.single_poses) and len(obj.cloud) >= 64:
-            objects.append(obj)
+        obj = record_to_training_object(read_object_file(path), f"{path.parent.name}/{path.stem}")
+        if len(obj.cloud) < 64:
+            continue
+        if dense and (obj.dense_labels is None or not obj.dense_labels.graspable.any()):
+            continue
+        if not dense and not len(obj.single_poses):
+            continue
+        objects.append(obj)
     return objects

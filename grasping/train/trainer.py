@@ -1,39 +1,40 @@
 """The training loop: time- or step-budgeted, validated, checkpointed, resumable, DDP-ready.
 
-One step: augmented batch -> BiGraspFormer -> metric-frame outputs -> pair targets
-(the Bimanual Pair Matcher on the proposer's detached grasps, or the annotated pairs
-during warm-up) -> Hungarian matching -> losses -> AdamW. Under torchrun every rank
-trains on its share of the objects (DistributedSampler) and rank 0 validates, logs and
-writes checkpoints.
+One step: a batch of augmented objects -> the task's forward pass, targets and losses
+(`grasping.train.tasks`: the paper's DETR heads or the anchored heads) -> AdamW. The
+learning rate warms up linearly for `warmup_steps`, then is halved whenever the
+validation loss has not improved for `lr_patience` validations; with `stop_on_plateau`
+the run ends once it would fall below `min_lr` (validation has stopped improving).
+Every validation rewrites the checkpoint `out` (model, optimiser, schedule: a resume
+continues exactly), and `best_checkpoint_path(out)` whenever the validation loss is the
+lowest so far. Under torchrun every rank trains on its share of the objects
+(DistributedSampler) and rank 0 validates, logs and writes checkpoints.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import NamedTuple
 
+import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
 
-from grasping.losses import GraspCriterion, GraspTargets
-from grasping.model import BiGraspFormer, ModelConfig, build_model, get_preset, to_metric
+from grasping.model import ModelConfig, Network, build_model, get_preset
 from grasping.model.checkpoint import load_checkpoint, save_checkpoint
-from grasping.train.augmentation import NO_AUGMENTATION, AugmentationConfig
-from grasping.train.distributed import (
-    any_rank,
-    cleanup_distributed,
-    mean_over_ranks,
-    setup_distributed,
-)
-from grasping.train.pair_targets import MatcherFactory, PairTargetSource
+from grasping.train.augmentation import AugmentationConfig
+from grasping.train.camera_errors import CameraErrorConfig
+from grasping.train.distributed import DistributedContext, any_rank, cleanup_distributed, mean_over_ranks, setup_distributed
+from grasping.train.pair_targets import MatcherFactory
+from grasping.train.tasks import AnchoredTask, DetrTask, TrainingTask
 from grasping.train.training_object import TrainingObject
-from grasping.train.training_set import GraspTrainingSet, collate
 
 
 @dataclass(frozen=True)
@@ -42,7 +43,9 @@ class TrainConfig:
 
     minutes / max_steps: the budget, whichever ends first (None: unlimited).
     val_every: validate and write the checkpoint every this many steps.
-    bpm_warmup_steps, min_bpm_pairs: see `grasping.train.pair_targets`.
+    warmup_steps, lr_patience, lr_factor, min_lr, stop_on_plateau: the schedule (module doc).
+    n_target_singles, n_target_pairs, bpm*, min_bpm_pairs: DETR heads only
+    (`grasping.train.pair_targets`). camera_errors, max_partners: anchored heads only.
     """
 
     preset: str = "small"
@@ -53,14 +56,21 @@ class TrainConfig:
     max_steps: int | None = None
     val_every: int = 100
     log_every: int = 10
+    warmup_steps: int = 0
+    lr_patience: int | None = None
+    lr_factor: float = 0.5
+    min_lr: float = 1e-5
+    stop_on_plateau: bool = False
     n_target_singles: int = 128
     n_target_pairs: int = 128
     bpm: bool = True
     bpm_warmup_steps: int = 300
     min_bpm_pairs: int = 8
+    max_partners: int = 16
     grad_clip: float = 1.0
     seed: int = 0
     augmentation: AugmentationConfig = field(default_factory=AugmentationConfig)
+    camera_errors: CameraErrorConfig = field(default_factory=CameraErrorConfig)
 
 
 class TrainResult(NamedTuple):
@@ -72,56 +82,86 @@ class TrainResult(NamedTuple):
     checkpoint: str
 
 
+@dataclass
+class Schedule:
+    """The learning-rate schedule's state (saved in every checkpoint)."""
+
+    lr: float
+    best_val: float = math.inf
+    stale_validations: int = 0
+    plateaued: bool = False
+
+    def learning_rate(self, step: int, config: TrainConfig) -> float:
+        if config.warmup_steps and step < config.warmup_steps:
+            return self.lr * (step + 1) / config.warmup_steps
+        return self.lr
+
+    def after_validation(self, val_loss: float, config: TrainConfig) -> bool:
+        """Update with a validation loss; True if it is the best so far."""
+        if val_loss < self.best_val:
+            self.best_val, self.stale_validations = val_loss, 0
+            return True
+        self.stale_validations += 1
+        if config.lr_patience is not None and self.stale_validations >= config.lr_patience:
+            self.stale_validations = 0
+            if self.lr * config.lr_factor < config.min_lr:
+                self.plateaued = True
+            else:
+                self.lr *= config.lr_factor
+        return False
+
+
+def best_checkpoint_path(out: str | Path) -> Path:
+    """Where the lowest-validation-loss checkpoint of a run writing `out` goes."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}_best{out.suffix}")
+
+
 def _seconds_left(start: float, minutes: float | None) -> float:
     return math.inf if minutes is None else minutes * 60.0 - (time.monotonic() - start)
 
 
-def _targets(batch: dict, pairs, device: torch.device) -> list[GraspTargets]:
-    return [
-        GraspTargets(s.to(device), p.to(device), q.to(device))
-        for s, p, q in zip(batch["single_cp"], pairs.pair_cp, pairs.pair_quality)
-    ]
+def default_camera_positions() -> np.ndarray:
+    """(C, 3) [m] the default cell's cameras (where the dataset's clouds were seen from)."""
+    from robots.cell_config import load_cell_config
+
+    return np.array([camera.T_world_camera[:3, 3] for camera in load_cell_config().cameras])
 
 
-def run_step(
-    model: torch.nn.Module,
-    batch: dict,
-    criterion: GraspCriterion,
-    pair_source: PairTargetSource,
-    step: int,
-    device: torch.device,
-) -> tuple[dict[str, torch.Tensor], dict[str, float]]:
-    """Forward + losses for one batch; returns the losses and pair-target statistics."""
-    points = batch["points"].to(device)
-    scale = batch["scale"].to(device)
-    outputs = to_metric(model(points, scale), scale)
-    pairs = pair_source(step, batch, outputs)
-    losses = criterion(outputs, _targets(batch, pairs, device))
-    stats = {"bpm_samples": pairs.from_matcher / len(batch["index"])}
-    if not math.isnan(pairs.valid_fraction):
-        stats["bpm_valid"] = pairs.valid_fraction
-    return losses, stats
+def make_task(
+    model_config: ModelConfig,
+    train_objects: list[TrainingObject],
+    val_objects: list[TrainingObject],
+    config: TrainConfig,
+    matcher_factory: MatcherFactory | None = None,
+) -> TrainingTask:
+    """The task of the network's head (`grasping.train.tasks`)."""
+    if model_config.head == "anchored":
+        return AnchoredTask(
+            train_objects, val_objects, model_config, config.augmentation, config.camera_errors,
+            default_camera_positions(), config.seed, config.max_partners,
+        )  # fmt: skip
+    return DetrTask(
+        train_objects, val_objects, model_config, config.n_target_singles, config.n_target_pairs, config.augmentation,
+        config.seed, config.bpm, config.bpm_warmup_steps, config.min_bpm_pairs, matcher_factory,
+    )  # fmt: skip
 
 
 @torch.no_grad()
-def evaluate(
-    model: torch.nn.Module,
-    loader: DataLoader,
-    criterion: GraspCriterion,
-    pair_source: PairTargetSource,
-    step: int,
-    device: torch.device,
-) -> dict[str, float]:
-    """Mean losses over a loader (eval mode; pair targets as at this training step)."""
+def evaluate(model: torch.nn.Module, task: TrainingTask, step: int, device: torch.device, batch_size: int) -> dict[str, float]:
+    """Mean losses and statistics over the validation set (eval mode)."""
     model.eval()
+    task.use(task.val_set)
+    loader = DataLoader(task.val_set, batch_size=batch_size, shuffle=False, collate_fn=task.collate)
     totals: dict[str, float] = {}
     count = 0
     for batch in loader:
-        losses, stats = run_step(model, batch, criterion, pair_source, step, device)
+        losses, stats = task.step(model, batch, step, device)
         n = len(batch["index"])
         for k, v in {**{k: float(v) for k, v in losses.items()}, **stats}.items():
             totals[k] = totals.get(k, 0.0) + v * n
         count += n
+    task.use(task.train_set)
     model.train()
     return {k: v / max(count, 1) for k, v in totals.items()}
 
@@ -144,6 +184,46 @@ class _Log:
             self.file.close()
 
 
+class _Run(NamedTuple):
+    """What a run starts from: a fresh model or a checkpoint's model and progress."""
+
+    model: Network
+    preset: str
+    step: int
+    epoch: int
+    history: list[dict]
+    optimizer_state: dict | None
+    schedule: Schedule
+
+
+def _start(
+    config: TrainConfig, resume: str | Path | None, model_config: ModelConfig | None, ctx: DistributedContext
+) -> _Run:
+    if resume is None:
+        model = build_model(model_config or get_preset(config.preset)).to(ctx.device)
+        return _Run(model, config.preset, 0, 0, [], None, Schedule(config.lr))
+    loaded = load_checkpoint(resume, ctx.device)
+    data = loaded.data
+    saved = data.get("schedule") or {}
+    # this run's --lr wins: a resume can anneal
+    schedule = Schedule(config.lr, float(saved.get("best_val", math.inf)), int(saved.get("stale_validations", 0)))
+    return _Run(
+        loaded.model, str(data.get("preset", config.preset)), int(data["step"]), int(data["epoch"]),
+        list(data.get("history", [])), data.get("optimizer"), schedule,
+    )  # fmt: skip
+
+
+def _loader(task: TrainingTask, config: TrainConfig, epoch: int, ctx: DistributedContext) -> tuple[DataLoader, object]:
+    if ctx.enabled:
+        sampler = DistributedSampler(task.train_set, ctx.world_size, ctx.rank, shuffle=True, seed=config.seed)
+    else:
+        # seeded by the epoch too, so that a resumed run does not replay epoch 0's order
+        sampler = RandomSampler(task.train_set, generator=torch.Generator().manual_seed(config.seed * 1000 + epoch))
+    batch_size = min(config.batch_size, max(len(task.train_set) // ctx.world_size, 1))
+    loader = DataLoader(task.train_set, batch_size=batch_size, sampler=sampler, collate_fn=task.collate, drop_last=True)
+    return loader, sampler
+
+
 def train(
     train_objects: list[TrainingObject],
     val_objects: list[TrainingObject],
@@ -156,148 +236,143 @@ def train(
     matcher_factory: MatcherFactory | None = None,
     device: str | None = None,
 ) -> TrainResult:
-    """Train BiGraspFormer and write checkpoints to `out`.
+    """Train BiGraspFormer and write checkpoints to `out` (module docstring).
 
     Args:
         train_objects, val_objects: the splits (val may be empty: no validation loss).
         config: `TrainConfig`.
         out: checkpoint path, rewritten at every validation and at the end.
-        resume: a checkpoint to continue from (model, optimiser, step).
+        resume: a checkpoint to continue from (model, optimiser, step, schedule).
         log_path: text log, appended to (rank 0 only).
         progress: show a tqdm bar on stderr.
         model_config: overrides the preset's sizes (tests use tiny models).
-        matcher_factory: builds the Bimanual Pair Matcher per object (default: H3's).
+        matcher_factory: DETR heads: builds the Bimanual Pair Matcher per object.
         device: "cpu" / "cuda"; default: CUDA when available.
     """
-    from tqdm import tqdm
-
     ctx = setup_distributed(device)
     torch.manual_seed(config.seed + ctx.rank)
     log = _Log(Path(log_path) if log_path else None, ctx.is_main)
     try:
-        resumed = load_checkpoint(resume, ctx.device) if resume else None
-        if resumed is not None:
-            model: BiGraspFormer = resumed.model
-        else:
-            model = build_model(model_config or get_preset(config.preset)).to(ctx.device)
-        n_points = model.config.n_points
-        optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-        step, epoch, history = 0, 0, []
-        if resumed is not None:
-            if resumed.data.get("optimizer") is not None:
-                optimizer.load_state_dict(resumed.data["optimizer"])
-                for group in optimizer.param_groups:  # this run's --lr wins: a resume can anneal
-                    group["lr"] = config.lr
-            step, epoch = int(resumed.data["step"]), int(resumed.data["epoch"])
-            history = list(resumed.data.get("history", []))
-        net = DistributedDataParallel(model) if ctx.enabled else model
-
-        train_set = GraspTrainingSet(
-            train_objects, n_points, config.n_target_singles, config.n_target_pairs, config.augmentation, config.seed
-        )
-        val_set = GraspTrainingSet(
-            val_objects, n_points, config.n_target_singles, config.n_target_pairs, NO_AUGMENTATION, config.seed + 1
-        )
-        if ctx.enabled:
-            sampler = DistributedSampler(train_set, ctx.world_size, ctx.rank, shuffle=True, seed=config.seed)
-        else:
-            # seeded by the epoch too, so that a resumed run does not replay epoch 0's order
-            sampler = RandomSampler(train_set, generator=torch.Generator().manual_seed(config.seed * 1000 + epoch))
-        batch_size = min(config.batch_size, max(len(train_set) // ctx.world_size, 1))
-        loader = DataLoader(train_set, batch_size=batch_size, sampler=sampler, collate_fn=collate, drop_last=True)
-        val_loader = DataLoader(val_set, batch_size=config.batch_size, shuffle=False, collate_fn=collate)
-        criterion = GraspCriterion()
-        train_pairs = PairTargetSource(
-            train_objects, config.bpm, config.bpm_warmup_steps, config.min_bpm_pairs, matcher_factory
-        )
-        val_pairs = PairTargetSource(val_objects, config.bpm, config.bpm_warmup_steps, config.min_bpm_pairs, matcher_factory)
-
-        preset_name = resumed.data.get("preset", config.preset) if resumed else config.preset
-        meta = {"train_config": _config_dict(config), "n_train": len(train_objects), "n_val": len(val_objects)}
-        if ctx.is_main:
-            log(
-                f"# start {time.strftime('%Y-%m-%dT%H:%M:%S')} preset={preset_name} step={step} "
-                f"world_size={ctx.world_size} device={ctx.device} train={len(train_objects)} val={len(val_objects)} "
-                f"params={sum(p.numel() for p in model.parameters())} config={json.dumps(_config_dict(config))}"
-            )
-
-        start = time.monotonic()
-        start_step = step
-        total = config.max_steps if config.max_steps is not None else None
-        bar = tqdm(
-            total=(total - step) if total is not None else int(config.minutes * 60) if config.minutes else None,
-            unit="step" if total is not None else "s",
-            disable=not (progress and ctx.is_main),
-            file=sys.stderr,
-            dynamic_ncols=True,
-        )
-        running: dict[str, float] = {}
-        last_train: dict[str, float] = {}
-        val: dict[str, float] = {}
-        done = False
-        model.train()
-        while not done:
-            if ctx.enabled:
-                sampler.set_epoch(epoch)
-            train_set.set_epoch(epoch)
-            for batch in loader:
-                losses, stats = run_step(net, batch, criterion, train_pairs, step, ctx.device)
-                optimizer.zero_grad(set_to_none=True)
-                losses["total"].backward()
-                if config.grad_clip:
-                    torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
-                optimizer.step()
-                step += 1
-                for k, v in {**{k: float(v.detach()) for k, v in losses.items()}, **stats}.items():
-                    running[k] = running.get(k, 0.0) + v
-                running["_n"] = running.get("_n", 0.0) + 1
-
-                if step % config.log_every == 0:
-                    n = running.pop("_n")
-                    last_train = mean_over_ranks({k: v / n for k, v in running.items()}, ctx)
-                    running = {}
-                    if ctx.is_main:
-                        elapsed = time.monotonic() - start
-                        log(f"step {step} t={elapsed:.0f}s train {_format(last_train)}")
-                        bar.set_postfix(loss=f"{last_train['total']:.4f}", step=step)
-                if total is not None:
-                    bar.update(1)
-                else:
-                    bar.n = min(int(time.monotonic() - start), bar.total or 0)
-                    bar.refresh()
-
-                out_of_budget = (config.max_steps is not None and step >= config.max_steps) or _seconds_left(
-                    start, config.minutes
-                ) <= 0
-                done = any_rank(out_of_budget, ctx)
-                if done and running:
-                    n = running.pop("_n")
-                    last_train = mean_over_ranks({k: v / n for k, v in running.items()}, ctx)
-                if step % config.val_every == 0 or done:
-                    if ctx.is_main:
-                        val = evaluate(model, val_loader, criterion, val_pairs, step, ctx.device) if len(val_set) else {}
-                        record = {"step": step, "seconds": round(time.monotonic() - start, 1), "train": last_train, "val": val}
-                        history.append(record)
-                        log(f"val step {step} {_format(val)}")
-                        save_checkpoint(
-                            out, model, preset_name, optimizer, step, epoch, history=history, val=val, **meta
-                        )
-                    if ctx.enabled:
-                        torch.distributed.barrier()
-                if done:
-                    break
-            epoch += 1
-        bar.close()
-        seconds = time.monotonic() - start
-        if ctx.is_main:
-            log(f"# end step={step} steps_this_run={step - start_step} seconds={seconds:.0f} val {_format(val)}")
-        return TrainResult(step, seconds, last_train, val, history, str(out))
+        run = _start(config, resume, model_config, ctx)
+        task = make_task(run.model.config, train_objects, val_objects, config, matcher_factory)
+        return _loop(run, task, config, Path(out), log, progress, ctx, len(train_objects), len(val_objects))
     finally:
         log.close()
         cleanup_distributed(ctx)
 
 
+def _loop(
+    run: _Run, task: TrainingTask, config: TrainConfig, out: Path, log: _Log, progress: bool, ctx: DistributedContext,
+    n_train: int, n_val: int,
+) -> TrainResult:  # fmt: skip
+    from tqdm import tqdm
+
+    model, schedule, step, epoch, history = run.model, run.schedule, run.step, run.epoch, run.history
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    if run.optimizer_state is not None:
+        optimizer.load_state_dict(run.optimizer_state)
+    net = DistributedDataParallel(model) if ctx.enabled else model
+    meta = {"train_config": _config_dict(config), "n_train": n_train, "n_val": n_val}
+    params = sum(p.numel() for p in model.parameters())
+    log(
+        f"# start {time.strftime('%Y-%m-%dT%H:%M:%S')} preset={run.preset} head={model.config.head} step={step} "
+        f"world_size={ctx.world_size} device={ctx.device} train={n_train} val={n_val} params={params} "
+        f"config={json.dumps(meta['train_config'])}"
+    )
+    start, start_step = time.monotonic(), step
+    bar = tqdm(
+        total=(config.max_steps - step) if config.max_steps is not None else int(config.minutes * 60) if config.minutes else None,
+        unit="step" if config.max_steps is not None else "s", disable=not (progress and ctx.is_main),
+        file=sys.stderr, dynamic_ncols=True,
+    )  # fmt: skip
+    running: dict[str, float] = {}
+    last_train: dict[str, float] = {}
+    val: dict[str, float] = {}
+    done = False
+    model.train()
+    while not done:
+        loader, sampler = _loader(task, config, epoch, ctx)
+        if ctx.enabled:
+            sampler.set_epoch(epoch)
+        task.train_set.set_epoch(epoch)
+        for batch in loader:
+            for group in optimizer.param_groups:
+                group["lr"] = schedule.learning_rate(step, config)
+            losses, stats = task.step(net, batch, step, ctx.device)
+            optimizer.zero_grad(set_to_none=True)
+            losses["total"].backward()
+            if config.grad_clip:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
+            optimizer.step()
+            step += 1
+            for k, v in {**{k: float(v.detach()) for k, v in losses.items()}, **stats}.items():
+                running[k] = running.get(k, 0.0) + v
+            running["_n"] = running.get("_n", 0.0) + 1
+            if step % config.log_every == 0:
+                last_train, running = _flush(running, ctx), {}
+                if ctx.is_main:
+                    log(f"step {step} t={time.monotonic() - start:.0f}s lr={optimizer.param_groups[0]['lr']:.2e} train {_format(last_train)}")
+                    bar.set_postfix(loss=f"{last_train['total']:.4f}", step=step)
+            _advance(bar, config, start)
+            out_of_budget = (config.max_steps is not None and step >= config.max_steps) or _seconds_left(start, config.minutes) <= 0
+            done = any_rank(out_of_budget, ctx) or schedule.plateaued
+            if done and running:
+                last_train, running = _flush(running, ctx), {}
+            if step % config.val_every == 0 or done:
+                val = _validate_and_save(model, task, optimizer, schedule, config, out, log, ctx, step, epoch, history,
+                                         last_train, start, run.preset, meta)  # fmt: skip
+                done = done or schedule.plateaued
+            if done:
+                break
+        epoch += 1
+    bar.close()
+    seconds = time.monotonic() - start
+    if ctx.is_main:
+        ended = "validation stopped improving" if schedule.plateaued else "budget"
+        log(f"# end step={step} steps_this_run={step - start_step} seconds={seconds:.0f} ({ended}) val {_format(val)}")
+    return TrainResult(step, seconds, last_train, val, history, str(out))
+
+
+def _flush(running: dict[str, float], ctx: DistributedContext) -> dict[str, float]:
+    n = running.pop("_n")
+    return mean_over_ranks({k: v / n for k, v in running.items()}, ctx)
+
+
+def _advance(bar, config: TrainConfig, start: float) -> None:
+    if config.max_steps is not None:
+        bar.update(1)
+    else:
+        bar.n = min(int(time.monotonic() - start), bar.total or 0)
+        bar.refresh()
+
+
+def _validate_and_save(
+    model: Network, task: TrainingTask, optimizer: torch.optim.Optimizer, schedule: Schedule, config: TrainConfig,
+    out: Path, log: _Log, ctx: DistributedContext, step: int, epoch: int, history: list[dict],
+    last_train: dict[str, float], start: float, preset: str, meta: dict,
+) -> dict[str, float]:  # fmt: skip
+    """Validate (rank 0), step the schedule, write the checkpoint(s); rank 0's schedule
+    (learning rate, plateau) is then broadcast so that every rank steps alike."""
+    val: dict[str, float] = {}
+    if ctx.is_main:
+        val = evaluate(model, task, step, ctx.device, config.batch_size) if len(task.val_set) else {}
+        improved = schedule.after_validation(val["total"], config) if val else False
+        record = {"step": step, "seconds": round(time.monotonic() - start, 1), "lr": schedule.lr, "train": last_train, "val": val}
+        history.append(record)
+        log(f"val step {step} lr={schedule.lr:.2e}{' best' if improved else ''} {_format(val)}")
+        state = {"lr": schedule.lr, "best_val": schedule.best_val, "stale_validations": schedule.stale_validations}
+        save_checkpoint(out, model, preset, optimizer, step, epoch, history=history, val=val, schedule=state, **meta)
+        if improved:
+            shutil.copyfile(out, best_checkpoint_path(out))
+    if ctx.enabled:
+        shared = torch.tensor([schedule.lr, float(schedule.plateaued)], dtype=torch.float64, device=ctx.device)
+        torch.distributed.broadcast(shared, src=0)
+        schedule.lr, schedule.plateaued = float(shared[0]), bool(shared[1] > 0)
+    return val
+
+
 def _config_dict(config: TrainConfig) -> dict:
     d = asdict(config)
     d["augmentation"] = asdict(config.augmentation)
+    d["camera_errors"] = asdict(config.camera_errors)
     return d

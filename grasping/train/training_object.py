@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from grasping.dense_labels import DenseLabels, LabelPairs
+
 
 @dataclass(frozen=True)
 class TrainingObject:
@@ -23,6 +25,10 @@ class TrainingObject:
         mesh_faces: (F, 3) int.
         com: (3,) centre of mass in the object frame [m].
         T_world_object: (4, 4) the object's pose on the table.
+        cloud_camera: (N,) index of the camera that saw each cloud point (None: unknown).
+        dense_index: (L,) indices into `cloud` of the densely labelled points (None: no
+            dense labels; only the DETR heads can train on such an object).
+        dense_labels: their labels (object frame); dense_pairs: scored pairs of them.
     """
 
     name: str
@@ -36,3 +42,11 @@ class TrainingObject:
     mesh_faces: np.ndarray
     com: np.ndarray
     T_world_object: np.ndarray
+    cloud_camera: np.ndarray | None = None
+    dense_index: np.ndarray | None = None
+    dense_labels: DenseLabels | None = None
+    dense_pairs: LabelPairs | None = None
+
+    @property
+    def has_dense_labels(self) -> bool:
+        return self.dense_index is not None

@@ -59,3 +59,23 @@ def board_object(seed: int = 0, n_grasps: int = 24, yaw: float | None = None) ->
         com=np.array([0.0, 0.0, SIZE[2] / 2]),
         T_world_object=T_world_object,
     )
+
+
+def dense_board_object(seed: int = 0, n_labelled: int = 600, yaw: float | None = None) -> TrainingObject:
+    """The board with dense labels (`grasping.dense_labels`) on `n_labelled` of its cloud
+    points and DA2-scored pairs of them, as `cell dataset` writes them."""
+    from dataclasses import replace
+
+    from grasping.dense_labels import label_points, sample_label_pairs
+    from grasping.gripper_collision import ObjectCollisionModel
+
+    obj = board_object(seed, yaw=yaw)
+    rng = np.random.default_rng(seed + 100)
+    index = np.sort(rng.choice(len(obj.cloud), size=min(n_labelled, len(obj.cloud)), replace=False))
+    T = obj.T_world_object
+    points_object = (obj.cloud[index] - T[:3, 3]) @ T[:3, :3]
+    mesh = trimesh.Trimesh(obj.mesh_vertices, obj.mesh_faces, process=False)
+    labels = label_points(ObjectCollisionModel(mesh), points_object)
+    gravity = T[:3, :3].T @ np.array([0.0, 0.0, -1.0])
+    pairs = sample_label_pairs(labels, obj.com, gravity, 0.35, 8, rng)
+    return replace(obj, dense_index=index, dense_labels=labels, dense_pairs=pairs)

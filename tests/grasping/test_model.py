@@ -22,7 +22,7 @@ from robots import robotiq_2f140 as gripper
 
 TINY = ModelConfig(
     n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32, heads=2,
-    ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, single_queries=16, bimanual_queries=12,
+    ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, single_queries=16, bimanual_queries=12, pointers=True,
 )
 
 
@@ -48,9 +48,9 @@ def _check_outputs(out: dict[str, torch.Tensor], B: int, K: int, M: int) -> None
     assert (out["pair_quality"] >= 0).all() and (out["pair_quality"] <= 1).all()
 
 
-def test_small_preset_shapes_and_frames():
-    config = PRESETS["small"]
-    model = build_model("small").eval()
+def test_small_detr_preset_shapes_and_frames():
+    config = PRESETS["small_detr"]
+    model = build_model("small_detr").eval()
     x = torch.rand(2, config.n_points, 3) * 2 - 1
     with torch.no_grad():
         out = model(x)
@@ -139,7 +139,7 @@ def test_rotation_6d_round_trip_and_control_points_match_numpy():
     assert np.allclose(d.numpy(), control_point_distance(expected[:4, None], expected[None]), atol=1e-12)
 
 
-@pytest.mark.parametrize("preset", ["small"])
+@pytest.mark.parametrize("preset", sorted(PRESETS))
 def test_preset_config_round_trip(preset):
     config = PRESETS[preset]
     assert ModelConfig.from_dict(config.to_dict()) == config

@@ -1,0 +1,88 @@
+"""Choosing ranked bimanual pairs among single-grasp proposals, vectorised.
+
+The anchored network scores every proposal (graspability) and every pair of proposals
+(predicted DA2 quality). A pair is admissible when its grasp centres are at least
+`min_distance` apart (room for two wrists, as the Bimanual Pair Matcher requires), when
+the two grippers do not overlap, and, if the caller says which arm can take which grasp
+(`arm_ok`), when one arm can take each grasp. Admissible pairs are ranked by
+quality x score_i x score_j (the pair is only as good as its two grasps) and taken best
+first, each proposal in at most `max_pairs_per_grasp` pairs, so that the ranking is not
+one good grasp paired with everything.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from grasping.gripper_collision import grippers_collide
+
+DEFAULT_MIN_DISTANCE = 0.15  # [m] between grasp centres (`grasping.pair_matcher.DEFAULT_MIN_DISTANCE`)
+
+
+@dataclass(frozen=True)
+class PairSelection:
+    """How pairs are chosen (module docstring).
+
+    max_grasps: proposals considered, best scores first (pairs grow as its square).
+    min_score: proposals with a lower graspability probability are not considered.
+    max_pairs_per_grasp: how many ranked pairs one proposal may take part in.
+    min_distance: [m] between the two grasp centres.
+    """
+
+    max_grasps: int = 128
+    min_score: float = 0.05
+    max_pairs_per_grasp: int = 8
+    min_distance: float = DEFAULT_MIN_DISTANCE
+
+
+class ChosenPairs(NamedTuple):
+    """Rows i, j (M,) into the proposals, best first, and their ranking score (M,)."""
+
+    i: np.ndarray
+    j: np.ndarray
+    score: np.ndarray
+
+
+def candidate_grasps(score: np.ndarray, usable: np.ndarray, selection: PairSelection) -> np.ndarray:
+    """Indices of the proposals worth pairing: usable, above `min_score`, the best
+    `max_grasps` by score, in descending score order."""
+    index = np.flatnonzero(usable & (score >= selection.min_score))
+    index = index[np.argsort(-score[index], kind="stable")]
+    return index[: selection.max_grasps]
+
+
+def admissible_pairs(
+    poses: np.ndarray, widths: np.ndarray, centres: np.ndarray, i: np.ndarray, j: np.ndarray,
+    arm_ok: np.ndarray | None, min_distance: float,
+) -> np.ndarray:  # fmt: skip
+    """(P,) bool for pairs (i, j) of grasps (poses (K, 4, 4), widths (K,), centres (K, 3))."""
+    ok = np.linalg.norm(centres[i] - centres[j], axis=1) >= min_distance
+    if arm_ok is not None:  # (K, 2): grasp k can be taken by arm 0 / arm 1
+        ok &= (arm_ok[i, 0] & arm_ok[j, 1]) | (arm_ok[i, 1] & arm_ok[j, 0])
+    near = np.flatnonzero(ok)
+    if len(near):
+        ok[near] = ~grippers_collide(poses[i[near]], widths[i[near]], poses[j[near]], widths[j[near]])
+    return ok
+
+
+def rank_pairs(i: np.ndarray, j: np.ndarray, score: np.ndarray, n_pairs: int, max_per_grasp: int) -> np.ndarray:
+    """Positions into (i, j, score) of up to `n_pairs` pairs, best score first, keeping a
+    pair only while each of its grasps has appeared in fewer than `max_per_grasp` better
+    pairs (counting every better pair, kept or not: a vectorised stand-in for the greedy
+    count, slightly stricter)."""
+    order = np.argsort(-score, kind="stable")
+    if max_per_grasp <= 0 or len(order) == 0:
+        return order[:n_pairs]
+    P = len(order)
+    grasp = np.concatenate([i[order], j[order]])
+    rank = np.concatenate([np.arange(P), np.arange(P)])
+    by_grasp = np.lexsort((rank, grasp))
+    sorted_grasp = grasp[by_grasp]
+    first = np.searchsorted(sorted_grasp, sorted_grasp, side="left")
+    seen = np.empty(2 * P, np.int64)
+    seen[by_grasp] = np.arange(2 * P) - first  # better pairs this grasp is in
+    keep = (seen[:P] < max_per_grasp) & (seen[P:] < max_per_grasp)
+    return order[keep][:n_pairs]

@@ -1,0 +1,95 @@
+"""Inference with the anchored heads: pairs chosen among the proposals, in the caller's frame."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from grasping.model import ModelConfig, build_model
+from grasping.pair_selection import PairSelection, rank_pairs
+from grasping.predictor import GraspPredictor
+from tests.grasping.synthetic_board import board_object
+
+TINY = ModelConfig(
+    head="anchored", n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32,
+    heads=2, ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, pair_hidden=16,
+)
+LOOSE = PairSelection(max_grasps=64, min_score=0.0, max_pairs_per_grasp=4)
+
+
+@pytest.fixture(scope="module")
+def predictor() -> GraspPredictor:
+    torch.manual_seed(0)
+    return GraspPredictor(build_model(TINY), selection=LOOSE, width_margin=0.0)
+
+
+@pytest.fixture(scope="module")
+def cloud() -> np.ndarray:
+    return board_object(0).cloud
+
+
+def _yaw_transform(angle: float, shift: np.ndarray) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    T = np.eye(4)
+    T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    T[:3, 3] = shift
+    return T
+
+
+def test_every_pair_is_exactly_two_of_the_proposals(predictor, cloud):
+    p = predictor.predict_arrays(cloud)
+    assert len(p.pair_poses) > 0
+    for pair, widths in zip(p.pair_poses, p.pair_widths):
+        for pose, width in zip(pair, widths):
+            match = np.abs(p.single_poses - pose).max(axis=(1, 2)) < 1e-9
+            assert match.any() and np.isclose(p.single_widths[match][0], width)
+
+
+def test_pairs_are_ranked_far_apart_and_capped_per_grasp(predictor, cloud):
+    candidates = predictor.predict_candidates(cloud)
+    assert np.all(np.diff(candidates.quality) <= 0)
+    centres = candidates.poses[:, :, :3, 3] + 0.04 * candidates.poses[:, :, :3, 2]
+    assert np.all(np.linalg.norm(centres[:, 0] - centres[:, 1], axis=1) >= LOOSE.min_distance - 0.01)
+    grasps, counts = np.unique(np.round(candidates.poses[:, :, :3, 3].reshape(-1, 3), 9), axis=0, return_counts=True)
+    assert counts.max() <= LOOSE.max_pairs_per_grasp
+    assert len(predictor.predict_candidates(cloud, n_pairs=3)) == 3
+
+
+def test_predictions_move_with_a_moved_cloud(predictor, cloud):
+    a = predictor.predict_candidates(cloud)
+    T = _yaw_transform(1.1, np.array([0.2, -0.15, 0.0]))
+    b = predictor.predict_candidates(cloud @ T[:3, :3].T + T[:3, 3])
+    assert len(a) == len(b)
+    np.testing.assert_allclose(b.poses, T @ a.poses, atol=1e-4)
+    np.testing.assert_allclose(b.quality, a.quality, atol=1e-5)
+
+
+def test_an_arm_filter_removes_pairs_no_assignment_can_execute(predictor, cloud):
+    everything = predictor.predict_candidates(cloud)
+
+    def only_positive_x_for_arm_0(poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
+        x = poses[:, 0, 3]
+        return np.stack([x > np.median(x), x <= np.median(x)], axis=1)
+
+    filtered = predictor.predict_candidates(cloud, arm_filter=only_positive_x_for_arm_0)
+    x = filtered.poses[:, :, 0, 3]
+    split = np.median(predictor.predict_arrays(cloud).single_poses[:, 0, 3])
+    assert len(filtered) > 0 and len(filtered) <= len(everything)
+    assert np.all((x[:, 0] > split) != (x[:, 1] > split))  # one grasp on each arm's side
+
+
+def test_width_margin_opens_every_grasp_and_keeps_its_pose(cloud):
+    torch.manual_seed(0)
+    model = build_model(TINY)
+    tight = GraspPredictor(model, selection=LOOSE, width_margin=0.0).predict_candidates(cloud)
+    wide = GraspPredictor(model, selection=LOOSE, width_margin=0.005).predict_candidates(cloud)
+    np.testing.assert_allclose(wide.poses, tight.poses)
+    assert np.all(wide.widths >= tight.widths) and np.all(wide.widths <= tight.widths + 0.01 + 1e-12)
+
+
+def test_rank_pairs_caps_each_grasp():
+    i = np.array([0, 0, 0, 1, 2])
+    j = np.array([1, 2, 3, 2, 3])
+    chosen = rank_pairs(i, j, np.array([0.9, 0.8, 0.7, 0.6, 0.5]), 10, 2)
+    assert chosen.tolist() == [0, 1, 3]  # grasp 0 is in two better pairs when (0, 3) comes
