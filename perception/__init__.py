@@ -7,6 +7,7 @@ Heavy modules (Open3D) load only with `perception.registration`.
 from perception.errors import (
     CameraError,
     CaptureError,
+    CloudFileError,
     IcpConvergenceError,
     MultipleObjectsError,
     NoObjectError,
@@ -21,6 +22,7 @@ __all__ = [
     "CameraError",
     "CameraIntrinsics",
     "CaptureError",
+    "CloudFileError",
     "Frame",
     "IcpConvergenceError",
     "MultipleObjectsError",

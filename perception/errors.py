@@ -9,6 +9,10 @@ class CaptureError(PerceptionError):
     """A capture folder or camera file is missing, unreadable or inconsistent."""
 
 
+class CloudFileError(PerceptionError):
+    """A point-cloud file is missing, of an unknown format, unreadable, truncated, or holds unusable points."""
+
+
 class CameraError(PerceptionError):
     """A depth camera cannot be opened, configured or read (e.g. pyk4a or the device is missing)."""
 

@@ -18,27 +18,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the pairs as JSON")
 
 
-def read_cloud(path: str):
-    """(N, 3) float64 points from a point-cloud file; `InvalidCloudError` if unreadable."""
-    from pathlib import Path
-
-    import numpy as np
-
-    from grasping.errors import InvalidCloudError
-
-    file = Path(path)
-    if not file.is_file():
-        raise InvalidCloudError(f"point cloud file {path!r} does not exist")
-    if file.suffix.lower() == ".npy":
-        return np.load(file)
-    if file.suffix.lower() not in (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts"):
-        raise InvalidCloudError(f"cannot read {path!r}: supported formats are .ply, .pcd, .xyz, .xyzn, .xyzrgb, .pts, .npy")
-    import open3d as o3d
-
-    cloud = o3d.io.read_point_cloud(str(file))
-    return np.asarray(cloud.points, dtype=np.float64)
-
-
 def _grasp_json(grasp) -> dict:
     return {"pose": grasp.pose.round(6).tolist(), "width": round(grasp.width, 6)}
 
@@ -49,10 +28,11 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     import grasping
+    from perception.cloud_file import read_cloud_file
 
     if args.threads:
         torch.set_num_threads(args.threads)
-    points = read_cloud(args.cloud)
+    points = read_cloud_file(args.cloud)
     predictor = grasping.load_model(args.checkpoint, device=args.device, views=args.views)
     start = time.perf_counter()
     pairs = predictor.predict(points, top_k=args.top)

@@ -30,14 +30,14 @@ def run(args: argparse.Namespace) -> int:
 
     import grasping
     import robots
-    from cell.commands.grasp import read_cloud
+    from perception.cloud_file import read_cloud_file
     from planning import NoFeasiblePairError, PlannerOptions, plan_pick_lift
 
     if args.top < 1:
         from planning.errors import PlanningError
 
         raise PlanningError(f"--top must be a positive number of pairs, got {args.top}")
-    points = read_cloud(args.cloud)
+    points = read_cloud_file(args.cloud)
     cell = robots.load_cell(args.cell)
     q_start = np.concatenate([cell.config.arm("left").home, cell.config.arm("right").home])
     predictor = grasping.load_model(args.checkpoint)
