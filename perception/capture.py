@@ -79,7 +79,7 @@ def intrinsics_from_json(raw: dict[str, Any], distortion: Any, where: str) -> Ca
         raise CaptureError(
             f"{where}: intrinsics need 'width', 'height' and 'intrinsic_matrix' (9 numbers, column-major): {error}"
         ) from None
-    if not isinstance(width, int) or not isinstance(height, int) or width <= 0 or height <= 0:
+    if type(width) is not int or type(height) is not int or width <= 0 or height <= 0:
         raise CaptureError(f"{where}: width and height must be positive integers [px], got {width!r} x {height!r}")
     if not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
         raise CaptureError(f"{where}: intrinsic_matrix must be finite with fx, fy > 0, got {K.tolist()}")
@@ -191,10 +191,14 @@ def read_camera(folder: str | Path, name: str) -> Frame:
     R = T[:3, :3]
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0:
         raise CaptureError(f"{where}: the rotation part of T_world_camera is not a rotation matrix")
-    scale = float(record.get("depth_scale", DEPTH_SCALE))
+    scale = _number(record, "depth_scale", DEPTH_SCALE, where, "PNG units per metre")
     if not scale > 0:
         raise CaptureError(f"{where}: depth_scale must be positive (PNG units per metre), got {scale!r}")
-    depth_path = folder / str(record.get("depth") or depth_file(name))
+    timestamp = _number(record, "timestamp", 0.0, where, "[s]")
+    recorded_name = record.get("camera_name", name)
+    if recorded_name != name:
+        raise CaptureError(f"{where}: camera_name is {recorded_name!r}, but the file belongs to camera {name!r}")
+    depth_path = _file_in_folder(folder, record, "depth", depth_file(name), where)
     depth = _read_depth(depth_path, scale)
     expected = (intrinsics.height, intrinsics.width)
     if depth.shape != expected:
@@ -206,7 +210,7 @@ def read_camera(folder: str | Path, name: str) -> Frame:
         raise CaptureError(f"camera {name!r}: depth image {str(depth_path)!r} is all zero (no valid reading)")
     color = None
     if record.get("color"):
-        color_path = folder / str(record["color"])
+        color_path = _file_in_folder(folder, record, "color", None, where)
         color = _read_png(color_path)
         if color.ndim != 3 or color.shape[:2] != expected or color.shape[2] < 3:
             raise CaptureError(
@@ -218,10 +222,32 @@ def read_camera(folder: str | Path, name: str) -> Frame:
         depth=depth,
         intrinsics=intrinsics,
         T_world_camera=T,
-        camera_name=str(record.get("camera_name", name)),
-        timestamp=float(record.get("timestamp", 0.0)),
+        camera_name=name,
+        timestamp=timestamp,
         color=color,
     )
+
+
+def _number(record: dict[str, Any], key: str, default: float, where: str, unit: str) -> float:
+    """`record[key]` as a finite float; a string, bool, list or NaN is refused by name."""
+    value = record.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise CaptureError(f"{where}: {key} must be a finite number ({unit}), got {value!r}")
+    return float(value)
+
+
+def _file_in_folder(folder: Path, record: dict[str, Any], key: str, default: str | None, where: str) -> Path:
+    """The file `record[key]` names, which must lie inside the capture `folder`."""
+    relative = record.get(key) or default
+    if not isinstance(relative, str):
+        raise CaptureError(f"{where}: {key} must be a file name in the capture folder, got {relative!r}")
+    path = folder / relative
+    if Path(relative).is_absolute() or not path.resolve().is_relative_to(folder.resolve()):
+        raise CaptureError(
+            f"{where}: {key} file {relative!r} lies outside the capture folder {str(folder)!r}; "
+            "a capture reads only its own files"
+        )
+    return path
 
 
 def read_capture(folder: str | Path) -> list[Frame]:
@@ -239,4 +265,29 @@ def read_capture(folder: str | Path) -> list[Frame]:
         raise CaptureError(
             f"{str(folder / CAPTURE_FILE)!r} has format {manifest.get('format')!r}; expected {CAPTURE_FORMAT!r}"
         )
-    return [read_camera(folder, name) for name in cameras]
+    version = manifest.get("version")
+    if type(version) is not int or version != CAPTURE_VERSION:
+        raise CaptureError(
+            f"{str(folder / CAPTURE_FILE)!r} has version {version!r}; this reader reads version {CAPTURE_VERSION}"
+        )
+    repeated = sorted({c for c in cameras if cameras.count(c) > 1})
+    if repeated:
+        raise CaptureError(f"{str(folder / CAPTURE_FILE)!r} lists camera(s) {repeated} more than once: {cameras}")
+    frames = [read_camera(folder, name) for name in cameras]
+    check_distinct_views(frames)
+    return frames
+
+
+def check_distinct_views(frames: Sequence[Frame]) -> None:
+    """Refuse two frames that are one view twice: the same depth pixels or the same camera pose.
+
+    A copied camera file registers against itself perfectly (ICP fitness 1.0) and hides
+    that the second view is missing.
+    """
+    for i, first in enumerate(frames):
+        for second in frames[i + 1 :]:
+            pair = f"cameras {first.camera_name!r} and {second.camera_name!r}"
+            if first.depth.shape == second.depth.shape and np.array_equal(first.depth, second.depth):
+                raise CaptureError(f"{pair} have identical depth images: one is a copy of the other, not a second view")
+            if np.allclose(first.T_world_camera, second.T_world_camera, atol=1e-9):
+                raise CaptureError(f"{pair} have the same pose T_world_camera: a copied camera file, not a second view")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import zlib
 from dataclasses import replace
 from pathlib import Path
 
@@ -16,11 +17,11 @@ from perception.frame import CameraIntrinsics, Frame
 
 
 def _frame(name: str = "cam_a", distortion=None, color: bool = True) -> Frame:
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(zlib.crc32(name.encode()))  # each camera its own view
     depth_mm = rng.integers(0, 4000, size=(48, 64)).astype(np.float64)
     depth_mm[rng.random(depth_mm.shape) < 0.2] = 0
     T = np.eye(4)
-    T[:3, 3] = (0.05, 1.15, 0.95)
+    T[:3, 3] = (0.05, 1.15, 0.95) + rng.uniform(-0.1, 0.1, 3)
     return Frame(
         depth=(depth_mm / 1000.0).astype(np.float32),
         intrinsics=CameraIntrinsics(64, 48, 44.0, 45.0, 31.5, 23.5, distortion),
