@@ -28,6 +28,14 @@ _WORKSPACE_KEYS = {"min", "max"}
 _ARM_KEYS = {"name", "base_xyz", "base_rpy", "home", "gripper"}
 _CAMERA_KEYS = {"name", "position", "look_at", "width", "height", "fx", "fy", "cx", "cy", "depth_range"}
 
+# Layout limits (`check_layout`): loose enough for any sensible cell, tight enough to
+# catch a typo'd or swapped coordinate before anything is planned or moved.
+MIN_BASE_SEPARATION = 0.30  # [m] between the two bases: each UR5e base is 0.15 m across
+MAX_BASE_OFF_TABLE = 0.50  # [m] horizontally beyond the table top's edge: a UR5e reaches 0.85 m
+MAX_BASE_ABOVE_TABLE = 0.50  # [m] above the table top (a pedestal, not a ceiling)
+MIN_CAMERA_ABOVE_TABLE = 0.10  # [m] a camera looks down at the table from above it
+MIN_CAMERA_SEPARATION = 0.10  # [m] two cameras at one place are one view
+
 
 def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
     """Rotation matrix of roll-pitch-yaw angles [rad] (URDF convention: R = Rz Ry Rx)."""
@@ -261,7 +269,7 @@ def parse_cell_config(raw: dict[str, Any], source: str = "<dict>") -> CellConfig
     hardware = raw.get("hardware", {})
     if not isinstance(hardware, dict):
         raise CellConfigError("[hardware] must be a table")
-    return CellConfig(
+    config = CellConfig(
         table=_parse_table(raw["table"]),
         workspace=_parse_workspace(raw["workspace"]),
         arms=tuple(sorted(arms, key=lambda a: ARM_NAMES.index(a.name))),
@@ -269,6 +277,109 @@ def parse_cell_config(raw: dict[str, Any], source: str = "<dict>") -> CellConfig
         source=source,
         hardware=hardware,
     )
+    check_layout(config)
+    return config
+
+
+def check_layout(config: CellConfig) -> None:
+    """Refuse a cell whose parts cannot stand where the file puts them (`CellConfigError`).
+
+    Every field may be well-formed while the layout is impossible: both arms on one base,
+    a base metres away or under the floor, a camera inside the table or looking away.
+    """
+    check_table(config.table)
+    check_arm_bases(config.arms, config.table)
+    check_cameras(config.cameras, config.table, config.workspace)
+
+
+def check_table(table: TableConfig) -> None:
+    if table.thickness >= table.height:
+        raise CellConfigError(
+            f"table.thickness {table.thickness} m must be less than table.height {table.height} m (floor to top)"
+        )
+
+
+def check_arm_bases(arms: tuple[ArmConfig, ...], table: TableConfig) -> None:
+    """Bases apart, on or beside the table (within `MAX_BASE_OFF_TABLE`), above the floor, not in or under the top."""
+    for arm in arms:
+        x, y, z = arm.T_world_base[:3, 3]
+        where = f"the {arm.name} arm's base_xyz {_rounded(arm.T_world_base[:3, 3])}"
+        off_table = _distance_beyond_table(x, y, table)
+        if off_table > MAX_BASE_OFF_TABLE:
+            raise CellConfigError(
+                f"{where} is {off_table:.2f} m beyond the table's edge; a base stands on or beside the table, "
+                f"at most {MAX_BASE_OFF_TABLE} m off it (the table top is {table.size[0]} x {table.size[1]} m "
+                "centred on the origin)"
+            )
+        if z < -table.height:
+            raise CellConfigError(f"{where} is under the floor (z = {-table.height} m); the table top is at z = 0")
+        if z > MAX_BASE_ABOVE_TABLE:
+            raise CellConfigError(f"{where} is {z:.2f} m above the table top; at most {MAX_BASE_ABOVE_TABLE} m is allowed")
+        if off_table == 0.0 and z < 0.0:
+            inside = "inside the table top" if z > -table.thickness else "under the table top"
+            raise CellConfigError(f"{where} is {inside}; a base over the table stands on it (z >= 0)")
+    left, right = (arm.T_world_base[:3, 3] for arm in arms)
+    apart = float(np.linalg.norm(left - right))
+    if apart < MIN_BASE_SEPARATION:
+        raise CellConfigError(
+            f"the arms' bases {_rounded(left)} and {_rounded(right)} are {apart:.2f} m apart; two UR5e "
+            f"bases need at least {MIN_BASE_SEPARATION} m"
+        )
+
+
+def check_cameras(cameras: tuple[CameraConfig, ...], table: TableConfig, workspace: WorkspaceConfig) -> None:
+    """Cameras above the table top, apart, and with the optical axis into the workspace within depth range."""
+    for camera in cameras:
+        position = camera.T_world_camera[:3, 3]
+        axis = camera.T_world_camera[:3, 2]
+        where = f"camera {camera.name!r} at {_rounded(position)}"
+        if position[2] < MIN_CAMERA_ABOVE_TABLE:
+            raise CellConfigError(
+                f"{where} is not above the table: a camera stands at least {MIN_CAMERA_ABOVE_TABLE} m above the "
+                "table top (z = 0)"
+            )
+        entry = _ray_box_entry(position, axis, workspace.min, workspace.max)
+        if entry is None:
+            raise CellConfigError(
+                f"{where} looks along {_rounded(axis)}, past the workspace box {_rounded(workspace.min)} .. "
+                f"{_rounded(workspace.max)}; aim look_at into the workspace"
+            )
+        if entry > camera.depth_range[1]:
+            raise CellConfigError(
+                f"{where} is {entry:.2f} m from the workspace along its optical axis, beyond its depth range "
+                f"{list(camera.depth_range)} m"
+            )
+    first, second = (camera.T_world_camera[:3, 3] for camera in cameras)
+    if np.linalg.norm(first - second) < MIN_CAMERA_SEPARATION:
+        raise CellConfigError(
+            f"cameras {cameras[0].name!r} and {cameras[1].name!r} stand at the same place {_rounded(first)}; "
+            f"two views need cameras at least {MIN_CAMERA_SEPARATION} m apart"
+        )
+
+
+def _distance_beyond_table(x: float, y: float, table: TableConfig) -> float:
+    """Horizontal distance [m] from (x, y) to the table top's rectangle (0 on or over it)."""
+    half = np.array(table.size) / 2
+    return float(np.linalg.norm(np.maximum(np.abs([x, y]) - half, 0.0)))
+
+
+def _ray_box_entry(origin: np.ndarray, direction: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float | None:
+    """Distance [m] along the unit ray origin + t * direction (t >= 0) to the box lo..hi; None if it misses."""
+    t_near, t_far = 0.0, np.inf
+    for o, d, a, b in zip(origin, direction, lo, hi):
+        if abs(d) < 1e-12:
+            if not a <= o <= b:
+                return None
+            continue
+        t1, t2 = sorted(((a - o) / d, (b - o) / d))
+        t_near, t_far = max(t_near, t1), min(t_far, t2)
+        if t_near > t_far:
+            return None
+    return float(t_near)
+
+
+def _rounded(v: np.ndarray) -> list[float]:
+    return [round(float(c), 3) for c in v]
 
 
 def load_cell_config(path: str | Path | None = None) -> CellConfig:
@@ -280,7 +391,13 @@ def load_cell_config(path: str | Path | None = None) -> CellConfig:
         path = Path(path)
         if not path.is_file():
             raise CellConfigError(f"cell file {str(path)!r} does not exist")
-        text, source = path.read_text(), str(path)
+        source = str(path)
+        try:
+            text = path.read_bytes().decode("utf-8")
+        except OSError as error:
+            raise CellConfigError(f"cell file {source!r} cannot be read: {error}") from None
+        except UnicodeDecodeError:
+            raise CellConfigError(f"cell file {source!r} is not a text (UTF-8 TOML) file") from None
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
