@@ -63,7 +63,13 @@ def _error_roots() -> tuple[type[BaseException], ...]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exit:  # argparse's usage error (2) or --help (0), already printed
+        code = exit.code if isinstance(exit.code, int) else 2
+        if argv is None:
+            raise
+        return code
     try:
         code = int(args.handler(args) or 0)
     except KeyboardInterrupt:

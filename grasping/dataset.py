@@ -313,8 +313,10 @@ class DatasetIndex:
         if splits_path.is_file():
             try:
                 content = json.loads(splits_path.read_text())
-            except json.JSONDecodeError as error:
-                raise DatasetError(f"{str(splits_path)!r} is not valid JSON: {error}") from error
+            except (UnicodeDecodeError, json.JSONDecodeError) as error:
+                raise DatasetError(f"{str(splits_path)!r} is not valid JSON: {error}") from None
+            if not isinstance(content, dict) or not all(isinstance(content.get(s, []), list) for s in SPLITS):
+                raise DatasetError(f"{str(splits_path)!r} must hold {{\"train\": [file names], \"val\": [...], \"test\": [...]}}")
             self.splits = {split: [str(n) for n in content.get(split, [])] for split in SPLITS}
         else:
             self.splits = {"train": sorted(p.name for p in self.root.glob("*.h5")), "val": [], "test": []}
@@ -324,6 +326,22 @@ class DatasetIndex:
         if split not in SPLITS:
             raise DatasetError(f"split {split!r} does not exist. Available splits: {list(SPLITS)}")
         return [self.root / name for name in self.splits[split] if (self.root / name).is_file()]
+
+    def require(self, split: str = "train") -> list[Path]:
+        """The split's object files; `DatasetError` saying why when there are none."""
+        files = self.files(split)
+        if files:
+            return files
+        listed = len(self.splits.get(split, []))
+        if not any(self.root.glob("*.h5")):
+            why = "holds no object files (.h5)"
+        elif listed:
+            why = f"lists {listed} {split} object(s) in {SPLITS_FILE}, none of which exists"
+        else:
+            why = f"has no {split} objects in its {SPLITS_FILE}"
+        raise DatasetError(
+            f"dataset folder {str(self.root)!r} {why}; make one with `cell dataset --out DIR --objects N`"
+        )
 
     def __len__(self) -> int:
         return sum(len(self.files(s)) for s in SPLITS)

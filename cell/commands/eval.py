@@ -6,7 +6,8 @@ import argparse
 import json
 import sys
 from dataclasses import asdict
-from pathlib import Path
+
+from cell import arguments
 
 HELP = "Benchmark grasp methods in simulated bimanual trials: top-1/30/50% success, diversity, time."
 
@@ -35,25 +36,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objects", default="20",
                         help="a count N of seeded procedural test objects, a comma-separated family list, "
                              "or a folder of mesh files (default: 20)")
-    parser.add_argument("--target-size", type=float, default=0.8,
+    parser.add_argument("--target-size", type=arguments.positive_float, default=0.8,
                         help="largest extent [m] imported meshes are scaled to (default 0.8)")
-    parser.add_argument("--pairs", type=int, default=512, help="ranked pairs per object and method (default 512)")
-    parser.add_argument("--max-trials", type=int, default=DEFAULT_MAX_TRIALS,
+    parser.add_argument("--pairs", type=arguments.positive_int, default=512, help="ranked pairs per object and method (default 512)")
+    parser.add_argument("--max-trials", type=arguments.non_negative_int, default=DEFAULT_MAX_TRIALS,
                         help=f"trials per object, method and condition (default {DEFAULT_MAX_TRIALS}; 0 = all "
                              "top-50%% ranks)")
-    parser.add_argument("--singles", type=int, default=256,
+    parser.add_argument("--singles", type=arguments.int_at_least(2), default=256,
                         help="single grasp candidates the baselines pair (default 256, as in the paper)")
-    parser.add_argument("--workers", type=int, default=2, help="trial processes (default 2)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of objects, sampling and poses (default 0)")
-    parser.add_argument("--checkpoint", default=None, help="BiGraspFormer checkpoint (default: the shipped one)")
+    parser.add_argument("--workers", type=arguments.positive_int, default=2, help="trial processes (default 2)")
+    parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of objects, sampling and poses (default 0)")
+    parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, help="BiGraspFormer checkpoint (default: the shipped one)")
     parser.add_argument("--protocol", default="eval", choices=("eval", "full"),
                         help="trial timing: 'eval' (default, cell.evaluation.EVAL_PARAMS: 4 ms step, 10 cm lift "
                              "at 0.2 m/s, 0.5 s hold) or 'full' (sim_cell.grasp_trial.TrialParams(): 2 ms step, "
                              "20 cm lift at 0.1 m/s, 1 s hold; about 5x slower)")
-    parser.add_argument("--timestep", type=float, default=None, help="trial time step [s] (overrides the protocol's)")
-    parser.add_argument("--grip-force", type=float, default=None, help="grip force [N] within 10-125 (default 60)")
-    parser.add_argument("--friction", type=float, default=None, help="pad/object friction (default 1.0)")
-    parser.add_argument("--out", type=Path, default=None,
+    parser.add_argument("--timestep", type=arguments.float_in(1e-4, 0.02, " s"), default=None, help="trial time step [s] (overrides the protocol's)")
+    parser.add_argument("--grip-force", type=arguments.grip_force, default=None, help="grip force [N] within 10-125 (default 60)")
+    parser.add_argument("--friction", type=arguments.positive_float, default=None, help="pad/object friction (default 1.0)")
+    parser.add_argument("--out", type=arguments.output_file(), default=None,
                         help="JSONL file: each result is appended, and a rerun skips what it holds")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
 

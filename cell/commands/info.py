@@ -7,11 +7,13 @@ import json
 import math
 from typing import Any
 
+from cell import arguments
+
 HELP = "Print the cell: arms (base poses, home, limits), gripper, cameras, table, workspace."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", default=None, metavar="PATH", help="cell TOML file (default: the shipped cell)")
+    parser.add_argument("--config", default=None, type=arguments.existing_file, metavar="PATH", help="cell TOML file (default: the shipped cell)")
     parser.add_argument("--json", action="store_true", help="print the description as JSON")
 
 

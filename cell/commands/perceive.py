@@ -5,15 +5,17 @@ from __future__ import annotations
 import argparse
 import json
 
+from cell import arguments
+
 HELP = "Register a capture folder (two depth frames) into one object cloud; print what was found."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--frames", required=True, metavar="DIR", help="capture folder (capture.json + per-camera files)")
-    parser.add_argument("--out", default=None, metavar="FILE", help="write the cloud with normals here (.ply)")
-    parser.add_argument("--points", type=int, default=2048, metavar="N", help="points in the cloud (default: 2048)")
-    parser.add_argument("--config", default=None, metavar="TOML", help="cell file (default: the shipped cell)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of RANSAC and sampling (default: 0)")
+    parser.add_argument("--frames", required=True, type=arguments.existing_dir, metavar="DIR", help="capture folder (capture.json + per-camera files)")
+    parser.add_argument("--out", default=None, type=arguments.output_file(".ply"), metavar="FILE", help="write the cloud with normals here (.ply)")
+    parser.add_argument("--points", type=arguments.positive_int, default=2048, metavar="N", help="points in the cloud (default: 2048)")
+    parser.add_argument("--config", default=None, type=arguments.existing_file, metavar="TOML", help="cell file (default: the shipped cell)")
+    parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of RANSAC and sampling (default: 0)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 

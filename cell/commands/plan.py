@@ -5,15 +5,17 @@ from __future__ import annotations
 import argparse
 import json
 
+from cell import arguments
+
 HELP = "Predict bimanual grasps for an object cloud (world frame) and plan the first feasible pick-lift."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--cloud", required=True, metavar="FILE", help="object cloud in the cell frame [m] (.ply, .pcd, .xyz, .npy)")
-    parser.add_argument("--top", type=int, default=50, metavar="K", help="how many ranked pairs the planner may try (default: 50)")
-    parser.add_argument("--checkpoint", default=None, metavar="PATH", help="model checkpoint (default: the shipped one)")
-    parser.add_argument("--cell", default=None, metavar="TOML", help="cell layout file (default: the shipped one)")
-    parser.add_argument("--seed", type=int, default=0, help="planner seed (default: 0)")
+    parser.add_argument("--cloud", required=True, type=arguments.existing_file, metavar="FILE", help="object cloud in the cell frame [m] (.ply, .pcd, .xyz, .npy)")
+    parser.add_argument("--top", type=arguments.positive_int, default=50, metavar="K", help="how many ranked pairs the planner may try (default: 50)")
+    parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, metavar="PATH", help="model checkpoint (default: the shipped one)")
+    parser.add_argument("--cell", default=None, type=arguments.existing_file, metavar="TOML", help="cell layout file (default: the shipped one)")
+    parser.add_argument("--seed", type=arguments.seed, default=0, help="planner seed (default: 0)")
     parser.add_argument("--planner", default="RRTConnect", help="OMPL planner for the transits (default: RRTConnect)")
     parser.add_argument("--no-home", action="store_true", help="stop after the retreat (no transit back to the start)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")

@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from cell import arguments
+
 HELP = "Plan a pick-lift in the simulated cell and write (or --serve) the meshcat preview: cell, cloud, pairs, motion."
 
 
@@ -14,12 +16,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--object", default=DEFAULT_OBJECT, metavar="FAMILY|MESH",
                         help=f"object family or a mesh file (default: {DEFAULT_OBJECT})")
-    parser.add_argument("--seed", type=int, default=0, help="object instance and pose (default: 0)")
+    parser.add_argument("--seed", type=arguments.seed, default=0, help="object instance and pose (default: 0)")
     parser.add_argument("--grasp-source", default="auto", choices=("auto", "model", "analytic"),
                         help="where the pairs come from (default: the model if its checkpoint exists)")
-    parser.add_argument("--checkpoint", default=None, metavar="PATH", help="model checkpoint (default: the shipped one)")
-    parser.add_argument("--top", type=int, default=10, metavar="N", help="pairs to draw (default: 10)")
-    parser.add_argument("--out", default="preview.html", metavar="OUT.html", help="page to write (default: preview.html)")
+    parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, metavar="PATH", help="model checkpoint (default: the shipped one)")
+    parser.add_argument("--top", type=arguments.positive_int, default=10, metavar="N", help="pairs to draw (default: 10)")
+    parser.add_argument("--out", default="preview.html", type=arguments.output_file(".html"), metavar="OUT.html", help="page to write (default: preview.html)")
     parser.add_argument("--serve", action="store_true", help="also show it live in the meshcat server until Ctrl-C")
     parser.add_argument("--json", action="store_true", help="print what was drawn as JSON")
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from cell import arguments
+
 HELP = "Run the pick-lift routine on the real cell from a cell TOML with a [hardware] table; moves only with --execute."
 
 EXAMPLE_HARDWARE = """\
@@ -32,14 +34,14 @@ sync = "subordinate"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", required=True, metavar="CELL.toml", help="cell file with a [hardware] table")
+    parser.add_argument("--config", required=True, type=arguments.existing_file, metavar="CELL.toml", help="cell file with a [hardware] table")
     parser.add_argument("--execute", action="store_true", help="really move the robot (default: plan and preview only)")
-    parser.add_argument("--checkpoint", default=None, metavar="PATH", help="model checkpoint (default: the shipped one)")
-    parser.add_argument("--preview", default="cell_run_preview.html", metavar="OUT.html",
+    parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, metavar="PATH", help="model checkpoint (default: the shipped one)")
+    parser.add_argument("--preview", default="cell_run_preview.html", type=arguments.output_file(".html"), metavar="OUT.html",
                         help="where to write the preview page (default: cell_run_preview.html)")
-    parser.add_argument("--grip-force", type=float, default=None, metavar="N",
+    parser.add_argument("--grip-force", type=arguments.grip_force, default=None, metavar="N",
                         help="grip force [N] (10-125; default: the plan's)")
-    parser.add_argument("--attempts", type=int, default=2, metavar="N",
+    parser.add_argument("--attempts", type=arguments.positive_int, default=2, metavar="N",
                         help="grasps to try when one closes on nothing (default: 2)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 

@@ -6,26 +6,28 @@ import argparse
 import json
 import sys
 
+from cell import arguments
+
 HELP = "Train BiGraspFormer (Hungarian matching, online Bimanual Pair Matcher) on a `cell dataset` folder."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", required=True, metavar="DIR", help="dataset folder written by `cell dataset`")
+    parser.add_argument("--data", required=True, type=arguments.existing_dir, metavar="DIR", help="dataset folder written by `cell dataset`")
     parser.add_argument("--preset", default="small", help="model size: small or paper (default: small)")
-    parser.add_argument("--minutes", type=float, default=30.0, help="training time budget [min] (default: 30)")
-    parser.add_argument("--max-steps", type=int, default=None, help="stop after this many steps (default: no limit)")
-    parser.add_argument("--out", required=True, metavar="CKPT", help="checkpoint to write (rewritten at every validation)")
-    parser.add_argument("--resume", default=None, metavar="CKPT", help="continue from this checkpoint")
-    parser.add_argument("--log-file", default=None, metavar="PATH", help="text log to append to (default: <out>.log)")
-    parser.add_argument("--batch-size", type=int, default=8, help="objects per step (per process under torchrun)")
-    parser.add_argument("--lr", type=float, default=5e-4, help="AdamW learning rate (default: 5e-4, the paper's)")
-    parser.add_argument("--val-every", type=int, default=100, help="validate and checkpoint every N steps")
-    parser.add_argument("--log-every", type=int, default=10, help="log training losses every N steps")
-    parser.add_argument("--bpm-warmup", type=int, default=300, help="steps on annotated pairs before the Bimanual Pair Matcher")
-    parser.add_argument("--target-singles", type=int, default=128, help="target single grasps per sample (paper: 128)")
+    parser.add_argument("--minutes", type=arguments.positive_float, default=30.0, help="training time budget [min] (default: 30)")
+    parser.add_argument("--max-steps", type=arguments.positive_int, default=None, help="stop after this many steps (default: no limit)")
+    parser.add_argument("--out", required=True, type=arguments.output_file(), metavar="CKPT", help="checkpoint to write (rewritten at every validation)")
+    parser.add_argument("--resume", default=None, type=arguments.existing_file, metavar="CKPT", help="continue from this checkpoint")
+    parser.add_argument("--log-file", default=None, type=arguments.output_file(), metavar="PATH", help="text log to append to (default: <out>.log)")
+    parser.add_argument("--batch-size", type=arguments.positive_int, default=8, help="objects per step (per process under torchrun)")
+    parser.add_argument("--lr", type=arguments.positive_float, default=5e-4, help="AdamW learning rate (default: 5e-4, the paper's)")
+    parser.add_argument("--val-every", type=arguments.positive_int, default=100, help="validate and checkpoint every N steps")
+    parser.add_argument("--log-every", type=arguments.positive_int, default=10, help="log training losses every N steps")
+    parser.add_argument("--bpm-warmup", type=arguments.non_negative_int, default=300, help="steps on annotated pairs before the Bimanual Pair Matcher")
+    parser.add_argument("--target-singles", type=arguments.positive_int, default=128, help="target single grasps per sample (paper: 128)")
     parser.add_argument("--no-bpm", action="store_true", help="train the generator on annotated pairs only")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument("--seed", type=arguments.seed, default=0)
+    parser.add_argument("--threads", type=arguments.positive_int, default=None, help="torch CPU threads (default: torch's choice)")
     parser.add_argument("--device", default=None, help="cpu or cuda (default: cuda when available)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
@@ -35,11 +37,14 @@ def run(args: argparse.Namespace) -> int:
 
     import torch
 
+    from grasping.dataset import DatasetIndex
+    from grasping.errors import DatasetError
     from grasping.model import get_preset
     from grasping.train import TrainConfig, train
     from grasping.train.dataset_objects import load_training_objects
 
     get_preset(args.preset)  # fail early on an unknown preset
+    n_listed = len(DatasetIndex(args.data).require("train"))  # an empty folder fails here, before any work
     if args.threads:
         torch.set_num_threads(args.threads)
     config = TrainConfig(
@@ -57,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
     )
     train_objects = load_training_objects(args.data, "train", progress=not args.json)
     val_objects = load_training_objects(args.data, "val", progress=not args.json)
+    if not train_objects:
+        raise DatasetError(f"none of the {n_listed} train objects in {args.data!r} has grasp labels and a cloud")
     out = Path(args.out)
     log_path = Path(args.log_file) if args.log_file else out.with_suffix(".log")
     result = train(

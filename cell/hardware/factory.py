@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import math
+import typing
 from typing import Any
 
 from cell.errors import HardwareConfigError
@@ -76,13 +78,34 @@ def _config_from_table(family: str, table: dict[str, tuple[str, str, str]], wher
     if unknown:
         raise HardwareConfigError(f"unknown key(s) {sorted(unknown)} in {where}. Allowed keys: {sorted(settable)}")
     values: dict[str, Any] = {}
+    hints = typing.get_type_hints(config_cls)
     for key, value in raw.items():
-        values[key] = tuple(value) if isinstance(value, list) else value
+        values[key] = _typed(f"{where}.{key}", hints.get(key), value)
     values.update({k: v for k, v in extra.items() if k in fields})  # e.g. a sim world only for sim devices
     try:
         return config_cls(**values)
     except (TypeError, ValueError) as error:
         raise HardwareConfigError(f"{where}: {error}") from None
+
+
+def _typed(where: str, hint: Any, value: Any) -> Any:
+    """`value` from TOML checked against a config field's plain type (str, int, float, bool).
+
+    An int where a float is wanted is converted; other hints (tuples, Any) pass as they
+    are, lists as tuples. A wrong type is a `HardwareConfigError` naming the key.
+    """
+    if isinstance(value, list):
+        return tuple(value)
+    if hint is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        if not math.isfinite(value):
+            raise HardwareConfigError(f"{where} must be a finite number, got {value!r}")
+        return float(value)
+    if hint in (str, int, bool, float) and type(value) is not hint:
+        raise HardwareConfigError(f"{where} must be {_TYPE_WORDS[hint]}, got {value!r} ({type(value).__name__})")
+    return value
+
+
+_TYPE_WORDS = {str: "a string", int: "an integer", bool: "true or false", float: "a number"}
 
 
 def arm_config_from_table(where: str, raw: dict[str, Any], **extra: Any) -> ArmDeviceConfig:
