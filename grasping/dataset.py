@@ -30,7 +30,12 @@ one to the other (`ObjectRecord.pairs_in_world`). Qualities are DA2's three metr
 `grasping.quality` defines them, each in [0, 1].
 
 Files are written under a temporary name and renamed when complete, so a file that exists
-is whole (generation resumes by skipping them).
+was whole when written; a resumed generation still checks each one (`check_object_file`):
+a crash or a full disk can leave a short file behind.
+
+A dataset folder holds the object files, DIR/splits.json (the train / val / test split)
+and, when `cell dataset` made it, DIR/dataset.json: the settings it was made with
+(`sim_cell.dataset_settings`), so that a resume with other settings is refused.
 """
 
 from __future__ import annotations
@@ -54,6 +59,13 @@ FORMAT_VERSION = 1
 QUALITY_KEYS = ("Force_closure", "Dexterity", "Torque_optimization")
 SPLITS = ("train", "val", "test")
 SPLITS_FILE = "splits.json"
+SETTINGS_FILE = "dataset.json"
+DA2_KEYS = ("grasps/transforms", "object/file", "object/scale") + tuple(f"grasps/qualities/{k}" for k in QUALITY_KEYS)
+# What a file made by `cell dataset` holds at least: DA2's keys, what training reads, the seed.
+GENERATED_KEYS = DA2_KEYS + (
+    "grasps/widths", "grasps/indices", "object/vertices", "object/faces", "object/com", "object/T_world_object",
+    "object/seed", "single/poses", "single/widths", "cloud/points", "cloud/camera",
+)  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)
@@ -229,7 +241,7 @@ def read_object_file(path: str | Path) -> ObjectRecord:
     except OSError as error:
         raise DatasetError(f"cannot open {str(path)!r} as HDF5: {error}") from error
     with f:
-        required = ["grasps/transforms", "object/file", "object/scale"] + [f"grasps/qualities/{k}" for k in QUALITY_KEYS]
+        required = list(DA2_KEYS)
         missing = [key for key in required if key not in f]
         if missing:
             raise DatasetError(f"{str(path)!r} lacks the DA2 key(s) {missing}; a dataset file needs {required}")
@@ -275,6 +287,51 @@ def read_object_file(path: str | Path) -> ObjectRecord:
         )
 
 
+def check_object_file(path: str | Path, required: tuple[str, ...] = GENERATED_KEYS, seed: int | None = None) -> None:
+    """Refuse (`DatasetError`, naming the problem) an object file that is not whole and ours.
+
+    It must open as HDF5, carry this format's name and version, hold every `required` key,
+    read back every dataset in full (a short or damaged file fails here), and have been
+    made with `seed` when one is given.
+    """
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            if _text(f.attrs.get("format", "")) != FORMAT_NAME or int(f.attrs.get("version", -1)) != FORMAT_VERSION:
+                raise DatasetError(
+                    f"{str(path)!r} is not a {FORMAT_NAME!r} file of version {FORMAT_VERSION} "
+                    f"(format {f.attrs.get('format')!r}, version {f.attrs.get('version')!r})"
+                )
+            missing = [key for key in required if key not in f]
+            if missing:
+                raise DatasetError(f"{str(path)!r} lacks {missing}")
+            f.visititems(lambda name, item: item[()] if isinstance(item, h5py.Dataset) else None)
+            if seed is not None and int(np.asarray(f["object/seed"][()])) != int(seed):
+                raise DatasetError(f"{str(path)!r} was made with seed {int(np.asarray(f['object/seed'][()]))}, not {seed}")
+    except DatasetError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as error:
+        raise DatasetError(f"{str(path)!r} cannot be read in full (truncated or damaged?): {error}") from None
+
+
+def write_json_atomically(path: str | Path, content: object) -> Path:
+    """Write `content` as JSON to `path` under a temporary name, then rename it into place."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(content, indent=1))
+    os.replace(tmp, path)
+    return path
+
+
+def read_json_file(path: str | Path) -> object:
+    """The JSON content of `path`; `DatasetError` if it cannot be read."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise DatasetError(f"{str(path)!r} is not readable JSON: {error}") from None
+
+
 def split_objects(names: list[str], seed: int, fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)) -> dict[str, list[str]]:
     """Split object names into train / val / test by object (seeded, sorted within a split)."""
     names = sorted(names)
@@ -293,10 +350,7 @@ def write_splits(root: str | Path, splits: dict[str, list[str]], extra: dict | N
     path = Path(root) / SPLITS_FILE
     content = {split: list(splits.get(split, [])) for split in SPLITS}
     content.update(extra or {})
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(content, indent=1))
-    os.replace(tmp, path)
-    return path
+    return write_json_atomically(path, content)
 
 
 class DatasetIndex:
@@ -311,10 +365,7 @@ class DatasetIndex:
             raise DatasetError(f"dataset folder {str(self.root)!r} does not exist")
         splits_path = self.root / SPLITS_FILE
         if splits_path.is_file():
-            try:
-                content = json.loads(splits_path.read_text())
-            except (UnicodeDecodeError, json.JSONDecodeError) as error:
-                raise DatasetError(f"{str(splits_path)!r} is not valid JSON: {error}") from None
+            content = read_json_file(splits_path)
             if not isinstance(content, dict) or not all(isinstance(content.get(s, []), list) for s in SPLITS):
                 raise DatasetError(f"{str(splits_path)!r} must hold {{\"train\": [file names], \"val\": [...], \"test\": [...]}}")
             self.splits = {split: [str(n) for n in content.get(split, [])] for split in SPLITS}

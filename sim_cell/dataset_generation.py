@@ -20,8 +20,11 @@ so a file does not depend on the number of workers or on which objects were done
    removed, and DA2 scores of `dense_partners` random partners per graspable point.
 
 Files are DIR/object_00000.h5 ... (format in `grasping.dataset`), each written under a
-temporary name and renamed when complete; a rerun skips existing files, so an interrupted
-run resumes. DIR/splits.json splits the objects into train / val / test.
+temporary name and renamed when complete. DIR/dataset.json, written before any object,
+records the settings (`sim_cell.dataset_settings`); a rerun with the same settings
+resumes: it checks every existing file in full, keeps the whole ones and redoes the
+rest; a rerun with other settings is refused. DIR/splits.json splits the objects that
+really are there into train / val / test.
 """
 
 from __future__ import annotations
@@ -30,18 +33,27 @@ import multiprocessing
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from grasping.dataset import DenseRecord, ObjectRecord, split_objects, write_object_file, write_splits
+from grasping.dataset import (
+    DenseRecord,
+    ObjectRecord,
+    check_object_file,
+    split_objects,
+    write_object_file,
+    write_splits,
+)
 from grasping.dense_labels import DEFAULT_ROTATIONS, label_points, sample_label_pairs
+from grasping.errors import DatasetError
 from grasping.gripper_collision import ObjectCollisionModel, gripper_boxes
 from grasping.pair_matcher import DEFAULT_MIN_DISTANCE, BimanualPairMatcher, GraspContacts, PairScores
 from grasping.quality import DEFAULT_FRICTION
 from grasping.sampler import AntipodalGrasps, sample_antipodal
+from sim_cell.dataset_settings import check_resume, dataset_settings, write_settings
 from sim_cell.errors import SimCellError
 
 if TYPE_CHECKING:
@@ -100,6 +112,7 @@ class DatasetSummary:
     seconds: float
     seconds_per_object: float
     splits: dict[str, int]
+    redone: list[str] = field(default_factory=list)  # existing files that were not whole, and why
 
 
 def object_file_name(index: int) -> str:
@@ -310,12 +323,18 @@ def generate_dataset(
     if workers < 1:
         raise DatasetGenerationError(f"workers must be >= 1, got {workers}")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise DatasetGenerationError(f"output {str(out)!r} is a file, not a folder")
     mesh_paths = find_meshes(mesh_dir) if mesh_dir is not None else None
-    for stale in out.glob("*.h5.tmp"):  # left by an interrupted run
+    settings = dataset_settings(seed, n_objects, mesh_dir, mesh_paths, config)
+    check_resume(out, settings, len(list(out.glob("*.h5"))) if out.is_dir() else 0)
+    out.mkdir(parents=True, exist_ok=True)
+    write_settings(out, settings)  # first: every object file in the folder is made with these
+    for stale in [*out.glob("*.h5.tmp"), *out.glob("*.json.tmp")]:  # left by an interrupted run
         stale.unlink()
     names = [object_file_name(i) for i in range(n_objects)]
-    pending = [i for i in range(n_objects) if not (out / names[i]).is_file()]
+    redone = _damaged_files(out, names, int(seed), progress)
+    pending = [i for i in range(n_objects) if not (out / names[i]).is_file() or names[i] in redone]
     start = time.perf_counter()
     tasks = [(i, int(seed), str(out), mesh_paths, config) for i in pending]
     results: list[ObjectResult] = []
@@ -333,10 +352,12 @@ def generate_dataset(
     bar.close()
     elapsed = time.perf_counter() - start
     failed = [f"{r.file}: {r.error}" for r in sorted(results, key=lambda r: r.index) if r.error]
-    done = [n for n in names if (out / n).is_file()]
-    splits = split_objects(done, int(seed))
-    write_splits(out, splits, {"seed": int(seed), "n_objects": int(n_objects), "config": asdict(config)})
     written = [r for r in results if not r.error]
+    done_now = {r.file for r in written}
+    waiting = set(pending)
+    done = [n for i, n in enumerate(names) if n in done_now or i not in waiting]  # whole files only
+    splits = split_objects(done, int(seed))
+    write_splits(out, splits, {"seed": int(seed), "n_objects": int(n_objects), "config": settings["config"]})
     per_object = float(np.mean([r.seconds for r in written])) if written else 0.0
     return DatasetSummary(
         out=str(out),
@@ -347,4 +368,19 @@ def generate_dataset(
         seconds=elapsed,
         seconds_per_object=per_object,
         splits={k: len(v) for k, v in splits.items()},
+        redone=[f"{name}: {why}" for name, why in sorted(redone.items())],
     )
+
+
+def _damaged_files(out: Path, names: list[str], seed: int, progress: bool) -> dict[str, str]:
+    """{file name: what is wrong} for each existing object file that is not whole (`check_object_file`)."""
+    from tqdm import tqdm
+
+    existing = [name for name in names if (out / name).is_file()]
+    damaged = {}
+    for name in tqdm(existing, desc="checking", unit="obj", file=sys.stderr, disable=not progress or not existing):
+        try:
+            check_object_file(out / name, seed=seed)
+        except DatasetError as error:
+            damaged[name] = str(error)
+    return damaged

@@ -53,6 +53,8 @@ def run(args: argparse.Namespace) -> int:
             f"{len(summary.failed)} failed, {summary.seconds:.1f} s ({summary.seconds_per_object:.2f} s per object "
             f"in one process); splits {summary.splits}"
         )
+        for line in summary.redone:
+            print(f"  redone {line}", file=sys.stderr)
         for line in summary.failed:
             print(f"  failed {line}", file=sys.stderr)
     return 1 if summary.failed else 0
