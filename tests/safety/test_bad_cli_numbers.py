@@ -109,8 +109,8 @@ def test_an_int_gripper_host_is_refused_before_connecting(files, monkeypatch, ca
         text += f'[hardware.arms.{side}]\nkind = "ur_rtde"\nhost = "{host}"\n'
     text += '[hardware.grippers.left]\nkind = "robotiq_socket"\nhost = 5\n'
     text += '[hardware.grippers.right]\nkind = "robotiq_socket"\nhost = "192.0.2.2"\n'
-    for camera in ("kinect_left", "kinect_right"):
-        text += f'[hardware.cameras.{camera}]\nkind = "recorded"\nfolder = "{files["FRAMES"]}"\n'
+    for camera, sync in (("kinect_left", "master"), ("kinect_right", "subordinate")):
+        text += f'[hardware.cameras.{camera}]\nkind = "azure_kinect"\ndevice_id = {int(sync != "master")}\nsync = "{sync}"\n'
     Path(files["CELL"]).write_text(text)
     assert main(["run", "--config", files["CELL"], "--preview", files["OUT"] + ".html"]) == 2
     err = capsys.readouterr().err

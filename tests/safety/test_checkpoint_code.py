@@ -90,8 +90,8 @@ def test_cell_run_refuses_a_hostile_checkpoint_before_connecting(hostile_checkpo
     for side, host in (("left", "192.0.2.1"), ("right", "192.0.2.2")):
         text += f'[hardware.arms.{side}]\nkind = "ur_rtde"\nhost = "{host}"\n'
         text += f'[hardware.grippers.{side}]\nkind = "robotiq_socket"\nhost = "{host}"\n'
-    for camera in ("kinect_left", "kinect_right"):
-        text += f'[hardware.cameras.{camera}]\nkind = "recorded"\nfolder = "{tmp_path / "capture"}"\n'
+    for camera, sync in (("kinect_left", "master"), ("kinect_right", "subordinate")):
+        text += f'[hardware.cameras.{camera}]\nkind = "azure_kinect"\ndevice_id = {int(sync != "master")}\nsync = "{sync}"\n'
     config = tmp_path / "cell.toml"
     config.write_text(text)
     preview = tmp_path / "preview.html"
