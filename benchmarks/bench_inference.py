@@ -1,12 +1,14 @@
 """BiGraspFormer inference latency: median over repeated runs, 2048-point clouds.
 
 Prints, for each preset and device (CPU at 1 and 2 threads; CUDA when available), the
-median and the 10th/90th percentile of the wall time of `GraspPredictor.predict_arrays`
-(input checks, subsampling, normalisation, network, outputs back to the caller's frame)
-and of the bare network forward. Goals: small < 60 ms and paper < 1 s on the 2-core CPU,
-paper < 20 ms on an H100.
+median and the 10th/90th percentile of the wall time of
+`GraspPredictor.predict_candidates(cloud, 512)` (input checks, subsampling,
+normalisation, network, choosing and ranking 512 pairs, poses back in the caller's
+frame) and of the bare network forward. Goals: small < 60 ms and paper < 1 s on the
+2-core CPU, paper < 20 ms on an H100. The cell's whole predict stage (with the reach
+filter) is timed by benchmarks/bench_cell_latency.py.
 
-    .venv/bin/python benchmarks/bench_inference.py [--presets small paper] [--runs 20] [--json]
+    .venv/bin/python benchmarks/bench_inference.py [--presets small large paper] [--runs 20] [--json]
 """
 
 from __future__ import annotations
@@ -59,7 +61,7 @@ def bench(preset: str, device: str, threads: int | None, runs: int, n_points: in
     def forward():
         model(x)
 
-    wrapper = _time(lambda: predictor.predict_arrays(cloud), runs, sync)
+    wrapper = _time(lambda: predictor.predict_candidates(cloud, 512), runs, sync)
     network = _time(forward, runs, sync)
     return {
         "preset": preset,
@@ -78,9 +80,9 @@ def bench(preset: str, device: str, threads: int | None, runs: int, n_points: in
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--presets", nargs="+", default=["small", "paper"], choices=sorted(PRESETS))
+    parser.add_argument("--presets", nargs="+", default=["small", "large", "paper"], choices=sorted(PRESETS))
     parser.add_argument("--runs", type=int, default=20)
-    parser.add_argument("--paper-runs", type=int, default=5, help="runs for the paper preset on the CPU")
+    parser.add_argument("--paper-runs", type=int, default=5, help="runs for the paper-sized presets on the CPU")
     parser.add_argument("--points", type=int, default=2048)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--json", action="store_true")
@@ -88,7 +90,7 @@ def main() -> None:
     rows = []
     for preset in args.presets:
         for threads in args.threads:
-            runs = args.paper_runs if preset == "paper" else args.runs
+            runs = args.paper_runs if preset in ("paper", "large") else args.runs
             rows.append(bench(preset, "cpu", threads, runs, args.points))
             if not args.json:
                 print(_line(rows[-1]), flush=True)
@@ -105,7 +107,7 @@ def main() -> None:
 def _line(r: dict) -> str:
     where = f"{r['device']}" + (f" x{r['threads']} threads" if r["threads"] else "")
     return (
-        f"{r['preset']:>5} on {where:<28} params {r['params'] / 1e6:6.2f} M  "
+        f"{r['preset']:>10} on {where:<28} params {r['params'] / 1e6:6.2f} M  "
         f"predict median {r['median_ms']:8.1f} ms (p10 {r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f})  "
         f"network {r['network_median_ms']:8.1f} ms  [{r['input_points']} -> {r['network_points']} points, {r['runs']} runs]"
     )

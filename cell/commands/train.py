@@ -8,12 +8,12 @@ import sys
 
 from cell import arguments
 
-HELP = "Train BiGraspFormer (Hungarian matching, online Bimanual Pair Matcher) on a `cell dataset` folder."
+HELP = "Train BiGraspFormer on `cell dataset` folders (anchored heads: dense targets; paper heads: Hungarian matching)."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", required=True, type=arguments.existing_dir, metavar="DIR", help="dataset folder written by `cell dataset`")
-    parser.add_argument("--preset", default="small", help="model size: small or paper (default: small)")
+    parser.add_argument("--data", required=True, nargs="+", type=arguments.existing_dir, metavar="DIR", help="dataset folder(s) written by `cell dataset`")
+    parser.add_argument("--preset", default="small", help="model preset: small, large, paper or small_detr (default: small)")
     parser.add_argument("--minutes", type=arguments.positive_float, default=30.0, help="training time budget [min] (default: 30)")
     parser.add_argument("--max-steps", type=arguments.positive_int, default=None, help="stop after this many steps (default: no limit)")
     parser.add_argument("--out", required=True, type=arguments.output_file(), metavar="CKPT", help="checkpoint to write (rewritten at every validation)")
@@ -22,6 +22,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=arguments.positive_int, default=8, help="objects per step (per process under torchrun)")
     parser.add_argument("--lr", type=arguments.positive_float, default=5e-4, help="AdamW learning rate (default: 5e-4, the paper's)")
     parser.add_argument("--val-every", type=arguments.positive_int, default=100, help="validate and checkpoint every N steps")
+    parser.add_argument("--warmup", type=arguments.non_negative_int, default=0, metavar="STEPS", help="linear learning-rate warm-up (default: none)")
+    parser.add_argument("--lr-patience", type=arguments.positive_int, default=None, metavar="N", help="halve the learning rate after N validations without improvement (default: never)")
+    parser.add_argument("--min-lr", type=arguments.positive_float, default=1e-5, help="with --lr-patience: the lowest learning rate (default: 1e-5)")
+    parser.add_argument("--until-plateau", action="store_true", help="with --lr-patience: stop when the learning rate would fall below --min-lr")
     parser.add_argument("--log-every", type=arguments.positive_int, default=10, help="log training losses every N steps")
     parser.add_argument("--bpm-warmup", type=arguments.non_negative_int, default=300, help="steps on annotated pairs before the Bimanual Pair Matcher")
     parser.add_argument("--target-singles", type=arguments.positive_int, default=128, help="target single grasps per sample (paper: 128)")
@@ -44,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from grasping.train.dataset_objects import load_training_objects
 
     get_preset(args.preset)  # fail early on an unknown preset
-    n_listed = len(DatasetIndex(args.data).require("train"))  # an empty folder fails here, before any work
+    n_listed = sum(len(DatasetIndex(d).require("train")) for d in args.data)  # an empty folder fails here, before any work
     if args.threads:
         torch.set_num_threads(args.threads)
     config = TrainConfig(
@@ -59,9 +63,14 @@ def run(args: argparse.Namespace) -> int:
         bpm_warmup_steps=args.bpm_warmup,
         n_target_singles=args.target_singles,
         seed=args.seed,
+        warmup_steps=args.warmup,
+        lr_patience=args.lr_patience,
+        min_lr=args.min_lr,
+        stop_on_plateau=args.until_plateau,
     )
-    train_objects = load_training_objects(args.data, "train", progress=not args.json)
-    val_objects = load_training_objects(args.data, "val", progress=not args.json)
+    dense = get_preset(args.preset).head == "anchored"
+    train_objects = load_training_objects(args.data, "train", progress=not args.json, dense=dense)
+    val_objects = load_training_objects(args.data, "val", progress=not args.json, dense=dense)
     if not train_objects:
         raise DatasetError(f"none of the {n_listed} train objects in {args.data!r} has grasp labels and a cloud")
     out = Path(args.out)

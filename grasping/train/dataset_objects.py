@@ -55,6 +55,25 @@ def record_to_training_object(record: ObjectRecord, name: str) -> TrainingObject
     )
 
 
+def compact_for_dense_training(obj: TrainingObject) -> TrainingObject:
+    """The object without what the anchored heads never read (the sparse grasp and pair
+    labels) and with its pair table in compact types: thousands of objects fit in memory."""
+    from dataclasses import replace
+
+    pairs = obj.dense_pairs
+    compact_pairs = pairs._replace(
+        i=pairs.i.astype(np.int32), j=pairs.j.astype(np.int32),
+        force_closure=pairs.force_closure.astype(np.float32), dexterity=pairs.dexterity.astype(np.float32),
+        torque=pairs.torque.astype(np.float32), quality=pairs.quality.astype(np.float32),
+    )  # fmt: skip
+    return replace(
+        obj,
+        single_poses=np.zeros((0, 4, 4)), single_widths=np.zeros(0),
+        pair_poses=np.zeros((0, 2, 4, 4)), pair_widths=np.zeros((0, 2)), pair_quality=np.zeros(0),
+        cloud=obj.cloud.astype(np.float32), dense_pairs=compact_pairs,
+    )  # fmt: skip
+
+
 def load_training_objects(
     roots: str | Path | list[str | Path], split: str, progress: bool = False, dense: bool = False
 ) -> list[TrainingObject]:
@@ -74,6 +93,8 @@ def load_training_objects(
             continue
         if dense and (obj.dense_labels is None or not obj.dense_labels.graspable.any()):
             continue
+        if dense:
+            obj = compact_for_dense_training(obj)
         if not dense and not len(obj.single_poses):
             continue
         objects.append(obj)
