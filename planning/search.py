@@ -39,10 +39,11 @@ from planning.errors import NoFeasiblePairError, PlanningError
 from planning.motion_planner import JointSpacePlanner, MotionPlanningError, densify
 from planning.pick_lift_plan import GripperCommand, PickLiftPlan, Segment
 from planning.planner_options import PlannerOptions
-from planning.timing import JointLimits, TimedPath, concatenate, hold, time_curved_path, time_linear_path
+from planning.timing import TimedPath, concatenate, hold, time_curved_path, time_linear_path
 from robots import robotiq_2f140 as gripper
 from robots import ur5e
 from robots.cell_config import CellConfig
+from robots.joint_limits import JointLimits
 
 ARMS = ("left", "right")
 ASSIGNMENTS = (("first", "second"), ("second", "first"))  # (left takes, right takes)

@@ -29,28 +29,9 @@ from ruckig import InputParameter, Result, Ruckig, Trajectory
 from scipy.interpolate import CubicSpline
 
 from planning.errors import PlanningError
-from robots import ur5e
+from robots.joint_limits import JointLimits
 
 SAMPLE_RATE = 125.0  # [Hz]
-
-
-class JointLimits(NamedTuple):
-    """Per-joint limits for the 12 joints (left then right): [rad/s], [rad/s^2], [rad/s^3]."""
-
-    velocity: np.ndarray
-    acceleration: np.ndarray
-    jerk: np.ndarray
-
-    @staticmethod
-    def ur5e_pair(scale: float = 1.0) -> "JointLimits":
-        """Both arms' UR5e limits, velocity and acceleration scaled by `scale` (0, 1]."""
-        if not 0.0 < scale <= 1.0:
-            raise PlanningError(f"limit scale must be in (0, 1], got {scale!r}")
-        return JointLimits(
-            velocity=np.tile(ur5e.QD_MAX, 2) * scale,
-            acceleration=np.tile(ur5e.QDD_MAX, 2) * scale,
-            jerk=np.tile(ur5e.QDDD_MAX, 2) * scale,
-        )
 
 
 class TimedPath(NamedTuple):
@@ -133,9 +114,9 @@ def time_linear_path(waypoints: np.ndarray, limits: JointLimits, rate: float = S
             continue
         u = np.abs(delta / length)
         nz = u > 1e-12
-        v = float(np.min(limits.velocity[nz] / u[nz]))
-        a = float(np.min(limits.acceleration[nz] / u[nz]))
-        j = float(np.min(limits.jerk[nz] / u[nz]))
+        v = float(np.min(limits.qd_max[nz] / u[nz]))
+        a = float(np.min(limits.qdd_max[nz] / u[nz]))
+        j = float(np.min(limits.qddd_max[nz] / u[nz]))
         t, s, sd, sdd = _scalar_profile(length, v, a, j, dt)
         dirn = delta / length
         pieces.append(TimedPath(t, qa + s[:, None] * dirn, sd[:, None] * dirn, sdd[:, None] * dirn))
@@ -164,12 +145,12 @@ def time_curved_path(
     d2 = np.abs(spline(s_fine, 2)).max(axis=0)
     d3 = np.abs(spline(s_fine, 3)).max(axis=0)
     share = tangential_share
-    v = float(np.min(share * limits.velocity / d1))
+    v = float(np.min(share * limits.qd_max / d1))
     # Centripetal |q''| v^2 within the remaining acceleration; |q'''| v^3 within the jerk.
-    v = min(v, float(np.min(np.sqrt((1 - share) * limits.acceleration / np.maximum(d2, 1e-12)))))
-    v = min(v, float(np.min(np.cbrt((1 - share) * 0.5 * limits.jerk / np.maximum(d3, 1e-12)))))
-    a = float(np.min(share * limits.acceleration / d1))
-    j = float(np.min(share * 0.5 * limits.jerk / d1))
+    v = min(v, float(np.min(np.sqrt((1 - share) * limits.qdd_max / np.maximum(d2, 1e-12)))))
+    v = min(v, float(np.min(np.cbrt((1 - share) * 0.5 * limits.qddd_max / np.maximum(d3, 1e-12)))))
+    a = float(np.min(share * limits.qdd_max / d1))
+    j = float(np.min(share * 0.5 * limits.qddd_max / d1))
     t, s, sd, sdd = _scalar_profile(1.0, v, a, j, 1.0 / rate)
     q = spline(s)
     dq = spline(s, 1)

@@ -6,7 +6,7 @@ from cell.hardware.camera import Camera, CameraDeviceConfig
 from cell.hardware.device import Device
 from cell.hardware.factory import make_arm, make_camera, make_gripper
 from cell.hardware.gripper import Gripper, GripperDeviceConfig, GripResult
-from cell.hardware.safety import ClampedTrajectory, GripCommand, JointLimits, clamp_grip_command, clamp_trajectory
+from cell.hardware.safety import ClampedTrajectory, GripCommand, clamp_grip_command, clamp_trajectory
 from cell.hardware.trajectory import JointTrajectory, min_jerk_trajectory
 
 __all__ = [
@@ -25,7 +25,6 @@ __all__ = [
     "GripResult",
     "Gripper",
     "GripperDeviceConfig",
-    "JointLimits",
     "JointTrajectory",
     "clamp_grip_command",
     "clamp_trajectory",

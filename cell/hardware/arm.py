@@ -9,9 +9,10 @@ import numpy as np
 
 from cell.errors import ArmFaultError
 from cell.hardware.device import Device
-from cell.hardware.safety import ClampedTrajectory, JointLimits, clamp_trajectory
+from cell.hardware.safety import ClampedTrajectory, clamp_trajectory
 from cell.hardware.trajectory import JointTrajectory, min_jerk_trajectory
 from robots import ur5e
+from robots.joint_limits import JointLimits
 
 STOP_REASONS = ("completed", "protective_stop", "stopped", "fault")
 
@@ -75,7 +76,7 @@ class Arm(Device):
     def __init__(self, config: ArmDeviceConfig, limits: JointLimits | None = None) -> None:
         super().__init__(config.name)
         self.config = config
-        self.limits = JointLimits() if limits is None else limits
+        self.limits = JointLimits.ur5e() if limits is None else limits
 
     # -- state ------------------------------------------------------------------------
     @abc.abstractmethod
@@ -147,6 +148,6 @@ class Arm(Device):
         q_goal = ur5e.check_joint_vector(q_goal)
         scale = self.config.home_speed_scale if speed_scale is None else speed_scale
         trajectory = min_jerk_trajectory(
-            self.joint_positions(), q_goal, self.limits.qd_max * scale, ur5e.QDD_MAX * scale
+            self.joint_positions(), q_goal, self.limits.qd_max * scale, self.limits.qdd_max * scale
         )
         return self.execute(trajectory)

@@ -6,22 +6,14 @@ so that a caller (and a test) can see what the hardware was told.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from cell.errors import TrajectoryError
 from cell.hardware.trajectory import JointTrajectory
-from robots import robotiq_2f140, ur5e
-
-
-@dataclass(frozen=True)
-class JointLimits:
-    """Position [rad] and velocity [rad/s] limits of one arm, (6,) each."""
-
-    q_min: np.ndarray = field(default_factory=lambda: ur5e.Q_MIN.copy())
-    q_max: np.ndarray = field(default_factory=lambda: ur5e.Q_MAX.copy())
-    qd_max: np.ndarray = field(default_factory=lambda: ur5e.QD_MAX.copy())
+from robots import robotiq_2f140
+from robots.joint_limits import JointLimits
 
 
 @dataclass(frozen=True)
@@ -48,7 +40,8 @@ def clamp_trajectory(
     limits: JointLimits | None = None,
     max_start_offset: float = 0.05,
 ) -> ClampedTrajectory:
-    """Clamp a trajectory to the joint and velocity limits, starting from `q_current`.
+    """Clamp a trajectory to the joint and velocity limits (one UR5e's when None),
+    starting from `q_current`.
 
     Positions are clipped into [q_min, q_max]; then every step is limited to
     qd_max * dt from the previously *sent* point, so the sent motion never outruns the
@@ -59,7 +52,7 @@ def clamp_trajectory(
         TrajectoryError: the trajectory has the wrong joint count, or its first point is
             more than `max_start_offset` [rad] from `q_current` (it would jump).
     """
-    limits = JointLimits() if limits is None else limits
+    limits = JointLimits.ur5e() if limits is None else limits
     q_current = np.asarray(q_current, dtype=np.float64)
     if trajectory.n_joints != q_current.size:
         raise TrajectoryError(f"trajectory has {trajectory.n_joints} joints, the arm has {q_current.size}")

@@ -8,7 +8,6 @@ import pytest
 from cell.errors import DeviceNotConnectedError, HardwareConfigError, TrajectoryError
 from cell.hardware import (
     Device,
-    JointLimits,
     JointTrajectory,
     clamp_grip_command,
     clamp_trajectory,
@@ -17,6 +16,7 @@ from cell.hardware import (
 )
 from cell.hardware.arm import ArmDeviceConfig
 from robots import ur5e
+from robots.joint_limits import JointLimits
 
 
 def test_trajectory_checks_its_input():
@@ -59,7 +59,7 @@ def test_min_jerk_respects_the_limits():
 
 
 def test_clamp_returns_what_is_sent():
-    limits = JointLimits()
+    limits = JointLimits.ur5e()
     t = np.linspace(0.0, 1.0, 11)
     q = np.zeros((11, 6))
     q[:, 2] = np.linspace(0.0, 3.5, 11)  # elbow past pi, at 3.5 rad/s

@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from planning.timing import JointLimits, concatenate, hold, time_curved_path, time_linear_path
+from planning.timing import concatenate, hold, time_curved_path, time_linear_path
+from robots.joint_limits import JointLimits
 
 LIMITS = JointLimits.ur5e_pair()
 
@@ -11,8 +12,8 @@ def test_linear_path_respects_limits_and_stays_on_the_lines():
     waypoints = np.array([np.zeros(12), np.linspace(0.2, 1.5, 12), np.linspace(-0.5, 0.5, 12)])
     path = time_linear_path(waypoints, LIMITS, rate=125.0)
     assert np.allclose(path.q[0], waypoints[0]) and np.allclose(path.q[-1], waypoints[-1])
-    assert np.all(np.abs(path.qd) <= LIMITS.velocity * (1 + 1e-9))
-    assert np.all(np.abs(path.qdd) <= LIMITS.acceleration * (1 + 1e-9))
+    assert np.all(np.abs(path.qd) <= LIMITS.qd_max * (1 + 1e-9))
+    assert np.all(np.abs(path.qdd) <= LIMITS.qdd_max * (1 + 1e-9))
     assert np.allclose(np.diff(path.t), 1 / 125.0)
     # Every sample lies on one of the two straight pieces.
     d = waypoints[1] - waypoints[0]
@@ -28,8 +29,8 @@ def test_curved_path_keeps_both_arms_on_one_clock_within_limits():
     s = np.linspace(0, 1, 40)[:, None]
     knots = np.hstack([np.sin(2 * s) * np.linspace(0.1, 0.6, 6), -np.sin(2 * s) * np.linspace(0.1, 0.6, 6)])
     path = time_curved_path(knots, LIMITS)
-    assert np.all(np.abs(path.qd) <= LIMITS.velocity)
-    assert np.all(np.abs(path.qdd) <= LIMITS.acceleration)
+    assert np.all(np.abs(path.qd) <= LIMITS.qd_max)
+    assert np.all(np.abs(path.qdd) <= LIMITS.qdd_max)
     # The right arm mirrors the left at every instant: one path parameter for both.
     assert np.allclose(path.q[:, :6], -path.q[:, 6:], atol=1e-12)
     assert np.allclose(path.qd[-1], 0.0) and np.allclose(path.q[-1], knots[-1])
