@@ -5,7 +5,7 @@
     .venv/bin/python benchmarks/bench_planning.py --only ik cartesian planners
 
 Sections:
-- ik: closed-form (8 branches + Newton polish) against Pinocchio's damped-least-squares
+- ik: closed-form (8 branches + Pinocchio polish) against Pinocchio's damped-least-squares
   CLIK from many random seeds, on random reachable tool0 poses: time per pose, how many
   distinct solutions each finds, how often it finds the one the pose came from.
 - cartesian: the analytic per-knot solver against mink (both arms at once, daqp) on a
@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import robots  # noqa: E402
 from planning import NoFeasiblePairError, PlannerOptions, plan_pick_lift  # noqa: E402
 from planning import ik  # noqa: E402
-from robots import ur5e  # noqa: E402
+from robots.arm_kinematics import ur5e_kinematics  # noqa: E402
 
 
 def _load() -> str:
@@ -44,36 +44,11 @@ def _load() -> str:
 
 
 # -- IK ------------------------------------------------------------------------------------
-def pinocchio_clik(model, data, frame_id: int, T_target: np.ndarray, q_seed: np.ndarray,
-                   iterations: int = 100, damping: float = 1e-6, tol: float = 1e-9) -> np.ndarray | None:
-    """Damped least-squares CLIK on the left arm of the cell model; returns q (6,) or None."""
-    import pinocchio as pin
-
-    target = pin.SE3(T_target[:3, :3], T_target[:3, 3])
-    q = np.zeros(model.nq)
-    q[:6] = q_seed
-    for _ in range(iterations):
-        pin.forwardKinematics(model, data, q)
-        current = pin.updateFramePlacement(model, data, frame_id)
-        err = pin.log6(current.actInv(target)).vector
-        if np.linalg.norm(err) < tol:
-            return q[:6].copy()
-        J = pin.computeFrameJacobian(model, data, q, frame_id, pin.LOCAL)[:, :6]
-        dq = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), err)
-        q[:6] += dq
-    return None
-
-
 def bench_ik(n_poses: int = 100, n_seeds: int = 20) -> None:
-    import pinocchio as pin
-
-    cell = robots.load_cell()
-    model, data = cell.pinocchio_model, cell.pinocchio_data
-    frame_id = model.getFrameId("left_tool0")
-    T_world_base = cell.config.arm("left").T_world_base
+    kinematics = ur5e_kinematics()
     rng = np.random.default_rng(0)
     q_true = rng.uniform(-np.pi, np.pi, (n_poses, 6))
-    T_base = ur5e.forward_kinematics_batch(q_true)
+    T_base = kinematics.tool_poses_batch(q_true)
 
     t0 = time.perf_counter()
     batch = ik.solve_batch(T_base)
@@ -90,20 +65,18 @@ def bench_ik(n_poses: int = 100, n_seeds: int = 20) -> None:
     t0 = time.perf_counter()
     n_pin, hit_pin, found_any = [], 0, 0
     for k in range(n_poses):
-        T_world = T_world_base @ T_base[k]
         sols = []
         for _ in range(n_seeds):
-            q = pinocchio_clik(model, data, frame_id, T_world, rng.uniform(-np.pi, np.pi, 6))
-            if q is None:
+            result = kinematics.clik(T_base[k], rng.uniform(-np.pi, np.pi, 6), iterations=100, tolerance=1e-9, damping=1e-3)
+            if result.error >= 1e-9:
                 continue
-            q = ik._wrap(q)
+            q = ik._wrap(result.q)
             if all(np.abs(ik._wrap(q - s)).max() > 1e-4 for s in sols):
                 sols.append(q)
         n_pin.append(len(sols))
         found_any += bool(sols)
         hit_pin += any(np.abs(ik._wrap(s - q_true[k])).max() < 1e-6 for s in sols)
     t_pin = (time.perf_counter() - t0) / n_poses
-    del pin
     print(f"\n== IK ({n_poses} random reachable poses; {_load()})")
     print(f"closed form, batched        {t_batch * 1e6:8.0f} us/pose  branches {batch.valid.sum(1).mean():.2f}/8  max FK error {err_cf:.1e}")
     print(f"closed form, one pose       {t_cf * 1e6:8.0f} us/pose  solutions {np.mean(n_cf):.2f}  original found {hit_cf}/{n_poses}")

@@ -24,7 +24,8 @@ import numpy as np
 from cell.errors import CellError
 from grasping.grasp import BimanualGrasp
 from robots import robotiq_2f140 as gripper
-from robots.collision_shapes import arm_shape_poses, table_box
+from robots.collision_shapes import table_box
+from robots.placed_shapes import arm_shape_poses
 
 ARM_COLOR = 0xB4B8C0
 GRIPPER_COLOR = 0x303030

@@ -7,8 +7,8 @@ A segment is a sequence of tool0 targets for both arms, one per path-parameter k
   each arm on the IK branch it started on and taking the +-2 pi copy nearest the last
   knot. Every knot is reached exactly (FK error < 1e-9), so during the lift the two TCPs'
   relative pose is the grasp's to ~1e-12 m at the knots. Where the closed form jumps
-  (near the wrist singularity it splits wrist 1 / wrist 3 arbitrarily) damped Newton
-  steps from the last knot take over (knots to 1e-6); a jump larger than
+  (near the wrist singularity it splits wrist 1 / wrist 3 arbitrarily) Pinocchio's
+  damped closed-loop IK from the last knot takes over (knots to 1e-6); a jump larger than
   `max_joint_step` that they cannot avoid either rejects the segment.
 - "mink": differential IK over both arms at once on the cell's MuJoCo model
   (`CellModel.mjcf()`): a FrameTask per grasp site, ConfigurationLimit and
@@ -28,6 +28,8 @@ from planning import ik
 from planning.errors import CartesianError
 from robots import robotiq_2f140 as gripper
 from robots import ur5e
+from robots.arm_kinematics import ur5e_kinematics
+from spatial import inverse
 
 
 class CartesianPath(NamedTuple):
@@ -66,7 +68,7 @@ class AnalyticCartesianSolver:
 
     def __init__(self, T_world_base: np.ndarray, max_joint_step: float = 0.25):
         self.T_world_base = np.asarray(T_world_base, float)
-        self.T_base_world = np.linalg.inv(self.T_world_base)
+        self.T_base_world = inverse(self.T_world_base)
         self.max_joint_step = float(max_joint_step)
 
     def solve_arm(self, arm: int, targets: np.ndarray, q0: np.ndarray) -> np.ndarray:
@@ -108,23 +110,18 @@ class AnalyticCartesianSolver:
 
     def _track(self, T_base_tool0: np.ndarray, q0: np.ndarray, damping: float = 1e-3,
                tolerance: float = 1e-6) -> np.ndarray | None:
-        """Damped-least-squares tracking of tool0 targets (K, 4, 4) from q0 (6,); None if it fails.
+        """Damped closed-loop IK along tool0 targets (K, 4, 4) from q0 (6,); None if it fails.
 
         Each knot starts from the last one's solution, so the path stays continuous; a
         knot must reach `tolerance` (twist norm) within the step and joint limits.
         """
+        kinematics = ur5e_kinematics()
         q = np.asarray(q0, float).copy()
         out = np.empty((len(T_base_tool0), 6))
         for k, T in enumerate(T_base_tool0):
-            start = q.copy()
-            for _ in range(8):
-                J, T_now = ik.jacobian_batch(q)
-                e = ik.pose_error(T, T_now)
-                if np.linalg.norm(e) < tolerance * 1e-3:
-                    break
-                q = q + J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), e)
-            err = np.linalg.norm(ik.pose_error(T, ik.fk_batch(q)))
-            if err > tolerance or np.abs(q - start).max() > self.max_joint_step:
+            start = q
+            q, error, _ = kinematics.clik(T, start, iterations=8, tolerance=tolerance * 1e-3, damping=damping)
+            if error > tolerance or np.abs(q - start).max() > self.max_joint_step:
                 return None
             if np.any(q < ur5e.Q_MIN) or np.any(q > ur5e.Q_MAX):
                 return None
@@ -161,7 +158,7 @@ class AnalyticCartesianSolver:
 
 def grasp_poses(T_world_base: np.ndarray, q12: np.ndarray) -> np.ndarray:
     """World grasp-frame poses (2, 4, 4) of both arms at q12 (12,)."""
-    T = ik.fk_batch(np.asarray(q12, float).reshape(2, 6))
+    T = ur5e_kinematics().tool_poses_batch(np.asarray(q12, float).reshape(2, 6))
     return np.asarray(T_world_base, float) @ T @ gripper.T_FLANGE_GRASP
 
 
@@ -177,6 +174,8 @@ class MinkCartesianSolver:
     """
 
     def __init__(self, mjcf: str, dt: float = 0.01, max_iterations: int = 50, tolerance: float = 1e-4):
+        # Imported here: only the benchmark's comparison builds this solver, and the two
+        # cost ~0.3 s to import.
         import mink
         import mujoco
 

@@ -39,11 +39,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from planning.errors import PlanningError
-from planning.ik import link_frames_batch
 from robots import collision_shapes as cs
 from robots import robotiq_2f140 as gripper
 from robots import ur5e
+from robots.arm_kinematics import ur5e_kinematics
 from robots.cell_config import CellConfig
+from robots.placed_shapes import arm_shape_poses
 
 ARMS = ("left", "right")
 _FINGER_BOXES = {"left_finger", "right_finger", "left_knuckle", "right_knuckle"}
@@ -79,7 +80,7 @@ class CollisionReport(NamedTuple):
 class _Shape:
     name: str
     groups: frozenset[str]
-    frame: int  # 0 base, 1..6 DH, 7 grasp
+    frame: int  # 0 base, 1..6 links, 7 grasp
     T_frame_shape: np.ndarray
     obj: fcl.CollisionObject
     geometry: fcl.CollisionGeometry
@@ -132,7 +133,7 @@ def _always_touching_pairs(n_samples: int = 300, seed: int = 0) -> frozenset[tup
     counts: dict[tuple[str, str], int] = {}
     for _ in range(n_samples):
         q = rng.uniform(ur5e.Q_MIN, ur5e.Q_MAX)
-        placed = cs.arm_shape_poses(np.eye(4), q, gripper.MAX_OPENING)
+        placed = arm_shape_poses(np.eye(4), q, gripper.MAX_OPENING)
         for obj, (_, T) in zip(objs, placed):
             _set_pose(obj, T)
         for i in range(len(shapes)):
@@ -347,25 +348,23 @@ class CollisionWorld:
         return {arm: self._links[arm] + self._gripper(arm, widths[i]) for i, arm in enumerate(ARMS)}
 
     def frame_poses(self, q12: np.ndarray) -> dict[str, np.ndarray]:
-        """World poses (8, 4, 4) per arm of frames base, 1..6, grasp for q12 (12,)."""
+        """World poses (8, 4, 4) per arm of frames base, links 1..6, grasp for q12 (12,)."""
         q = np.asarray(q12, float).reshape(2, 6)
-        dh = link_frames_batch(q)  # (2, 6, 4, 4)
+        chain = ur5e_kinematics().chain_poses_batch(q)  # (2, 7, 4, 4): links 1..6, tool0
         out = {}
         for i, arm in enumerate(ARMS):
             Tb = self.T_world_base[arm]
             frames = np.empty((8, 4, 4))
             frames[0] = Tb
-            frames[1:7] = Tb @ dh[i]
-            frames[7] = frames[6] @ gripper.T_FLANGE_GRASP
+            frames[1:7] = Tb @ chain[i, :6]
+            frames[7] = Tb @ chain[i, 6] @ gripper.T_FLANGE_GRASP
             out[arm] = frames
         return out
 
     def tcp_positions(self, Q: np.ndarray) -> np.ndarray:
         """World TCP positions (B, 2, 3) [m] (between the pads) for configurations (B, 12)."""
         Q = np.asarray(Q, float).reshape(-1, 2, 6)
-        from planning.ik import fk_batch
-
-        T = fk_batch(Q)  # (B, 2, 4, 4) in each base
+        T = ur5e_kinematics().tool_poses_batch(Q)  # (B, 2, 4, 4) in each base
         out = np.empty(Q.shape[:2] + (3,))
         for i, arm in enumerate(ARMS):
             out[:, i] = (self.T_world_base[arm] @ T[:, i] @ gripper.T_FLANGE_TCP)[:, :3, 3]
@@ -422,12 +421,12 @@ class CollisionWorld:
         widths = np.asarray(widths, float).reshape(2)
         L = self._layout(widths, allow, arms)
         B = len(Q)
-        dh = link_frames_batch(Q.reshape(B, 2, 6))  # (B, 2, 6, 4, 4)
+        chain = ur5e_kinematics().chain_poses_batch(Q.reshape(B, 2, 6))  # (B, 2, 7, 4, 4): links 1..6, tool0
         frames = np.empty((B, 2, 8, 4, 4))
         bases = np.stack([self.T_world_base[arm] for arm in ARMS])  # (2, 4, 4)
         frames[:, :, 0] = bases
-        frames[:, :, 1:7] = bases[None, :, None] @ dh
-        frames[:, :, 7] = frames[:, :, 6] @ gripper.T_FLANGE_GRASP
+        frames[:, :, 1:8] = bases[None, :, None] @ chain
+        frames[:, :, 7] = frames[:, :, 7] @ gripper.T_FLANGE_GRASP
         T = frames[:, L.arm, L.frame] @ L.T_frame_shape  # (B, S, 4, 4)
         R, t = T[..., :3, :3], T[..., :3, 3]
         p0 = (R @ L.seg0[:, :, None])[..., 0] + t

@@ -13,12 +13,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import fcl
 import numpy as np
+import pinocchio as pin
 
 from robots import collision_shapes, ur5e
 from robots import robotiq_2f140 as gripper
+from robots.arm_kinematics import ur5e_kinematics
 from robots.cell_config import ARM_NAMES, CellConfig, load_cell_config
 from robots.errors import JointVectorError, RobotsError
+from robots.joint_limits import JointLimits
+from robots.mjcf import cell_mjcf
+from robots.placed_shapes import arm_shape_poses
 from robots.urdf import cell_urdf
 
 N_CELL_JOINTS = 2 * ur5e.N_JOINTS
@@ -74,12 +80,17 @@ class CellModel:
         return np.concatenate([self.config.arm(arm).home for arm in ARM_NAMES])
 
     @property
+    def limits(self) -> JointLimits:
+        """Both arms' joint limits (12 joints, left then right)."""
+        return JointLimits.ur5e().tiled(len(ARM_NAMES))
+
+    @property
     def q_min(self) -> np.ndarray:
-        return np.tile(ur5e.Q_MIN, 2)
+        return self.limits.q_min
 
     @property
     def q_max(self) -> np.ndarray:
-        return np.tile(ur5e.Q_MAX, 2)
+        return self.limits.q_max
 
     @staticmethod
     def arm_slice(arm: str) -> slice:
@@ -92,8 +103,6 @@ class CellModel:
     # ------------------------------------------------------------- kinematics
     def frame_pose(self, frame: str, q: np.ndarray) -> np.ndarray:
         """T_world_frame (4, 4) of a Pinocchio frame (e.g. "left_tcp") at cell q (12,)."""
-        import pinocchio as pin
-
         q = check_cell_joint_vector(q)
         model, data = self.pinocchio_model, self.pinocchio_data
         if not model.existFrame(frame):
@@ -106,11 +115,13 @@ class CellModel:
     def tool_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(T_world_left_tool0, T_world_right_tool0), each (4, 4), at cell q (12,).
 
-        Closed form from the DH chain (the same as Pinocchio's to 1e-9; no shared state).
+        Each arm's own kinematics (`robots.arm_kinematics`, one Pinocchio work space per
+        thread), so it shares no state with `frame_pose`.
         """
         q = check_cell_joint_vector(q)
+        kinematics = ur5e_kinematics()
         left, right = (
-            self.config.arm(arm).T_world_base @ ur5e.forward_kinematics(q[self.arm_slice(arm)]) for arm in ARM_NAMES
+            self.config.arm(arm).T_world_base @ kinematics.tool_pose(q[self.arm_slice(arm)]) for arm in ARM_NAMES
         )
         return left, right
 
@@ -124,8 +135,6 @@ class CellModel:
     def table_object(self):
         """The table slab as an `fcl.CollisionObject` (top face at z = 0)."""
         if self._table_object is None:
-            import fcl
-
             half, T = collision_shapes.table_box(self.config)
             self._table_object = fcl.CollisionObject(fcl.Box(*(2 * half)), fcl.Transform(T[:3, :3], T[:3, 3]))
         return self._table_object
@@ -136,7 +145,7 @@ class CellModel:
         T_world_base = self.config.arm(arm).T_world_base
         return [
             PlacedShape(arm, f"{arm}_{shape.name}", shape, T, collision_shapes.to_fcl_object(shape, T))
-            for shape, T in collision_shapes.arm_shape_poses(T_world_base, q_arm, width)
+            for shape, T in arm_shape_poses(T_world_base, q_arm, width)
         ]
 
     def collision_objects(
@@ -160,8 +169,6 @@ class CellModel:
     ) -> list[tuple[str, str]]:
         """Pairs of shapes closer than `margin` [m]: arm-arm and arm-table (not within one
         arm, whose neighbouring links touch by construction). Empty when the cell is free."""
-        import fcl
-
         shapes = self.collision_objects(q, widths)
         left = [s for s in shapes if s.arm == "left"]
         right = [s for s in shapes if s.arm == "right"]
@@ -183,22 +190,16 @@ class CellModel:
     def geometry_model(self):
         """Pinocchio `GeometryModel` of the URDF's collision geometry (capsules as a
         cylinder and two spheres, gripper boxes at full opening, the table)."""
-        import pinocchio as pin
-
         return pin.buildGeomFromUrdfString(self.pinocchio_model, self.urdf, pin.COLLISION)
 
     # ----------------------------------------------------------------- MuJoCo
     def mjcf(self, extra_worldbody_xml: str = "") -> str:
         """MuJoCo XML of the cell; `extra_worldbody_xml` (objects) goes into `<worldbody>`."""
-        from robots.mjcf import cell_mjcf
-
         return cell_mjcf(self.config, extra_worldbody_xml)
 
 
 def build_cell_model(config: CellConfig) -> CellModel:
     """Build every model of the cell `config`."""
-    import pinocchio as pin
-
     text = cell_urdf(config)
     model = pin.buildModelFromXML(text)
     expected = CellModel(config, text, None, None).joint_names

@@ -7,11 +7,15 @@ radius, sized from the UR5e's published link dimensions (shoulder/elbow joints ~
 radius, upper-arm tube ~0.054 m over 0.425 m, forearm ~0.04 m over 0.392 m, wrists
 ~0.045 m) so that it encloses the real link.
 
-Frames (DH, `robots.ur5e.link_frames`): frame i (1..6) moves with joint i; frame 6 is
-`tool0`. In frame 2 the upper arm runs along +x from the elbow (origin) to the shoulder
-(x = 0.425), 0.138 m along the joint axis (the UR5e shoulder offset); in frame 3 the
-forearm runs along +x from the wrist-1 axis (origin) to the elbow (x = 0.392), ~0.007 m
-along the axis (shoulder offset minus the 0.131 m elbow offset).
+Frames: `LINK_CAPSULES` are sized in the arm's DH frames (frame i, 1..6, moves with
+joint i; frame 6 is `tool0`), where the link dimensions read best: in frame 2 the upper
+arm runs along +x from the elbow (origin) to the shoulder (x = 0.425), 0.138 m along the
+joint axis (the UR5e shoulder offset); in frame 3 the forearm runs along +x from the
+wrist-1 axis (origin) to the elbow (x = 0.392), ~0.007 m along the axis (shoulder offset
+minus the 0.131 m elbow offset). An `ArmShape` sits in the frame of the body it moves
+with: `base_link`, link i (the URDF / Pinocchio frame of the link joint i turns,
+`robots.arm_kinematics`; DH frame i is that frame times the DH offset F_{i-1},
+`T_link_dh`) or the grasp frame.
 
 Shape sizes: a capsule's `size` is (radius, length) [m] (length of its cylindrical part,
 along the shape's z axis, centred on its origin; FCL's convention); a box's `size` is its
@@ -29,7 +33,7 @@ from robots import robotiq_2f140 as gripper
 from robots import ur5e
 from robots.errors import RobotsError
 
-Frame = str | int  # "base", a DH frame index 1..6, or "grasp"
+Frame = str | int  # "base", a link / DH frame index 1..6, or "grasp"
 
 
 class CapsuleSpec(NamedTuple):
@@ -67,10 +71,10 @@ COUPLING_NAME = "coupling"
 class ArmShape:
     """One collision shape rigidly attached to a frame of the arm.
 
-    `frame` is "base", a DH frame index 1..6 (`ur5e.link_frames(q)[frame - 1]`) or
-    "grasp" (the gripper's grasp frame). `size`: capsule (radius, length) [m]; box half
-    extents (3,) [m]. `T_frame_shape`: the shape's pose in that frame (4, 4); a capsule's
-    axis is the shape's z.
+    `frame` is "base" (`base_link`), a link index 1..6 (the link joint i moves,
+    `ArmKinematics.chain_poses(q)[frame - 1]`) or "grasp" (the gripper's grasp frame).
+    `size`: capsule (radius, length) [m]; box half extents (3,) [m]. `T_frame_shape`: the
+    shape's pose in that frame (4, 4); a capsule's axis is the shape's z.
     """
 
     name: str
@@ -95,14 +99,24 @@ def segment_pose(p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
     return T
 
 
+def T_link_dh(i: int) -> np.ndarray:
+    """DH frame i (1..6) in the frame of link i (4, 4): the fixed DH offset F_{i-1}."""
+    if i not in range(1, ur5e.N_JOINTS + 1):
+        raise RobotsError(f"DH frame {i!r} is not one of 1..{ur5e.N_JOINTS}")
+    return ur5e.DH.offset(i - 1)
+
+
 def _capsule_shape(spec: CapsuleSpec) -> ArmShape:
     length = float(np.linalg.norm(np.subtract(spec.p1, spec.p0)))
+    T_frame_capsule = segment_pose(np.array(spec.p0), np.array(spec.p1))
+    if isinstance(spec.frame, int):  # sized in DH frame i, attached to link i
+        T_frame_capsule = T_link_dh(spec.frame) @ T_frame_capsule
     return ArmShape(
         name=spec.name,
         frame=spec.frame,
         kind="capsule",
         size=np.array([spec.radius, length]),
-        T_frame_shape=segment_pose(np.array(spec.p0), np.array(spec.p1)),
+        T_frame_shape=T_frame_capsule,
     )
 
 
@@ -133,30 +147,6 @@ def gripper_collision_shapes(width: float) -> list[ArmShape]:
         ArmShape(name=box.name, frame="grasp", kind="box", size=box.half_extents.copy(), T_frame_shape=box.T_grasp_box)
         for box in gripper_boxes(width)
     ]
-
-
-def frame_poses(T_world_base: np.ndarray, q: np.ndarray) -> dict[Frame, np.ndarray]:
-    """World poses (4, 4) of the frames shapes attach to: "base", 1..6 and "grasp"."""
-    frames = ur5e.link_frames(q)  # (6, 4, 4), checks q
-    T_world_base = np.asarray(T_world_base, dtype=np.float64)
-    poses: dict[Frame, np.ndarray] = {"base": T_world_base}
-    for i in range(ur5e.N_JOINTS):
-        poses[i + 1] = T_world_base @ frames[i]
-    poses["grasp"] = poses[6] @ gripper.T_FLANGE_GRASP
-    return poses
-
-
-def arm_shape_poses(T_world_base: np.ndarray, q: np.ndarray, width: float) -> list[tuple[ArmShape, np.ndarray]]:
-    """Every shape of one arm and its gripper with its world pose T_world_shape (4, 4).
-
-    Args:
-        T_world_base: the arm's base pose in the cell (4, 4).
-        q: joint angles [rad], (6,).
-        width: gripper opening [m], 0-0.14.
-    """
-    poses = frame_poses(T_world_base, q)
-    shapes = arm_collision_shapes() + gripper_collision_shapes(width)
-    return [(shape, poses[shape.frame] @ shape.T_frame_shape) for shape in shapes]
 
 
 def to_fcl_geometry(shape: ArmShape):

@@ -1,6 +1,6 @@
 """MJCF (MuJoCo XML) of the dual-arm cell, built from the same constants as the URDF.
 
-Bodies follow the URDF's links exactly (`urdf.dh_offset` as each joint's body pose, hinge
+Bodies follow the URDF's links exactly (`ur5e.DH.offset` as each joint's body pose, hinge
 about z), so MuJoCo body poses equal Pinocchio's frames; the capsules are
 `collision_shapes.LINK_CAPSULES` (`fromto` in each body's frame).
 
@@ -42,7 +42,7 @@ from robots import collision_shapes, ur5e
 from robots import robotiq_2f140 as gripper
 from robots.cell_config import CellConfig
 from robots.errors import GripperForceError, RobotsError
-from robots.urdf import GRIPPER_LINK, dh_offset, gripper_inertia, link_inertia, shape_frame_to_link
+from robots.urdf import GRIPPER_LINK, gripper_inertia, link_inertia, shape_frame_to_link
 
 TIMESTEP = 0.002  # [s]
 ARM_KP = np.array([5000.0, 5000.0, 5000.0, 1500.0, 1500.0, 1500.0])  # [N m / rad]
@@ -190,7 +190,7 @@ def _arm(worldbody: ET.Element, prefix: str, T_world_base: np.ndarray) -> None:
     _capsule_geoms(body, p, "base_link")
     for i in range(ur5e.N_JOINTS):
         link_name = ur5e.LINK_NAMES[i]
-        T_joint = np.eye(4) if i == 0 else dh_offset(i - 1)
+        T_joint = np.eye(4) if i == 0 else ur5e.DH.offset(i - 1)
         body = ET.SubElement(body, "body", name=f"{p}{link_name}", gravcomp="1", **_pose_attrs(T_joint))
         _inertial(body, *link_inertia(i + 1))
         ET.SubElement(
@@ -203,7 +203,7 @@ def _arm(worldbody: ET.Element, prefix: str, T_world_base: np.ndarray) -> None:
             **{"class": "arm"},
         )
         _capsule_geoms(body, p, link_name)
-    T_link_tool0 = dh_offset(ur5e.N_JOINTS - 1)
+    T_link_tool0 = ur5e.DH.offset(ur5e.N_JOINTS - 1)
     ET.SubElement(body, "site", name=f"{p}tool0", size="0.005", **_pose_attrs(T_link_tool0))
     flange = ET.SubElement(body, "body", name=f"{p}tool0", **_pose_attrs(T_link_tool0))
     _gripper(flange, p)

@@ -1,12 +1,16 @@
-"""Universal Robots UR5e: kinematic constants, limits and forward kinematics.
+"""Universal Robots UR5e: kinematic constants and limits.
 
 The kinematic constants are Universal Robots' published DH parameters for the UR5e
-(standard DH convention). `forward_kinematics` is exactly that DH chain: it returns
-the pose of `tool0` (the tool flange) in the arm's `base_link` frame, the same frame
-the controller reports TCP poses in when the TCP offset is zero.
+(standard DH convention). They are the one source of the arm's kinematics: the URDF
+(`robots.urdf`) turns them into joint origins, Pinocchio's model of that URDF
+(`robots.arm_kinematics`) computes every pose and Jacobian, and the closed-form IK
+(`planning.ik`) is derived from them. `tool0` (the tool flange) in the arm's
+`base_link` is the frame the controller reports TCP poses in when the TCP offset is zero.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
@@ -37,6 +41,37 @@ N_JOINTS = 6
 DH_D = np.array([0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996])
 DH_A = np.array([0.0, -0.425, -0.3922, 0.0, 0.0, 0.0])
 DH_ALPHA = np.array([np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0])
+
+
+class DHParameters(NamedTuple):
+    """A standard DH table of a six-joint arm: d [m], a [m], alpha [rad], (6,) each.
+
+    Step i (0-based) is Rot_z(q_i) Trans_z(d_i) Trans_x(a_i) Rot_x(alpha_i).
+    """
+
+    d: np.ndarray
+    a: np.ndarray
+    alpha: np.ndarray
+
+    def transform(self, i: int, theta: np.ndarray | float) -> np.ndarray:
+        """DH step i at joint angles theta (...,) [rad] -> (..., 4, 4)."""
+        theta = np.asarray(theta, dtype=np.float64)
+        ct, st = np.cos(theta), np.sin(theta)
+        ca, sa = np.cos(self.alpha[i]), np.sin(self.alpha[i])
+        T = np.zeros(theta.shape + (4, 4))
+        T[..., 0, 0], T[..., 0, 1], T[..., 0, 2], T[..., 0, 3] = ct, -st * ca, st * sa, self.a[i] * ct
+        T[..., 1, 0], T[..., 1, 1], T[..., 1, 2], T[..., 1, 3] = st, ct * ca, -ct * sa, self.a[i] * st
+        T[..., 2, 1], T[..., 2, 2], T[..., 2, 3] = sa, ca, self.d[i]
+        T[..., 3, 3] = 1.0
+        return T
+
+    def offset(self, i: int) -> np.ndarray:
+        """F_i (4, 4): the fixed part of step i, Trans_z(d_i) Trans_x(a_i) Rot_x(alpha_i)."""
+        return self.transform(i, 0.0)
+
+
+DH = DHParameters(d=DH_D, a=DH_A, alpha=DH_ALPHA)
+"""The UR5e's DH table."""
 
 # Joint position limits [rad]: +-2pi on every joint; the elbow is limited to +-pi
 # (its cable routing and self-collision make the rest unusable).
@@ -73,20 +108,6 @@ PAYLOAD_MAX = 5.0  # [kg]
 REACH = 0.85  # [m], datasheet reach from the shoulder axis
 
 
-def dh_transform(d: float, theta: float, a: float, alpha: float) -> np.ndarray:
-    """One standard DH link transform: Rot_z(theta) Trans_z(d) Trans_x(a) Rot_x(alpha)."""
-    ct, st = np.cos(theta), np.sin(theta)
-    ca, sa = np.cos(alpha), np.sin(alpha)
-    return np.array(
-        [
-            [ct, -st * ca, st * sa, a * ct],
-            [st, ct * ca, -ct * sa, a * st],
-            [0.0, sa, ca, d],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    )
-
-
 def check_joint_vector(q: np.ndarray) -> np.ndarray:
     """Return q as a float64 (6,) array, raising `JointVectorError` if it is not one."""
     q = np.asarray(q, dtype=np.float64)
@@ -95,42 +116,3 @@ def check_joint_vector(q: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(q)):
         raise JointVectorError(f"joint vector has non-finite values: {q.tolist()}")
     return q
-
-
-def link_frames(q: np.ndarray) -> np.ndarray:
-    """Poses of the six DH frames in `base_link`, (6, 4, 4); the last is `tool0`."""
-    q = check_joint_vector(q)
-    T = np.eye(4)
-    frames = np.empty((N_JOINTS, 4, 4))
-    for i in range(N_JOINTS):
-        T = T @ dh_transform(DH_D[i], q[i], DH_A[i], DH_ALPHA[i])
-        frames[i] = T
-    return frames
-
-
-def forward_kinematics(q: np.ndarray) -> np.ndarray:
-    """T_base_tool0: the pose of the tool flange in the arm's `base_link`, (4, 4).
-
-    Args:
-        q: joint angles [rad], (6,).
-    """
-    return link_frames(q)[-1]
-
-
-def forward_kinematics_batch(q: np.ndarray) -> np.ndarray:
-    """T_base_tool0 for many joint vectors at once: (B, 6) -> (B, 4, 4)."""
-    q = np.asarray(q, dtype=np.float64)
-    if q.ndim != 2 or q.shape[1] != N_JOINTS:
-        raise JointVectorError(f"a batch of UR5e joint vectors has shape (B, 6), got {q.shape}")
-    B = q.shape[0]
-    T = np.broadcast_to(np.eye(4), (B, 4, 4)).copy()
-    for i in range(N_JOINTS):
-        ct, st = np.cos(q[:, i]), np.sin(q[:, i])
-        ca, sa = np.cos(DH_ALPHA[i]), np.sin(DH_ALPHA[i])
-        A = np.zeros((B, 4, 4))
-        A[:, 0, 0], A[:, 0, 1], A[:, 0, 2], A[:, 0, 3] = ct, -st * ca, st * sa, DH_A[i] * ct
-        A[:, 1, 0], A[:, 1, 1], A[:, 1, 2], A[:, 1, 3] = st, ct * ca, -ct * sa, DH_A[i] * st
-        A[:, 2, 1], A[:, 2, 2], A[:, 2, 3] = sa, ca, DH_D[i]
-        A[:, 3, 3] = 1.0
-        T = T @ A
-    return T

@@ -4,7 +4,8 @@ Each standard DH step Rot_z(q_i) Trans_z(d_i) Trans_x(a_i) Rot_x(alpha_i) is spl
 revolute joint i about its z axis and a fixed offset F_i = Trans_z(d_i) Trans_x(a_i)
 Rot_x(alpha_i), which becomes the origin of the next joint (F_6 is the origin of the fixed
 joint to `tool0`). So link i's frame is DH frame i-1 turned by q_i, DH frame i is
-link i's frame times F_i, and `tool0` is exactly `ur5e.forward_kinematics(q)`.
+link i's frame times F_i, and `tool0` is exactly the DH chain's end. Pinocchio's model of
+this URDF is the arm's kinematics (`robots.arm_kinematics`).
 
 Link names follow Universal Robots' description (`base_link`, `shoulder_link`, ...,
 `wrist_3_link`, `tool0`); the gripper adds `gripper_link` (its housing, at the flange),
@@ -39,23 +40,13 @@ def matrix_to_rpy(R: np.ndarray) -> np.ndarray:
     return np.array([np.arctan2(R[2, 1], R[2, 2]), pitch, np.arctan2(R[1, 0], R[0, 0])])
 
 
-def dh_offset(i: int) -> np.ndarray:
-    """F_i (4, 4): the fixed part of DH step i (0-based), Trans_z(d) Trans_x(a) Rot_x(alpha)."""
-    return ur5e.dh_transform(ur5e.DH_D[i], 0.0, ur5e.DH_A[i], ur5e.DH_ALPHA[i])
-
-
-def link_frame_to_dh_frame(i: int) -> np.ndarray:
-    """T_link_dh (4, 4) for link i (1..6): the DH frame i in link i's frame (= F_i)."""
-    return dh_offset(i - 1)
-
-
 def shape_frame_to_link(frame: collision_shapes.Frame) -> tuple[str, np.ndarray]:
-    """The link a shape frame belongs to and the frame's pose in that link."""
+    """The link a capsule's frame (`CapsuleSpec.frame`) belongs to and the frame's pose in it."""
     if frame == "base":
         return "base_link", np.eye(4)
     if frame == "grasp":
         return GRIPPER_LINK, gripper.T_FLANGE_GRASP
-    return ur5e.LINK_NAMES[int(frame) - 1], link_frame_to_dh_frame(int(frame))
+    return ur5e.LINK_NAMES[int(frame) - 1], collision_shapes.T_link_dh(int(frame))
 
 
 def _fmt(values: np.ndarray | tuple[float, ...]) -> str:
@@ -93,10 +84,10 @@ def link_inertia(i: int) -> tuple[float, np.ndarray, np.ndarray]:
     T_dh_capsule = collision_shapes.segment_pose(np.array(spec.p0), np.array(spec.p1))
     length = float(np.linalg.norm(np.subtract(spec.p1, spec.p0))) + spec.radius
     mass = float(ur5e.LINK_MASSES[i - 1])
-    T_link_capsule = link_frame_to_dh_frame(i) @ T_dh_capsule
+    T_link_capsule = collision_shapes.T_link_dh(i) @ T_dh_capsule
     R = T_link_capsule[:3, :3]
     inertia = R @ _cylinder_inertia(mass, spec.radius, length) @ R.T
-    com = (link_frame_to_dh_frame(i) @ np.append(ur5e.LINK_COMS[i - 1], 1.0))[:3]
+    com = (collision_shapes.T_link_dh(i) @ np.append(ur5e.LINK_COMS[i - 1], 1.0))[:3]
     return mass, com, inertia
 
 
@@ -158,7 +149,13 @@ def _joint(robot: ET.Element, name: str, kind: str, parent: str, child: str, T: 
     return joint
 
 
-def add_arm(robot: ET.Element, prefix: str, parent: str | None = None, T_parent_base: np.ndarray | None = None) -> None:
+def add_arm(
+    robot: ET.Element,
+    prefix: str,
+    parent: str | None = None,
+    T_parent_base: np.ndarray | None = None,
+    dh: ur5e.DHParameters = ur5e.DH,
+) -> None:
     """Append one UR5e with its 2F-140 (links and joints named `prefix` + ...) to `robot`.
 
     Args:
@@ -167,6 +164,9 @@ def add_arm(robot: ET.Element, prefix: str, parent: str | None = None, T_parent_
         parent: link to mount the base on (fixed joint `prefix + "base_joint"`); None
             makes `base_link` a root.
         T_parent_base: the base pose in `parent` (4, 4).
+        dh: the DH table the joint origins come from. Another UR's table (a UR5, a UR10)
+            changes the kinematics only, not the UR5e's link shapes and inertias: it is
+            how a test checks this builder against other descriptions of those arms.
     """
     p = prefix
     base = ET.SubElement(robot, "link", name=f"{p}base_link")
@@ -187,7 +187,7 @@ def add_arm(robot: ET.Element, prefix: str, parent: str | None = None, T_parent_
         _inertial(link, *link_inertia(i + 1))
         for spec, T_link_frame in shapes_by_link.get(link_name, []):
             _add_capsule(link, p, spec, T_link_frame)
-        T_joint = np.eye(4) if i == 0 else dh_offset(i - 1)
+        T_joint = np.eye(4) if i == 0 else dh.offset(i - 1)
         joint = _joint(robot, f"{p}{ur5e.JOINT_NAMES[i]}", "revolute", previous, f"{p}{link_name}", T_joint)
         ET.SubElement(joint, "axis", xyz="0 0 1")
         ET.SubElement(
@@ -201,7 +201,7 @@ def add_arm(robot: ET.Element, prefix: str, parent: str | None = None, T_parent_
         previous = f"{p}{link_name}"
 
     ET.SubElement(robot, "link", name=f"{p}tool0")
-    _joint(robot, f"{p}flange_joint", "fixed", previous, f"{p}tool0", dh_offset(ur5e.N_JOINTS - 1))
+    _joint(robot, f"{p}flange_joint", "fixed", previous, f"{p}tool0", dh.offset(ur5e.N_JOINTS - 1))
 
     hand = ET.SubElement(robot, "link", name=f"{p}{GRIPPER_LINK}")
     _inertial(hand, *gripper_inertia())
@@ -218,10 +218,11 @@ def _to_string(robot: ET.Element) -> str:
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
 
 
-def arm_urdf(prefix: str = "", name: str = "ur5e_2f140") -> str:
-    """URDF (text) of one UR5e with its 2F-140, rooted at `prefix + "base_link"`."""
+def arm_urdf(prefix: str = "", name: str = "ur5e_2f140", dh: ur5e.DHParameters = ur5e.DH) -> str:
+    """URDF (text) of one UR5e with its 2F-140, rooted at `prefix + "base_link"` (`dh`:
+    as in `add_arm`)."""
     robot = ET.Element("robot", name=name)
-    add_arm(robot, prefix)
+    add_arm(robot, prefix, dh=dh)
     return _to_string(robot)
 
 

@@ -25,11 +25,12 @@ def describe_cell(config) -> dict[str, Any]:
     """The cell `config` (a `robots.CellConfig`) as plain JSON-ready data."""
     from robots import robotiq_2f140 as gripper
     from robots import ur5e
+    from robots.arm_kinematics import ur5e_kinematics
     from robots.urdf import matrix_to_rpy
 
     arms = []
     for arm in config.arms:
-        T_world_tcp = arm.T_world_base @ ur5e.forward_kinematics(arm.home) @ gripper.T_FLANGE_TCP
+        T_world_tcp = arm.T_world_base @ ur5e_kinematics().tool_pose(arm.home) @ gripper.T_FLANGE_TCP
         arms.append(
             {
                 "name": arm.name,

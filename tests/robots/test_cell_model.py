@@ -4,8 +4,8 @@ import pytest
 
 import robots
 from robots import robotiq_2f140 as gripper
-from robots import ur5e
 from robots.errors import JointVectorError, RobotsError
+from tests.robots.published_dh import dh_fk
 
 
 def test_load_cell_builds_the_contract(cell):
@@ -91,7 +91,8 @@ def test_load_cell_path(tmp_path):
     path.write_text(text.replace("base_xyz = [-0.55, 0.40, 0.0]", "base_xyz = [-0.60, 0.45, 0.0]"))
     model = robots.load_cell(path)
     np.testing.assert_allclose(model.frame_pose("left_base_link", np.zeros(12))[:3, 3], [-0.60, 0.45, 0.0])
-    np.testing.assert_allclose(model.tool_poses(np.zeros(12))[0], model.config.arm("left").T_world_base @ ur5e.forward_kinematics(np.zeros(6)))
+    T_world_base = model.config.arm("left").T_world_base
+    np.testing.assert_allclose(model.tool_poses(np.zeros(12))[0], T_world_base @ dh_fk(np.zeros(6)), atol=1e-12)
 
 
 def test_home_has_no_self_collision(cell):

@@ -6,6 +6,8 @@ from robots import collision_shapes as cs
 from robots import robotiq_2f140 as gripper
 from robots import ur5e
 from robots.errors import GripperWidthError
+from robots.placed_shapes import arm_shape_poses
+from tests.robots.published_dh import dh_fk
 
 
 def _inside_capsule(point: np.ndarray, shape: cs.ArmShape, T_world_shape: np.ndarray) -> bool:
@@ -32,7 +34,7 @@ def test_width_outside_the_stroke_is_an_error(width):
     with pytest.raises(GripperWidthError, match="stroke"):
         cs.gripper_collision_shapes(width)
     with pytest.raises(GripperWidthError):
-        cs.arm_shape_poses(np.eye(4), np.zeros(6), width)
+        arm_shape_poses(np.eye(4), np.zeros(6), width)
 
 
 def test_width_at_the_limits_is_clamped():
@@ -41,7 +43,7 @@ def test_width_at_the_limits_is_clamped():
 
 
 def test_every_shape_builds_an_fcl_geometry():
-    for shape, T in cs.arm_shape_poses(np.eye(4), np.zeros(6), 0.08):
+    for shape, T in arm_shape_poses(np.eye(4), np.zeros(6), 0.08):
         geometry = cs.to_fcl_geometry(shape)
         assert isinstance(geometry, fcl.Capsule if shape.kind == "capsule" else fcl.Box)
         obj = cs.to_fcl_object(shape, T)
@@ -52,8 +54,11 @@ def test_capsules_cover_the_kinematic_chain():
     # The joint centres and points along the upper arm and forearm lie inside the capsules.
     rng = np.random.default_rng(5)
     for q in rng.uniform(-np.pi, np.pi, size=(5, 6)):
-        placed = [(s, T) for s, T in cs.arm_shape_poses(np.eye(4), q, 0.1) if s.kind == "capsule"]
-        frames = ur5e.link_frames(q)
+        placed = [(s, T) for s, T in arm_shape_poses(np.eye(4), q, 0.1) if s.kind == "capsule"]
+        frames = [np.eye(4)]
+        for i in range(6):  # the DH frames, where the link dimensions are published
+            frames.append(frames[-1] @ ur5e.DH.transform(i, q[i]))
+        frames = frames[1:]
         points = [frames[i][:3, 3] for i in range(6)]
         T2, T3 = frames[1], frames[2]
         points += [(T2 @ [x, 0, 0.138, 1])[:3] for x in np.linspace(0, 0.425, 9)]
@@ -72,8 +77,8 @@ def test_published_link_radii():
 
 def test_grasp_frame_shapes_sit_at_the_flange_offset():
     q = np.array([0.1, -1.2, 1.3, -1.0, -1.5, 0.4])
-    placed = {s.name: T for s, T in cs.arm_shape_poses(np.eye(4), q, 0.05)}
-    T_grasp = ur5e.forward_kinematics(q) @ gripper.T_FLANGE_GRASP
+    placed = {s.name: T for s, T in arm_shape_poses(np.eye(4), q, 0.05)}
+    T_grasp = dh_fk(q) @ gripper.T_FLANGE_GRASP
     body = gripper.body_box()
     np.testing.assert_allclose(placed["body"], T_grasp @ body.T_grasp_box, atol=1e-12)
     # The coupling starts at the flange.

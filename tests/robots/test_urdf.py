@@ -2,11 +2,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robots import robotiq_2f140 as gripper
 from robots import collision_shapes, ur5e, urdf
+from robots import robotiq_2f140 as gripper
+from tests.robots.published_dh import dh_fk
 
 
-def test_cell_tool0_through_pinocchio_equals_fk(cell):
+def test_cell_tool0_through_pinocchio_is_the_published_dh_chain(cell):
     model, data = cell.pinocchio_model, cell.pinocchio_data
     rng = np.random.default_rng(3)
     for q in rng.uniform(np.tile(ur5e.Q_MIN, 2), np.tile(ur5e.Q_MAX, 2), size=(20, 12)):
@@ -15,7 +16,7 @@ def test_cell_tool0_through_pinocchio_equals_fk(cell):
         for k, arm in enumerate(("left", "right")):
             T_world_base = cell.config.arm(arm).T_world_base
             q_arm = q[6 * k : 6 * k + 6]
-            T_fk = T_world_base @ ur5e.forward_kinematics(q_arm)
+            T_fk = T_world_base @ dh_fk(q_arm)
             np.testing.assert_allclose(data.oMf[model.getFrameId(f"{arm}_tool0")].homogeneous, T_fk, atol=1e-9)
             np.testing.assert_allclose(
                 data.oMf[model.getFrameId(f"{arm}_grasp")].homogeneous, T_fk @ gripper.T_FLANGE_GRASP, atol=1e-9
@@ -34,12 +35,13 @@ def test_single_arm_urdf_matches_dh_frames():
     q = np.array([0.4, -1.3, 2.0, -0.3, 1.1, -2.5])
     pin.forwardKinematics(model, data, q)
     pin.updateFramePlacements(model, data)
-    np.testing.assert_allclose(data.oMf[model.getFrameId("a_tool0")].homogeneous, ur5e.forward_kinematics(q), atol=1e-9)
+    np.testing.assert_allclose(data.oMf[model.getFrameId("a_tool0")].homogeneous, dh_fk(q), atol=1e-9)
     # Link i's frame is DH frame i-1 turned by q_i; DH frame i is that times F_i.
-    frames = ur5e.link_frames(q)
+    T_dh = np.eye(4)
     for i, link in enumerate(ur5e.LINK_NAMES):
+        T_dh = T_dh @ ur5e.DH.transform(i, q[i])
         T_link = data.oMf[model.getFrameId(f"a_{link}")].homogeneous
-        np.testing.assert_allclose(T_link @ urdf.link_frame_to_dh_frame(i + 1), frames[i], atol=1e-9)
+        np.testing.assert_allclose(T_link @ collision_shapes.T_link_dh(i + 1), T_dh, atol=1e-9)
 
 
 def test_limits_and_masses_in_the_model(cell):
