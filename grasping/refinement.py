@@ -32,6 +32,7 @@ import numpy as np
 from grasping.errors import InvalidCloudError
 from grasping.grasp import BimanualGrasp, Grasp
 from robots import robotiq_2f140 as gripper
+from spatial import yaw_rotation
 
 
 @dataclass(frozen=True)
@@ -56,11 +57,6 @@ class RefinementParams:
     rotation_cost: float = 0.08  # [m/rad]: how much shift one radian of turn is worth
 
 
-def _rotation_z(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def _rotation_y(angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
@@ -72,7 +68,7 @@ def _candidate_frames(pose: np.ndarray, params: RefinementParams) -> tuple[np.nd
     gx, gy = np.meshgrid(steps, steps, indexing="ij")
     offsets = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)  # (G, 3) grasp frame
     R0, t0 = pose[:3, :3], pose[:3, 3]
-    rotations = np.stack([R0 @ _rotation_y(b) @ _rotation_z(a) for b in params.tilts for a in params.rotations])
+    rotations = np.stack([R0 @ _rotation_y(b) @ yaw_rotation(a) for b in params.tilts for a in params.rotations])
     turns = np.array([abs(b) + abs(a) for b in params.tilts for a in params.rotations])
     origins = t0 + offsets @ R0.T  # (G, 3)
     R = np.repeat(rotations[None], len(origins), axis=0).reshape(-1, 3, 3)

@@ -7,8 +7,8 @@ import trimesh
 
 from robots.cell_config import CellConfig, load_cell_config
 from sim_cell.errors import ObjectError
-from sim_cell.objects.primitive import yaw_matrix
 from sim_cell.objects.sim_object import SimObject
+from spatial import yaw_rotation
 
 XY_OFFSET = 0.08  # [m] largest random shift of the object's footprint centre from the cell centre
 YAW_TRIES = 32
@@ -63,7 +63,7 @@ def random_table_pose(
     offset = rng.uniform(-xy_offset, xy_offset, size=2)
     best_T, best_margin = None, -np.inf
     for _ in range(YAW_TRIES):
-        R = yaw_matrix(rng.uniform(-np.pi, np.pi)) @ R_base
+        R = yaw_rotation(rng.uniform(-np.pi, np.pi)) @ R_base
         v = hull_vertices @ R.T  # (V, 3) rotated into world axes
         lo, hi = v.min(axis=0), v.max(axis=0)
         T = np.eye(4)

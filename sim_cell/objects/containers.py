@@ -11,6 +11,7 @@ import numpy as np
 
 from sim_cell.objects.family_build import ABS_SHELL, OVERLAP, PLASTIC_THICK_WALL, PLYWOOD, SOFTWOOD, FamilyBuild
 from sim_cell.objects.primitive import Primitive
+from spatial import yaw_rotation
 
 box_between = Primitive.box_between
 
@@ -199,7 +200,7 @@ def barrel(rng: np.random.Generator, size: float) -> FamilyBuild:
     parts = []
     for k in range(n):
         a = 2 * np.pi * k / n
-        R = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+        R = yaw_rotation(a)
         centre = R @ np.array([radius - t / 2, 0.0, height / 2])
         parts.append(Primitive.box((t, 2 * half_chord, height), centre, R))
     chime, bottom_t = rng.uniform(0.015, 0.04), rng.uniform(0.018, 0.025)

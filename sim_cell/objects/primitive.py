@@ -13,6 +13,7 @@ import numpy as np
 import trimesh
 
 from sim_cell.errors import ObjectError
+from spatial import pose
 
 KINDS = ("box", "cylinder", "convex")
 CYLINDER_SECTIONS = 48  # polygon sides of a cylinder's triangle mesh (volume error 0.3 %)
@@ -31,21 +32,6 @@ def _axis_rotation(axis: np.ndarray) -> np.ndarray:
     x = np.cross(helper, z)
     x /= np.linalg.norm(x)
     return np.column_stack([x, np.cross(z, x), z])
-
-
-def pose(xyz: np.ndarray | tuple[float, float, float], R: np.ndarray | None = None) -> np.ndarray:
-    """A 4x4 pose from a translation [m] and an optional 3x3 rotation."""
-    T = np.eye(4)
-    T[:3, 3] = xyz
-    if R is not None:
-        T[:3, :3] = R
-    return T
-
-
-def yaw_matrix(yaw: float) -> np.ndarray:
-    """Rotation about z by `yaw` [rad]."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,18 +69,18 @@ class Primitive:
     @staticmethod
     def box(extents: tuple[float, float, float], centre: tuple[float, float, float], R: np.ndarray | None = None) -> "Primitive":
         """A box of full `extents` [m] centred at `centre`, rotated by `R` (object frame)."""
-        return Primitive("box", np.asarray(extents, float), pose(centre, R))
+        return Primitive("box", np.asarray(extents, float), pose(R, centre))
 
     @staticmethod
     def box_between(lo: tuple[float, float, float], hi: tuple[float, float, float]) -> "Primitive":
         """An axis-aligned box spanning the corners `lo` and `hi` [m] (object frame)."""
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-        return Primitive("box", np.abs(hi - lo), pose((lo + hi) / 2))
+        return Primitive("box", np.abs(hi - lo), pose(translation=(lo + hi) / 2))
 
     @staticmethod
     def cylinder(radius: float, length: float, centre: tuple[float, float, float], axis: tuple[float, float, float] = (0, 0, 1)) -> "Primitive":
         """A cylinder of `radius` and `length` [m] centred at `centre`, its axis along `axis`."""
-        return Primitive("cylinder", np.array([radius, length]), pose(centre, _axis_rotation(np.asarray(axis, float))))
+        return Primitive("cylinder", np.array([radius, length]), pose(_axis_rotation(np.asarray(axis, float)), centre))
 
     @staticmethod
     def cylinder_between(p0: np.ndarray, p1: np.ndarray, radius: float) -> "Primitive":
@@ -107,7 +93,7 @@ class Primitive:
         """A convex piece from the hull of `mesh` (object frame); its part frame is at its centroid."""
         hull = mesh.convex_hull
         centre = hull.vertices.mean(axis=0)
-        return Primitive("convex", np.zeros(0), pose(centre), vertices=hull.vertices - centre)
+        return Primitive("convex", np.zeros(0), pose(translation=centre), vertices=hull.vertices - centre)
 
     # ------------------------------------------------------------------- geometry
     def moved(self, T_new_object: np.ndarray) -> "Primitive":

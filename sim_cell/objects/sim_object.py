@@ -12,7 +12,8 @@ import numpy as np
 import trimesh
 
 from sim_cell.errors import ObjectError
-from sim_cell.objects.primitive import Primitive, pose, rotation_to_quat
+from sim_cell.objects.primitive import Primitive, rotation_to_quat
+from spatial import pose
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,7 +125,7 @@ def union_mesh(meshes: list[trimesh.Trimesh], what: str) -> trimesh.Trimesh:
 def recentre_transform(mesh: trimesh.Trimesh) -> np.ndarray:
     """T_object_mesh moving a mesh so its bounding-box bottom centre is the origin."""
     lo, hi = mesh.bounds
-    return pose((-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]))
+    return pose(translation=(-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]))
 
 
 def mass_properties(mesh: trimesh.Trimesh, density: float) -> tuple[float, np.ndarray, np.ndarray]:

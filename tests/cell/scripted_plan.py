@@ -14,8 +14,9 @@ from grasping.grasp import BimanualGrasp, Grasp
 from planning.ik import solve_grasp
 from planning.pick_lift_plan import GripperCommand, PickLiftPlan, Segment
 from robots import robotiq_2f140 as gripper
-from sim_cell.objects.primitive import Primitive, pose
+from sim_cell.objects.primitive import Primitive
 from sim_cell.objects.sim_object import build_object
+from spatial import pose
 
 BAR = (0.06, 0.60, 0.06)  # [m] x, y, z
 GRASP_Y = 0.24  # [m] grasps at y = +-GRASP_Y
@@ -23,7 +24,7 @@ LIFT = 0.10  # [m]
 
 
 def bar_object():
-    return build_object("bar", "test", [Primitive("box", np.array(BAR), pose((0.0, 0.0, BAR[2] / 2)))], 500.0)
+    return build_object("bar", "test", [Primitive("box", np.array(BAR), pose(translation=(0.0, 0.0, BAR[2] / 2)))], 500.0)
 
 
 def bar_pair() -> BimanualGrasp:

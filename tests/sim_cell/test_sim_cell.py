@@ -12,9 +12,10 @@ from planning.ik import solve_grasp
 from robots import load_cell
 from robots import robotiq_2f140 as gripper
 from sim_cell.errors import SimCellError
-from sim_cell.objects.primitive import Primitive, pose
+from sim_cell.objects.primitive import Primitive
 from sim_cell.objects.sim_object import build_object
 from sim_cell.sim_cell import SimCell
+from spatial import pose
 
 CUBE = 0.06  # [m]
 CUBE_XY = (0.0, 0.35)
@@ -26,7 +27,7 @@ def cell():
 
 
 def _cube():
-    return build_object("cube", "test", [Primitive("box", np.full(3, CUBE), pose((0.0, 0.0, CUBE / 2)))], 500.0)
+    return build_object("cube", "test", [Primitive("box", np.full(3, CUBE), pose(translation=(0.0, 0.0, CUBE / 2)))], 500.0)
 
 
 def _world(cell) -> SimCell:
