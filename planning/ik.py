@@ -14,7 +14,7 @@ is sorted by distance to a reference configuration.
 Why closed form rather than an iterative solver from many seeds: it finds every branch
 in one shot (an iterative solver from seeds misses branches and needs ~100 seeds to find
 most), costs tens of microseconds per pose in a batch, and is deterministic
-(`benchmarks/bench_ik.py` prints the timings, `benchmarks/bench_planning.py --ik` the
+(`benchmarks/bench_ik.py` prints the timings, `benchmarks/bench_planning.py --only ik` the
 comparison against Pinocchio's CLIK from random seeds). CLIK
 (`ArmKinematics.clik`) stays the general solver for an arm or mount without a closed form.
 
