@@ -38,6 +38,7 @@ from grasping.model.grasp_geometry import orthonormalize
 from grasping.model.normalization import NormalizedCloud, normalize, subsample
 from grasping.pair_selection import PairSelection, admissible_pairs, candidate_grasps, rank_pairs
 from robots import robotiq_2f140 as gripper
+from spatial import pose, yaw_rotation
 
 ArmFilter = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """(poses (K, 4, 4) T_frame_grasp, widths (K,) [m]) -> (K, 2) bool: which of the two arms
@@ -78,12 +79,6 @@ def canonical_yaw(points: np.ndarray) -> float:
     if np.sum((xy @ axis) ** 3) < 0:
         axis = -axis
     return float(np.arctan2(axis[1], axis[0]))
-
-
-def yaw_rotation(yaw: float) -> np.ndarray:
-    """R_z(yaw), (3, 3)."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def check_cloud(points: np.ndarray) -> np.ndarray:
@@ -279,12 +274,7 @@ class GraspPredictor:
         """Canonical-frame rotations (..., 3, 3) and normalised translations (..., 3) ->
         T_caller_grasp (..., 4, 4)."""
         R = R_caller_canonical @ orthonormalize(rotation.double().cpu().numpy())
-        t = (translation.double().cpu().numpy() * scale) @ R_caller_canonical.T + centre
-        T = np.zeros((*R.shape[:-2], 4, 4))
-        T[..., :3, :3] = R
-        T[..., :3, 3] = t
-        T[..., 3, 3] = 1.0
-        return T
+        return pose(R, (translation.double().cpu().numpy() * scale) @ R_caller_canonical.T + centre)
 
     @staticmethod
     def _widths(width: torch.Tensor) -> np.ndarray:

@@ -86,16 +86,6 @@ def paired_control_point_distance(cp_a: torch.Tensor, cp_b: torch.Tensor) -> tor
     return torch.minimum(direct, swapped)
 
 
-def poses_from_parts(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
-    """Stack rotations (..., 3, 3) and translations (..., 3) into float64 poses (..., 4, 4)."""
-    shape = rotation.shape[:-2]
-    T = np.zeros((*shape, 4, 4))
-    T[..., :3, :3] = rotation
-    T[..., :3, 3] = translation
-    T[..., 3, 3] = 1.0
-    return T
-
-
 def orthonormalize(rotation: np.ndarray) -> np.ndarray:
     """Nearest rotation matrices (..., 3, 3) in float64 (SVD), for strict pose checks."""
     u, _, vt = np.linalg.svd(np.asarray(rotation, dtype=np.float64))

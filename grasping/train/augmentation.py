@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spatial import pose, yaw_rotation
+
 
 @dataclass(frozen=True)
 class AugmentationConfig:
@@ -32,12 +34,8 @@ NO_AUGMENTATION = AugmentationConfig(max_yaw=0.0, max_shift=0.0, jitter_sigma=0.
 
 def yaw_transform(yaw: float, pivot: np.ndarray, shift: np.ndarray) -> np.ndarray:
     """T (4, 4): rotate by `yaw` [rad] about the z axis through `pivot` (3,), then shift (3,)."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = pivot - R @ pivot + shift
-    return T
+    R = yaw_rotation(yaw)
+    return pose(R, pivot - R @ pivot + shift)
 
 
 def random_transform(points: np.ndarray, config: AugmentationConfig, rng: np.random.Generator) -> np.ndarray:

@@ -12,6 +12,7 @@ import trimesh
 
 from grasping.train.training_object import TrainingObject
 from robots import robotiq_2f140 as gripper
+from spatial import pose, yaw_rotation
 
 SIZE = np.array([0.5, 0.04, 0.3])
 
@@ -32,10 +33,7 @@ def board_object(seed: int = 0, n_grasps: int = 24, yaw: float | None = None) ->
     mesh = trimesh.creation.box(SIZE)
     mesh.apply_translation([0, 0, SIZE[2] / 2])
     yaw = rng.uniform(-np.pi, np.pi) if yaw is None else yaw
-    c, s = np.cos(yaw), np.sin(yaw)
-    T_world_object = np.eye(4)
-    T_world_object[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
-    T_world_object[:2, 3] = rng.uniform(-0.1, 0.1, 2)
+    T_world_object = pose(yaw_rotation(yaw), [*rng.uniform(-0.1, 0.1, 2), 0.0])
     points, faces = trimesh.sample.sample_surface(mesh, 3000, seed=seed)
     points = points[mesh.face_normals[faces][:, 2] > -0.5]  # the table hides the bottom
     cloud = points @ T_world_object[:3, :3].T + T_world_object[:3, 3] + rng.normal(0, 0.001, points.shape)

@@ -9,6 +9,7 @@ import torch
 from grasping.model import ModelConfig, build_model
 from grasping.pair_selection import PairSelection, rank_pairs
 from grasping.predictor import GraspPredictor
+from spatial import pose, yaw_rotation
 from tests.grasping.synthetic_board import board_object
 
 TINY = ModelConfig(
@@ -27,14 +28,6 @@ def predictor() -> GraspPredictor:
 @pytest.fixture(scope="module")
 def cloud() -> np.ndarray:
     return board_object(0).cloud
-
-
-def _yaw_transform(angle: float, shift: np.ndarray) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    T = np.eye(4)
-    T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-    T[:3, 3] = shift
-    return T
 
 
 def test_every_pair_is_exactly_two_of_the_proposals(predictor, cloud):
@@ -58,7 +51,7 @@ def test_pairs_are_ranked_far_apart_and_capped_per_grasp(predictor, cloud):
 
 def test_predictions_move_with_a_moved_cloud(predictor, cloud):
     a = predictor.predict_candidates(cloud)
-    T = _yaw_transform(1.1, np.array([0.2, -0.15, 0.0]))
+    T = pose(yaw_rotation(1.1), [0.2, -0.15, 0.0])
     b = predictor.predict_candidates(cloud @ T[:3, :3].T + T[:3, 3])
     assert len(a) == len(b)
     np.testing.assert_allclose(b.poses, T @ a.poses, atol=1e-4)

@@ -13,6 +13,7 @@ from grasping.errors import CheckpointError, GraspingError, InvalidCloudError
 from grasping.model import ModelConfig, build_model
 from grasping.model.checkpoint import save_checkpoint
 from grasping.predictor import GraspPredictor, canonical_yaw, default_checkpoint_path, load_model
+from spatial import yaw_rotation
 from tests.grasping.synthetic_board import board_object
 
 
@@ -23,9 +24,7 @@ TINY = ModelConfig(
 )
 
 
-def _yaw(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+_yaw = yaw_rotation
 
 
 @pytest.fixture(scope="module")
