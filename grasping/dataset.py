@@ -22,7 +22,9 @@ Ours (absent from DA2 files; the reader returns None for each):
     dense/surface_distance (L,) [m]; dense/pair_index (P, 2) into the L labels;
     dense/pair_force_closure, dense/pair_dexterity, dense/pair_torque, dense/pair_quality (P,)
     (`grasping.dense_labels`: the grasps anchored on each observed point, and DA2 scores of
-    random pairs of them)
+    random pairs of them); dense/outcome_pair (Q,) into the pairs, dense/outcome_rotation
+    (Q, 2), dense/outcome_success (Q,) uint8: simulated lifts of some of them
+    (`sim_cell.physics_labels`)
 
 Frames: the mesh, every grasp and every contact are in the object frame; the point cloud
 is in the cell ("world") frame, as the network sees it at run time; `T_world_object` maps
@@ -49,7 +51,7 @@ import h5py
 import numpy as np
 import trimesh
 
-from grasping.dense_labels import DenseLabels, LabelPairs
+from grasping.dense_labels import DenseLabels, LabelPairs, PairOutcomes
 from grasping.errors import DatasetError
 from grasping.grasp_set import GraspSet
 from grasping.quality import WEIGHTS
@@ -74,11 +76,13 @@ class DenseRecord:
 
     point_index: (L,) indices into the record's cloud of the labelled points.
     labels: their `DenseLabels`; pairs: scored pairs of them (indices into the L labels).
+    outcomes: simulated lifts of some of the pairs, or None.
     """
 
     point_index: np.ndarray
     labels: DenseLabels
     pairs: LabelPairs
+    outcomes: PairOutcomes | None = None
 
 
 DENSE_LABEL_KEYS = ("contact", "partner", "normals", "width", "valid", "surface_distance")
@@ -214,6 +218,10 @@ def _dense_arrays(dense: DenseRecord) -> dict[str, np.ndarray]:
     arrays["dense/pair_index"] = np.stack([dense.pairs.i, dense.pairs.j], axis=1).astype(np.int32)
     for key in DENSE_PAIR_KEYS:
         arrays[f"dense/pair_{key}"] = np.asarray(getattr(dense.pairs, key), np.float32)
+    if dense.outcomes is not None:
+        arrays["dense/outcome_pair"] = np.asarray(dense.outcomes.pair, np.int32)
+        arrays["dense/outcome_rotation"] = np.asarray(dense.outcomes.rotation, np.int8).reshape(-1, 2)
+        arrays["dense/outcome_success"] = np.asarray(dense.outcomes.success, np.uint8)
     return arrays
 
 
@@ -228,7 +236,14 @@ def _read_dense(f: h5py.File) -> DenseRecord | None:
     pairs = LabelPairs(
         index[:, 0], index[:, 1], *(np.asarray(f[f"dense/pair_{k}"][()], np.float64) for k in DENSE_PAIR_KEYS)
     )
-    return DenseRecord(np.asarray(f["dense/point_index"][()], np.int64), labels, pairs)
+    outcomes = None
+    if "dense/outcome_pair" in f:
+        outcomes = PairOutcomes(
+            np.asarray(f["dense/outcome_pair"][()], np.int64),
+            np.asarray(f["dense/outcome_rotation"][()], np.int64).reshape(-1, 2),
+            np.asarray(f["dense/outcome_success"][()]).astype(bool),
+        )
+    return DenseRecord(np.asarray(f["dense/point_index"][()], np.int64), labels, pairs, outcomes)
 
 
 def read_object_file(path: str | Path) -> ObjectRecord:

@@ -184,6 +184,18 @@ class LabelPairs(NamedTuple):
     quality: np.ndarray
 
 
+class PairOutcomes(NamedTuple):
+    """Simulated lifts of some label pairs (`sim_cell.physics_labels`).
+
+    pair: (P,) indices into the object's `LabelPairs`; rotation: (P, 2) which labelled
+    rotation each of the two grasps took; success: (P,) bool, the pair lifted the object.
+    """
+
+    pair: np.ndarray
+    rotation: np.ndarray
+    success: np.ndarray
+
+
 def sample_label_pairs(
     labels: DenseLabels,
     com: np.ndarray,

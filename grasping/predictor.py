@@ -32,6 +32,7 @@ import torch
 from grasping.candidates import GraspCandidates
 from grasping.errors import CheckpointError, GraspingError, InvalidCloudError
 from grasping.grasp import BimanualGrasp
+from grasping.model.anchored import PAIR_OUTPUTS
 from grasping.model.bigraspformer import Network
 from grasping.model.checkpoint import load_checkpoint
 from grasping.model.grasp_geometry import orthonormalize
@@ -206,7 +207,8 @@ class GraspPredictor:
         if len(i) == 0:
             return GraspCandidates.empty("bigraspformer")
         pair_index = [torch.as_tensor(v[None], dtype=torch.long, device=self.device) for v in (i, j)]
-        quality = torch.sigmoid(self.model.pair_logits(out, *pair_index, scale))[0].double().cpu().numpy()
+        logits = self.model.pair_logits(out, *pair_index, scale)[0]  # (P, 2): quality, lift
+        quality = torch.sigmoid(logits[:, PAIR_OUTPUTS.index(self.model.config.ranking)]).double().cpu().numpy()
         ranking = quality * score[i] * score[j]
         keep = rank_pairs(i, j, ranking, n_pairs or len(i), self.selection.max_pairs_per_grasp)
         i, j = i[keep], j[keep]

@@ -18,6 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=arguments.positive_int, default=None, help="stop after this many steps (default: no limit)")
     parser.add_argument("--out", required=True, type=arguments.output_file(), metavar="CKPT", help="checkpoint to write (rewritten at every validation)")
     parser.add_argument("--resume", default=None, type=arguments.existing_file, metavar="CKPT", help="continue from this checkpoint")
+    parser.add_argument("--init", default=None, type=arguments.existing_file, metavar="CKPT", help="start a new run from this checkpoint's weights where they fit")
+    parser.add_argument("--ranking", default=None, choices=("quality", "lift"), help="anchored heads: rank pairs by predicted DA2 quality or by predicted simulated lift (default: the preset's)")
     parser.add_argument("--log-file", default=None, type=arguments.output_file(), metavar="PATH", help="text log to append to (default: <out>.log)")
     parser.add_argument("--batch-size", type=arguments.positive_int, default=8, help="objects per step (per process under torchrun)")
     parser.add_argument("--lr", type=arguments.positive_float, default=5e-4, help="AdamW learning rate (default: 5e-4, the paper's)")
@@ -84,6 +86,8 @@ def run(args: argparse.Namespace) -> int:
         log_path=log_path,
         progress=True,
         device=args.device,
+        model_config=get_preset(args.preset).with_changes(ranking=args.ranking) if args.ranking else None,
+        init=args.init,
     )
     summary = {
         "checkpoint": result.checkpoint,

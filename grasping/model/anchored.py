@@ -19,11 +19,13 @@ the heads output, each measured to matter (grasping/checkpoints/TRAINING.md):
 2. Pairs chosen, not blended. The generator does not regress two grasps per bimanual
    query: each proposal's feature, with an embedding of its grasp, attends to the other
    proposals' (SGB attention: single-grasp features as keys and values), and a pair
-   head scores the DA2 quality of any two proposals (i, j), symmetrically. Inference
-   picks the best pairs among the proposals (a hard choice); training supervises the
-   scores of sampled pairs with their DA2 quality and, per anchor, a softmax over its
-   partners against the matcher's ranking of them (a differentiable choice). A
-   predicted pair is exactly two proposals; there is no residual.
+   head scores any two proposals (i, j), symmetrically: their DA2 quality, as in the
+   paper, and (beyond the paper) the probability that the pair lifts the object in the
+   trial simulator. Inference picks the best pairs among the proposals (a hard choice);
+   training supervises the scores of sampled pairs with their DA2 quality and, per
+   anchor, a softmax over its partners against the matcher's ranking of them (a
+   differentiable choice), and the lift logit with simulated outcomes where the data has
+   them. A predicted pair is exactly two proposals; there is no residual.
 
 Frames: like `grasping.model.bigraspformer`, the network works on the normalised cloud
 (centred at the centroid, scaled into the unit ball); translations come out in
@@ -46,6 +48,7 @@ from robots import robotiq_2f140 as gripper
 CONTACT_OFFSET = 0.01  # [m] largest correction from an observed point to the surface
 ANCHOR_OUTPUTS = 11  # score 1 + offset 3 + closing 3 + approach 3 + width 1
 PAIR_GEOMETRY = 14  # symmetric features of two grasps (`pair_geometry`)
+PAIR_OUTPUTS = ("quality", "lift")  # the pair head's logits, in this order
 
 
 def _per_sample(scale: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
@@ -189,20 +192,21 @@ def pair_geometry(singles: dict[str, torch.Tensor], i: torch.Tensor, j: torch.Te
 
 
 class PairQualityHead(nn.Module):
-    """Symmetric DA2-quality logits of proposal pairs: MLP(u_i + u_j, u_i * u_j, geometry)."""
+    """Symmetric logits of proposal pairs, MLP(u_i + u_j, u_i * u_j, geometry) -> one per
+    `PAIR_OUTPUTS` (DA2 quality, lift)."""
 
     def __init__(self, width: int, hidden: int, n_layers: int):
         super().__init__()
         self.project = nn.Linear(width, hidden)
         self.mix = nn.Linear(2 * hidden + PAIR_GEOMETRY, hidden)
-        self.mlp = MLP(hidden, hidden, 1, n_layers)
+        self.mlp = MLP(hidden, hidden, len(PAIR_OUTPUTS), n_layers)
 
     def forward(self, u: torch.Tensor, i: torch.Tensor, j: torch.Tensor, geometry: torch.Tensor) -> torch.Tensor:
-        """u (B, A, H) projected proposal features, i, j (B, P), geometry (B, P, G) -> logits (B, P)."""
+        """u (B, A, H) projected proposal features, i, j (B, P), geometry (B, P, G) -> logits (B, P, 2)."""
         ui = torch.gather(u, 1, i[..., None].expand(-1, -1, u.shape[-1]))
         uj = torch.gather(u, 1, j[..., None].expand(-1, -1, u.shape[-1]))
         x = torch.relu(self.mix(torch.cat([ui + uj, ui * uj, geometry], dim=-1)))
-        return self.mlp(x)[..., 0]
+        return self.mlp(x)
 
 
 class AnchoredPairGenerator(nn.Module):
@@ -242,9 +246,9 @@ class AnchoredBiGraspFormer(nn.Module):
         single_score (B, A) graspability logits; single_contact, single_centre,
         single_translation (B, A, 3) normalised; single_closing, single_approach (B, A, 3);
         single_rotation (B, A, 3, 3); single_width (B, A) [m];
-        pair_features (B, A, H) for `pair_logits`; pair_logits (B, P) DA2-quality logits
-        of the given pairs (training scores its sampled pairs inside forward, as
-        DistributedDataParallel expects).
+        pair_features (B, A, H) for `pair_logits`; pair_logits (B, P, 2) the DA2-quality
+        and lift logits of the given pairs (training scores its sampled pairs inside
+        forward, as DistributedDataParallel expects).
     """
 
     def __init__(self, config: ModelConfig):
@@ -277,8 +281,8 @@ class AnchoredBiGraspFormer(nn.Module):
     def pair_logits(
         self, outputs: dict[str, torch.Tensor], i: torch.Tensor, j: torch.Tensor, scale: torch.Tensor
     ) -> torch.Tensor:
-        """DA2-quality logits (B, P) of the pairs of anchors (i, j), each (B, P), from a
-        `forward` output (translations still normalised)."""
+        """Logits (B, P, 2) (`PAIR_OUTPUTS`) of the pairs of anchors (i, j), each (B, P),
+        from a `forward` output (translations still normalised)."""
         singles = {k.removeprefix("single_"): v for k, v in outputs.items() if k.startswith("single_")}
         geometry = pair_geometry({k: v.detach() for k, v in singles.items()}, i, j, scale)
         return self.generator.head(outputs["pair_features"], i, j, geometry)

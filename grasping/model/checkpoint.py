@@ -173,3 +173,41 @@ def _write_atomically(path: Path, data: dict[str, Any]) -> None:
     tmp = path.with_name(path.name + ".tmp")
     torch.save(data, tmp)
     os.replace(tmp, path)
+
+
+class WarmStart(NamedTuple):
+    """What `warm_start` copied: tensors whole, tensors in part (a grown layer), none."""
+
+    copied: int
+    partial: int
+    skipped: list[str]
+
+
+def warm_start(model: Network, path: str | Path) -> WarmStart:
+    """Copy a checkpoint's weights into `model` where they fit (a new training run that
+    starts from an older network, e.g. one whose pair head has since gained an output).
+
+    A tensor of the same shape is copied whole; one of the same rank that is no larger
+    along any axis fills the leading block (the old outputs of a grown layer); the rest
+    keep their fresh initialisation.
+    """
+    source = _read_weights_only(Path(path), "cpu")
+    weights = source.get("model") if isinstance(source, dict) else None
+    if not isinstance(weights, dict):
+        raise CheckpointError(f"checkpoint {str(path)!r} has no model state dict to start from")
+    weights = {k.removeprefix("module."): v for k, v in weights.items()}
+    copied, partial, skipped = 0, 0, []
+    with torch.no_grad():
+        for name, target in model.state_dict().items():
+            value = weights.get(name)
+            if not isinstance(value, torch.Tensor) or value.dim() != target.dim():
+                skipped.append(name)
+            elif value.shape == target.shape:
+                target.copy_(value)
+                copied += 1
+            elif all(a <= b for a, b in zip(value.shape, target.shape)):
+                target[tuple(slice(0, n) for n in value.shape)] = value
+                partial += 1
+            else:
+                skipped.append(name)
+    return WarmStart(copied, partial, skipped)

@@ -44,17 +44,29 @@ def farthest_point_sample(xyz: torch.Tensor, n_samples: int) -> torch.Tensor:
     return indices
 
 
-def farthest_point_sample_numpy(xyz: np.ndarray, n_samples: int) -> np.ndarray:
+def farthest_point_sample_numpy(xyz: np.ndarray, n_samples: int, first: np.ndarray | None = None) -> np.ndarray:
     """The same greedy ordering for one (N, 3) cloud; numpy's per-op overhead is a few
     times lower than torch's, which matters for the 512-step loop of a single inference
-    and for the training data, which computes every sample's order."""
+    and for the training data, which computes every sample's order.
+
+    first: indices that open the ordering (then the greedy continuation from them), for
+    training samples that must have some points among the centres.
+    """
     x, y, z = (np.ascontiguousarray(c, dtype=np.float64) for c in np.asarray(xyz).T)
     indices = np.empty(n_samples, dtype=np.int64)
     min_sq_dist = np.full(len(x), np.inf)
     d = (x - x.mean()) ** 2 + (y - y.mean()) ** 2 + (z - z.mean()) ** 2
     farthest = int(d.argmax())
     dx, dy, dz = np.empty_like(x), np.empty_like(x), np.empty_like(x)
-    for i in range(n_samples):
+    start = 0
+    if first is not None and len(first):
+        first = np.unique(np.asarray(first, dtype=np.int64))[:n_samples]
+        start = len(first)
+        indices[:start] = first
+        for k in first:
+            np.minimum(min_sq_dist, (x - x[k]) ** 2 + (y - y[k]) ** 2 + (z - z[k]) ** 2, out=min_sq_dist)
+        farthest = int(min_sq_dist.argmax())
+    for i in range(start, n_samples):
         indices[i] = farthest
         np.subtract(x, x[farthest], out=dx)
         np.subtract(y, y[farthest], out=dy)

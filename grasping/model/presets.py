@@ -49,6 +49,9 @@ class ModelConfig:
             (`grasping.model.anchored`; `single_queries`/`bimanual_queries` unused: the
             2 N' first-level centres are the proposals).
         pair_hidden: hidden width of the anchored pair-quality head.
+        ranking: anchored heads: what ranks the pairs at inference, "quality" (the
+            predicted DA2 quality, the paper's) or "lift" (the predicted probability of a
+            simulated lift; needs training data with simulated outcomes).
     """
 
     n_points: int = 2048
@@ -69,10 +72,13 @@ class ModelConfig:
     pointers: bool = False
     head: str = "detr"
     pair_hidden: int = 64
+    ranking: str = "quality"
 
     def __post_init__(self) -> None:
         if self.head not in HEADS:
             raise GraspingError(f"model head {self.head!r} does not exist. Available heads: {list(HEADS)}")
+        if self.ranking not in RANKINGS:
+            raise GraspingError(f"pair ranking {self.ranking!r} does not exist. Available rankings: {list(RANKINGS)}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -92,6 +98,7 @@ class ModelConfig:
 
 
 HEADS = ("detr", "anchored")
+RANKINGS = ("quality", "lift")
 
 _SMALL_SIZES = dict(
     n_points=1024,

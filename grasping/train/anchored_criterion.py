@@ -22,6 +22,8 @@
 - `partner`: per anchor, the cross-entropy between the softmax of its partners'
   predicted logits and the softmax of their DA2 qualities at temperature
   `PARTNER_TEMPERATURE`: the differentiable form of choosing each anchor's best partner.
+- `lift`: binary cross-entropy of the lift logit against simulated outcomes, for the
+  pairs that have one (beyond the paper; 0 when the batch has none).
 
 `criterion(outputs, batch) -> dict` returns each loss and their weighted sum "total";
 `outputs` are the network's raw (normalised) outputs for the batch's anchor-partner
@@ -35,6 +37,7 @@ from dataclasses import dataclass, field
 import torch
 import torch.nn.functional as F
 
+from grasping.model.anchored import PAIR_OUTPUTS
 from grasping.model.bigraspformer import to_metric
 from grasping.model.grasp_geometry import control_points, paired_control_point_distance
 
@@ -102,6 +105,12 @@ def loss_quality(ctx: "_Context") -> torch.Tensor:
     return _masked_mean((torch.sigmoid(ctx.pair_logits) - ctx.batch["partner_quality"]).abs(), ctx.batch["partner_mask"])
 
 
+def loss_lift(ctx: "_Context") -> torch.Tensor:
+    target = ctx.batch["outcome_success"]
+    error = F.binary_cross_entropy_with_logits(ctx.lift_logits, target, reduction="none")
+    return _masked_mean(error, ctx.batch["outcome_mask"])
+
+
 def loss_partner(ctx: "_Context") -> torch.Tensor:
     mask = ctx.batch["partner_mask"]
     ranked = mask.sum(-1) >= 2  # (B, A) anchors with a choice to make
@@ -120,10 +129,11 @@ LOSSES = {
     "contact": loss_contact,
     "quality": loss_quality,
     "partner": loss_partner,
+    "lift": loss_lift,
 }
 DEFAULT_WEIGHTS = {
     "score": 1.0, "grasp": 10.0, "closing": 1.0, "approach": 0.5, "width": 10.0, "contact": 10.0, "quality": 2.0,
-    "partner": 0.2,
+    "partner": 0.2, "lift": 0.5,
 }  # fmt: skip
 
 
@@ -132,7 +142,8 @@ class _Context:
     outputs: dict[str, torch.Tensor]
     metric: dict[str, torch.Tensor]
     batch: dict
-    pair_logits: torch.Tensor  # (B, A, Kp)
+    pair_logits: torch.Tensor  # (B, A, Kp) DA2 quality logits of each anchor's partners
+    lift_logits: torch.Tensor  # (B, Q) lift logits of the simulated pairs
 
 
 @dataclass
@@ -142,16 +153,22 @@ class AnchoredCriterion:
     weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))
 
     def __call__(self, outputs: dict[str, torch.Tensor], batch: dict) -> dict[str, torch.Tensor]:
-        logits = outputs["pair_logits"].view(batch["partner"].shape)
-        context = _Context(outputs, to_metric(outputs, batch["scale"]), batch, logits)
+        B, A, K = batch["partner"].shape
+        logits = outputs["pair_logits"]  # (B, A K + Q, 2), `forward_batch`'s pairs
+        quality = logits[:, : A * K, PAIR_OUTPUTS.index("quality")].reshape(B, A, K)
+        lift = logits[:, A * K :, PAIR_OUTPUTS.index("lift")]
+        context = _Context(outputs, to_metric(outputs, batch["scale"]), batch, quality, lift)
         losses = {name: LOSSES[name](context) for name in self.weights}
         losses["total"] = sum(self.weights[name] * losses[name] for name in self.weights)
         return losses
 
 
 def forward_batch(model: torch.nn.Module, batch: dict) -> dict[str, torch.Tensor]:
-    """The network on a collated batch, scoring every anchor with each of its partners."""
+    """The network on a collated batch, scoring every anchor with each of its partners,
+    then the simulated pairs."""
     partner = batch["partner"]  # (B, A, Kp)
     B, A, K = partner.shape
     anchor = torch.arange(A, device=partner.device).view(1, A, 1).expand(B, A, K)
-    return model(batch["points"], batch["scale"], batch["order"], anchor.reshape(B, -1), partner.reshape(B, -1))
+    i = torch.cat([anchor.reshape(B, -1), batch["outcome_i"]], dim=1)
+    j = torch.cat([partner.reshape(B, -1), batch["outcome_j"]], dim=1)
+    return model(batch["points"], batch["scale"], batch["order"], i, j)

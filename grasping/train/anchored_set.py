@@ -19,7 +19,9 @@ input's centroid, `to_metric`'s frame):
 - contact (A, 3) [m]; grasp_cp (A, R, 5, 3) the control points of its R labelled
   rotations, grasp_valid (A, R);
 - partner (A, Kp) anchor indices of up to Kp scored partners, partner_quality (A, Kp)
-  their DA2 quality, partner_mask (A, Kp).
+  their DA2 quality, partner_mask (A, Kp);
+- outcome_i, outcome_j (Q,) anchor pairs whose lift was simulated, outcome_success (Q,),
+  outcome_mask (Q,) (padded to `max_outcomes`; all masked when the object has none).
 """
 
 from __future__ import annotations
@@ -42,11 +44,12 @@ from grasping.train.training_object import TrainingObject
 
 @dataclass(frozen=True)
 class AnchoredSetConfig:
-    """n_points: network input N; n_anchors: 2N'; max_partners: Kp."""
+    """n_points: network input N; n_anchors: 2N'; max_partners: Kp; max_outcomes: Q."""
 
     n_points: int
     n_anchors: int
     max_partners: int = 16
+    max_outcomes: int = 16
 
 
 class AnchoredSample(NamedTuple):
@@ -61,6 +64,10 @@ class AnchoredSample(NamedTuple):
     partner: torch.Tensor  # (A, Kp) long
     partner_quality: torch.Tensor  # (A, Kp) float32
     partner_mask: torch.Tensor  # (A, Kp) bool
+    outcome_i: torch.Tensor  # (Q,) long
+    outcome_j: torch.Tensor  # (Q,) long
+    outcome_success: torch.Tensor  # (Q,) float32
+    outcome_mask: torch.Tensor  # (Q,) bool
     index: int
 
 
@@ -99,16 +106,34 @@ class AnchoredTrainingSet(Dataset):
         return make_anchored_sample(self.objects[index], index, self, rng)
 
 
-def _input_points(obj: TrainingObject, ds: AnchoredTrainingSet, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _input_points(
+    obj: TrainingObject, ds: AnchoredTrainingSet, forced: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World-frame input points (N, 3) with camera errors, which label each is (N,), and
-    whether it was moved off the surface (N,)."""
+    whether it was moved off the surface (N,). The labels `forced` are always among them
+    (at the front)."""
     points = obj.cloud[obj.dense_index]
     camera = None if obj.cloud_camera is None else obj.cloud_camera[obj.dense_index]
     errors = apply_camera_errors(points, camera, ds.camera_positions, ds.camera_errors, rng)
     keep = int(round(len(points) * rng.uniform(ds.augmentation.keep_fraction, 1.0)))
-    kept = rng.permutation(len(points))[: max(keep, 1)]
-    chosen = kept[rng.choice(len(kept), size=ds.config.n_points, replace=len(kept) < ds.config.n_points)]
+    kept = np.setdiff1d(rng.permutation(len(points))[: max(keep, 1)], forced)
+    n = ds.config.n_points - len(forced)
+    chosen = np.concatenate([forced, kept[rng.choice(len(kept), size=n, replace=len(kept) < n)]])
     return errors.points[chosen], chosen, errors.surface_moved[chosen]
+
+
+def _forced_outcomes(obj: TrainingObject, max_pairs: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Up to `max_pairs` of the object's simulated pairs (indices into its outcomes) and
+    the labels of their grasps, which the sample keeps among its anchors: a random
+    subsample of the cloud would hold both grasps of a pair among the anchors only a few
+    per cent of the time."""
+    outcomes = obj.dense_outcomes
+    if outcomes is None or len(outcomes.pair) == 0 or max_pairs <= 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    picked = np.sort(rng.choice(len(outcomes.pair), size=min(max_pairs, len(outcomes.pair)), replace=False))
+    pairs = outcomes.pair[picked]
+    labels = np.unique(np.concatenate([obj.dense_pairs.i[pairs], obj.dense_pairs.j[pairs]]).astype(np.int64))
+    return picked, labels
 
 
 def _jitter(points: np.ndarray, config: AugmentationConfig, rng: np.random.Generator) -> np.ndarray:
@@ -148,8 +173,25 @@ def partner_table(
     return partner, partner_quality, mask
 
 
+def outcome_table(obj: TrainingObject, picked: np.ndarray, anchor_of_label: np.ndarray, q: int) -> tuple[np.ndarray, ...]:
+    """The picked simulated pairs whose two grasps are anchors: (i, j, success, mask), (q,) each."""
+    i, j = np.zeros(q, np.int64), np.zeros(q, np.int64)
+    success, mask = np.zeros(q, np.float32), np.zeros(q, bool)
+    outcomes = obj.dense_outcomes
+    if outcomes is None or len(picked) == 0:
+        return i, j, success, mask
+    pair = outcomes.pair[picked]
+    a = anchor_of_label[obj.dense_pairs.i[pair]]
+    b = anchor_of_label[obj.dense_pairs.j[pair]]
+    keep = np.flatnonzero((a >= 0) & (b >= 0))[:q]
+    n = len(keep)
+    i[:n], j[:n], success[:n], mask[:n] = a[keep], b[keep], outcomes.success[picked[keep]], True
+    return i, j, success, mask
+
+
 def make_anchored_sample(obj: TrainingObject, index: int, ds: AnchoredTrainingSet, rng: np.random.Generator) -> AnchoredSample:
-    points, label_index, moved = _input_points(obj, ds, rng)
+    picked, forced = _forced_outcomes(obj, ds.config.max_outcomes, rng)
+    points, label_index, moved = _input_points(obj, ds, forced, rng)
     T_aug_world = random_transform(points, ds.augmentation, rng)
     points = _jitter(points @ T_aug_world[:3, :3].T + T_aug_world[:3, 3], ds.augmentation, rng)
     cloud = normalize(points)
@@ -157,7 +199,7 @@ def make_anchored_sample(obj: TrainingObject, index: int, ds: AnchoredTrainingSe
     T_metric_aug[:3, 3] = -cloud.centre
     T_metric_object = T_metric_aug @ T_aug_world @ obj.T_world_object
 
-    order = farthest_point_sample_numpy(cloud.points, min(ds.config.n_anchors, len(points)))
+    order = farthest_point_sample_numpy(cloud.points, min(ds.config.n_anchors, len(points)), first=np.arange(len(forced)))
     labels, anchor_labels = obj.dense_labels, label_index[order]
     anchor_moved = moved[order]
     graspable = labels.graspable[anchor_labels] & ~anchor_moved
@@ -177,6 +219,7 @@ def make_anchored_sample(obj: TrainingObject, index: int, ds: AnchoredTrainingSe
     partner, partner_quality, mask = partner_table(
         pairs.i, pairs.j, pairs.quality, anchor_of_label, len(order), ds.config.max_partners
     )
+    outcome_i, outcome_j, outcome_success, outcome_mask = outcome_table(obj, picked, anchor_of_label, ds.config.max_outcomes)
     return AnchoredSample(
         points=torch.as_tensor(cloud.points, dtype=torch.float32),
         scale=torch.tensor(cloud.scale, dtype=torch.float32),
@@ -189,6 +232,10 @@ def make_anchored_sample(obj: TrainingObject, index: int, ds: AnchoredTrainingSe
         partner=torch.as_tensor(partner),
         partner_quality=torch.as_tensor(partner_quality),
         partner_mask=torch.as_tensor(mask),
+        outcome_i=torch.as_tensor(outcome_i),
+        outcome_j=torch.as_tensor(outcome_j),
+        outcome_success=torch.as_tensor(outcome_success),
+        outcome_mask=torch.as_tensor(outcome_mask),
         index=index,
     )
 

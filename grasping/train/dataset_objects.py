@@ -52,6 +52,7 @@ def record_to_training_object(record: ObjectRecord, name: str) -> TrainingObject
         dense_index=None if record.dense is None else record.dense.point_index,
         dense_labels=None if record.dense is None else record.dense.labels,
         dense_pairs=None if record.dense is None else record.dense.pairs,
+        dense_outcomes=None if record.dense is None else record.dense.outcomes,
     )
 
 

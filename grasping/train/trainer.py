@@ -28,7 +28,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
 
 from grasping.model import ModelConfig, Network, build_model, get_preset
-from grasping.model.checkpoint import load_checkpoint, save_checkpoint
+from grasping.model.checkpoint import load_checkpoint, save_checkpoint, warm_start
 from grasping.train.augmentation import AugmentationConfig
 from grasping.train.camera_errors import CameraErrorConfig
 from grasping.train.distributed import DistributedContext, any_rank, cleanup_distributed, mean_over_ranks, setup_distributed
@@ -197,11 +197,14 @@ class _Run(NamedTuple):
 
 
 def _start(
-    config: TrainConfig, resume: str | Path | None, model_config: ModelConfig | None, ctx: DistributedContext
-) -> _Run:
+    config: TrainConfig, resume: str | Path | None, model_config: ModelConfig | None, ctx: DistributedContext,
+    init: str | Path | None = None,
+) -> _Run:  # fmt: skip
     if resume is None:
-        model = build_model(model_config or get_preset(config.preset)).to(ctx.device)
-        return _Run(model, config.preset, 0, 0, [], None, Schedule(config.lr))
+        model = build_model(model_config or get_preset(config.preset))
+        if init is not None:
+            warm_start(model, init)
+        return _Run(model.to(ctx.device), config.preset, 0, 0, [], None, Schedule(config.lr))
     loaded = load_checkpoint(resume, ctx.device)
     data = loaded.data
     saved = data.get("schedule") or {}
@@ -235,6 +238,7 @@ def train(
     model_config: ModelConfig | None = None,
     matcher_factory: MatcherFactory | None = None,
     device: str | None = None,
+    init: str | Path | None = None,
 ) -> TrainResult:
     """Train BiGraspFormer and write checkpoints to `out` (module docstring).
 
@@ -248,12 +252,14 @@ def train(
         model_config: overrides the preset's sizes (tests use tiny models).
         matcher_factory: DETR heads: builds the Bimanual Pair Matcher per object.
         device: "cpu" / "cuda"; default: CUDA when available.
+        init: a checkpoint whose weights start a new run where they fit (`warm_start`);
+            unlike `resume`, step, optimiser and schedule start afresh.
     """
     ctx = setup_distributed(device)
     torch.manual_seed(config.seed + ctx.rank)
     log = _Log(Path(log_path) if log_path else None, ctx.is_main)
     try:
-        run = _start(config, resume, model_config, ctx)
+        run = _start(config, resume, model_config, ctx, init)
         task = make_task(run.model.config, train_objects, val_objects, config, matcher_factory)
         return _loop(run, task, config, Path(out), log, progress, ctx, len(train_objects), len(val_objects))
     finally:

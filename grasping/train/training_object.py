@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from grasping.dense_labels import DenseLabels, LabelPairs
+from grasping.dense_labels import DenseLabels, LabelPairs, PairOutcomes
 
 
 @dataclass(frozen=True)
@@ -28,7 +28,8 @@ class TrainingObject:
         cloud_camera: (N,) index of the camera that saw each cloud point (None: unknown).
         dense_index: (L,) indices into `cloud` of the densely labelled points (None: no
             dense labels; only the DETR heads can train on such an object).
-        dense_labels: their labels (object frame); dense_pairs: scored pairs of them.
+        dense_labels: their labels (object frame); dense_pairs: scored pairs of them;
+        dense_outcomes: simulated lifts of some of those pairs (None: not simulated).
     """
 
     name: str
@@ -46,6 +47,7 @@ class TrainingObject:
     dense_index: np.ndarray | None = None
     dense_labels: DenseLabels | None = None
     dense_pairs: LabelPairs | None = None
+    dense_outcomes: PairOutcomes | None = None
 
     @property
     def has_dense_labels(self) -> bool:

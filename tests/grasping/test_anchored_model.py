@@ -62,7 +62,9 @@ def test_pair_scores_do_not_depend_on_the_order_of_the_two(model):
     out = model(_clouds(1, seed=4), torch.full((1,), 0.5))
     i = torch.arange(0, 30)[None]
     j = torch.arange(30, 60)[None]
-    torch.testing.assert_close(model.pair_logits(out, i, j, torch.full((1,), 0.5)), model.pair_logits(out, j, i, torch.full((1,), 0.5)))
+    ij = model.pair_logits(out, i, j, torch.full((1,), 0.5))
+    assert ij.shape == (1, 30, 2)  # DA2 quality and lift
+    torch.testing.assert_close(ij, model.pair_logits(out, j, i, torch.full((1,), 0.5)))
 
 
 def test_the_anchor_is_where_the_left_pad_touches():

@@ -87,8 +87,13 @@ def test_partner_loss_prefers_the_matcher_s_ranking(boards):
     model = build_model(TINY)
     outputs = forward_batch(model, batch)
     criterion = AnchoredCriterion({"partner": 1.0})
-    follow = dict(outputs, pair_logits=(batch["partner_quality"] * 50).view(1, -1))
-    against = dict(outputs, pair_logits=(-batch["partner_quality"] * 50).view(1, -1))
+    lift = torch.zeros(1, batch["outcome_i"].shape[1], 2)
+
+    def logits(quality: torch.Tensor) -> torch.Tensor:
+        return torch.cat([torch.stack([quality.view(1, -1), torch.zeros(1, quality.numel())], dim=-1), lift], dim=1)
+
+    follow = dict(outputs, pair_logits=logits(batch["partner_quality"] * 50))
+    against = dict(outputs, pair_logits=logits(-batch["partner_quality"] * 50))
     assert float(criterion(follow, batch)["partner"]) < float(criterion(against, batch)["partner"])
 
 
@@ -131,3 +136,50 @@ def test_the_learning_rate_halves_on_a_plateau_and_the_run_stops(boards, tmp_pat
     # a learning rate of zero after the first step cannot improve: the schedule must end the run early
     result = train(boards, boards, config, tmp_path / "p.pt", progress=False, model_config=TINY)
     assert result.steps < 200
+
+
+def test_simulated_outcomes_reach_the_samples_and_train_the_lift_logit(boards):
+    from dataclasses import replace
+
+    from grasping.dense_labels import PairOutcomes
+
+    board = boards[0]
+    chosen = np.arange(0, len(board.dense_pairs.i), 7)
+    success = board.dense_pairs.quality[chosen] > np.median(board.dense_pairs.quality[chosen])
+    outcomes = PairOutcomes(chosen, np.zeros((len(chosen), 2), np.int64), success)
+    task, batch = _batch([replace(board, dense_outcomes=outcomes)])
+    mask = batch["outcome_mask"][0]
+    assert mask.sum() > 5
+    sample = task.train_set[0]
+    labels_of_anchors = np.asarray(board.dense_index)  # anchors' labels agree with the pair table's ends
+    assert labels_of_anchors.size and set(batch["outcome_success"][0][mask].tolist()) <= {0.0, 1.0}
+    model = build_model(TINY)
+    outputs = forward_batch(model, batch)
+    criterion = AnchoredCriterion({"lift": 1.0})
+    B, A, K = batch["partner"].shape
+    right = outputs["pair_logits"].detach().clone()
+    right[:, A * K :, 1] = (batch["outcome_success"] * 2 - 1) * 10
+    wrong = right.clone()
+    wrong[:, A * K :, 1] *= -1
+    assert float(criterion(dict(outputs, pair_logits=right), batch)["lift"]) < 0.01
+    assert float(criterion(dict(outputs, pair_logits=wrong), batch)["lift"]) > 5
+    assert sample.outcome_mask.any()
+
+
+def test_warm_start_fills_a_grown_layer_with_the_old_outputs(tmp_path):
+    from grasping.model.checkpoint import save_checkpoint, warm_start
+
+    torch.manual_seed(1)
+    old = build_model(TINY)
+    with torch.no_grad():  # an older pair head with one output: drop the second row
+        last = old.generator.head.mlp.last
+        smaller = torch.nn.Linear(last.in_features, 1)
+        smaller.weight.copy_(last.weight[:1])
+        smaller.bias.copy_(last.bias[:1])
+        old.generator.head.mlp.net[-1] = smaller
+    save_checkpoint(tmp_path / "old.pt", old, "tiny")
+    new = build_model(TINY)
+    report = warm_start(new, tmp_path / "old.pt")
+    assert report.partial == 2 and not report.skipped  # the weight and bias of the grown layer
+    torch.testing.assert_close(new.generator.head.mlp.last.weight[:1], smaller.weight)
+    torch.testing.assert_close(new.encoder.project.weight, old.encoder.project.weight)
