@@ -37,7 +37,7 @@ from grasping.model.bigraspformer import Network
 from grasping.model.checkpoint import load_checkpoint
 from grasping.model.grasp_geometry import orthonormalize
 from grasping.model.normalization import NormalizedCloud, normalize, subsample
-from grasping.pair_selection import PairSelection, admissible_pairs, candidate_grasps, rank_pairs
+from grasping.pair_selection import DEFAULT_WIDTH_MARGIN, PairSelection, admissible_pairs, candidate_grasps, rank_pairs
 from robots import robotiq_2f140 as gripper
 from spatial import pose, yaw_rotation
 
@@ -46,7 +46,6 @@ ArmFilter = Callable[[np.ndarray, np.ndarray], np.ndarray]
 can take each grasp (the planner's cheap per-grasp checks: reach, approach, table)."""
 
 DEFAULT_CHECKPOINT = "bigraspformer_small.pt"
-DEFAULT_WIDTH_MARGIN = 0.005  # [m] per side, beyond the labels' own 5 mm: the cloud's noise and bias
 MIN_POINTS = 64
 EXTENT_RANGE = (0.1, 3.0)  # [m], largest side of the bounding box (see check_cloud)
 

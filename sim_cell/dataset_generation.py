@@ -17,7 +17,10 @@ so a file does not depend on the number of workers or on which objects were done
    quality-stratified sample like DA2's, so the network also sees mediocre pairs);
 6. dense labels (`grasping.dense_labels`) of `dense_points` random cloud points: the
    grasps anchored on each observed point, those whose gripper would go into the table
-   removed, and DA2 scores of `dense_partners` random partners per graspable point.
+   removed, and DA2 scores of `dense_partners` random partners per graspable point;
+7. simulated lifts of `outcome_pairs` of those pairs (`sim_cell.physics_labels`), drawn
+   from their own generator `default_rng([S, i, OUTCOME_STREAM])`, so that adding them
+   to an existing file (`python -m sim_cell.physics_labels`) gives the same bytes.
 
 Files are DIR/object_00000.h5 ... (format in `grasping.dataset`), each written under a
 temporary name and renamed when complete. DIR/dataset.json, written before any object,
@@ -67,6 +70,7 @@ MESH_SIZE_RANGE = (0.4, 1.0)  # [m] largest extent of an imported mesh
 CLOUD_MIN_Z = 0.01  # [m] above the table top
 CLOUD_BOX_MARGIN = 0.03  # [m] around the object's bounding box
 TABLE_CLEARANCE = 0.002  # [m] the gripper's lowest point must stay above the table top
+OUTCOME_STREAM = 11  # the simulated lifts' own random stream (module doc, step 7)
 
 
 class DatasetGenerationError(SimCellError):
@@ -88,6 +92,7 @@ class GenerationConfig:
     dense_points: int = 2048  # cloud points given dense labels (0: none)
     dense_rotations: int = DEFAULT_ROTATIONS  # approach directions labelled per point
     dense_partners: int = 16  # scored random partners per graspable labelled point
+    outcome_pairs: int = 0  # dense pairs whose lift is simulated (0: none)
 
 
 class ObjectResult(NamedTuple):
@@ -227,6 +232,20 @@ def dense_labels(
     return DenseRecord(index, labels, pairs)
 
 
+def with_outcomes(
+    obj: SimObject, T_world_object: np.ndarray, dense: DenseRecord | None, index: int, seed: int, n_pairs: int
+) -> DenseRecord | None:
+    """The dense record with simulated lifts of `n_pairs` of its pairs (module doc, step 7)."""
+    if dense is None or n_pairs <= 0:
+        return dense
+    from dataclasses import replace
+
+    from sim_cell.physics_labels import physics_labels
+
+    rng = np.random.default_rng([int(seed), int(index), OUTCOME_STREAM])
+    return replace(dense, outcomes=physics_labels(obj, T_world_object, dense, n_pairs, rng))
+
+
 def make_dataset_object(index: int, seed: int, mesh_paths: list[Path] | None) -> SimObject:
     """Object number `index` of a dataset with `seed` (procedural family or imported mesh)."""
     from sim_cell.objects import FAMILIES, load_mesh_object, make_object
@@ -255,6 +274,7 @@ def generate_object(
     model = ObjectCollisionModel(obj.mesh)
     found, scores, keep = annotate_object(model, obj.com, T_world_object, rng, config)
     dense = dense_labels(model, obj.com, T_world_object, points.astype(np.float64), rng, config)
+    dense = with_outcomes(obj, T_world_object, dense, index, seed, config.outcome_pairs)
     i, j = scores.i[keep], scores.j[keep]
     poses, widths = found.grasps.poses, found.grasps.widths
     source = str(mesh_paths[index % len(mesh_paths)].name) if mesh_paths else f"{obj.name}.procedural"

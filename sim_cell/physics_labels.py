@@ -10,7 +10,7 @@ learn the outcome:
 1. `n_pairs` pairs of the object's dense pair table: half drawn among the best quarter by
    DA2 quality (where the ranking's top is decided), half from all of them;
 2. each grasp of a pair takes one of its anchor's valid rotations at random, opened by
-   the deployed width margin (`grasping.predictor.DEFAULT_WIDTH_MARGIN`) like the
+   the deployed width margin (`grasping.pair_selection.DEFAULT_WIDTH_MARGIN`) like the
    network's grasps;
 3. one trial each in the normal condition; the outcome (lifted or not) is the label.
 
@@ -19,12 +19,14 @@ Everything is seeded by the object's generator, so a file does not depend on wor
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from grasping.candidates import GraspCandidates
 from grasping.dataset import DenseRecord
 from grasping.dense_labels import PairOutcomes, label_poses
-from grasping.predictor import DEFAULT_WIDTH_MARGIN
+from grasping.pair_selection import DEFAULT_WIDTH_MARGIN
 from robots import robotiq_2f140 as gripper
 from sim_cell.grasp_trial import LABEL_PARAMS, TrialRunner
 
@@ -76,3 +78,59 @@ def physics_labels(
     else:
         results = runner.run(obj, T_world_object, candidates, "normal", LABEL_PARAMS)
     return PairOutcomes(chosen, rotation, np.array([r.success for r in results], bool))
+
+
+def add_outcomes(folder: str | Path, n_pairs: int, workers: int = 1, progress: bool = True) -> int:
+    """Add simulated lifts to every object file of a dataset folder that has dense labels
+    but none (files rewritten atomically; resumable). Returns how many files gained them."""
+    from tqdm import tqdm
+
+    folder = Path(folder)
+    files = sorted(folder.glob("object_*.h5"))
+    tasks = [(str(path), int(n_pairs)) for path in files]
+    done = 0
+    bar = tqdm(total=len(tasks), desc="outcomes", unit="obj", disable=not progress)
+    if workers <= 1:
+        results = map(_add_to_file, tasks)
+        for added in results:
+            done += added
+            bar.update(1)
+    else:
+        import multiprocessing
+
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            for added in pool.imap_unordered(_add_to_file, tasks):
+                done += added
+                bar.update(1)
+    bar.close()
+    return done
+
+
+def _add_to_file(task: tuple[str, int]) -> bool:
+    from dataclasses import replace
+
+    from grasping.dataset import read_object_file, write_object_file
+    from sim_cell.dataset_generation import make_dataset_object, with_outcomes
+
+    path, n_pairs = Path(task[0]), task[1]
+    record = read_object_file(path)
+    if record.dense is None or record.dense.outcomes is not None or record.seed is None:
+        return False
+    if not record.object_file.endswith(".procedural"):
+        return False  # a mesh object: its mesh folder is not known here
+    index = int(path.stem.split("_")[-1])
+    obj = make_dataset_object(index, record.seed, None)
+    dense = with_outcomes(obj, record.T_world_object, record.dense, index, record.seed, n_pairs)
+    write_object_file(path, replace(record, dense=dense))
+    return True
+
+
+if __name__ == "__main__":
+    import argparse
+
+    parser = argparse.ArgumentParser(description="Add simulated lifts to a dataset folder's object files.")
+    parser.add_argument("folder")
+    parser.add_argument("--pairs", type=int, default=24)
+    parser.add_argument("--workers", type=int, default=1)
+    args = parser.parse_args()
+    print(f"{add_outcomes(args.folder, args.pairs, args.workers)} files gained simulated lifts")
