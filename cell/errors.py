@@ -17,6 +17,10 @@ class DeviceConnectionError(CellError):
     """A device could not be reached or stopped answering."""
 
 
+class ReadOnlyDeviceError(CellError):
+    """A command was sent to a device connected read-only (`cell run` without --execute)."""
+
+
 class TrajectoryError(CellError):
     """A joint trajectory has the wrong shape, non-finite values or non-increasing times."""
 

@@ -5,12 +5,22 @@ home -> capture both cameras -> perceive (register the two clouds) -> predict pa
 feasible pair -> validate -> approach -> close both grippers -> check both hold the
 object -> lift -> hold -> check it is still held -> set down -> open -> retreat -> home.
 
+Nothing is sent before the operator's go-ahead: with a `confirm` callback, the routine
+asks (`MotionRequest`) before its first command (the homing move, or opening the grippers
+when the arms are home already) and before each pick-lift plan; a refusal stops it with
+nothing sent. Hardware connected read-only is readied for commands
+(`BimanualCell.enable_commands`) only after the first go-ahead. Every motion sent is a
+validated one: the pick-lift plan (validated as a whole), the homing move (planned and
+validated like any other, `cell.homing`), and each segment blended from where the arms
+are (validated again, `cell.plan_piece`).
+
 Whatever goes wrong stops the routine in a safe state and says so in the `Report`:
 
-- a camera returns nothing: nothing has moved; stop.
-- an arm stops mid-trajectory (protective stop, fault, Ctrl-C): the other arm is
-  stopped at once (`BimanualCell.execute`), grippers stay as they are (opening them
-  under a lifted object would drop it); stop.
+- a camera returns nothing: the arms are home; stop.
+- an arm stops mid-trajectory (protective stop, fault, a lost or silent controller,
+  Ctrl-C/SIGTERM/SIGHUP): the other arm is stopped at once (`BimanualCell.execute`),
+  grippers stay as they are (opening them under a lifted object would drop it); stop.
+- a device fails or stops answering: both arms are stopped, grippers stay; stop.
 - a gripper closes on nothing: open both, retreat along the approach path, home.
 - the object slips during lift or hold (a gripper stops detecting it, or - where it
   can be measured - it does not rise with the grippers): both arms are stopped at once
@@ -25,10 +35,23 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from cell.errors import ArmFaultError, CameraError, RoutineError, TrajectoryError
+from cell.errors import (
+    ArmFaultError,
+    CameraError,
+    CellError,
+    DeviceConnectionError,
+    DeviceNotConnectedError,
+    GripperFaultError,
+    ReadOnlyDeviceError,
+    RoutineError,
+    TrajectoryError,
+)
 from cell.hardware.bimanual_cell import SIDES, BimanualCell
+from cell.homing import at_home, plan_homing
+from cell.motion_request import Confirm, MotionRequest
 from cell.pair_filter import pairs_on_object
-from cell.report import Artifacts, Report, StageRecord
+from cell.plan_piece import blend_into, plan_piece
+from cell.report import Artifacts, AttemptRecord, Report, StageRecord
 from grasping.grasp import BimanualGrasp, control_point_distance
 from robots import robotiq_2f140
 
@@ -101,6 +124,9 @@ def default_planner() -> Planner:
     return plan_pick_lift
 
 
+_DEVICE_ERRORS = (DeviceConnectionError, DeviceNotConnectedError, GripperFaultError, ReadOnlyDeviceError)
+
+
 class _Abort(Exception):
     """Internal: a stage failed; carries the fault class and reason."""
 
@@ -122,6 +148,9 @@ class PickLiftRoutine:
         on_stage: called with each stage's name as it starts (fault injection, logging).
         clock: () -> the robot's time [s] (the simulation clock in a dry run); wall
             time by default.
+        confirm: the operator's go-ahead, asked before the first command and before
+            each plan is executed (`cell.motion_request`); None: no one is asked (the
+            simulated cell).
     """
 
     def __init__(
@@ -136,6 +165,7 @@ class PickLiftRoutine:
         lift_probe: Callable[[], float] | None = None,
         on_stage: Callable[[str], None] | None = None,
         clock: Callable[[], float] | None = None,
+        confirm: Confirm | None = None,
     ) -> None:
         self.hardware = hardware
         self.clock = time.monotonic if clock is None else clock
@@ -147,6 +177,10 @@ class PickLiftRoutine:
         self.validate = validate
         self.lift_probe = lift_probe
         self.on_stage = on_stage
+        self.confirm = confirm
+        self._go_ahead = False  # the operator has confirmed a first command in this run
+        self._commanded = False  # something was sent to an arm or gripper in this run
+        self._points: np.ndarray | None = None
         self._stages: list[StageRecord] = []
         self._events: list[str] = []
         self._state: dict[str, Any] = {}
@@ -157,7 +191,10 @@ class PickLiftRoutine:
             self.on_stage(name)
         t0, r0 = time.perf_counter(), self.clock()
         try:
-            out = fn()
+            try:
+                out = fn()
+            except _DEVICE_ERRORS as error:  # a device that failed or stopped answering: a fault, reported
+                raise _Abort(name, "device_error", f"{type(error).__name__}: {error}") from None
         except _Abort as abort:
             self._stages.append(StageRecord(name, False, time.perf_counter() - t0, abort.reason, self.clock() - r0))
             raise
@@ -170,21 +207,94 @@ class PickLiftRoutine:
 
     # ------------------------------------------------------------------ stages
     def _home(self) -> None:
+        """Home the arms along a planned, validated path, then open both grippers."""
+        from planning.errors import PlanningError
+
         q_now = self.hardware.joint_positions()
-        for a in np.linspace(0.0, 1.0, 25):  # the straight joint-space homing line must be free
-            q = (1 - a) * q_now + a * self.cell.q_home
-            hits = self.cell.collisions(q)
-            if hits:
-                raise _Abort(
-                    "home",
-                    "home_blocked",
-                    f"the straight move home would collide ({hits[0][0]} / {hits[0][1]} at {100 * a:.0f}% of the way); "
-                    "jog the arms clear first",
-                )
-        result = self.hardware.move_to(self.cell.q_home, self.options.home_speed_scale)
-        if not result.completed:
-            raise _Abort("home", "arm_stopped", result.describe())
+        move = None
+        if not at_home(self.cell, q_now):
+            try:
+                move = plan_homing(self.cell, q_now, self.options.home_speed_scale)
+            except PlanningError as error:
+                raise _Abort("home", "home_blocked", f"no collision-free move home: {error}; jog the arms clear first") from None
+            self._check_sent("home", move.plan, None, "home_blocked")
+        if move is not None or not self._go_ahead:
+            self._ask(self._homing_request(q_now, move))
+            self._enable("home")
+        if move is not None:
+            self._execute("home", move.plan.t, move.plan.q)
+            self._state["detail"] = f"{move.plan.duration:.1f} s ({move.method} path)"
+        self._commanded = True
         self.hardware.open_grippers()
+
+    def _homing_request(self, q_now: np.ndarray, move: Any) -> MotionRequest:
+        grippers = "both grippers are activated if they are not (their fingers travel) and open fully"
+        if move is None:
+            return MotionRequest("home", f"the arms are home and stay there; {grippers}")
+        travel = np.abs(self.cell.q_home - q_now).reshape(2, 6)
+        details = tuple(
+            f"{side} arm: largest joint move {np.degrees(travel[k].max()):.0f} deg (joint {int(travel[k].argmax())})"
+            for k, side in enumerate(SIDES)
+        )
+        return MotionRequest(
+            "home",
+            f"both arms move home along a planned, collision-checked path ({move.method}, {move.plan.duration:.1f} s); "
+            f"then {grippers}",
+            details,
+            move.plan.duration,
+        )
+
+    def _plan_request(self, plan: Any, artifacts: Artifacts) -> MotionRequest:
+        lift = self._planned_lift(plan)
+        forces = {c.arm: c.force for c in plan.gripper_commands if c.action == "close"}
+        force = {s: self.options.grip_force if self.options.grip_force is not None else forces.get(s, 60.0) for s in SIDES}
+        details = []
+        for side in SIDES:
+            grasp = plan.grasp_for(side)
+            x, y, z = grasp.position
+            details.append(
+                f"{side} arm takes the {plan.assignment[side]} grasp at ({x:.3f}, {y:.3f}, {z:.3f}) m, "
+                f"closes with {force[side]:.0f} N"
+            )
+        return MotionRequest(
+            "approach",
+            f"pick-lift with pair #{plan.pair_index} (quality {plan.pair.quality:.2f}): both arms approach, both grippers "
+            f"close, lift {100 * lift:.0f} cm, hold, set down, open, retreat and go home ({plan.duration:.1f} s)",
+            tuple(details),
+            plan.duration,
+            artifacts,
+        )
+
+    def _ask(self, request: MotionRequest) -> None:
+        """The operator's go-ahead for `request`, or an abort with nothing sent."""
+        if self.confirm is not None and not self.confirm(request):
+            raise _Abort(request.stage, "not_confirmed", f"the operator did not confirm: {request.summary}")
+        self._go_ahead = True
+
+    def _enable(self, stage: str) -> None:
+        """Open what commanding needs on read-only hardware (RTDE control, gripper activation)."""
+        if not self.hardware.read_only:
+            return
+        try:
+            self.hardware.enable_commands()
+        except CellError as error:
+            raise _Abort(stage, "device_error", f"readying the arms and grippers for motion failed: {error}") from None
+
+    def _validator(self) -> Callable[..., None]:
+        if self.validate is not None:
+            return self.validate
+        from planning.validation import validate_plan
+
+        return validate_plan
+
+    def _check_sent(self, stage: str, piece: Any, points: np.ndarray | None, fault: str = "trajectory_rejected") -> None:
+        """Validate a motion that is not a verbatim part of the validated plan before it is sent."""
+        from planning.errors import PlanningError
+
+        try:
+            self._validator()(self.cell, piece, points)
+        except PlanningError as error:
+            raise _Abort(stage, fault, f"the motion about to be sent failed validation: {error}") from None
 
     def _capture(self) -> list[Any]:
         try:
@@ -254,11 +364,8 @@ class PickLiftRoutine:
     def _validate(self, plan: Any, points: np.ndarray) -> None:
         from planning.errors import PlanningError
 
-        validate = self.validate
-        if validate is None:
-            from planning.validation import validate_plan as validate
         try:
-            validate(self.cell, plan, points)
+            self._validator()(self.cell, plan, points)
         except PlanningError as error:
             raise _Abort("validate", "plan_invalid", str(error)) from None
 
@@ -276,35 +383,41 @@ class PickLiftRoutine:
         With `settle`, arms that ended up to `max_settle` [rad] away from where the motion
         starts (pushed by the grip, or while setting the object down) start from where
         they are and blend into the planned motion over its first `settle_time` [s],
-        instead of first pushing back to the planned start.
+        instead of first pushing back to the planned start. The blended motion is new, so
+        it is validated before it is sent.
         """
-        segments = [plan.segment(n) for n in names]
-        t0, t1 = segments[0].t0 if t_from is None else t_from, segments[-1].t1
-        inside = (plan.t > t0 + 1e-9) & (plan.t <= t1 + 1e-9)
-        t = np.concatenate([[t0], plan.t[inside]]) - t0
-        q = np.concatenate([plan.sample(t0)[None], plan.q[inside]])
-        if t.size < 2:
+        piece = plan_piece(plan, names, t_from)
+        if piece.t.size < 2:
             return
         if settle:
-            offset = self.hardware.joint_positions() - q[0]
+            offset = self.hardware.joint_positions() - piece.q[0]
             if float(np.max(np.abs(offset))) > self.options.max_settle:
                 raise _Abort(
                     stage, "trajectory_rejected", f"the arms are {np.max(np.abs(offset)):.3f} rad away from where {stage} starts"
                 )
-            s_blend = np.clip(t / min(self.options.settle_time, t[-1]), 0.0, 1.0)
-            fade = 1.0 - (10 * s_blend**3 - 15 * s_blend**4 + 6 * s_blend**5)  # 1 -> 0, smooth
-            q = q + fade[:, None] * offset
+            if np.any(offset != 0.0):
+                piece = blend_into(piece, offset, self.options.settle_time)
+                self._check_sent(stage, piece, self._points)
+        result = self._execute(stage, piece.t, piece.q, monitor)
+        if result.aborted is not None:
+            t0 = plan.segment(names[0]).t0 if t_from is None else t_from
+            t_abort = t0 + max(r.t_end for r in result.results.values())
+            raise _Abort(stage, "object_slipped", result.aborted, t_abort)
+
+    def _execute(self, stage: str, t: np.ndarray, q: np.ndarray, monitor: Callable[[], str | None] | None = None) -> Any:
+        """Both arms along (t, q); an arm that refuses, faults or stops early is an abort."""
+        self._commanded = True
         try:
             result = self.hardware.execute(t, q, monitor=monitor)
         except ArmFaultError as error:
             raise _Abort(stage, "arm_stopped", str(error)) from None
         except TrajectoryError as error:  # e.g. the arm is not where the plan starts
             raise _Abort(stage, "trajectory_rejected", str(error)) from None
-        if result.aborted is not None:
-            t_abort = t0 + max(r.t_end for r in result.results.values())
-            raise _Abort(stage, "object_slipped", result.aborted, t_abort)
-        if not result.completed:
+        except CellError as error:  # a lost connection, a read-only arm: both arms are stopped already
+            raise _Abort(stage, "arm_stopped", f"{type(error).__name__}: {error}") from None
+        if result.aborted is None and not result.completed:
             raise _Abort(stage, "arm_stopped", result.describe())
+        return result
 
     def _set_down(self, plan: Any) -> None:
         """Lower the object; a gripper letting go in the last `set_down_release_height` is the table taking it."""
@@ -393,12 +506,16 @@ class PickLiftRoutine:
         """Bring the cell to a safe state after `abort`; returns a description of it."""
         hw = self.hardware
         hw.stop()
-        if abort.fault == "home_blocked":
+        if not self._commanded:
             return "nothing moved"
-        if abort.fault == "arm_stopped":
-            faults = hw.faults()
+        if abort.fault in ("arm_stopped", "device_error"):
+            try:
+                faults = hw.faults()
+            except Exception as error:  # the arm that failed may not answer any more
+                faults = {"state": f"unreadable ({error})"}
             self._event(f"arms stopped; faults: {faults or 'none'}")
-            return "arms stopped (" + (", ".join(f"{s}: {f}" for s, f in faults.items()) or "no fault") + ")"
+            state = "arms stopped (" + (", ".join(f"{s}: {f}" for s, f in faults.items()) or "no fault") + ")"
+            return state + ("; grippers as they are" if abort.fault == "device_error" else "")
         if abort.fault == "gripper_empty" and plan is not None:
             try:
                 self._pre_open(plan)  # back to the opening the approach was checked with
@@ -421,8 +538,10 @@ class PickLiftRoutine:
             except Exception as error:
                 return f"arms stopped; opening the grippers failed: {error}"
             return "arms stopped, grippers open"
-        if abort.stage in ("home", "capture", "perceive", "predict", "plan", "validate"):
-            return "arms at home; nothing else moved"
+        if abort.stage in ("capture", "perceive", "predict", "plan", "validate") or (
+            abort.stage == "approach" and abort.fault == "not_confirmed"
+        ):
+            return "arms at home, grippers open"
         return "arms stopped"
 
     # ------------------------------------------------------------------ the routine
@@ -431,15 +550,25 @@ class PickLiftRoutine:
 
         With `options.attempts` > 1, a grasp that closed on nothing (the cell is then
         released and home) is followed by a fresh attempt from the capture on, with the
-        failed pair and its near duplicates left out.
+        failed pair and its near duplicates left out. The report is the last attempt's,
+        with the earlier ones in `earlier_attempts`.
         """
         self._stages, self._events, self._failed_pairs = [], [], []
+        self._go_ahead = self._commanded = False
+        earlier: list[AttemptRecord] = []
         attempt = 1
         while True:
             report = self._attempt()
             retry = report.fault == "gripper_empty" and report.safe_state == "released and home"
             if report.success or not retry or attempt >= self.options.attempts:
-                return replace(report, attempts=attempt, stages=tuple(self._stages), events=tuple(self._events))
+                return replace(
+                    report,
+                    attempts=attempt,
+                    stages=tuple(self._stages),
+                    events=tuple(self._events),
+                    earlier_attempts=tuple(earlier),
+                )
+            earlier.append(AttemptRecord(attempt, report.failure_stage, report.fault, report.failure_reason, report.safe_state))
             self._event(f"attempt {attempt}: {report.failure_stage} / {report.fault}: {report.failure_reason}")
             self._failed_pairs.append(report.pair)
             attempt += 1
@@ -463,7 +592,7 @@ class PickLiftRoutine:
         opts = self.options
         frames, cloud, pairs, plan = [], None, [], None
         planned_lift, object_lift = None, None
-        moved = False
+        self._points = None
 
         def partial(**kw: Any) -> Report:
             return Report(
@@ -483,19 +612,21 @@ class PickLiftRoutine:
 
         try:
             if opts.execute:
-                moved = True
                 self._stage("home", self._home)
             frames = self._stage("capture", self._capture)
             cloud = self._stage("perceive", lambda: self._perceive(frames))
-            points = np.asarray(cloud.points)
+            points = self._points = np.asarray(cloud.points)
             pairs = self._stage("predict", lambda: self._exclude_failed(self._predict(points)))
             plan = self._stage("plan", lambda: self._plan(pairs, points))
             self._stage("validate", lambda: self._validate(plan, points))
             planned_lift = self._planned_lift(plan)
             if not opts.execute:
                 return partial(success=False, outcome="planned", safe_state="nothing moved")
-            moved = True
+
             def approach() -> None:
+                self._ask(self._plan_request(plan, Artifacts(frames, cloud, pairs, plan)))
+                self._enable("approach")
+                self._commanded = True
                 self._pre_open(plan)
                 self._move("approach", plan, ("approach_transit", "approach"))
 
@@ -519,7 +650,7 @@ class PickLiftRoutine:
             self._stage("retreat", lambda: self._move("retreat", plan, ("retreat",), settle=True))
             self._stage("home_return", lambda: self._move("home_return", plan, ("home",), settle=True))
         except _Abort as abort:
-            safe = self._recover(abort, plan) if moved else "nothing moved"
+            safe = self._recover(abort, plan) if opts.execute else "nothing moved"
             return partial(
                 success=False,
                 outcome="failed",

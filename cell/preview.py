@@ -6,8 +6,9 @@ quality (red = low, green = high), the chosen pair highlighted in blue, the obje
 where it is known (simulation), and the plan as a meshcat animation of the arms.
 
 `write_preview(path, ...)` saves a self-contained HTML page (`Visualizer.static_html()`:
-three.js and the scene inlined, opens from file://); `serve_preview(...)` keeps the
-meshcat server running and returns the live URL.
+three.js and the scene inlined, opens from file://); `meshcat_visualizer(host)` runs the
+live server (`cell.preview_server`: loopback unless another host is asked for, stopped
+on every way out of the `with` block, and ending itself if this process dies).
 """
 
 from __future__ import annotations
@@ -237,35 +238,41 @@ def build_scene(vis: Any, content: PreviewContent) -> dict[str, int]:
 
 
 @contextlib.contextmanager
-def meshcat_visualizer() -> Iterator[Any]:
-    """A meshcat `Visualizer` on its own loopback server, stopped on exit.
+def meshcat_visualizer(host: str = "127.0.0.1") -> Iterator[Any]:
+    """A meshcat `Visualizer` on its own server, its page served on `host` (loopback by
+    default), the server stopped on exit (`vis.window.server_proc` is that process)."""
+    from cell.preview_server import start_server, stop_server
 
-    meshcat 0.3.2's `Visualizer.close()` raises, so the server process is terminated.
-    """
-    with warnings.catch_warnings():  # meshcat's server module imports a deprecated pyzmq module
+    with warnings.catch_warnings():  # meshcat imports a deprecated pyzmq module
         warnings.simplefilter("ignore", DeprecationWarning)
         import meshcat
-        import meshcat.servers.zmqserver  # noqa: F401
+        from meshcat.visualizer import ViewerWindow
 
-    with contextlib.redirect_stdout(io.StringIO()):  # it prints its URL
-        vis = meshcat.Visualizer()
+    server = start_server(host)
     try:
-        yield vis
+        with contextlib.redirect_stdout(io.StringIO()):  # it prints its URL
+            window = ViewerWindow(zmq_url=server.zmq_url, start_server=False, server_args=[])
+        window.server_proc = server.process
+        yield meshcat.Visualizer(window=window)
     finally:
-        proc = vis.window.server_proc
-        if proc is not None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=5)
-            except Exception:
-                proc.kill()
+        stop_server(server.process)
+
+
+def check_preview_path(path: str | Path) -> Path:
+    """`path` as a `Path` if it names an HTML page (.html, .htm), else `CellError`.
+
+    Commands call this before they do anything else, so a wrong name fails at once."""
+    path = Path(path)
+    if path.suffix.lower() not in (".html", ".htm"):
+        raise CellError(f"the preview is an HTML page; give a path ending in .html, got {str(path)!r}")
+    if path.exists() and not path.is_file():
+        raise CellError(f"the preview path {str(path)!r} exists and is not a file")
+    return path
 
 
 def write_preview(path: str | Path, content: PreviewContent) -> dict[str, int]:
     """Write the self-contained HTML preview to `path`; returns what was drawn."""
-    path = Path(path)
-    if path.suffix.lower() not in (".html", ".htm"):
-        raise CellError(f"the preview is an HTML page; give a path ending in .html, got {str(path)!r}")
+    path = check_preview_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with meshcat_visualizer() as vis:
         counts = build_scene(vis, content)
@@ -280,7 +287,13 @@ def content_from_report(
 ) -> PreviewContent:
     """The preview of what a routine `Report` computed (cloud, pairs, plan) and, with
     `track`, of what the simulated run did (`object_mesh` then in the object frame)."""
-    artifacts = report.artifacts
+    return content_from_artifacts(cell, report.artifacts, object_mesh, top_n, track)
+
+
+def content_from_artifacts(
+    cell: Any, artifacts: Any, object_mesh: Any = None, top_n: int = 10, track: MotionTrack | None = None
+) -> PreviewContent:
+    """The preview of a routine's `cell.report.Artifacts` (cloud, pairs, plan)."""
     points = None if artifacts.cloud is None else np.asarray(artifacts.cloud.points)
     return PreviewContent(
         cell=cell,

@@ -30,7 +30,9 @@ STAGES: tuple[str, ...] = (
 """The routine's stages in order; `Report.failure_stage` is one of them."""
 
 FAULTS: tuple[str, ...] = (
-    "home_blocked",  # the straight move home would collide: nothing moved
+    "not_confirmed",  # the operator did not give the go-ahead: nothing more was sent
+    "device_error",  # a device could not be readied for motion, failed or stopped answering
+    "home_blocked",  # no collision-free move home was found: nothing moved
     "camera_empty",  # a camera returned no depth
     "perception_failed",  # no object could be registered from the clouds
     "no_grasps",  # the grasp source proposed nothing
@@ -55,6 +57,20 @@ class StageRecord:
     wall_time: float
     detail: str = ""
     robot_time: float | None = None
+
+
+@dataclass(frozen=True)
+class AttemptRecord:
+    """An earlier attempt of the same run that failed (`Report.earlier_attempts`)."""
+
+    attempt: int
+    failure_stage: str | None
+    fault: str | None
+    failure_reason: str | None
+    safe_state: str
+
+    def describe(self) -> str:
+        return f"attempt {self.attempt} failed at {self.failure_stage} ({self.fault}): {self.failure_reason}; {self.safe_state}"
 
 
 @dataclass(frozen=True)
@@ -84,6 +100,8 @@ class Report:
         real cell). planned_lift [m]: how far the plan lifts the grippers.
     grip_widths [m]: each gripper's opening after closing.
     attempts: how many grasps were tried (`PickLiftOptions.attempts`).
+    earlier_attempts: the attempts before the last one, each with its fault and the
+        state it left the cell in (the report's own fields describe the last attempt).
     stages: every stage run, in order (over all attempts), with its times.
     """
 
@@ -102,6 +120,7 @@ class Report:
     n_points: int = 0
     n_pairs: int = 0
     attempts: int = 1
+    earlier_attempts: tuple[AttemptRecord, ...] = ()
     stages: tuple[StageRecord, ...] = ()
     events: tuple[str, ...] = ()
     artifacts: Artifacts = field(default_factory=Artifacts, repr=False, compare=False)
@@ -124,12 +143,18 @@ class Report:
         return out
 
     def summary(self) -> str:
+        """One paragraph: the outcome, then what the earlier attempts did."""
+        of = f" on attempt {self.attempts} of {self.attempts}" if self.attempts > 1 else ""
         if self.success:
             lift = f", object rose {100 * self.object_lift:.1f} cm" if self.object_lift is not None else ""
-            return f"success: lifted with pair #{self.pair_index}{lift}; cell left {self.safe_state}"
-        if self.outcome == "planned":
-            return f"planned pair #{self.pair_index} (not executed: pass --execute to move the robot)"
-        return f"failed at {self.failure_stage} ({self.fault}): {self.failure_reason}; cell left {self.safe_state}"
+            text = f"success{of}: lifted with pair #{self.pair_index}{lift}; cell left {self.safe_state}"
+        elif self.outcome == "planned":
+            text = f"planned pair #{self.pair_index} (not executed: pass --execute to move the robot)"
+        else:
+            text = f"failed at {self.failure_stage} ({self.fault}){of}: {self.failure_reason}; cell left {self.safe_state}"
+        if self.earlier_attempts:
+            text += ". Before that: " + "; ".join(a.describe() for a in self.earlier_attempts)
+        return text
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able dict (poses as nested lists)."""
@@ -156,6 +181,11 @@ class Report:
             "n_points": self.n_points,
             "n_pairs": self.n_pairs,
             "attempts": self.attempts,
+            "earlier_attempts": [
+                {"attempt": a.attempt, "failure_stage": a.failure_stage, "fault": a.fault,
+                 "failure_reason": a.failure_reason, "safe_state": a.safe_state}
+                for a in self.earlier_attempts
+            ],  # fmt: skip
             "stage_timings": self.stage_timings,
             "robot_timings": self.robot_timings,
             "stages": [

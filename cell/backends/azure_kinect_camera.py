@@ -16,6 +16,8 @@ from cell.errors import CameraError, DeviceConnectionError, HardwareConfigError
 from cell.hardware.camera import Camera, CameraDeviceConfig
 from perception.frame import Frame
 
+MAX_FRAME_TIMEOUT_MS = 60_000  # a frame later than a minute is a camera that stopped answering
+
 
 @dataclass(frozen=True)
 class AzureKinectCameraConfig(CameraDeviceConfig):
@@ -46,6 +48,12 @@ class AzureKinectCamera(Camera):
 
     def __init__(self, config: AzureKinectCameraConfig) -> None:
         super().__init__(config)
+        timeout = config.timeout_ms
+        if isinstance(timeout, bool) or not isinstance(timeout, int) or not 0 < timeout <= MAX_FRAME_TIMEOUT_MS:
+            raise HardwareConfigError(
+                f"azure_kinect camera {config.name!r}: timeout_ms must be a deadline in 1..{MAX_FRAME_TIMEOUT_MS} ms "
+                f"for each frame, got {timeout!r} (the SDK's -1 would wait for ever)"
+            )
         if config.calibration is None:
             raise HardwareConfigError(
                 f"azure_kinect camera {config.name!r} needs the cell file's calibration (T_world_camera); "

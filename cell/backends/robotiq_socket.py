@@ -12,7 +12,12 @@ The protocol is ASCII lines: `SET <VAR> <n> [<VAR> <n> ...]` answered by `ack`, 
 - FLT: fault code (0 = none).
 
 Activation follows the URCap's sequence: reset (ACT 0, ATR 0) until STA 0, then ACT 1
-until STA 3.
+until STA 3. Activation makes the fingers travel, so a read-only connection does not
+activate: it only reads (`GET`), and `enable_commands()` activates.
+
+Deadlines: connecting, and every reply line as a whole, must finish within
+`socket_timeout`; a reply longer than `MAX_REPLY_BYTES` without a line end is refused
+(a server that trickles bytes can hold the routine no longer than one deadline).
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ FAULTS: dict[int, str] = {
     0x0E: "overcurrent triggered",
     0x0F: "automatic release completed",
 }
+MAX_REPLY_BYTES = 256  # the longest answer is a few bytes ("POS 255")
 OBJ_MOVING, OBJ_DETECTED_OPENING, OBJ_DETECTED_CLOSING, OBJ_AT_POSITION = 0, 1, 2, 3
 STA_ACTIVE = 3
 
@@ -52,6 +58,7 @@ class RobotiqSocketGripperConfig(GripperDeviceConfig):
     open_count / closed_count: the POS counts at full opening (0.140 m) and fully
     closed (0 m); the mapping in between is linear.
     poll_period [s]: how often motion status is polled.
+    socket_timeout [s]: deadline to connect and for each whole reply line.
     """
 
     kind: str = "robotiq_socket"
@@ -68,6 +75,10 @@ class RobotiqSocketGripperConfig(GripperDeviceConfig):
             raise HardwareConfigError(f"robotiq_socket gripper {self.name!r} needs `host` (the UR controller's IP)")
         if not 0 < self.port < 65536:
             raise HardwareConfigError(f"port {self.port} is not a TCP port (1..65535)")
+        for name in ("socket_timeout", "activation_timeout"):
+            value = getattr(self, name)
+            if not 0 < value <= 60:
+                raise HardwareConfigError(f"{name} must be in (0, 60] s (a deadline), got {value!r}")
         if not 0 <= self.open_count < self.closed_count <= 255:
             raise HardwareConfigError(
                 f"open_count {self.open_count} and closed_count {self.closed_count} must satisfy 0 <= open < closed <= 255"
@@ -112,16 +123,30 @@ class RobotiqSocketGripper(Gripper):
 
     # -- the wire -----------------------------------------------------------------------
     def _readline(self) -> str:
+        """The next reply line, whole within `socket_timeout` [s] of asking."""
         if self._socket is None:
             raise DeviceConnectionError(f"gripper {self.name!r} has no open connection")
+        where = f"gripper {self.name!r} at {self.config.host}:{self.config.port}"
+        deadline = time.monotonic() + self.config.socket_timeout
         while b"\n" not in self._buffer:
+            if len(self._buffer) > MAX_REPLY_BYTES:
+                raise DeviceConnectionError(
+                    f"{where} sent {len(self._buffer)} bytes without a line end (a reply is at most {MAX_REPLY_BYTES}): "
+                    "is that the Robotiq URCap socket?"
+                )
+            left = deadline - time.monotonic()
             try:
+                if left <= 0:
+                    raise socket.timeout
+                self._socket.settimeout(left)
                 chunk = self._socket.recv(1024)
             except socket.timeout:
                 raise DeviceConnectionError(
-                    f"gripper {self.name!r} at {self.config.host}:{self.config.port} did not answer "
-                    f"within {self.config.socket_timeout} s"
+                    f"{where} did not send a whole reply within {self.config.socket_timeout} s"
+                    + (f" (got {self._buffer[:40]!r} without a line end)" if self._buffer else "")
                 ) from None
+            except OSError as error:
+                raise DeviceConnectionError(f"{where}: the connection failed: {error}") from None
             if not chunk:
                 raise DeviceConnectionError(f"gripper {self.name!r}: the URCap closed the connection")
             self._buffer += chunk
@@ -139,7 +164,11 @@ class RobotiqSocketGripper(Gripper):
             return self._readline()
 
     def set(self, **variables: int) -> None:
-        """`SET VAR n ...` in one line (atomic on the gripper); raises unless acknowledged."""
+        """`SET VAR n ...` in one line (atomic on the gripper); raises unless acknowledged.
+
+        Refused (`ReadOnlyDeviceError`) on a read-only connection: it never sends a SET.
+        """
+        self.refuse_if_read_only()
         line = "SET " + " ".join(f"{k.upper()} {int(v)}" for k, v in variables.items())
         reply = self._transact(line)
         if reply != "ack":
@@ -165,13 +194,17 @@ class RobotiqSocketGripper(Gripper):
             raise DeviceConnectionError(
                 f"cannot reach the Robotiq URCap at {self.config.host}:{self.config.port}: {error}"
             ) from None
-        self._socket.settimeout(self.config.socket_timeout)
         self._buffer = b""
         try:
-            self._activate()
+            self.get("STA")  # it answers; a read-only connection sends nothing else
+            if not self.read_only:
+                self._activate()
         except BaseException:
             self._close_socket()
             raise
+
+    def _enable_commands(self) -> None:
+        self._activate()
 
     def _wait_for(self, variable: str, value: int, timeout: float) -> None:
         deadline = time.monotonic() + timeout

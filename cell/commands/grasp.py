@@ -30,8 +30,10 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     import grasping
+    from cell.torch_device import check_device
     from perception.cloud_file import read_cloud_file
 
+    check_device(args.device)  # an unknown device is named as such, not as an unreadable checkpoint
     if args.threads:
         torch.set_num_threads(args.threads)
     points = read_cloud_file(args.cloud)

@@ -23,32 +23,37 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--top", type=arguments.positive_int, default=10, metavar="N", help="pairs to draw (default: 10)")
     parser.add_argument("--out", default="preview.html", type=arguments.output_file(".html"), metavar="OUT.html", help="page to write (default: preview.html)")
     parser.add_argument("--serve", action="store_true", help="also show it live in the meshcat server until Ctrl-C")
+    parser.add_argument("--host", default="127.0.0.1", metavar="ADDRESS",
+                        help="with --serve: the address the live page is served on (default: 127.0.0.1, this "
+                             "machine only; 0.0.0.0 serves every network the machine is on)")
     parser.add_argument("--json", action="store_true", help="print what was drawn as JSON")
 
 
-def serve(content) -> None:
-    """Show `content` on a live meshcat server until Ctrl-C; the server is stopped on exit."""
-    import time
+def serve(content, host: str = "127.0.0.1") -> None:
+    """Show `content` on a live meshcat server, its page on `host`, until Ctrl-C, SIGTERM or SIGHUP;
+    the server is stopped on every way out."""
+    import threading
 
+    from cell.interrupt import stop_on_signals
     from cell.preview import build_scene, meshcat_visualizer
 
-    with meshcat_visualizer() as vis:
-        build_scene(vis, content)
-        print(f"meshcat: {vis.url()}  (Ctrl-C to stop)", file=sys.stderr)
-        try:
-            while True:
-                time.sleep(0.5)
-        except KeyboardInterrupt:
-            pass
+    try:
+        with stop_on_signals(), meshcat_visualizer(host) as vis:
+            build_scene(vis, content)
+            print(f"meshcat: {vis.url()}  (Ctrl-C to stop)", file=sys.stderr, flush=True)
+            threading.Event().wait()  # until a stop signal raises out of it
+    except KeyboardInterrupt:
+        pass
 
 
 def run(args: argparse.Namespace) -> int:
     from cell.commands.dry_run import progress_bar
     from cell.dry_run import DryRunSetup, dry_run
     from cell.pick_lift import PickLiftOptions
-    from cell.preview import content_from_report, write_preview
+    from cell.preview import check_preview_path, content_from_report, write_preview
     from cell.report import STAGES
 
+    check_preview_path(args.out)  # before the planning, not after it
     setup = DryRunSetup(
         object=args.object,
         seed=args.seed,
@@ -73,5 +78,5 @@ def run(args: argparse.Namespace) -> int:
         if report.outcome != "planned":
             print(f"no motion to show: {report.summary()}")
     if args.serve:
-        serve(content)
+        serve(content, args.host)
     return 0

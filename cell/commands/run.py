@@ -1,4 +1,12 @@
-"""`cell run`: the pick-lift routine on the real cell (plans and previews; moves only with --execute)."""
+"""`cell run`: the pick-lift routine on the real cell (plans and previews; moves only with --execute).
+
+Every option is checked before anything is connected. Without --execute every device is
+connected read-only (RTDE receive, gripper status): nothing is sent that could move
+anything. With --execute the routine asks the operator (this module, the CLI layer, asks
+on the terminal; --yes answers for them) before its first command and before each plan,
+and only then opens the RTDE control sessions and activates the grippers. SIGINT, SIGTERM
+and SIGHUP stop both arms on every way out of the process.
+"""
 
 from __future__ import annotations
 
@@ -43,7 +51,52 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="grip force [N] (10-125; default: the plan's)")
     parser.add_argument("--attempts", type=arguments.positive_int, default=2, metavar="N",
                         help="grasps to try when one closes on nothing (default: 2)")
+    parser.add_argument("--yes", action="store_true",
+                        help="with --execute: give the go-ahead for every motion without asking (print what moves)")
+    parser.add_argument("--allow-recorded-camera", action="store_true",
+                        help="with --execute: accept a recorded camera with real arms (they move to where the object "
+                             "was when it was recorded)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def check_cameras(hardware, execute: bool, allow_recorded: bool) -> None:
+    """Refuse to move real arms on a recorded capture unless explicitly allowed."""
+    from cell.errors import HardwareConfigError
+
+    real_arms = sorted(side for side, arm in hardware.arms.items() if arm.config.kind != "sim")
+    recorded = sorted(camera.name for camera in hardware.cameras if camera.config.kind == "recorded")
+    if execute and real_arms and recorded and not allow_recorded:
+        raise HardwareConfigError(
+            f"camera(s) {recorded} replay a recorded capture, but the {' and '.join(real_arms)} arm(s) are real: "
+            "with --execute they would reach for where the object was when it was recorded. Use live cameras, "
+            "or pass --allow-recorded-camera if the object has not moved since"
+        )
+
+
+def operator_confirmation(args: argparse.Namespace, cell, bar):
+    """The routine's confirm callback: show what will move (and write its preview), then ask."""
+    from cell.preview import content_from_artifacts, write_preview
+
+    def confirm(request) -> bool:
+        bar.clear()
+        print(f"\nabout to command: {request.describe()}", file=sys.stderr)
+        if request.artifacts is not None:
+            write_preview(args.preview, content_from_artifacts(cell, request.artifacts))
+            print(f"  preview of this motion: {args.preview}", file=sys.stderr)
+        if args.yes:
+            print("  go-ahead given by --yes", file=sys.stderr)
+            return True
+        if not sys.stdin.isatty():
+            print("  no terminal to ask on: nothing is sent (pass --yes to give the go-ahead without asking)",
+                  file=sys.stderr)  # fmt: skip
+            return False
+        try:
+            answer = input("  go ahead? [y/N] ")
+        except EOFError:
+            return False
+        return answer.strip().lower() in ("y", "yes")
+
+    return confirm
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,27 +104,34 @@ def run(args: argparse.Namespace) -> int:
     from cell.errors import HardwareConfigError
     from cell.grasp_sources import ModelGraspSource, shoulder_positions
     from cell.hardware.bimanual_cell import BimanualCell
-    from cell.interrupt import stop_on_interrupt
+    from cell.interrupt import stop_on_signals
     from cell.pick_lift import PickLiftOptions, PickLiftRoutine
-    from cell.preview import content_from_report, write_preview
+    from cell.preview import check_preview_path, content_from_report, write_preview
     from cell.report import STAGES
     from robots import load_cell
 
+    # Every option first: nothing is connected, or run, on a command line that is wrong.
+    check_preview_path(args.preview)
+    options = PickLiftOptions(execute=args.execute, grip_force=args.grip_force, attempts=args.attempts)
     cell = load_cell(args.config)
     if not cell.config.hardware:
         raise HardwareConfigError(
             f"{args.config} has no [hardware] table: the real cell needs its devices, e.g.\n{EXAMPLE_HARDWARE}"
         )
     hardware = BimanualCell.from_hardware_table(cell.config.hardware, cell.config)
+    check_cameras(hardware, args.execute, args.allow_recorded_camera)
     source = ModelGraspSource(args.checkpoint, shoulders=shoulder_positions(cell.config))
-    options = PickLiftOptions(execute=args.execute, grip_force=args.grip_force, attempts=args.attempts)
     routine_stages = STAGES if args.execute else STAGES[1:6]
     bar, on_stage = progress_bar(len(routine_stages))
-    with hardware, stop_on_interrupt(hardware):
+    confirm = operator_confirmation(args, cell, bar) if args.execute else None
+    routine = PickLiftRoutine(hardware, cell, source, options, on_stage=on_stage, confirm=confirm)
+    with stop_on_signals(hardware.stop):
         try:
-            report = PickLiftRoutine(hardware, cell, source, options, on_stage=on_stage).run()
+            hardware.connect(read_only=True)  # commands are enabled by the routine after the go-ahead
+            report = routine.run()
         finally:
             bar.close()
+            hardware.disconnect()  # stops both arms first
     extra = {"config": args.config, "executed": args.execute}
     if report.artifacts.plan is not None or report.artifacts.cloud is not None:
         write_preview(args.preview, content_from_report(cell, report))

@@ -10,8 +10,7 @@ import numpy as np
 from cell.errors import ArmFaultError
 from cell.hardware.device import Device
 from cell.hardware.safety import ClampedTrajectory, clamp_trajectory
-from cell.hardware.trajectory import JointTrajectory, min_jerk_trajectory
-from robots import ur5e
+from cell.hardware.trajectory import JointTrajectory
 from robots.joint_limits import JointLimits
 
 STOP_REASONS = ("completed", "protective_stop", "stopped", "fault")
@@ -24,7 +23,6 @@ class ArmDeviceConfig:
     name: str = "arm"
     kind: str = ""
     max_start_offset: float = 0.05  # [rad] a trajectory may start this far from the arm
-    home_speed_scale: float = 0.5  # fraction of the velocity/acceleration limits for homing
 
 
 @dataclass(frozen=True)
@@ -50,8 +48,11 @@ class ArmState:
 class ExecutionResult:
     """How a trajectory ended.
 
-    reason: one of STOP_REASONS. t_end: time [s] into the trajectory when it ended.
-    q_final: (6,) [rad] joint state at the end. command: what was sent after clamping.
+    reason: one of STOP_REASONS ("fault" also when the backend itself failed: a lost
+    connection, a controller that stopped answering; `detail` says which).
+    t_end: time [s] into the trajectory when it ended.
+    q_final: (6,) [rad] joint state at the end (the last point sent, or NaN, where the
+    arm could not be read). command: what was sent after clamping.
     """
 
     reason: str
@@ -110,7 +111,9 @@ class Arm(Device):
         Raises:
             ArmFaultError: the arm is protectively stopped or faulted.
             TrajectoryError: wrong joint count, or it starts away from the arm.
+            ReadOnlyDeviceError: the arm is connected read-only.
         """
+        self.require_commandable()
         state = self.state()
         if not state.ok:
             raise ArmFaultError(
@@ -139,15 +142,9 @@ class Arm(Device):
         return result
 
     def stop(self) -> None:
-        """Decelerate to a standstill now. Safe to call at any time, also when idle."""
-        if self.is_connected:
-            self._stop()
+        """Decelerate to a standstill now. Safe to call at any time, also when idle.
 
-    def move_to(self, q_goal: np.ndarray, speed_scale: float | None = None) -> ExecutionResult:
-        """Move in a straight joint-space line to `q_goal` [rad] with a minimum-jerk time law."""
-        q_goal = ur5e.check_joint_vector(q_goal)
-        scale = self.config.home_speed_scale if speed_scale is None else speed_scale
-        trajectory = min_jerk_trajectory(
-            self.joint_positions(), q_goal, self.limits.qd_max * scale, self.limits.qdd_max * scale
-        )
-        return self.execute(trajectory)
+        A read-only connection commanded nothing and can command nothing: no-op.
+        """
+        if self.is_connected and not self.read_only:
+            self._stop()

@@ -12,7 +12,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from cell.errors import HardwareConfigError
+from cell.errors import CellError, HardwareConfigError
 from cell.hardware.arm import Arm, ExecutionResult
 from cell.hardware.camera import Camera
 from cell.hardware.factory import (
@@ -24,9 +24,8 @@ from cell.hardware.factory import (
     make_gripper,
 )
 from cell.hardware.gripper import Gripper, GripResult
-from cell.hardware.trajectory import JointTrajectory, min_jerk_trajectory
+from cell.hardware.trajectory import JointTrajectory
 from perception.frame import Frame
-from robots import ur5e
 from robots.cell_config import CellConfig
 
 SIDES: tuple[str, str] = ("left", "right")
@@ -72,7 +71,9 @@ class BimanualExecution:
             return "both arms completed"
         side = self.first_stopped or next(s for s, r in self.results.items() if not r.completed)
         r = self.results[side]
-        return f"{side} arm ended with {r.reason} at t = {r.t_end:.2f} s{': ' + r.detail if r.detail else ''}"
+        text = f"{side} arm ended with {r.reason} at t = {r.t_end:.2f} s{': ' + r.detail if r.detail else ''}"
+        others = [f"{s} arm {o.reason}" for s, o in self.results.items() if s != side]
+        return text + (f"; then {', '.join(others)}" if others else "")
 
 
 class BimanualCell:
@@ -132,21 +133,41 @@ class BimanualCell:
         cameras = sorted(self.cameras, key=lambda camera: camera.connect_order)
         return [*(self.arms[s] for s in SIDES), *(self.grippers[s] for s in SIDES), *cameras]
 
-    def connect(self) -> None:
+    def connect(self, read_only: bool = False) -> None:
+        """Connect every device; `read_only`: arms and grippers report state but take no command
+        (no RTDE control session, no gripper activation) until `enable_commands()`."""
         connected = []
         try:
             for device in self.devices():
-                device.connect()
+                device.connect(read_only=read_only)
                 connected.append(device)
         except BaseException:
             for device in reversed(connected):
                 device.disconnect()
             raise
 
+    @property
+    def read_only(self) -> bool:
+        """Whether any arm or gripper is connected read-only."""
+        return any(d.read_only for d in (*self.arms.values(), *self.grippers.values()))
+
+    def enable_commands(self) -> None:
+        """Open what commanding the arms and grippers needs (RTDE control, gripper activation:
+        the fingers travel). The routine calls this only after the operator's go-ahead."""
+        for device in (*(self.arms[s] for s in SIDES), *(self.grippers[s] for s in SIDES)):
+            device.enable_commands()
+
     def disconnect(self) -> None:
+        """Stop both arms, then disconnect every device (all of them, even if one fails)."""
         self.stop()
+        first_error: BaseException | None = None
         for device in reversed(self.devices()):
-            device.disconnect()
+            try:
+                device.disconnect()
+            except Exception as error:
+                first_error = first_error or error
+        if first_error is not None:
+            raise first_error
 
     def __enter__(self) -> "BimanualCell":
         self.connect()
@@ -180,10 +201,12 @@ class BimanualCell:
     ) -> BimanualExecution:
         """Run a (T,) [s], (T, 12) [rad] trajectory on both arms at once.
 
-        If one arm ends early (protective stop, fault), the other is stopped at once:
-        two arms holding one object must never move apart. `monitor` is called every
-        `poll` [s]; when it returns a reason, both arms are stopped (e.g. the object
-        slipped out of a gripper during a lift).
+        If one arm ends early (protective stop, fault, a backend that failed), the other
+        is stopped within one `poll` [s]: two arms holding one object must never move
+        apart. An arm whose `wait` raises a `CellError` counts as faulted. `monitor` is
+        called every `poll` [s]; when it returns a reason, both arms are stopped (e.g. the
+        object slipped out of a gripper during a lift). Anything else that goes wrong
+        here (Ctrl-C, a bug) stops both arms before it propagates.
         """
         per_side = split_joints(q)
         started = []
@@ -198,32 +221,36 @@ class BimanualCell:
         results: dict[str, ExecutionResult] = {}
         first_stopped = None
         aborted = None
-        while len(results) < len(SIDES):
-            if monitor is not None and aborted is None:
-                aborted = monitor()
-                if aborted is not None:
-                    self.stop()
-            for side in SIDES:
-                if side in results:
-                    continue
-                result = self.arms[side].wait(poll)
-                if result is None:
-                    continue
-                results[side] = result
-                if not result.completed and first_stopped is None:
-                    first_stopped = side
-                    for other in SIDES:
-                        if other not in results:
-                            self.arms[other].stop()
+        try:
+            while len(results) < len(SIDES):
+                if monitor is not None and aborted is None:
+                    aborted = monitor()
+                    if aborted is not None:
+                        self.stop()
+                for side in SIDES:
+                    if side in results:
+                        continue
+                    result = self._wait_arm(side, poll)
+                    if result is None:
+                        continue
+                    results[side] = result
+                    if not result.completed and first_stopped is None:
+                        first_stopped = side
+                        for other in SIDES:
+                            if other not in results:
+                                self.arms[other].stop()
+        except BaseException:
+            self.stop()
+            raise
         return BimanualExecution(results, first_stopped, aborted)
 
-    def move_to(self, q_goal: np.ndarray, speed_scale: float = 0.5) -> BimanualExecution:
-        """Both arms to `q_goal` (12,) [rad] along straight joint lines, arriving together."""
-        q_now = self.joint_positions()
-        limits_qd = np.concatenate([ur5e.QD_MAX, ur5e.QD_MAX]) * speed_scale
-        limits_qdd = np.concatenate([ur5e.QDD_MAX, ur5e.QDD_MAX]) * speed_scale
-        trajectory = min_jerk_trajectory(q_now, np.asarray(q_goal, float), limits_qd, limits_qdd)
-        return self.execute(trajectory.t, trajectory.q)
+    def _wait_arm(self, side: str, poll: float) -> ExecutionResult | None:
+        """`arms[side].wait(poll)`, an error of the arm's backend turned into a fault result
+        (q_final NaN: where the arm is cannot be read)."""
+        try:
+            return self.arms[side].wait(poll)
+        except CellError as error:
+            return ExecutionResult("fault", 0.0, np.full(N_ARM_JOINTS, np.nan), None, f"{type(error).__name__}: {error}")
 
     def stop(self) -> None:
         """Stop both arms now (safe to call from a signal handler's aftermath, or when idle)."""

@@ -61,8 +61,11 @@ class Gripper(Device):
         return None
 
     def command(self, width: float, force: float | None = None, speed: float | None = None) -> GripCommand:
-        """Start moving to `width` [m] with `force` [N] and `speed` [m/s]; returns what was sent."""
-        self.require_connected()
+        """Start moving to `width` [m] with `force` [N] and `speed` [m/s]; returns what was sent.
+
+        Raises `ReadOnlyDeviceError` on a read-only connection.
+        """
+        self.require_commandable()
         command = clamp_grip_command(
             width,
             self.config.default_force if force is None else force,

@@ -43,12 +43,12 @@ def real_cell(tmp_path, monkeypatch):
         return FakeReceive(controls[side])
 
     # The RTDE receive interface is opened first: make its fake from a control fake.
-    def receive_first(host: str, frequency: float) -> FakeReceive:
+    def receive_first(host: str, frequency: float, timeout: float) -> FakeReceive:
         control(host, frequency)
         return receive(host, frequency)
 
     monkeypatch.setattr(ur_rtde_arm, "_rtde_receive", receive_first)
-    monkeypatch.setattr(ur_rtde_arm, "_rtde_control", lambda host, frequency: controls["left" if host.endswith(".101") else "right"])
+    monkeypatch.setattr(ur_rtde_arm, "_rtde_control", lambda host, frequency, timeout: controls["left" if host.endswith(".101") else "right"])
     monkeypatch.setattr(grasp_sources, "ModelGraspSource", lambda checkpoint=None, **kw: (lambda points: [bar_pair()]))
     monkeypatch.setattr(pick_lift, "default_planner", lambda: scripted_plan)
     import planning.validation
@@ -104,7 +104,8 @@ def test_run_without_execute_plans_and_previews_but_moves_nothing(real_cell, tmp
 
 def test_run_with_execute_streams_to_both_arms_and_grips(real_cell, tmp_path, capsys):
     config, controls, servers = real_cell
-    code = main(["run", "--config", str(config), "--execute", "--preview", str(tmp_path / "p.html"), "--json"])
+    code = main(["run", "--config", str(config), "--execute", "--yes", "--allow-recorded-camera",
+                 "--preview", str(tmp_path / "p.html"), "--json"])  # fmt: skip
     report = json.loads(capsys.readouterr().out)
     assert code == 0, report["failure_reason"]
     assert report["success"] and report["object_lift"] is None  # nothing measures the rise on a real cell
