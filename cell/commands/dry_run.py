@@ -62,10 +62,6 @@ def run(args: argparse.Namespace) -> int:
     from cell.pick_lift import PickLiftOptions
     from cell.report import STAGES
 
-    if args.preview:
-        from cell.preview import check_preview_path
-
-        check_preview_path(args.preview)  # before the run, not after it
     setup = DryRunSetup(
         object=args.object,
         seed=args.seed,

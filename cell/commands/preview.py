@@ -50,10 +50,9 @@ def run(args: argparse.Namespace) -> int:
     from cell.commands.dry_run import progress_bar
     from cell.dry_run import DryRunSetup, dry_run
     from cell.pick_lift import PickLiftOptions
-    from cell.preview import check_preview_path, content_from_report, write_preview
+    from cell.preview import content_from_report, write_preview
     from cell.report import STAGES
 
-    check_preview_path(args.out)  # before the planning, not after it
     setup = DryRunSetup(
         object=args.object,
         seed=args.seed,

@@ -106,12 +106,12 @@ def run(args: argparse.Namespace) -> int:
     from cell.hardware.bimanual_cell import BimanualCell
     from cell.interrupt import stop_on_signals
     from cell.pick_lift import PickLiftOptions, PickLiftRoutine
-    from cell.preview import check_preview_path, content_from_report, write_preview
+    from cell.preview import content_from_report, write_preview
     from cell.report import STAGES
     from robots import load_cell
 
-    # Every option first: nothing is connected, or run, on a command line that is wrong.
-    check_preview_path(args.preview)
+    # Every option first (the paths and numbers while parsing, `cell.arguments`): nothing
+    # is connected, or run, on a command line that is wrong.
     options = PickLiftOptions(execute=args.execute, grip_force=args.grip_force, attempts=args.attempts)
     cell = load_cell(args.config)
     if not cell.config.hardware:
