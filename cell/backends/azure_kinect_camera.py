@@ -16,8 +16,6 @@ from cell.errors import CameraError, DeviceConnectionError, HardwareConfigError
 from cell.hardware.camera import Camera, CameraDeviceConfig
 from perception.frame import Frame
 
-MAX_FRAME_TIMEOUT_MS = 60_000  # a frame later than a minute is a camera that stopped answering
-
 
 @dataclass(frozen=True)
 class AzureKinectCameraConfig(CameraDeviceConfig):
@@ -45,13 +43,14 @@ class AzureKinectCamera(Camera):
     """One Azure Kinect (NFOV unbinned depth) placed by the cell file's extrinsic."""
 
     config: AzureKinectCameraConfig
+    MAX_FRAME_TIMEOUT_MS = 60_000  # a frame later than a minute is a camera that stopped answering
 
     def __init__(self, config: AzureKinectCameraConfig) -> None:
         super().__init__(config)
         timeout = config.timeout_ms
-        if isinstance(timeout, bool) or not isinstance(timeout, int) or not 0 < timeout <= MAX_FRAME_TIMEOUT_MS:
+        if isinstance(timeout, bool) or not isinstance(timeout, int) or not 0 < timeout <= self.MAX_FRAME_TIMEOUT_MS:
             raise HardwareConfigError(
-                f"azure_kinect camera {config.name!r}: timeout_ms must be a deadline in 1..{MAX_FRAME_TIMEOUT_MS} ms "
+                f"azure_kinect camera {config.name!r}: timeout_ms must be a deadline in 1..{self.MAX_FRAME_TIMEOUT_MS} ms "
                 f"for each frame, got {timeout!r} (the SDK's -1 would wait for ever)"
             )
         if config.calibration is None:
