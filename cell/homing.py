@@ -47,7 +47,8 @@ def plan_homing(cell: Any, q_start: np.ndarray, speed_scale: float = 0.5, planne
     from planning.pick_lift_plan import PickLiftPlan, Segment
     from planning.planner_options import PlannerOptions
     from planning.search import cell_config_of, check_start
-    from planning.timing import JointLimits, time_linear_path
+    from planning.timing import time_linear_path
+    from robots.joint_limits import JointLimits
 
     options = PlannerOptions() if planner_options is None else planner_options
     q_start = check_start(q_start)

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from robots import ur5e
+from robots.joint_limits import JointLimits
 
 _LIMIT_MARGIN = 1e-4  # relative headroom left under each limit by the stretch
 
@@ -56,7 +56,7 @@ def plan_piece(plan: Any, names: tuple[str, ...], t_from: float | None = None) -
 
 def blend_into(piece: Any, offset: np.ndarray, settle_time: float) -> Any:
     """`piece` starting `offset` (12,) [rad] off its first point, the offset faded out over
-    `settle_time` [s] (minimum jerk), time-stretched to keep within the UR5e limits."""
+    `settle_time` [s] (minimum jerk), time-stretched to keep within the UR5e limits (`JointLimits.ur5e_pair`)."""
     offset = np.asarray(offset, dtype=np.float64)
     t = piece.t
     T = min(float(settle_time), float(t[-1])) if t[-1] > 0 else 1.0
@@ -80,7 +80,8 @@ def _stretch_for_limits(t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.nd
     finite-differenced, as `planning.validation.check_limits` reads them) within the limits."""
     if len(t) < 2:
         return 1.0
-    vmax, amax = np.tile(ur5e.QD_MAX, 2), np.tile(ur5e.QDD_MAX, 2)
+    limits = JointLimits.ur5e_pair()
+    vmax, amax = limits.qd_max, limits.qdd_max
     dt = np.diff(t)[:, None]
     velocity = max(float(np.max(np.abs(qd) / vmax)), float(np.max(np.abs(np.diff(q, axis=0) / dt) / vmax)))
     acceleration = max(float(np.max(np.abs(qdd) / amax)), float(np.max(np.abs(np.diff(qd, axis=0) / dt) / amax)))
