@@ -180,7 +180,7 @@ def scene(index: int, cell, n_pairs: int = 50, pairs_from: str = "auto"):
 
         sampled = sample_antipodal(obj.mesh, 64, rng)
         pairs = [p.transformed(T_world_object) for p in
-                 analytic_pairs(sampled.grasps, obj.com, sampled.contacts, sampled.normals, n_pairs=n_pairs)]
+                 analytic_pairs(sampled.grasps, obj.com, sampled.contacts, sampled.normals, n_pairs=n_pairs).to_pairs()]
     return obj.name, points, pairs, source
 
 

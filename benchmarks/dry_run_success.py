@@ -1,6 +1,6 @@
 """Dry-run success over seeded objects across the families: prints each run and the rate.
 
-    .venv/bin/python benchmarks/dry_run_success.py [--n 20] [--grasp-source auto|model|analytic] [--json OUT]
+    .venv/bin/python benchmarks/dry_run_success.py [--n 20] [--grasp-source auto|model|analytic|oracle] [--json OUT]
 
 `--start K --n M` runs objects K .. K+M-1 only, so that two processes can share the set.
 
@@ -23,7 +23,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=20)
     parser.add_argument("--start", type=int, default=0, help="index of the first object")
-    parser.add_argument("--grasp-source", default="auto", choices=("auto", "model", "analytic"))
+    parser.add_argument("--grasp-source", default="auto", choices=("auto", "model", "analytic", "oracle"))
     parser.add_argument("--checkpoint", default=None)
     parser.add_argument("--families", default=None, help="comma-separated subset of families")
     parser.add_argument("--attempts", type=int, default=2, help="grasps tried when one closes on nothing (as cell dry-run)")

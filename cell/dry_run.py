@@ -41,9 +41,10 @@ class DryRunSetup:
 
     object: a family of `sim_cell.objects.FAMILIES` or a mesh file path.
     seed: picks the object instance and its pose (and seeds noise and sampling).
-    grasp_source: "model" (the network), "analytic" (antipodal + DA2 quality on the
-        true mesh), "auto" (the model if its checkpoint exists, else analytic), or any
-        callable points -> pairs.
+    grasp_source: "model" (the network), "analytic" (antipodal + DA2 quality from the
+        observed cloud alone, as on the real cell), "oracle" (antipodal + DA2 quality on
+        the simulator's true mesh and com; simulation only), "auto" (the model if its
+        checkpoint exists, else analytic), or any callable points -> pairs.
     fault: one of `SIM_FAULTS` to inject, or None.
     """
 
@@ -115,12 +116,13 @@ def fault_injector(world: Any, fault: str | None) -> Callable[[str], None]:
     return on_stage
 
 
-def make_grasp_source(setup: DryRunSetup, scene: SimScene) -> Callable[[np.ndarray], list]:
+def make_grasp_source(setup: DryRunSetup, scene: SimScene) -> Callable[[np.ndarray], Any]:
     from cell.grasp_sources import (
-        AnalyticGraspSource,
+        GRASP_SOURCES,
         ModelGraspSource,
         analytic_source_for,
         model_checkpoint_available,
+        oracle_source_for,
         shoulder_positions,
     )
 
@@ -131,9 +133,11 @@ def make_grasp_source(setup: DryRunSetup, scene: SimScene) -> Callable[[np.ndarr
         source = "model" if model_checkpoint_available(setup.checkpoint) else "analytic"
     if source == "model":
         return ModelGraspSource(setup.checkpoint, shoulders=shoulder_positions(scene.cell.config))
-    if source == "analytic":
-        return analytic_source_for(scene.obj, scene.world.object_pose(), scene.cell.config, seed=setup.seed)
-    raise RoutineError(f"grasp source {source!r} does not exist. Available: 'auto', 'model', 'analytic'")
+    if source == "analytic":  # the cloud alone: nothing of the scene's truth
+        return analytic_source_for(scene.cell.config, seed=setup.seed)
+    if source == "oracle":
+        return oracle_source_for(scene.obj, scene.world.object_pose(), scene.cell.config, seed=setup.seed)
+    raise RoutineError(f"grasp source {source!r} does not exist. Available: {['auto', *GRASP_SOURCES]}")
 
 
 def resolved_source_name(setup: DryRunSetup) -> str:

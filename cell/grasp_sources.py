@@ -1,7 +1,15 @@
-"""Where the routine's ranked pairs come from: the network, or an analytic source.
+"""Where the routine's ranked pairs come from: the network, the cloud-only analytic source, or
+(in simulation only) the oracle.
 
-A grasp source is a callable `(points (N, 3) world [m]) -> list[BimanualGrasp]`, best
-first (`cell.pick_lift.GraspSource`).
+A grasp source is a callable `(points (N, 3) world [m]) -> GraspCandidates`, best first
+(`cell.pick_lift.GraspSource`); one with `uses_normals` also takes the registered cloud's
+outward normals as `normals=`.
+
+- `model`: BiGraspFormer (`ModelGraspSource`).
+- `analytic`: antipodal grasps on the cloud, DA2 pairing from the cloud; no network, no
+  mesh, no true centre of mass: the real cell's network-free fallback.
+- `oracle`: antipodal grasps on the simulator's true mesh, DA2 pairing with the true
+  centre of mass: a reference for `cell dry-run`, refused by `cell run`.
 """
 
 from __future__ import annotations
@@ -13,11 +21,20 @@ from typing import Any
 import numpy as np
 
 from cell.errors import RoutineError
+from grasping.baselines import analytic_pairs
+from grasping.candidates import GraspCandidates
+from grasping.cloud_sampler import estimate_com, sample_cloud_antipodal
 from grasping.grasp import BimanualGrasp
+from grasping.gripper_collision import lowest_box_z
+from grasping.sampler import AntipodalGrasps, sample_antipodal
 from robots import robotiq_2f140 as gripper
 from robots import ur5e
 
-GRASP_SOURCES: tuple[str, ...] = ("model", "analytic")
+GRASP_SOURCES: tuple[str, ...] = ("model", "analytic", "oracle")
+REAL_CELL_SOURCES: tuple[str, ...] = ("model", "analytic")
+SIMULATION_ONLY_SOURCES: tuple[str, ...] = ("oracle",)
+SAMPLE_OVERSHOOT = 1.5  # single grasps sampled per one wanted: the deployability filter drops some
+PAIR_OVERSHOOT = 4  # pairs ranked per one wanted: the arms cannot share out all of them
 
 
 @dataclass
@@ -45,12 +62,12 @@ class ModelGraspSource:
 
         self.predictor = grasping.load_model(self.checkpoint, self.device, views=self.views)
 
-    def __call__(self, points: np.ndarray) -> list[BimanualGrasp]:
+    def __call__(self, points: np.ndarray) -> GraspCandidates:
         pairs = self.predictor.predict(points, top_k=self.top_k)
         if self.shoulders is not None:
             pairs = [p for p in pairs if self._reachable(p)]
         if not self.refine:
-            return pairs
+            return GraspCandidates.from_pairs(pairs, "model")
         from grasping.refinement import refine_pairs
 
         refined = refine_pairs(
@@ -60,7 +77,7 @@ class ModelGraspSource:
         )
         if self.shoulders is not None:  # the snap may have moved a grasp out of reach
             refined = [p for p in refined if self._reachable(p)]
-        return refined[: self.max_refined_pairs]
+        return GraspCandidates.from_pairs(refined[: self.max_refined_pairs], "model")
 
     def _reachable(self, pair: BimanualGrasp) -> bool:
         """Whether one arm can reach each grasp, the two arms taking different grasps."""
@@ -71,16 +88,86 @@ class ModelGraspSource:
         return bool((ok[0, 0] and ok[1, 1]) or (ok[0, 1] and ok[1, 0]))
 
 
+def reachable_pairs(
+    candidates: GraspCandidates, shoulders: np.ndarray, reach: float = 0.95, min_outward: float = -0.2
+) -> np.ndarray:
+    """(M,) mask of pairs one arm can reach each grasp of, the two arms taking different grasps.
+
+    An arm can take a grasp when its tool flange (FLANGE_TO_BASE behind the grasp origin,
+    as `ModelGraspSource._reachable`) lies within `reach` [m] of its shoulder (2, 3), and
+    the approach does not point back at the shoulder (cosine between the approach and the
+    shoulder-to-grasp direction at least `min_outward`: a UR5e cannot fold its wrist round
+    to come at a grasp from the far side).
+    """
+    position = candidates.poses[:, :, :3, 3]  # (M, 2, 3)
+    approach = candidates.poses[:, :, :3, 2]
+    offset = position[:, :, None] - np.asarray(shoulders)[None, None]  # (M, grasp, arm, 3)
+    outward = np.einsum("mgi,mgai->mga", approach, offset) / np.maximum(np.linalg.norm(offset, axis=-1), 1e-9)
+    flange = position - gripper.FLANGE_TO_BASE * approach
+    near = np.linalg.norm(flange[:, :, None] - np.asarray(shoulders)[None, None], axis=-1) <= reach
+    ok = near & (outward >= min_outward)  # (M, grasp, arm)
+    return (ok[:, 0, 0] & ok[:, 1, 1]) | (ok[:, 0, 1] & ok[:, 1, 0])
+
+
+def deployable(
+    poses: np.ndarray,
+    widths: np.ndarray,
+    shoulders: np.ndarray | None = None,
+    reach: float = 0.9,
+    max_approach_z: float = 0.2,
+    table_clearance: float = 0.005,
+) -> np.ndarray:
+    """(N,) mask of single grasps (T_world_grasp (N, 4, 4), widths (N,) [m]) the cell can execute.
+
+    Dropped: grasps approaching from below (approach z component above `max_approach_z`),
+    grippers dipping into the table (lowest box corner under `table_clearance` [m]), and,
+    with `shoulders` (2, 3) [m], grasp origins beyond `reach` [m] of both shoulders.
+    """
+    keep = poses[:, 2, 2] <= max_approach_z
+    keep &= lowest_box_z(poses, widths) >= table_clearance
+    if shoulders is not None:
+        d = np.linalg.norm(poses[:, None, :3, 3] - np.asarray(shoulders)[None], axis=-1)  # (N, 2)
+        keep &= d.min(axis=1) <= reach
+    return keep
+
+
 @dataclass
 class AnalyticGraspSource:
-    """Antipodal grasps sampled on a known mesh, paired by the analytic DA2 quality.
+    """Network-free and cloud-only: antipodal grasps sampled on the registered cloud, paired
+    by the DA2 quality computed from the cloud (`grasping.cloud_sampler`, `analytic_pairs`).
 
-    For the simulated cell (the mesh and centre of mass are the simulator's truth) and
-    for tests: the routine can run end to end without a trained network.
+    Reads nothing but the cloud (no mesh, no true centre of mass), so it works on the
+    real cell: the contacts are the sampler's point pairs, the normals the registration's
+    (`normals=`, facing the camera that saw each point; without them PCA normals turned
+    away from the centroid), the centre of mass the cloud's estimate (`estimate_com`).
+    Single grasps the cell cannot use are dropped before pairing (`deployable`).
 
-    Before pairing, single grasps the cell cannot use are dropped (`deployable`): ones
-    that approach from below the horizontal, whose gripper would dip into the table, or
-    that lie beyond both shoulders' reach.
+    shoulders: (2, 3) [m] shoulder positions of the arms (None: no reach filter).
+    table_z: [m] the table top in the cloud's frame.
+    """
+
+    n_grasps: int = 256
+    n_pairs: int = 512
+    seed: int = 0
+    shoulders: np.ndarray | None = None
+    table_z: float = 0.0
+    uses_normals = True  # the routine hands it the registered cloud's normals
+
+    def __call__(self, points: np.ndarray, normals: np.ndarray | None = None) -> GraspCandidates:
+        rng = np.random.default_rng(self.seed)
+        sampled = sample_cloud_antipodal(
+            points, int(np.ceil(SAMPLE_OVERSHOOT * self.n_grasps)), rng, normals=normals, table_z=self.table_z
+        )
+        return _pair_deployable(sampled, estimate_com(points), self.shoulders, self.n_grasps, self.n_pairs, rng, "analytic")
+
+
+@dataclass
+class OracleGraspSource:
+    """Simulation only (privileged): antipodal grasps sampled on the simulator's true mesh,
+    paired by the DA2 quality with the true centre of mass (`grasping.sampler`).
+
+    The reference the benchmark calls `oracle`; no real cell has a mesh of what lies on
+    its table, so `cell run` refuses it.
 
     mesh_world: trimesh in the world frame; com_world (3,) [m].
     shoulders: (2, 3) [m] shoulder positions of the arms (None: no reach filter).
@@ -92,38 +179,36 @@ class AnalyticGraspSource:
     n_pairs: int = 512
     seed: int = 0
     shoulders: np.ndarray | None = None
-    reach: float = 0.9  # [m] shoulder to grasp origin
-    max_approach_z: float = 0.2  # approach z component; > 0 means from below
-    table_clearance: float = 0.005  # [m] lowest gripper box corner above the table top
 
-    def deployable(self, poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
-        """(N,) mask of grasps (N, 4, 4), (N,) the cell can execute (see class doc)."""
-        keep = poses[:, 2, 2] <= self.max_approach_z
-        lowest = np.full(len(poses), np.inf)
-        signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T  # (8, 3)
-        for i, (T, w) in enumerate(zip(poses, widths)):
-            for box in gripper.collision_boxes(float(w)):
-                corners = (signs * box.half_extents) @ box.T_grasp_box[:3, :3].T + box.T_grasp_box[:3, 3]
-                lowest[i] = min(lowest[i], float(np.min(corners @ T[2, :3] + T[2, 3])))
-        keep &= lowest >= self.table_clearance
-        if self.shoulders is not None:
-            d = np.linalg.norm(poses[:, None, :3, 3] - np.asarray(self.shoulders)[None], axis=-1)  # (N, 2)
-            keep &= d.min(axis=1) <= self.reach
-        return keep
-
-    def __call__(self, points: np.ndarray) -> list[BimanualGrasp]:
-        from grasping.baselines import analytic_pairs
-        from grasping.sampler import sample_antipodal
-
+    def __call__(self, points: np.ndarray) -> GraspCandidates:
         rng = np.random.default_rng(self.seed)
-        sampled = sample_antipodal(self.mesh_world, self.n_grasps, rng)
-        if len(sampled) < 2:
-            return []
-        keep = np.flatnonzero(self.deployable(sampled.grasps.poses, sampled.grasps.widths))
-        if keep.size < 2:
-            return []
-        sampled = sampled.select(keep)
-        return analytic_pairs(sampled.grasps, np.asarray(self.com_world, float), sampled.contacts, sampled.normals, self.n_pairs)
+        sampled = sample_antipodal(self.mesh_world, int(np.ceil(SAMPLE_OVERSHOOT * self.n_grasps)), rng)
+        com = np.asarray(self.com_world, float)
+        return _pair_deployable(sampled, com, self.shoulders, self.n_grasps, self.n_pairs, rng, "oracle")
+
+
+def _pair_deployable(
+    sampled: AntipodalGrasps,
+    com: np.ndarray,
+    shoulders: np.ndarray | None,
+    n_grasps: int,
+    n_pairs: int,
+    rng: np.random.Generator,
+    source: str,
+) -> GraspCandidates:
+    """The deployable grasps of `sampled` (at most `n_grasps`) paired by DA2 quality about `com`;
+    with `shoulders`, only pairs the two arms can share out (`reachable_pairs`)."""
+    if len(sampled):
+        sampled = sampled.select(np.flatnonzero(deployable(sampled.grasps.poses, sampled.grasps.widths, shoulders)))
+    if len(sampled) > n_grasps:
+        sampled = sampled.select(np.sort(rng.choice(len(sampled), size=n_grasps, replace=False)))
+    if len(sampled) < 2:
+        return GraspCandidates.empty(source)
+    wanted = n_pairs if shoulders is None else PAIR_OVERSHOOT * n_pairs
+    pairs = analytic_pairs(sampled.grasps, com, sampled.contacts, sampled.normals, wanted, source=source)
+    if shoulders is not None:
+        pairs = pairs[reachable_pairs(pairs, shoulders)]
+    return pairs.top(n_pairs)
 
 
 def shoulder_positions(cell_config: Any) -> np.ndarray:
@@ -131,11 +216,17 @@ def shoulder_positions(cell_config: Any) -> np.ndarray:
     return np.array([(arm.T_world_base @ np.array([0.0, 0.0, ur5e.DH_D[0], 1.0]))[:3] for arm in cell_config.arms])
 
 
-def analytic_source_for(obj: Any, T_world_object: np.ndarray, cell_config: Any = None, seed: int = 0) -> AnalyticGraspSource:
-    """The analytic source for a `SimObject` at `T_world_object` in the cell `cell_config`."""
+def analytic_source_for(cell_config: Any = None, seed: int = 0) -> AnalyticGraspSource:
+    """The cloud-only analytic source for the cell `cell_config` (its arms' reach)."""
+    shoulders = None if cell_config is None else shoulder_positions(cell_config)
+    return AnalyticGraspSource(seed=seed, shoulders=shoulders)
+
+
+def oracle_source_for(obj: Any, T_world_object: np.ndarray, cell_config: Any = None, seed: int = 0) -> OracleGraspSource:
+    """The simulation-only oracle source for a `SimObject` at `T_world_object` in the cell `cell_config`."""
     T = np.asarray(T_world_object, float)
     shoulders = None if cell_config is None else shoulder_positions(cell_config)
-    return AnalyticGraspSource(obj.mesh_in_world(T), T[:3, :3] @ obj.com + T[:3, 3], seed=seed, shoulders=shoulders)
+    return OracleGraspSource(obj.mesh_in_world(T), T[:3, :3] @ obj.com + T[:3, 3], seed=seed, shoulders=shoulders)
 
 
 def model_checkpoint_available(checkpoint: str | Path | None = None) -> bool:
@@ -152,4 +243,16 @@ def model_checkpoint_available(checkpoint: str | Path | None = None) -> bool:
 def check_source_name(name: str) -> str:
     if name not in GRASP_SOURCES + ("auto",):
         raise RoutineError(f"grasp source {name!r} does not exist. Available: {list(GRASP_SOURCES + ('auto',))}")
+    return name
+
+
+def check_real_cell_source(name: str) -> str:
+    """`name` if the real cell can use it (`REAL_CELL_SOURCES`), else a `RoutineError` saying why not."""
+    if name in SIMULATION_ONLY_SOURCES:
+        raise RoutineError(
+            f"grasp source {name!r} reads the simulator's true mesh and centre of mass: it exists in simulation only "
+            f"(cell dry-run). On the real cell use one of {list(REAL_CELL_SOURCES)}"
+        )
+    if name not in REAL_CELL_SOURCES:
+        raise RoutineError(f"grasp source {name!r} does not exist. Available on the real cell: {list(REAL_CELL_SOURCES)}")
     return name

@@ -52,6 +52,7 @@ from cell.motion_request import Confirm, MotionRequest
 from cell.pair_filter import pairs_on_object
 from cell.plan_piece import blend_into, plan_piece
 from cell.report import Artifacts, AttemptRecord, Report, StageRecord
+from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp, control_point_distance
 from robots import robotiq_2f140
 
@@ -67,9 +68,11 @@ ARM_SEGMENTS = {
 
 
 class GraspSource(Protocol):
-    """Anything that turns an object cloud (N, 3) [m, world] into ranked pairs, best first."""
+    """Anything that turns an object cloud (N, 3) [m, world] into ranked pairs, best first
+    (`GraspCandidates`, or a list of `BimanualGrasp`). A source whose `uses_normals` is
+    True is also given the registered cloud's outward normals (N, 3) as `normals=`."""
 
-    def __call__(self, points: np.ndarray) -> list[BimanualGrasp]: ...
+    def __call__(self, points: np.ndarray) -> GraspCandidates | list[BimanualGrasp]: ...
 
 
 Planner = Callable[..., Any]  # planning.plan_pick_lift's signature
@@ -325,11 +328,15 @@ class PickLiftRoutine:
         self._state["detail"] = f"{len(cloud.points)} points"
         return cloud
 
-    def _predict(self, points: np.ndarray) -> list[BimanualGrasp]:
+    def _predict(self, points: np.ndarray, normals: np.ndarray | None = None) -> list[BimanualGrasp]:
         from grasping.errors import GraspingError
 
         try:
-            pairs = list(self.grasp_source(points))
+            if normals is not None and getattr(self.grasp_source, "uses_normals", False):
+                proposed = self.grasp_source(points, normals=normals)
+            else:
+                proposed = self.grasp_source(points)
+            pairs = proposed.to_pairs() if isinstance(proposed, GraspCandidates) else list(proposed)
         except GraspingError as error:
             raise _Abort("predict", "no_grasps", str(error)) from None
         if not pairs:
@@ -616,7 +623,8 @@ class PickLiftRoutine:
             frames = self._stage("capture", self._capture)
             cloud = self._stage("perceive", lambda: self._perceive(frames))
             points = self._points = np.asarray(cloud.points)
-            pairs = self._stage("predict", lambda: self._exclude_failed(self._predict(points)))
+            normals = getattr(cloud, "normals", None)
+            pairs = self._stage("predict", lambda: self._exclude_failed(self._predict(points, normals)))
             plan = self._stage("plan", lambda: self._plan(pairs, points))
             self._stage("validate", lambda: self._validate(plan, points))
             planned_lift = self._planned_lift(plan)

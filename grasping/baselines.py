@@ -1,20 +1,23 @@
 """Pairing baselines: ranked bimanual pairs from a set of single grasps.
 
 The paper compares BiGraspFormer with single-grasp generators followed by a pairing rule.
-Here every baseline pairs the same single grasps (256 candidates, as the paper uses) and
-differs only in how it ranks the pairs of them:
+Here every baseline pairs the same single grasps (256 candidates, as the paper uses; in
+`cell eval` those of the cloud-only sampler `grasping.cloud_sampler`) and differs only
+in how it ranks the pairs of them:
 
 - `analytic`: our DA2 bimanual quality (0.5 force closure + 0.4 dexterity + 0.1 torque
-  balance, `grasping.quality.bimanual_quality`) of the pads' contacts on the object mesh
-  about its centre of mass, over all pairs — the analogue of the paper's "GPG + DPN-GPD"
-  (an analytic sampler, pairs scored for bimanual quality). The contacts come from the
-  antipodal sampler, or are found by casting the pads' closing rays at the mesh.
+  balance, `grasping.quality.bimanual_quality`) of the grasps' contacts and normals about
+  a centre of mass, over all pairs — the analogue of the paper's "GPG + DPN-GPD" (an
+  analytic sampler, pairs scored for bimanual quality). From a cloud, the contacts are
+  the sampler's point pairs, the normals the cloud's, the com `grasping.cloud_sampler.
+  estimate_com`'s; the simulator's `oracle` gives the mesh's contacts and the true com.
 - `distance`: the two grasps farthest apart (distance between the grasp centres).
 - `approach`: the most opposed approach directions (smallest approach dot product); equal
   angles are broken by the larger centre distance.
 - `random`: pairs in a random order (seeded).
 
-Each returns up to `n_pairs` pairs (512 by default), best first, each pair used once. With
+Each returns `GraspCandidates`: up to `n_pairs` pairs (512 by default), best first, each
+pair used once, `origin` the index of the pair in `all_pairs`' order. With
 `collision_free` (default) pairs whose grippers overlap each other (`grasping.
 gripper_collision.grippers_collide`, the 2F-140's boxes at the grasp widths) are skipped
 while walking down the ranking, as any usable pairing rule would.
@@ -22,12 +25,11 @@ while walking down the ranking, as any usable pairing rule would.
 
 from __future__ import annotations
 
-from typing import Callable
 
 import numpy as np
 
+from grasping.candidates import GraspCandidates
 from grasping.errors import BaselineError, InvalidCloudError
-from grasping.grasp import BimanualGrasp, Grasp
 from grasping.grasp_set import GraspSet
 
 N_SINGLE_GRASPS = 256  # single grasp candidates per object, as in the paper
@@ -54,8 +56,9 @@ def take_ranked(
     n_pairs: int = N_PAIRS,
     collision_free: bool = True,
     tiebreak: np.ndarray | None = None,
-) -> list[BimanualGrasp]:
-    """The best `n_pairs` pairs (i[k], j[k]) by `scores` (higher first), as `BimanualGrasp`s.
+    source: str = "",
+) -> GraspCandidates:
+    """The best `n_pairs` pairs (i[k], j[k]) by `scores` (higher first).
 
     Args:
         grasps: the single grasps (N).
@@ -64,38 +67,41 @@ def take_ranked(
         n_pairs: most pairs to return.
         collision_free: skip pairs whose grippers overlap.
         tiebreak: optional (P,) secondary key (higher first) for equal scores.
+        source: the candidates' source name.
+    Returns:
+        the pairs, best first; `origin` holds each one's k.
     """
     if n_pairs < 1:
         raise BaselineError(f"n_pairs = {n_pairs!r}; need at least 1")
     scores = np.asarray(scores, dtype=np.float64)
     if len(scores) == 0:
-        return []
+        return GraspCandidates.empty(source)
     keys = (-scores,) if tiebreak is None else (-np.asarray(tiebreak, dtype=np.float64), -scores)
     order = np.lexsort(keys)  # last key is primary
-    chosen: list[int] = []
     if collision_free:
         from grasping.gripper_collision import grippers_collide
 
+        chosen: list[np.ndarray] = []
+        found = 0
         step = max(2 * n_pairs, 256)
         for start in range(0, len(order), step):
             block = order[start : start + step]
             collide = grippers_collide(
                 grasps.poses[i[block]], grasps.widths[i[block]], grasps.poses[j[block]], grasps.widths[j[block]]
             )
-            chosen.extend(block[~collide].tolist())
-            if len(chosen) >= n_pairs:
+            chosen.append(block[~collide])
+            found += int((~collide).sum())
+            if found >= n_pairs:
                 break
+        picked = np.concatenate(chosen)[:n_pairs]
     else:
-        chosen = order[:n_pairs].tolist()
-    chosen = chosen[:n_pairs]
-    singles = grasps.to_grasps()
-    return [
-        BimanualGrasp(singles[i[k]], singles[j[k]], float(np.clip(scores[k], 0.0, 1.0)))
-        for k in chosen
-    ]
+        picked = order[:n_pairs]
+    poses = np.stack([grasps.poses[i[picked]], grasps.poses[j[picked]]], axis=1)
+    widths = np.stack([grasps.widths[i[picked]], grasps.widths[j[picked]]], axis=1)
+    return GraspCandidates(poses, widths, np.clip(scores[picked], 0.0, 1.0), source, picked)
 
 
-def distance_pairs(grasps: GraspSet, n_pairs: int = N_PAIRS, collision_free: bool = True) -> list[BimanualGrasp]:
+def distance_pairs(grasps: GraspSet, n_pairs: int = N_PAIRS, collision_free: bool = True) -> GraspCandidates:
     """Pairs ranked by the distance between their grasp centres, farthest first.
 
     Quality = distance / largest distance of any pair.
@@ -105,10 +111,10 @@ def distance_pairs(grasps: GraspSet, n_pairs: int = N_PAIRS, collision_free: boo
     centres = grasps.centers
     d = np.linalg.norm(centres[i] - centres[j], axis=-1)  # (P,)
     scores = d / d.max() if len(d) and d.max() > 0 else d
-    return take_ranked(grasps, i, j, scores, n_pairs, collision_free)
+    return take_ranked(grasps, i, j, scores, n_pairs, collision_free, source="distance")
 
 
-def approach_pairs(grasps: GraspSet, n_pairs: int = N_PAIRS, collision_free: bool = True) -> list[BimanualGrasp]:
+def approach_pairs(grasps: GraspSet, n_pairs: int = N_PAIRS, collision_free: bool = True) -> GraspCandidates:
     """Pairs ranked by how opposed their approach directions are, most opposed first.
 
     Quality = (1 - a_i . a_j) / 2 (1 for exactly opposed approaches); ties go to the pair
@@ -122,18 +128,18 @@ def approach_pairs(grasps: GraspSet, n_pairs: int = N_PAIRS, collision_free: boo
     centres = grasps.centers
     distance = np.linalg.norm(centres[i] - centres[j], axis=-1)
     # Round the angle score so numerically equal angles tie and the distance decides.
-    return take_ranked(grasps, i, j, np.round(scores, 6), n_pairs, collision_free, tiebreak=distance)
+    return take_ranked(grasps, i, j, np.round(scores, 6), n_pairs, collision_free, tiebreak=distance, source="approach")
 
 
 def random_pairs(
     grasps: GraspSet, rng: np.random.Generator, n_pairs: int = N_PAIRS, collision_free: bool = True
-) -> list[BimanualGrasp]:
+) -> GraspCandidates:
     """Pairs in a random order (quality = a uniform random score, decreasing with rank)."""
     _check_grasps(grasps)
     if not isinstance(rng, np.random.Generator):
         raise BaselineError(f"random pairing needs a numpy Generator, got {type(rng).__name__}")
     i, j = all_pairs(len(grasps))
-    return take_ranked(grasps, i, j, rng.random(len(i)), n_pairs, collision_free)
+    return take_ranked(grasps, i, j, rng.random(len(i)), n_pairs, collision_free, source="random")
 
 
 def grasp_contacts(mesh: "object", grasps: GraspSet) -> tuple[np.ndarray, np.ndarray]:
@@ -173,7 +179,8 @@ def analytic_pairs(
     n_pairs: int = N_PAIRS,
     collision_free: bool = True,
     friction: float | None = None,
-) -> list[BimanualGrasp]:
+    source: str = "analytic",
+) -> GraspCandidates:
     """Pairs ranked by the analytic DA2 bimanual quality (`grasping.quality.bimanual_quality`).
 
     Args:
@@ -196,14 +203,14 @@ def analytic_pairs(
         )
     i, j = all_pairs(len(grasps))
     if len(i) == 0:
-        return []
+        return GraspCandidates.empty(source)
     quality = bimanual_quality(
         np.concatenate([contacts[i], contacts[j]], axis=1),
         np.concatenate([normals[i], normals[j]], axis=1),
         np.asarray(com, dtype=np.float64),
         DEFAULT_FRICTION if friction is None else friction,
     ).quality
-    return take_ranked(grasps, i, j, quality, n_pairs, collision_free)
+    return take_ranked(grasps, i, j, quality, n_pairs, collision_free, source=source)
 
 
 def check_cloud(points: np.ndarray) -> np.ndarray:
@@ -222,44 +229,32 @@ def baseline_pairs(
     points: np.ndarray,
     rng: np.random.Generator,
     n_pairs: int = N_PAIRS,
-    mesh: "object | None" = None,
     com: np.ndarray | None = None,
     collision_free: bool = True,
     contacts: np.ndarray | None = None,
     normals: np.ndarray | None = None,
-) -> list[BimanualGrasp]:
-    """Ranked pairs of `grasps` by baseline `method` (one of `METHODS`).
+) -> GraspCandidates:
+    """Ranked pairs of `grasps` by baseline `method` (one of `METHODS`), from the cloud alone.
 
     Args:
-        points: (N, 3) the object cloud in the grasps' frame; its centroid stands in for
-            the centre of mass when `com` is not given.
-        mesh, com: the object's mesh and centre of mass; "analytic" needs the mesh unless
-            the grasps' `contacts` and `normals` (N, 2, 3) are given (from the sampler).
+        points: (N, 3) the object cloud in the grasps' frame; its `estimate_com` stands in
+            for the centre of mass when `com` is not given.
+        contacts, normals: (G, 2, 3) the grasps' contact points and outward normals, which
+            "analytic" needs (the samplers give them).
     """
     points = check_cloud(points)
-    table: dict[str, Callable[[], list[BimanualGrasp]]] = {
-        "distance": lambda: distance_pairs(grasps, n_pairs, collision_free),
-        "approach": lambda: approach_pairs(grasps, n_pairs, collision_free),
-        "random": lambda: random_pairs(grasps, rng, n_pairs, collision_free),
-        "analytic": lambda: analytic_pairs(
-            grasps, points.mean(axis=0) if com is None else com, *_contacts(), n_pairs, collision_free
-        ),
-    }
-
-    def _contacts() -> tuple[np.ndarray, np.ndarray]:
-        if contacts is not None and normals is not None:
-            return contacts, normals
-        return grasp_contacts(mesh, grasps)
-
-    if method not in table:
+    if method not in METHODS:
         raise BaselineError(f"pairing baseline {method!r} is unknown. Available baselines: {list(METHODS)}")
-    if method == "analytic" and mesh is None and (contacts is None or normals is None):
-        raise BaselineError("the 'analytic' baseline needs the object mesh (mesh=) or the grasps' contacts and normals")
-    return table[method]()
+    if method == "distance":
+        return distance_pairs(grasps, n_pairs, collision_free)
+    if method == "approach":
+        return approach_pairs(grasps, n_pairs, collision_free)
+    if method == "random":
+        return random_pairs(grasps, rng, n_pairs, collision_free)
+    if contacts is None or normals is None:
+        raise BaselineError("the 'analytic' baseline needs the grasps' contacts and normals (from the sampler)")
+    if com is None:
+        from grasping.cloud_sampler import estimate_com
 
-
-def pairs_to_set(pairs: list[BimanualGrasp]) -> tuple[GraspSet, GraspSet]:
-    """The first and second grasps of `pairs` as two GraspSets."""
-    firsts: list[Grasp] = [p.first for p in pairs]
-    seconds: list[Grasp] = [p.second for p in pairs]
-    return GraspSet.from_grasps(firsts), GraspSet.from_grasps(seconds)
+        com = estimate_com(points)
+    return analytic_pairs(grasps, com, contacts, normals, n_pairs, collision_free)

@@ -75,6 +75,19 @@ def _box_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return _BOX_TABLE
 
 
+def lowest_box_z(poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
+    """(N,) [m] the lowest z any collision box of each gripper reaches (poses T_frame_grasp (N, 4, 4)).
+
+    Against a horizontal plane (the table top) a gripper is free when this is above it.
+    """
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+    centres, halves = gripper_boxes(widths)  # grasp frame, (N, 5, 3)
+    up = poses[:, 2, :3]  # the frame's z axis in grasp coordinates, (N, 3)
+    z = np.einsum("nj,nbj->nb", up, centres) + poses[:, None, 2, 3]
+    reach = np.einsum("nj,nbj->nb", np.abs(up), halves)
+    return (z - reach).min(axis=1)
+
+
 def _box_world(poses: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     centres, halves = gripper_boxes(widths)  # (N, 5, 3)
     world = np.einsum("nij,nbj->nbi", poses[:, :3, :3], centres) + poses[:, None, :3, 3]

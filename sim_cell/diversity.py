@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp
 from robots import robotiq_2f140 as gripper
 from sim_cell.errors import DiversityError
@@ -64,7 +65,7 @@ def covered_points(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) ->
     return covered
 
 
-def diversity(points: np.ndarray, successful_pairs: list[BimanualGrasp]) -> float:
+def diversity(points: np.ndarray, successful_pairs: GraspCandidates | list[BimanualGrasp]) -> float:
     """Percentage [0, 100] of `points` covered by the closing regions of the successful pairs.
 
     Args:
@@ -74,8 +75,10 @@ def diversity(points: np.ndarray, successful_pairs: list[BimanualGrasp]) -> floa
     points = np.asarray(points, dtype=np.float64)
     if points.ndim != 2 or len(points) == 0:
         raise DiversityError(f"diversity needs a non-empty (N, 3) point array, got shape {points.shape}")
-    if not successful_pairs:
+    if not isinstance(successful_pairs, GraspCandidates):
+        successful_pairs = GraspCandidates.from_pairs(list(successful_pairs))
+    if len(successful_pairs) == 0:
         return 0.0
-    poses = np.stack([g.pose for pair in successful_pairs for g in (pair.first, pair.second)])
-    widths = np.array([g.width for pair in successful_pairs for g in (pair.first, pair.second)])
+    poses = successful_pairs.poses.reshape(-1, 4, 4)
+    widths = successful_pairs.widths.reshape(-1)
     return 100.0 * float(covered_points(points, poses, widths).mean())

@@ -1,26 +1,35 @@
-"""Bimanual grasp trials in MuJoCo with two free-floating 2F-140 grippers.
+"""Bimanual grasp trials in MuJoCo: the object on the cell's table, two free-floating 2F-140s.
 
-A trial (the paper's protocol, with the gripper we deploy):
+A trial (the paper's protocol, with the gripper we deploy and the table the cell has):
 
-1. The object floats at the origin of the world (= object frame) with gravity off. Both
-   grippers (`sim_cell.floating_gripper`) are placed at the pair's poses, opened to the
-   grasp width plus `open_margin` (default 0: the width a grasp carries already includes
-   its approach clearance). A pair whose gripper starts inside the object or inside
-   the other gripper fails at once (MuJoCo contacts at the open width, deeper than
-   `penetration_tolerance`).
+1. The object rests on the table top (the cell's table slab, top face at z = 0) at its
+   table pose `T_world_object`, the pose its observed cloud was rendered at; gravity is
+   off. Both grippers (`sim_cell.floating_gripper`) are placed at the pair's world poses,
+   opened to the grasp width plus `open_margin` (default 0: the width a grasp carries
+   already includes its approach clearance). A pair fails at once when a gripper starts
+   inside the table (`gripper_in_table`: a contact with it deeper than `table_tolerance`;
+   the table is rigid and the arm would stop), inside the object (`gripper_in_object`)
+   or inside the other gripper (`grippers_collide`): MuJoCo contacts at the open width
+   deeper than `penetration_tolerance`.
 2. Both grippers close together, each finger's force clipped to `grip_force`. A gripper
-   whose two pads do not both touch the object then fails the trial ("closing on nothing").
+   pushed into the table while closing (deeper than `table_tolerance` at any check: the
+   fingers close symmetrically, so only the object's reaction can do it) fails
+   (`gripper_in_table`); one whose two pads do not both touch the object fails
+   ("closing on nothing").
 3. Gravity comes on; after `settle_time` both grippers lift together by `lift_height` at
    `lift_speed`, then hold still for `hold_time`. In the "disturbance" condition a cube of
-   `disturbance_mass` is released `disturbance_height` above the object's top, over its
-   centre, when gravity comes on, so it lands during the lift.
+   `disturbance_mass` is released when gravity comes on, `disturbance_height` above the
+   object's top, over a point of its top surface (`sim_cell.disturbance.cube_aim_point`),
+   so it lands during the lift; whether it touched the object is reported (`cube_hit`).
 4. Success: at every check (every `check_interval`) through lift and hold, all four pads
    touch the object, and the object's pose in the grippers' frame has moved less than
-   `max_slip` [m] and `max_rotation` [rad] since the end of closing.
+   `max_slip` [m] and `max_rotation` [rad] since the end of closing; and at the end the
+   object is off the table (no contact with it, raised by at least half the lift), so the
+   table never carries what the grippers should.
 
 Everything is deterministic: the same model, pair and parameters give the same result.
-`run_trials` runs many trials in worker processes; each worker compiles a model once per
-(object, condition, parameters) and reuses it for all of that object's pairs.
+`TrialRunner` runs many trials in worker processes; each worker compiles a model once per
+(object, pose, condition, parameters) and reuses it for all of that object's pairs.
 """
 
 from __future__ import annotations
@@ -28,12 +37,16 @@ from __future__ import annotations
 import hashlib
 import multiprocessing
 from dataclasses import asdict, dataclass
-from typing import Callable, Iterable, Literal, Protocol, Sequence
+from typing import Callable, Iterable, Literal, NamedTuple, Protocol, Sequence
 
 import numpy as np
 
+from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp
 from robots import robotiq_2f140 as gripper
+from robots.cell_config import CellConfig, load_cell_config
+from robots.collision_shapes import table_box
+from sim_cell.disturbance import cube_aim_point
 from sim_cell.errors import TrialError
 from sim_cell.floating_gripper import (
     HALF_STROKE,
@@ -47,16 +60,26 @@ Condition = Literal["normal", "disturbance"]
 CONDITIONS: tuple[str, ...] = ("normal", "disturbance")
 GRAVITY = 9.81  # [m/s^2]
 PREFIXES = ("g0_", "g1_")
+MIN_LIFT_FRACTION = 0.5  # the object must rise by at least this share of the lift height
+TABLE_FRICTION = 0.5  # table top against the object and the grippers
 
 # Failure reasons, in the order a trial can meet them.
 OK = "success"
+PENETRATION_TABLE = "gripper_in_table"
 PENETRATION_OBJECT = "gripper_in_object"
 PENETRATION_GRIPPERS = "grippers_collide"
 NO_CONTACT = "no_contact_after_close"
 LOST_CONTACT = "lost_contact"
 SLIPPED = "slipped"
+NOT_LIFTED = "not_lifted"
 UNSTABLE = "simulation_unstable"
-REASONS: tuple[str, ...] = (OK, PENETRATION_OBJECT, PENETRATION_GRIPPERS, NO_CONTACT, LOST_CONTACT, SLIPPED, UNSTABLE)
+REASONS: tuple[str, ...] = (
+    OK, PENETRATION_TABLE, PENETRATION_OBJECT, PENETRATION_GRIPPERS, NO_CONTACT, LOST_CONTACT, SLIPPED, NOT_LIFTED,
+    UNSTABLE,
+)  # fmt: skip
+
+# Who owns a geom in the trial scene.
+_GRIPPERS, _OBJECT, _TABLE, _CUBE, _OTHER = (0, 1), 2, 3, 4, -1
 
 
 class TrialObject(Protocol):
@@ -65,8 +88,7 @@ class TrialObject(Protocol):
     `mjcf_body(name, T_world_object, free)` returns a MuJoCo `<body>` with a free joint and
     its collision geoms (primitives, or convex pieces of an imported mesh) with mass from
     the object's density; `mjcf_assets(name)`, when present, gives the mesh assets its
-    convex pieces need; `mesh.bounds` (2, 3) [m] in the object frame places the
-    disturbance cube.
+    convex pieces need; `mesh` (trimesh, object frame) aims the disturbance cube.
     """
 
     name: str
@@ -99,6 +121,7 @@ class TrialParams:
     max_slip: float = 0.03  # [m] object origin displacement in the gripper frame
     max_rotation: float = 0.3  # [rad] object rotation in the gripper frame
     penetration_tolerance: float = 0.002  # [m] deeper initial contact = gripper inside
+    table_tolerance: float = 0.001  # [m] deeper gripper-table contact = gripper in the table
     disturbance_mass: float = 1.0  # [kg] the dropped cube
     disturbance_size: float = 0.1  # [m] cube edge
     disturbance_height: float = 0.6  # [m] above the object's top, cube bottom face
@@ -113,7 +136,7 @@ class TrialParams:
             if not np.isfinite(value) or value <= 0:
                 raise TrialError(f"TrialParams.{name} = {value!r} must be a positive finite number")
         for name in ("settle_time", "lift_height", "hold_time", "friction", "open_margin",
-                     "penetration_tolerance", "torsional_friction", "disturbance_height"):  # fmt: skip
+                     "penetration_tolerance", "table_tolerance", "torsional_friction", "disturbance_height"):  # fmt: skip
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise TrialError(f"TrialParams.{name} = {value!r} must be a non-negative finite number")
@@ -136,16 +159,26 @@ class TrialParams:
         return self.close_time + self.settle_time + self.lift_time + self.hold_time
 
 
+LABEL_PARAMS = TrialParams(timestep=0.004, lift_height=0.1, lift_speed=0.2, hold_time=0.5)
+"""The shortened protocol (4 ms step, 10 cm lift at 0.2 m/s, 0.5 s hold; 1.4 s simulated instead
+of 3.4 s) that `cell eval` runs (its `EVAL_PARAMS`) and the dataset's physics labels use
+(`sim_cell.physics_labels`), so that a label and a benchmark trial are the same experiment.
+`benchmarks/bench_trials.py` measures its speed and agreement with `TrialParams()`."""
+
+
 @dataclass(frozen=True)
 class TrialResult:
     """Outcome of one trial.
 
-    success: all pads kept contact and the object stayed in hand through lift and hold.
+    success: all pads kept contact, the object stayed in hand through lift and hold, and
+        it ended off the table.
     reason: one of `REASONS` ("success" when it succeeded).
     slip: largest object displacement in the gripper frame seen [m].
     rotation: largest object rotation in the gripper frame seen [rad].
     object_lift: object origin height gained by the end [m].
     sim_time: simulated time until the trial ended [s] (short when rejected early).
+    cube_hit: in the "disturbance" condition, whether the cube touched the object; None
+        when there is no cube, or the trial ended before the cube could have landed.
     """
 
     success: bool
@@ -154,6 +187,7 @@ class TrialResult:
     rotation: float = 0.0
     object_lift: float = 0.0
     sim_time: float = 0.0
+    cube_hit: bool | None = None
 
 
 def _check_condition(condition: str) -> None:
@@ -161,19 +195,63 @@ def _check_condition(condition: str) -> None:
         raise TrialError(f"trial condition {condition!r} is unknown. Allowed conditions: {list(CONDITIONS)}")
 
 
-def _object_bounds(obj: TrialObject) -> np.ndarray:
+def _check_pose(T_world_object: np.ndarray) -> np.ndarray:
+    T = np.asarray(T_world_object, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise TrialError(f"T_world_object must be a finite (4, 4) pose, got shape {T.shape}")
+    return T
+
+
+def _object_mesh_world(obj: TrialObject, T_world_object: np.ndarray) -> "object":
     mesh = getattr(obj, "mesh", None)
     if mesh is None:
-        raise TrialError(f"object {getattr(obj, 'name', obj)!r} has no mesh to place the disturbance cube over")
-    return np.asarray(mesh.bounds, dtype=np.float64)
+        raise TrialError(f"object {getattr(obj, 'name', obj)!r} has no mesh to aim the disturbance cube at")
+    return mesh.copy().apply_transform(T_world_object)
 
 
-def trial_model_xml(obj: TrialObject, condition: Condition, params: TrialParams = TrialParams()) -> str:
-    """The MJCF of a trial scene: object at the origin, two grippers, and the cube if disturbed.
+class CubeDrop(NamedTuple):
+    """Where the disturbance cube starts: its centre (3,) [m] world, and when it lands [s after release]."""
 
-    The grippers are written at the identity pose; `run_trial` moves them per pair.
+    position: np.ndarray
+    fall_time: float
+
+
+def cube_drop(obj: TrialObject, T_world_object: np.ndarray, params: TrialParams) -> CubeDrop:
+    """The cube's start: over the aim point, its bottom `disturbance_height` above the object's top."""
+    mesh = _object_mesh_world(obj, T_world_object)
+    aim = cube_aim_point(mesh, params.disturbance_size)
+    half = params.disturbance_size / 2
+    start = np.array([aim[0], aim[1], float(mesh.bounds[1, 2]) + params.disturbance_height + half])
+    fall = start[2] - half - aim[2]
+    return CubeDrop(start, float(np.sqrt(2.0 * fall / GRAVITY)))
+
+
+def _table_xml(cell_config: CellConfig | None) -> str:
+    half, T_world_table = table_box(cell_config if cell_config is not None else load_cell_config())
+    p = T_world_table[:3, 3]
+    return (
+        f'<geom name="table" type="box" size="{half[0]:.6g} {half[1]:.6g} {half[2]:.6g}" '
+        f'pos="{p[0]:.6g} {p[1]:.6g} {p[2]:.6g}" friction="{TABLE_FRICTION} 0.005 0.0001" rgba="0.6 0.6 0.6 1"/>'
+    )
+
+
+def trial_model_xml(
+    obj: TrialObject,
+    T_world_object: np.ndarray,
+    condition: Condition,
+    params: TrialParams = TrialParams(),
+    cell_config: CellConfig | None = None,
+    cube: CubeDrop | None = None,
+) -> str:
+    """The MJCF of a trial scene: the table top, the object on it at `T_world_object`, two
+    grippers, and the cube if disturbed.
+
+    cell_config: the cell whose table it is (None: the shipped default cell). cube: where
+    the cube starts (None: `cube_drop`). The grippers are written at the identity pose;
+    `TrialSimulator.run` moves them per pair.
     """
     _check_condition(condition)
+    T_world_object = _check_pose(T_world_object)
     damping = params.grip_force / params.closing_speed
     bodies, equalities, actuators, excludes = [], [], [], []
     for prefix in PREFIXES:
@@ -184,24 +262,22 @@ def trial_model_xml(obj: TrialObject, condition: Condition, params: TrialParams 
         equalities.append(weld)
         actuators.append(gripper_actuators_xml(prefix, params.grip_force))
         excludes.append(gripper_exclusions_xml(prefix))
-    object_xml = obj.mjcf_body("object", np.eye(4), free=True)
+    object_xml = obj.mjcf_body("object", T_world_object, free=True)
     assets = obj.mjcf_assets("object") if hasattr(obj, "mjcf_assets") else ""
     if condition == "disturbance":
-        bounds = _object_bounds(obj)
-        centre = (bounds[0] + bounds[1]) / 2
+        p = (cube_drop(obj, T_world_object, params) if cube is None else cube).position
         half = params.disturbance_size / 2
-        z = bounds[1, 2] + params.disturbance_height + half
         bodies.append(
-            f'<body name="disturbance" pos="{centre[0]:.6g} {centre[1]:.6g} {z:.6g}"><freejoint/>'
-            f'<geom type="box" size="{half:.6g} {half:.6g} {half:.6g}" mass="{params.disturbance_mass:.6g}" '
-            f'rgba="0.8 0.2 0.2 1"/></body>'
+            f'<body name="disturbance" pos="{p[0]:.6g} {p[1]:.6g} {p[2]:.6g}"><freejoint/>'
+            f'<geom name="disturbance" type="box" size="{half:.6g} {half:.6g} {half:.6g}" '
+            f'mass="{params.disturbance_mass:.6g}" rgba="0.8 0.2 0.2 1"/></body>'
         )
     return (
         f'<mujoco model="grasp_trial">'
         f'<option timestep="{params.timestep:.6g}" gravity="0 0 0" integrator="implicitfast" cone="elliptic" '
         f'impratio="10"/>'
         f"<asset>{assets}</asset>"
-        f"<worldbody>{object_xml}{''.join(bodies)}</worldbody>"
+        f"<worldbody>{_table_xml(cell_config)}{object_xml}{''.join(bodies)}</worldbody>"
         f"<equality>{''.join(equalities)}</equality>"
         f"<contact>{''.join(excludes)}</contact>"
         f"<actuator>{''.join(actuators)}</actuator>"
@@ -217,19 +293,38 @@ def _pose_to_pos_quat(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return T[:3, 3].copy(), quat
 
 
-class TrialSimulator:
-    """A compiled trial scene that runs any number of pairs on the same object.
+class Contacts(NamedTuple):
+    """What touches what at one instant.
 
-    Args:
-        xml: `trial_model_xml(...)` of the object and condition.
-        params: the parameters the XML was built with.
+    pads (2, 2) bool: which pads touch the object. into_object, into_grippers, into_table:
+    deepest gripper-object, gripper-gripper and gripper-table penetration [m] (0 if none).
+    object_on_table, cube_on_object: whether those touch.
     """
 
-    def __init__(self, xml: str, params: TrialParams) -> None:
+    pads: np.ndarray
+    into_object: float
+    into_grippers: float
+    into_table: float
+    object_on_table: bool
+    cube_on_object: bool
+
+
+class TrialSimulator:
+    """A compiled trial scene that runs any number of pairs on the same object at the same pose.
+
+    Args:
+        xml: `trial_model_xml(...)` of the object, its pose and the condition.
+        params: the parameters the XML was built with.
+        cube_fall_time: [s] how long the cube falls before it can land (`cube_drop`); trials
+            that end sooner report `cube_hit` None.
+    """
+
+    def __init__(self, xml: str, params: TrialParams, cube_fall_time: float = 0.0) -> None:
         import mujoco
 
         self._mj = mujoco
         self.params = params
+        self.cube_fall_time = float(cube_fall_time)
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -241,38 +336,41 @@ class TrialSimulator:
         if object_geoms.size == 0:
             raise TrialError("the object's MJCF body has no collision geoms")
         m.geom_friction[object_geoms, 0] = params.friction
-        self._geom_owner = np.full(m.ngeom, -1, dtype=np.int64)  # 0/1 gripper, 2 object, -1 other
-        self._geom_owner[object_geoms] = 2
+        self._geom_owner = np.full(m.ngeom, _OTHER, dtype=np.int64)
+        self._geom_owner[object_geoms] = _OBJECT
+        for name, owner in (("table", _TABLE), ("disturbance", _CUBE)):
+            geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+            if geom >= 0:
+                self._geom_owner[geom] = owner
+        self.has_cube = bool(np.any(self._geom_owner == _CUBE))
         self._pads = np.zeros((2, 2), dtype=np.int64)
         self._palm_ids = np.zeros(2, dtype=np.int64)
         self._mocap_ids = np.zeros(2, dtype=np.int64)
         self._free_qpos = np.zeros(2, dtype=np.int64)
         self._finger_qpos = np.zeros((2, 2), dtype=np.int64)
-        self._finger_dof = np.zeros((2, 2), dtype=np.int64)
         self._actuators = np.zeros((2, 2), dtype=np.int64)
         for g, prefix in enumerate(PREFIXES):
             names = GripperNames(prefix)
             palm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, names.palm)
             self._palm_ids[g] = palm
-            self._geom_owner[roots[m.geom_bodyid] == palm] = g
+            self._geom_owner[roots[m.geom_bodyid] == palm] = _GRIPPERS[g]
             self._mocap_ids[g] = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, names.mocap)]
             self._free_qpos[g] = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, names.free_joint)]
             for f in range(2):
                 joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, names.finger_joints[f])
                 self._finger_qpos[g, f] = m.jnt_qposadr[joint]
-                self._finger_dof[g, f] = m.jnt_dofadr[joint]
                 self._pads[g, f] = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, names.pads[f])
                 self._actuators[g, f] = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, names.actuators[f])
-        self._object_qpos = m.jnt_qposadr[m.body_jntadr[self._object_body]]
+        self._cube_seen = False
 
     # -- state -----------------------------------------------------------------------
 
-    def _reset(self, T_object_grasps: np.ndarray, open_half: np.ndarray) -> None:
+    def _reset(self, T_world_grasps: np.ndarray, open_half: np.ndarray) -> None:
         mj, m, d = self._mj, self.model, self.data
         mj.mj_resetData(m, d)
         m.opt.gravity[:] = 0.0
         for g in range(2):
-            pos, quat = _pose_to_pos_quat(T_object_grasps[g])
+            pos, quat = _pose_to_pos_quat(T_world_grasps[g])
             d.mocap_pos[self._mocap_ids[g]] = pos
             d.mocap_quat[self._mocap_ids[g]] = quat
             q = self._free_qpos[g]
@@ -281,31 +379,37 @@ class TrialSimulator:
             d.qpos[self._finger_qpos[g]] = open_half[g]
             d.ctrl[self._actuators[g]] = open_half[g]
         mj.mj_forward(m, d)
+        self._cube_seen = False
 
-    def _contacts(self) -> tuple[np.ndarray, float, float]:
-        """Pad contacts (2, 2) bool, deepest gripper-object and gripper-gripper penetration [m]."""
+    def _contacts(self) -> Contacts:
+        """The contacts of the current state (see `Contacts`)."""
         d = self.data
-        pad_touch = np.zeros((2, 2), dtype=bool)
-        deepest_object = 0.0
-        deepest_grippers = 0.0
         n = d.ncon
         if n == 0:
-            return pad_touch, deepest_object, deepest_grippers
+            return Contacts(np.zeros((2, 2), dtype=bool), 0.0, 0.0, 0.0, False, False)
         geom = d.contact.geom[:n]
-        dist = d.contact.dist[:n]
+        depth = -d.contact.dist[:n]
         owner = self._geom_owner[geom]  # (n, 2)
-        with_object = (owner == 2).any(axis=1)
-        grip = np.where(owner[:, 0] == 2, owner[:, 1], owner[:, 0])
-        object_contacts = with_object & (grip >= 0) & (grip <= 1)
-        if object_contacts.any():
-            deepest_object = float(max(0.0, -dist[object_contacts].min()))
-            touching = geom[object_contacts].ravel()
-            pad_touch = np.isin(self._pads, touching)
-        between = (owner[:, 0] >= 0) & (owner[:, 0] <= 1) & (owner[:, 1] >= 0) & (owner[:, 1] <= 1)
-        between &= owner[:, 0] != owner[:, 1]
-        if between.any():
-            deepest_grippers = float(max(0.0, -dist[between].min()))
-        return pad_touch, deepest_object, deepest_grippers
+        is_gripper = (owner >= 0) & (owner <= 1)
+
+        def between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            return (a[:, 0] & b[:, 1]) | (a[:, 1] & b[:, 0])
+
+        def deepest(mask: np.ndarray) -> float:
+            return float(max(0.0, depth[mask].max())) if mask.any() else 0.0
+
+        is_object, is_table, is_cube = owner == _OBJECT, owner == _TABLE, owner == _CUBE
+        gripper_object = between(is_gripper, is_object)
+        gripper_gripper = is_gripper.all(axis=1) & (owner[:, 0] != owner[:, 1])
+        pads = np.isin(self._pads, geom[gripper_object].ravel()) if gripper_object.any() else np.zeros((2, 2), bool)
+        return Contacts(
+            pads,
+            deepest(gripper_object),
+            deepest(gripper_gripper),
+            deepest(between(is_gripper, is_table)),
+            bool(between(is_object, is_table).any()),
+            bool(between(is_cube, is_object).any()),
+        )
 
     def _object_in_gripper(self) -> np.ndarray:
         """Object pose in gripper 0's palm frame, (4, 4)."""
@@ -319,42 +423,80 @@ class TrialSimulator:
         return np.linalg.solve(T_world_palm, T_world_object)
 
     def _step_for(self, duration: float, mocap_velocity: np.ndarray | None = None) -> bool:
-        """Advance `duration` [s], moving the mocaps at `mocap_velocity` (3,) [m/s]; False if unstable."""
+        """Advance `duration` [s], moving the mocaps at `mocap_velocity` (3,) [m/s]; False if unstable.
+
+        With the cube in the scene, every step looks for it touching the object (a hit
+        can be brief).
+        """
         mj, m, d = self._mj, self.model, self.data
         n = max(1, int(round(duration / m.opt.timestep)))
-        if mocap_velocity is None:
+        if mocap_velocity is None and not self.has_cube:
             mj.mj_step(m, d, nstep=n)
         else:
-            dz = mocap_velocity * m.opt.timestep
+            dz = None if mocap_velocity is None else mocap_velocity * m.opt.timestep
             for _ in range(n):
-                d.mocap_pos[self._mocap_ids] += dz
+                if dz is not None:
+                    d.mocap_pos[self._mocap_ids] += dz
                 mj.mj_step(m, d)
+                if self.has_cube and not self._cube_seen:
+                    self._cube_seen = self._contacts().cube_on_object
         return bool(np.all(np.isfinite(d.qpos)))
+
+    def _cube_hit(self, t: float) -> bool | None:
+        """Whether the cube touched the object, None if there is no cube or it cannot have landed by `t`."""
+        if not self.has_cube:
+            return None
+        released = self.params.close_time
+        if self._cube_seen:
+            return True
+        return None if t < released + self.cube_fall_time + self.params.check_interval else False
+
+    def drop_cube(self) -> bool:
+        """Drop the cube on the object resting on the table, grippers parked far away: whether it hits.
+
+        The aim check of the disturbance condition, without a grasp in the way.
+        """
+        if not self.has_cube:
+            raise TrialError("this trial scene has no disturbance cube (condition 'normal')")
+        parked = np.tile(np.eye(4), (2, 1, 1))
+        parked[:, :3, 3] = [[10.0, 10.0, 5.0], [-10.0, -10.0, 5.0]]
+        self._reset(parked, np.full(2, HALF_STROKE))
+        self.model.opt.gravity[:] = (0.0, 0.0, -GRAVITY)
+        self._step_for(self.cube_fall_time + 0.2)
+        return self._cube_seen
 
     # -- one trial -------------------------------------------------------------------
 
-    def run(self, T_object_grasps: np.ndarray, widths: np.ndarray) -> TrialResult:
+    def run(self, T_world_grasps: np.ndarray, widths: np.ndarray) -> TrialResult:
         """Run one trial.
 
         Args:
-            T_object_grasps: (2, 4, 4) the pair's grasp poses in the object frame.
+            T_world_grasps: (2, 4, 4) the pair's grasp poses in the world frame.
             widths: (2,) the grasps' opening widths [m].
         """
         p = self.params
         open_half = np.minimum(np.asarray(widths, dtype=np.float64) + p.open_margin, 2 * HALF_STROKE) / 2
-        self._reset(T_object_grasps, open_half)
-        _, into_object, into_grippers = self._contacts()
-        if into_object > p.penetration_tolerance:
+        self._reset(np.asarray(T_world_grasps, dtype=np.float64), open_half)
+        start = self._contacts()
+        if start.into_table > p.table_tolerance:
+            return TrialResult(False, PENETRATION_TABLE)
+        if start.into_object > p.penetration_tolerance:
             return TrialResult(False, PENETRATION_OBJECT)
-        if into_grippers > p.penetration_tolerance:
+        if start.into_grippers > p.penetration_tolerance:
             return TrialResult(False, PENETRATION_GRIPPERS)
 
         self.data.ctrl[self._actuators.ravel()] = 0.0  # close both grippers together
-        t = p.close_time
-        if not self._step_for(p.close_time):
-            return TrialResult(False, UNSTABLE, sim_time=t)
-        pads, _, _ = self._contacts()
-        if not pads.all():
+        t = 0.0
+        closing = p.close_time
+        while closing > 1e-9:  # check the table as the fingers travel
+            dt = min(p.check_interval / 4, closing)
+            closing -= dt
+            t += dt
+            if not self._step_for(dt):
+                return TrialResult(False, UNSTABLE, sim_time=t)
+            if self._contacts().into_table > p.table_tolerance:
+                return TrialResult(False, PENETRATION_TABLE, sim_time=t)
+        if not self._contacts().pads.all():
             return TrialResult(False, NO_CONTACT, sim_time=t)
 
         z0 = float(self.data.xpos[self._object_body, 2])
@@ -363,9 +505,9 @@ class TrialSimulator:
         if p.settle_time > 0:
             t += p.settle_time
             if not self._step_for(p.settle_time):
-                return TrialResult(False, UNSTABLE, sim_time=t)
+                return TrialResult(False, UNSTABLE, sim_time=t, cube_hit=self._cube_hit(t))
 
-        worst_slip, worst_rotation = 0.0, 0.0
+        worst_slip, worst_rotation, lift = 0.0, 0.0, 0.0
         velocity = np.array([0.0, 0.0, p.lift_speed])
         phases = ((p.lift_time, velocity), (p.hold_time, None))
         for duration, v in phases:
@@ -375,17 +517,21 @@ class TrialSimulator:
                 remaining -= dt
                 t += dt
                 if not self._step_for(dt, v):
-                    return TrialResult(False, UNSTABLE, worst_slip, worst_rotation, sim_time=t)
+                    return TrialResult(False, UNSTABLE, worst_slip, worst_rotation, sim_time=t, cube_hit=self._cube_hit(t))
                 slip, rotation = _pose_change(T_ref, self._object_in_gripper())
                 worst_slip, worst_rotation = max(worst_slip, slip), max(worst_rotation, rotation)
                 lift = float(self.data.xpos[self._object_body, 2]) - z0
-                pads, _, _ = self._contacts()
-                if not pads.all():
-                    return TrialResult(False, LOST_CONTACT, worst_slip, worst_rotation, lift, t)
-                if slip > p.max_slip or rotation > p.max_rotation:
-                    return TrialResult(False, SLIPPED, worst_slip, worst_rotation, lift, t)
-        lift = float(self.data.xpos[self._object_body, 2]) - z0
-        return TrialResult(True, OK, worst_slip, worst_rotation, lift, t)
+                failed = None
+                if not self._contacts().pads.all():
+                    failed = LOST_CONTACT
+                elif slip > p.max_slip or rotation > p.max_rotation:
+                    failed = SLIPPED
+                if failed is not None:
+                    return TrialResult(False, failed, worst_slip, worst_rotation, lift, t, self._cube_hit(t))
+        end = self._contacts()
+        if end.object_on_table or lift < MIN_LIFT_FRACTION * p.lift_height:
+            return TrialResult(False, NOT_LIFTED, worst_slip, worst_rotation, lift, t, self._cube_hit(t))
+        return TrialResult(True, OK, worst_slip, worst_rotation, lift, t, self._cube_hit(t))
 
 
 def _pose_change(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
@@ -396,19 +542,51 @@ def _pose_change(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
     return translation, angle
 
 
-def pair_arrays(pair: BimanualGrasp) -> tuple[np.ndarray, np.ndarray]:
-    """(2, 4, 4) poses and (2,) widths of a bimanual grasp."""
-    return np.stack([pair.first.pose, pair.second.pose]), np.array([pair.first.width, pair.second.width])
+def as_candidates(pairs: GraspCandidates | BimanualGrasp | Sequence[BimanualGrasp]) -> GraspCandidates:
+    """`pairs` as `GraspCandidates` (a single `BimanualGrasp` or a list of them converted)."""
+    if isinstance(pairs, GraspCandidates):
+        return pairs
+    if isinstance(pairs, BimanualGrasp):
+        return GraspCandidates.from_pairs([pairs])
+    pairs = list(pairs)
+    for i, pair in enumerate(pairs):
+        if not isinstance(pair, BimanualGrasp):
+            raise TrialError(f"pairs[{i}] is a {type(pair).__name__}, not a BimanualGrasp")
+    return GraspCandidates.from_pairs(pairs)
+
+
+def _scene(
+    obj: TrialObject, T_world_object: np.ndarray, condition: Condition, params: TrialParams, cell_config: CellConfig | None
+) -> tuple[str, float]:
+    """The trial scene's XML and the cube's fall time [s] (0 without a cube)."""
+    _check_condition(condition)
+    cube = cube_drop(obj, _check_pose(T_world_object), params) if condition == "disturbance" else None
+    xml = trial_model_xml(obj, T_world_object, condition, params, cell_config, cube)
+    return xml, 0.0 if cube is None else cube.fall_time
+
+
+def cube_hits_object(
+    obj: TrialObject, T_world_object: np.ndarray, params: TrialParams = TrialParams(), cell_config: CellConfig | None = None
+) -> bool:
+    """Whether the disturbance cube, dropped with no gripper in the way, lands on `obj` at `T_world_object`."""
+    xml, fall = _scene(obj, T_world_object, "disturbance", params, cell_config)
+    return TrialSimulator(xml, params, fall).drop_cube()
 
 
 def run_trial(
-    obj: TrialObject, pair: BimanualGrasp, condition: Condition = "normal", params: TrialParams = TrialParams()
+    obj: TrialObject,
+    T_world_object: np.ndarray,
+    pair: BimanualGrasp | GraspCandidates,
+    condition: Condition = "normal",
+    params: TrialParams = TrialParams(),
+    cell_config: CellConfig | None = None,
 ) -> TrialResult:
-    """Run one trial of `pair` (grasp poses in the object frame) on `obj` under `condition`."""
-    if not isinstance(pair, BimanualGrasp):
-        raise TrialError(f"run_trial needs a BimanualGrasp, got {type(pair).__name__}")
-    simulator = TrialSimulator(trial_model_xml(obj, condition, params), params)
-    return simulator.run(*pair_arrays(pair))
+    """Run one trial of `pair` (grasp poses in the world frame) on `obj` resting at `T_world_object`."""
+    candidates = as_candidates(pair)
+    if len(candidates) != 1:
+        raise TrialError(f"run_trial runs one pair, got {len(candidates)}; use TrialRunner for several")
+    xml, fall = _scene(obj, T_world_object, condition, params, cell_config)
+    return TrialSimulator(xml, params, fall).run(candidates.poses[0], candidates.widths[0])
 
 
 # -- parallel trials ----------------------------------------------------------------------
@@ -416,25 +594,15 @@ def run_trial(
 _WORKER_CACHE: dict[str, TrialSimulator] = {}
 
 
-def _worker_run(task: tuple[str, str, dict, np.ndarray, np.ndarray]) -> list[TrialResult]:
-    key, xml, params_dict, poses, widths = task
+def _worker_run(task: tuple[str, str, float, dict, np.ndarray, np.ndarray]) -> list[TrialResult]:
+    key, xml, fall, params_dict, poses, widths = task
     simulator = _WORKER_CACHE.get(key)
     if simulator is None:
         if len(_WORKER_CACHE) > 8:
             _WORKER_CACHE.clear()
-        simulator = TrialSimulator(xml, TrialParams(**params_dict))
+        simulator = TrialSimulator(xml, TrialParams(**params_dict), fall)
         _WORKER_CACHE[key] = simulator
     return [simulator.run(poses[i], widths[i]) for i in range(len(poses))]
-
-
-def _pairs_to_arrays(pairs: Sequence[BimanualGrasp]) -> tuple[np.ndarray, np.ndarray]:
-    if len(pairs) == 0:
-        return np.zeros((0, 2, 4, 4)), np.zeros((0, 2))
-    for i, pair in enumerate(pairs):
-        if not isinstance(pair, BimanualGrasp):
-            raise TrialError(f"pairs[{i}] is a {type(pair).__name__}, not a BimanualGrasp")
-    arrays = [pair_arrays(p) for p in pairs]
-    return np.stack([a[0] for a in arrays]), np.stack([a[1] for a in arrays])
 
 
 class TrialRunner:
@@ -473,23 +641,26 @@ class TrialRunner:
     def run(
         self,
         obj: TrialObject,
-        pairs: Sequence[BimanualGrasp],
+        T_world_object: np.ndarray,
+        pairs: GraspCandidates | Sequence[BimanualGrasp],
         condition: Condition = "normal",
         params: TrialParams = TrialParams(),
         progress: Callable[[int], None] | None = None,
+        cell_config: CellConfig | None = None,
     ) -> list[TrialResult]:
-        """Trials of `pairs` (object frame) on `obj`, in the order of `pairs`.
+        """Trials of `pairs` (world frame) on `obj` resting at `T_world_object`, in the order of `pairs`.
 
         progress: optional callable(n_done_now) called as chunks finish.
         """
-        poses, widths = _pairs_to_arrays(pairs)
-        if len(poses) == 0:
+        candidates = as_candidates(pairs)
+        if len(candidates) == 0:
             return []
-        xml = trial_model_xml(obj, condition, params)
+        xml, fall = _scene(obj, T_world_object, condition, params, cell_config)
         params_dict = asdict(params)
         key = hashlib.sha1((xml + repr(sorted(params_dict.items()))).encode()).hexdigest()
+        poses, widths = candidates.poses, candidates.widths
         tasks = [
-            (key, xml, params_dict, poses[i : i + self.chunk], widths[i : i + self.chunk])
+            (key, xml, fall, params_dict, poses[i : i + self.chunk], widths[i : i + self.chunk])
             for i in range(0, len(poses), self.chunk)
         ]
         results: list[TrialResult] = []
@@ -507,12 +678,13 @@ class TrialRunner:
 
 def run_trials(
     obj: TrialObject,
-    pairs: Sequence[BimanualGrasp],
+    T_world_object: np.ndarray,
+    pairs: GraspCandidates | Sequence[BimanualGrasp],
     condition: Condition = "normal",
     params: TrialParams = TrialParams(),
     workers: int = 2,
 ) -> list[TrialResult]:
-    """Run a trial per pair (poses in the object frame), in `workers` processes, in order."""
+    """Run a trial per pair (world frame) on `obj` at `T_world_object`, in `workers` processes, in order."""
     _check_condition(condition)
     with TrialRunner(workers) as runner:
-        return runner.run(obj, pairs, condition, params)
+        return runner.run(obj, T_world_object, pairs, condition, params)

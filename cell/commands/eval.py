@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import time
 from dataclasses import asdict
 
 from cell import arguments
@@ -12,24 +14,38 @@ from cell import arguments
 HELP = "Benchmark grasp methods in simulated bimanual trials: top-1/30/50% success, diversity, time."
 
 SAMPLING_NOTE = (
-    "Ranks tried per object, method and condition: the top 1% in full, then --max-trials minus "
-    "that, split between the rest of the top 30% and the rest of the top 50% in proportion to "
+    "Every method gets the same observed cloud (the object on the table, two simulated Kinects, "
+    "the cell's registration) and is asked for --pairs ranked pairs; buckets are cut from that "
+    "number and a rank a method left empty counts as a failure (pairs: returned/asked, mean over "
+    "objects). Ranks tried per object, method and condition: the top 1% in full, then --max-trials "
+    "minus that, split between the rest of the top 30% and the rest of the top 50% in proportion to "
     "their sizes, evenly spaced within each (deterministic). Top-30/50% success is the "
     "stratum-weighted estimate; diversity counts the tried successful pairs only (a lower bound "
     "under sampling). --max-trials 0 tries every top-50% rank. Time: seconds per object to "
-    "propose the pairs (baselines: sampling 256 antipodal grasps + pairing; network: its forward "
-    "pass on the two-view cloud). Trials use cell.evaluation.EVAL_PARAMS (4 ms step, 10 cm lift "
-    "at 0.2 m/s, 0.5 s hold, 60 N, friction 1.0); see benchmarks/bench_trials.py."
+    "propose the pairs (cloud baselines: sampling 256 antipodal grasps on the cloud + pairing; "
+    "oracle: sampling on the true mesh + pairing; network: its forward pass). Trials put the "
+    "object on the table (a gripper in it fails as gripper_in_table) and use "
+    "cell.evaluation.EVAL_PARAMS (4 ms step, 10 cm lift at 0.2 m/s, 0.5 s hold, 60 N, friction "
+    "1.0); the disturbance cube is aimed at the object's top surface. See benchmarks/bench_trials.py."
 )
+DEFAULT_METHODS = "bigraspformer,bigraspformer_refined,analytic,distance,approach,random,oracle"
+
+
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and its finished children (the trial workers, once the pool ends)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from cell.evaluation import DEFAULT_MAX_TRIALS
+    from cell.evaluation.ranks import DEFAULT_MAX_TRIALS
 
     parser.epilog = SAMPLING_NOTE
     parser.add_argument(
-        "--methods", default="bigraspformer,bigraspformer_refined,analytic,distance,approach,random",
-        help="comma-separated methods: bigraspformer, bigraspformer_refined (snapped onto the cloud, as the cell deploys it), analytic, distance, approach, random",
+        "--methods", default=DEFAULT_METHODS,
+        help="comma-separated methods: bigraspformer, bigraspformer_refined (snapped onto the cloud, as the cell "
+             "deploys it), analytic, distance, approach, random (cloud-only sampler + pairing rule), oracle "
+             "(privileged: true mesh and com)",
     )  # fmt: skip
     parser.add_argument("--condition", default="normal", choices=("normal", "disturbance", "both"),
                         help="trial condition; 'disturbance' drops a 1 kg cube from 60 cm during the lift")
@@ -44,6 +60,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "top-50%% ranks)")
     parser.add_argument("--singles", type=arguments.int_at_least(2), default=256,
                         help="single grasp candidates the baselines pair (default 256, as in the paper)")
+    parser.add_argument("--cloud-points", type=arguments.int_at_least(16), default=2048,
+                        help="points of the observed cloud every method gets (default 2048, the cell's)")
     parser.add_argument("--workers", type=arguments.positive_int, default=2, help="trial processes (default 2)")
     parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of objects, sampling and poses (default 0)")
     parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, help="BiGraspFormer checkpoint (default: the shipped one)")
@@ -63,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from cell.errors import EvaluationError
-    from cell.evaluation import EvalSettings, evaluate, markdown_table, resolve_objects, summarize
+    from cell.evaluation import EvalSettings, cube_hit_rate, evaluate, markdown_table, resolve_objects, summarize
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     conditions = ["normal", "disturbance"] if args.condition == "both" else [args.condition]
@@ -83,8 +101,9 @@ def run(args: argparse.Namespace) -> int:
     }
     factories = resolve_objects(args.objects, args.seed, args.target_size)
     settings = EvalSettings(
-        n_pairs=args.pairs, max_trials=args.max_trials, n_single=args.singles, seed=args.seed, params=params
-    )
+        n_pairs=args.pairs, max_trials=args.max_trials, n_single=args.singles, seed=args.seed,
+        cloud_points=args.cloud_points, params=params,
+    )  # fmt: skip
     total = len(factories) * len(methods) * len(conditions)
     with tqdm(total=total, desc="eval", unit="run", file=sys.stderr, dynamic_ncols=True) as bar:
 
@@ -93,21 +112,28 @@ def run(args: argparse.Namespace) -> int:
             bar.update(1)
 
         def warn(message: str) -> None:
-            bar.total = max(0, bar.total - len(factories) * len(conditions))
-            tqdm.write(f"cell eval: warning: {message}; leaving the method out", file=sys.stderr)
+            tqdm.write(f"cell eval: warning: {message}; leaving it out", file=sys.stderr)
 
+        t0, cpu0 = time.perf_counter(), _cpu_seconds()
         records = evaluate(factories, methods, conditions, settings, args.workers, args.out, args.checkpoint,
                            progress, warn)  # fmt: skip
+        wall, cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0
     summaries = summarize(records)
-    clouds = sorted({f"{r.method}: {r.cloud}" for r in records})
+    clouds = sorted({r.cloud for r in records})
+    disturbed = [r for r in records if r.condition == "disturbance"]
+    hits = cube_hit_rate(disturbed)
     note = (
-        f"{len(factories)} objects, {settings.n_pairs} pairs, max {settings.max_trials or 'all'} trials per object/"
-        f"method/condition; input clouds: {', '.join(clouds)}.\n{SAMPLING_NOTE}"
+        f"{len(factories)} objects, {settings.n_pairs} pairs asked of every method, max {settings.max_trials or 'all'} "
+        f"trials per object/method/condition; observed cloud: {', '.join(clouds)} ({settings.cloud_points} points)."
+        + (f" Cube hit rate over all disturbed trials: {hits:.1f}%." if disturbed else "")
+        + f" Wall time {wall:.0f} s, CPU time {cpu:.0f} s (this process and its trial workers).\n{SAMPLING_NOTE}"
     )
     if args.json:
         print(json.dumps(
             {"summary": [asdict(s) for s in summaries], "records": [asdict(r) for r in records],
-             "settings": asdict(settings), "sampling": SAMPLING_NOTE},
+             "settings": asdict(settings), "sampling": SAMPLING_NOTE,
+             "privileged_methods": sorted({r.method for r in records if r.privileged}),
+             "cube_hit_rate": hits if disturbed else None, "wall_seconds": wall, "cpu_seconds": cpu},
             indent=2, default=float,
         ))  # fmt: skip
     else:

@@ -17,7 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--object", default=DEFAULT_OBJECT, metavar="FAMILY|MESH",
                         help=f"object family or a mesh file (default: {DEFAULT_OBJECT})")
     parser.add_argument("--seed", type=arguments.seed, default=0, help="object instance and pose (default: 0)")
-    parser.add_argument("--grasp-source", default="auto", choices=("auto", "model", "analytic"),
+    parser.add_argument("--grasp-source", default="auto", choices=("auto", "model", "analytic", "oracle"),
                         help="where the pairs come from (default: the model if its checkpoint exists)")
     parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, metavar="PATH", help="model checkpoint (default: the shipped one)")
     parser.add_argument("--top", type=arguments.positive_int, default=10, metavar="N", help="pairs to draw (default: 10)")

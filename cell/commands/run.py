@@ -45,6 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", required=True, type=arguments.existing_file, metavar="CELL.toml", help="cell file with a [hardware] table")
     parser.add_argument("--execute", action="store_true", help="really move the robot (default: plan and preview only)")
     parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, metavar="PATH", help="model checkpoint (default: the shipped one)")
+    parser.add_argument("--grasp-source", default="model", choices=("model", "analytic", "oracle"),
+                        help="model: BiGraspFormer (default); analytic: antipodal + DA2 quality from the cloud alone, "
+                             "no network (the fallback); oracle: simulation only, refused here")
     parser.add_argument("--preview", default="cell_run_preview.html", type=arguments.output_file(".html"), metavar="OUT.html",
                         help="where to write the preview page (default: cell_run_preview.html)")
     parser.add_argument("--grip-force", type=arguments.grip_force, default=None, metavar="N",
@@ -102,7 +105,7 @@ def operator_confirmation(args: argparse.Namespace, cell, bar):
 def run(args: argparse.Namespace) -> int:
     from cell.commands.dry_run import print_report, progress_bar
     from cell.errors import HardwareConfigError
-    from cell.grasp_sources import ModelGraspSource, shoulder_positions
+    from cell.grasp_sources import ModelGraspSource, analytic_source_for, check_real_cell_source, shoulder_positions
     from cell.hardware.bimanual_cell import BimanualCell
     from cell.interrupt import stop_on_signals
     from cell.pick_lift import PickLiftOptions, PickLiftRoutine
@@ -113,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
     # Every option first (the paths and numbers while parsing, `cell.arguments`): nothing
     # is connected, or run, on a command line that is wrong.
     options = PickLiftOptions(execute=args.execute, grip_force=args.grip_force, attempts=args.attempts)
+    check_real_cell_source(args.grasp_source)  # before anything connects
     cell = load_cell(args.config)
     if not cell.config.hardware:
         raise HardwareConfigError(
@@ -120,7 +124,10 @@ def run(args: argparse.Namespace) -> int:
         )
     hardware = BimanualCell.from_hardware_table(cell.config.hardware, cell.config)
     check_cameras(hardware, args.execute, args.allow_recorded_camera)
-    source = ModelGraspSource(args.checkpoint, shoulders=shoulder_positions(cell.config))
+    if args.grasp_source == "analytic":
+        source = analytic_source_for(cell.config)
+    else:
+        source = ModelGraspSource(args.checkpoint, shoulders=shoulder_positions(cell.config))
     routine_stages = STAGES if args.execute else STAGES[1:6]
     bar, on_stage = progress_bar(len(routine_stages))
     confirm = operator_confirmation(args, cell, bar) if args.execute else None

@@ -1,4 +1,4 @@
-"""The benchmark's rank sampling, estimates, records and object resolution."""
+"""The benchmark: rank sampling, estimates, records, object resolution, method adapters, runs."""
 
 from __future__ import annotations
 
@@ -59,9 +59,9 @@ def test_sampled_rates_weight_strata_by_size() -> None:
     assert top50 == pytest.approx(100 * 154 / 256)
 
 
-def _record(method: str, top1: float, obj: str = "stool:1") -> EvalRecord:
-    return EvalRecord(obj, "stool", method, "normal", 512, 96, top1, 50.0, 40.0, 10.0, 12.0, 0.5, "mesh",
-                      {"success": 3}, "abc")  # fmt: skip
+def _record(method: str, top1: float, obj: str = "stool:1", privileged: bool = False) -> EvalRecord:
+    return EvalRecord(obj, "stool", method, "normal", 500, 96, top1, 50.0, 40.0, 10.0, 12.0, 0.5, "kinect",
+                      {"success": 3}, "abc", 512, privileged)  # fmt: skip
 
 
 def test_records_round_trip_and_survive_a_torn_line(tmp_path) -> None:
@@ -82,6 +82,37 @@ def test_summary_and_markdown_table() -> None:
     assert summaries[0].top1 == pytest.approx(70.0)
     table = markdown_table(summaries, "note")
     assert "| distance | 70.00 |" in table and "Top 1%" in table and table.endswith("note")
+    assert "| 500/512 |" in table  # pairs returned of those asked for
+
+
+def test_the_oracle_is_marked_privileged_in_the_table() -> None:
+    from cell.evaluation import PRIVILEGED_MARK
+
+    summaries = summarize([_record("analytic", 10.0), _record("oracle", 90.0, privileged=True)])
+    assert [s.privileged for s in summaries] == [False, True]
+    table = markdown_table(summaries)
+    assert f"| oracle {PRIVILEGED_MARK} | 90.00 |" in table and "| analytic | 10.00 |" in table
+    assert "privileged: reads the true mesh" in table
+
+
+def test_missing_ranks_count_as_failures() -> None:
+    """A method that returns 100 of the 512 pairs asked for is judged on all 512 ranks."""
+    from cell.evaluation import MISSING_RANK, score
+    from grasping.candidates import GraspCandidates
+    from sim_cell.grasp_trial import TrialResult
+
+    poses = np.tile(np.eye(4), (100, 2, 1, 1))
+    candidates = GraspCandidates(poses, np.full((100, 2), 0.05), np.linspace(1.0, 0.5, 100))
+    ranks = sample_ranks(512, 0)  # every top-50% rank: 0..255
+    filled = ranks < len(candidates)
+    results = [TrialResult(True, "success") for _ in range(int(filled.sum()))]  # every filled rank succeeds
+    surface = np.random.default_rng(0).uniform(-0.1, 0.1, (64, 3))
+    sc = score(candidates, 512, ranks, results, surface)
+    assert sc.top1 == 100.0  # the top 5 ranks are filled
+    assert sc.top30 == pytest.approx(100 * 100 / 154) and sc.top50 == pytest.approx(100 * 100 / 256)
+    assert sc.reasons == {"success": 100, MISSING_RANK: 156}
+    with pytest.raises(EvaluationError, match="trial results"):
+        score(candidates, 512, ranks, results[:-1], surface)
 
 
 def test_nan_rates_are_left_out_of_means() -> None:
@@ -113,18 +144,77 @@ def test_a_small_benchmark_runs_and_resumes(tmp_path) -> None:
 
     out = tmp_path / "results.jsonl"
     settings = EvalSettings(n_pairs=16, max_trials=3, n_single=24, seed=0)
-    objects = resolve_objects("long_board")
-    records = evaluate(objects, ["distance", "random"], ["normal"], settings, workers=1, out=out)
-    assert [(r.method, r.condition, r.n_trials) for r in records] == [("distance", "normal", 3), ("random", "normal", 3)]
+    objects = resolve_objects("stool")
+    methods = ["distance", "oracle"]
+    records = evaluate(objects, methods, ["normal", "disturbance"], settings, workers=1, out=out)
+    assert [(r.method, r.condition, r.n_trials) for r in records] == [
+        ("distance", "normal", 3), ("distance", "disturbance", 3), ("oracle", "normal", 3), ("oracle", "disturbance", 3),
+    ]  # fmt: skip
     for r in records:
-        assert r.n_pairs == 16 and r.cloud == "mesh" and r.seconds > 0
+        assert r.n_requested == 16 and r.n_pairs <= 16 and r.cloud == "kinect" and r.seconds > 0
+        assert r.privileged == (r.method == "oracle")
         assert sum(r.reasons.values()) == 3
         assert 0.0 <= r.top1 <= 100.0 and 0.0 <= r.diversity30 <= r.diversity50 <= 100.0
         assert (r.reasons.get("success", 0) == 0) <= (r.top1 == 0.0)  # no success, no rate
+        assert 0 <= r.cube_hits <= r.cube_drops <= (3 if r.condition == "disturbance" else 0)
     lines = out.read_text().splitlines()
-    assert len(lines) == 2
-    again = evaluate(objects, ["distance", "random"], ["normal"], settings, workers=1, out=out)
-    assert again == records and len(out.read_text().splitlines()) == 2  # resumed, nothing rerun
+    assert len(lines) == 4
+    again = evaluate(objects, methods, ["normal", "disturbance"], settings, workers=1, out=out)
+    assert again == records and len(out.read_text().splitlines()) == 4  # resumed, nothing rerun
+
+
+def _box_cloud(centre: tuple[float, float, float], size=(0.3, 0.06, 0.2), n: int = 2000):
+    """A slab's visible faces as a cloud, with outward normals, standing on the table at `centre` (x, y)."""
+    import trimesh
+
+    box = trimesh.creation.box(size)
+    box.apply_translation([centre[0], centre[1], size[2] / 2])
+    points, faces = trimesh.sample.sample_surface_even(box, 4 * n, seed=0)
+    normals = box.face_normals[faces]
+    seen = np.flatnonzero(normals[:, 2] > -0.5)[:n]
+    return box, points[seen], normals[seen]
+
+
+@pytest.mark.parametrize("method", ["analytic", "distance", "approach", "random"])
+def test_the_cloud_baselines_follow_the_cloud_not_the_mesh(method: str) -> None:
+    """The context's true mesh (a board elsewhere) disagrees with the cloud (a slab): the grasps are on the slab."""
+    import trimesh
+
+    from cell.evaluation import MethodContext, build_methods
+    from cell.evaluation.methods import GroundTruth
+
+    slab, points, normals = _box_cloud((0.2, 0.1, 0.0))
+    board = trimesh.creation.box((0.8, 0.3, 0.03))
+    board.apply_translation([-0.3, -0.3, 0.015])
+    truth = GroundTruth(board, np.array([-0.3, -0.3, 0.015]))
+    (adapter,) = build_methods([method])
+    assert not adapter.privileged
+    pairs = adapter.propose(points, MethodContext(normals, 32, 48, seed=3, truth=truth))
+    assert len(pairs) == 32 and pairs.source == method
+    centres = pairs.poses[:, :, :3, 3] + gripper_depth() * pairs.poses[:, :, :3, 2]  # (M, 2, 3) between the pads
+    lo, hi = slab.bounds
+    assert np.all((centres >= lo - 0.02) & (centres <= hi + 0.02))
+    again = adapter.propose(points, MethodContext(normals, 32, 48, seed=3, truth=None))  # no truth at all
+    assert np.array_equal(again.poses, pairs.poses)
+
+
+def gripper_depth() -> float:
+    from robots import robotiq_2f140
+
+    return robotiq_2f140.GRASP_DEPTH
+
+
+def test_the_oracle_reads_the_truth_and_says_so() -> None:
+    from cell.evaluation import MethodContext, build_methods
+    from cell.evaluation.methods import GroundTruth
+
+    slab, points, normals = _box_cloud((0.2, 0.1, 0.0))
+    (oracle,) = build_methods(["oracle"])
+    assert oracle.privileged
+    pairs = oracle.propose(points, MethodContext(normals, 16, 32, seed=1, truth=GroundTruth(slab, slab.center_mass)))
+    assert len(pairs) == 16 and pairs.source == "oracle"
+    with pytest.raises(EvaluationError, match="true mesh"):
+        oracle.propose(points, MethodContext(normals, 16, 32, seed=1))
 
 
 def test_cell_eval_prints_json(tmp_path, capsys) -> None:
@@ -132,12 +222,15 @@ def test_cell_eval_prints_json(tmp_path, capsys) -> None:
 
     from cell.cli import main
 
-    code = main(["eval", "--objects", "long_board", "--methods", "distance", "--pairs", "8", "--max-trials", "2",
+    code = main(["eval", "--objects", "stool", "--methods", "distance,oracle", "--pairs", "8", "--max-trials", "2",
                  "--singles", "16", "--workers", "1", "--json", "--out", str(tmp_path / "r.jsonl")])  # fmt: skip
     assert code == 0
     result = json.loads(capsys.readouterr().out)
-    assert [s["method"] for s in result["summary"]] == ["distance"]
-    assert result["records"][0]["n_trials"] == 2 and "sampling" in result
+    assert [s["method"] for s in result["summary"]] == ["distance", "oracle"]
+    assert [s["privileged"] for s in result["summary"]] == [False, True]
+    assert result["privileged_methods"] == ["oracle"] and result["records"][1]["privileged"] is True
+    assert result["records"][0]["n_trials"] == 2 and result["records"][0]["n_requested"] == 8 and "sampling" in result
+    assert result["cube_hit_rate"] is None and result["wall_seconds"] > 0 and result["cpu_seconds"] > 0
 
 
 def test_cell_eval_rejects_unknown_methods(capsys) -> None:

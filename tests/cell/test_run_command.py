@@ -125,3 +125,23 @@ def test_run_needs_a_hardware_table(tmp_path, capsys):
     config.write_text(resources.files("robots.data").joinpath(DEFAULT_CELL_FILE).read_text())
     assert main(["run", "--config", str(config)]) == 2
     assert "[hardware]" in capsys.readouterr().err
+
+
+def test_run_refuses_the_simulation_only_oracle_before_connecting(tmp_path, capsys):
+    from importlib import resources
+
+    config = tmp_path / "bare.toml"
+    config.write_text(resources.files("robots.data").joinpath(DEFAULT_CELL_FILE).read_text())
+    assert main(["run", "--config", str(config), "--grasp-source", "oracle"]) == 2
+    err = capsys.readouterr().err
+    assert "simulation only" in err and "'analytic'" in err and "[hardware]" not in err
+
+
+def test_run_with_the_analytic_source_builds_the_cloud_only_source(monkeypatch):
+    from cell.grasp_sources import AnalyticGraspSource, analytic_source_for, check_real_cell_source
+    from robots import load_cell
+
+    assert check_real_cell_source("analytic") == "analytic"
+    source = analytic_source_for(load_cell().config)
+    assert isinstance(source, AnalyticGraspSource) and source.uses_normals
+    assert not any(hasattr(source, name) for name in ("mesh_world", "com_world"))

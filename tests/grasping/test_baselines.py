@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from grasping.baselines import approach_pairs, baseline_pairs, distance_pairs, random_pairs
+from grasping.candidates import GraspCandidates
 from grasping.errors import BaselineError, InvalidCloudError
 from grasping.grasp_set import GraspSet
 
@@ -36,15 +37,16 @@ def _index(grasps: GraspSet, pair_grasp) -> int:
 
 
 def _indices(grasps: GraspSet, pairs) -> list[tuple[int, int]]:
-    return [tuple(sorted((_index(grasps, p.first), _index(grasps, p.second)))) for p in pairs]
+    return [tuple(sorted((_index(grasps, p.first), _index(grasps, p.second)))) for p in pairs.to_pairs()]
 
 
 def test_distance_pairs_farthest_first() -> None:
     pairs = distance_pairs(LINE, n_pairs=6)
     assert _indices(LINE, pairs)[0] == (0, 3)
-    qualities = [p.quality for p in pairs]
+    qualities = pairs.quality.tolist()
     assert qualities == sorted(qualities, reverse=True) and qualities[0] == pytest.approx(1.0)
     assert len(set(_indices(LINE, pairs))) == len(pairs) == 6
+    assert pairs.source == "distance" and isinstance(pairs, GraspCandidates)
 
 
 def test_approach_pairs_most_opposed_first_ties_by_distance() -> None:
@@ -73,7 +75,7 @@ def test_n_pairs_caps_the_output() -> None:
 def test_bad_requests_raise() -> None:
     with pytest.raises(BaselineError, match="Available baselines"):
         baseline_pairs("nearest", LINE, CLOUD, np.random.default_rng(0))
-    with pytest.raises(BaselineError, match="mesh"):
+    with pytest.raises(BaselineError, match="contacts and normals"):
         baseline_pairs("analytic", LINE, CLOUD, np.random.default_rng(0))
     with pytest.raises(InvalidCloudError):
         baseline_pairs("distance", LINE, np.zeros((3, 3)), np.random.default_rng(0))
@@ -107,6 +109,17 @@ def test_analytic_pairs_prefer_the_pair_around_the_com() -> None:
     pairs = analytic_pairs(grasps, np.zeros(3), contacts, normals, n_pairs=3)
     order = _indices(grasps, pairs)
     assert order[-1] == (0, 1)  # both at one end: the weight's torque is carried by nobody
-    assert pairs[0].quality > pairs[-1].quality
-    via_mesh = baseline_pairs("analytic", grasps, CLOUD, np.random.default_rng(0), 3, mesh=board, com=np.zeros(3))
-    assert _indices(grasps, via_mesh) == order
+    assert pairs.quality[0] > pairs.quality[-1]
+    dispatched = baseline_pairs(
+        "analytic", grasps, CLOUD, np.random.default_rng(0), 3, com=np.zeros(3), contacts=contacts, normals=normals
+    )
+    assert _indices(grasps, dispatched) == order
+
+
+def test_take_ranked_keeps_where_each_pair_came_from() -> None:
+    from grasping.baselines import all_pairs
+
+    i, j = all_pairs(len(LINE))
+    pairs = distance_pairs(LINE, n_pairs=6)
+    for row, k in enumerate(pairs.origin):
+        assert np.allclose(pairs.poses[row], LINE.poses[[i[k], j[k]]])

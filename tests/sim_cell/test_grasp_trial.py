@@ -1,4 +1,4 @@
-"""Grasp trials on hand-made boxes: lifts that must hold, and the ways a pair must fail."""
+"""Grasp trials on hand-made boxes resting on the table: lifts that must hold, and the ways a pair must fail."""
 
 from __future__ import annotations
 
@@ -8,10 +8,15 @@ import numpy as np
 import pytest
 import trimesh
 
+from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp, Grasp
+from robots import robotiq_2f140 as gripper
 from sim_cell import grasp_trial
 from sim_cell.errors import TrialError
-from sim_cell.grasp_trial import TrialParams, run_trial, run_trials
+from sim_cell.grasp_trial import TrialParams, TrialRunner, run_trial, run_trials
+from sim_cell.objects.primitive import pose, rotation_to_quat, yaw_matrix
+
+ON_TABLE = np.eye(4)  # object frame origin at its bottom centre: resting on the table top
 
 
 @dataclass(frozen=True)
@@ -29,101 +34,135 @@ class BoxObject:
         return mesh
 
     def mjcf_body(self, name: str, T_world_object: np.ndarray, free: bool = True) -> str:
-        p = np.asarray(T_world_object)[:3, 3]
+        T = np.asarray(T_world_object)
+        p, q = T[:3, 3], rotation_to_quat(T[:3, :3])
         h = np.asarray(self.size) / 2
         joint = "<freejoint/>" if free else ""
         return (
-            f'<body name="{name}" pos="{p[0]} {p[1]} {p[2]}">{joint}'
+            f'<body name="{name}" pos="{p[0]} {p[1]} {p[2]}" quat="{q[0]} {q[1]} {q[2]} {q[3]}">{joint}'
             f'<geom type="box" size="{h[0]} {h[1]} {h[2]}" pos="0 0 {h[2]}" density="{self.density}"/></body>'
         )
 
 
-def end_grasp(x: float, y: float, z: float, inward: float, width: float, standoff: float = 0.01) -> Grasp:
-    """A grasp on a board end at x, approaching along +x * inward, closing along z."""
-    approach = np.array([inward, 0.0, 0.0])
-    closing = np.array([0.0, 0.0, 1.0])
+def grasp_at(centre: tuple[float, float, float], approach, closing, width: float) -> Grasp:
+    """A grasp holding `centre` [m] between its pads, approaching along `approach`, closing along `closing`."""
+    z = np.asarray(approach, dtype=np.float64) / np.linalg.norm(approach)
+    x = np.asarray(closing, dtype=np.float64) / np.linalg.norm(closing)
     T = np.eye(4)
-    T[:3, :3] = np.stack([closing, np.cross(approach, closing), approach], axis=1)
-    T[:3, 3] = (x - inward * standoff, y, z)
+    T[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
+    T[:3, 3] = np.asarray(centre) - gripper.GRASP_DEPTH * z
     return Grasp(T, width)
 
 
-BOARD = BoxObject("board", (0.6, 0.3, 0.08), 300.0)  # 4.3 kg
-LONG_BOARD = BoxObject("long_board", (1.2, 0.3, 0.03), 600.0)  # 6.5 kg
+def top_grasp(x: float, box: "BoxObject", depth: float = 0.03, y: float = 0.0) -> Grasp:
+    """From above at `x` along the box, closing across its width, pads `depth` [m] below its top."""
+    return grasp_at((x, y, box.size[2] - depth), (0, 0, -1), (0, 1, 0), box.size[1] + 0.02)
+
+
+BEAM = BoxObject("beam", (0.6, 0.08, 0.12), 300.0)  # 1.7 kg
+LONG_BEAM = BoxObject("long_beam", (1.2, 0.06, 0.1), 600.0)  # 4.3 kg
+BOARD = BoxObject("board", (0.6, 0.3, 0.04), 300.0)  # lying flat on the table
 
 
 def both_ends(box: BoxObject) -> BimanualGrasp:
-    half, th = box.size[0] / 2, box.size[2]
-    return BimanualGrasp(end_grasp(-half, 0, th / 2, 1, th), end_grasp(half, 0, th / 2, -1, th), 1.0)
+    half = box.size[0] / 2 - 0.05
+    return BimanualGrasp(top_grasp(-half, box), top_grasp(half, box), 1.0)
 
 
 @pytest.mark.parametrize("condition", ["normal", "disturbance"])
-def test_opposed_pair_lifts_a_board(condition: str) -> None:
-    result = run_trial(BOARD, both_ends(BOARD), condition)
+def test_top_grasps_lift_a_beam_off_the_table(condition: str) -> None:
+    result = run_trial(BEAM, ON_TABLE, both_ends(BEAM), condition)
     assert result.success, result
     assert result.reason == grasp_trial.OK
     assert result.object_lift == pytest.approx(TrialParams().lift_height, abs=0.02)
     assert result.sim_time == pytest.approx(TrialParams().duration, abs=1e-6)
+    assert result.cube_hit is (True if condition == "disturbance" else None)
+
+
+def test_the_same_pair_at_another_table_pose_gives_the_same_trial() -> None:
+    T = pose((0.1, -0.2, 0.0), yaw_matrix(0.7))
+    moved = both_ends(BEAM).transformed(T)
+    here, there = run_trial(BEAM, ON_TABLE, both_ends(BEAM)), run_trial(BEAM, T, moved)
+    assert there.success and there.reason == here.reason
+    assert there.object_lift == pytest.approx(here.object_lift, abs=2e-3)
+
+
+def test_a_finger_through_the_table_fails_as_gripper_in_table() -> None:
+    """Pinching a flat board's end closing vertically puts the lower finger in the table."""
+    th = BOARD.size[2]
+    end = grasp_at((-0.29, 0.0, th / 2), (1, 0, 0), (0, 0, 1), th + 0.02)
+    other = grasp_at((0.29, 0.0, th / 2), (-1, 0, 0), (0, 0, 1), th + 0.02)
+    result = run_trial(BOARD, ON_TABLE, BimanualGrasp(end, other, 1.0))
+    assert not result.success and result.reason == grasp_trial.PENETRATION_TABLE
+    assert result.sim_time == 0.0
+
+
+def test_a_fingertip_just_inside_the_table_fails_but_one_just_above_it_does_not() -> None:
+    """The table is rigid: 1.5 mm into it fails (an object would allow 2 mm); 1.5 mm above it is free."""
+
+    def lowered_to(tip_z: float) -> BimanualGrasp:
+        pair = both_ends(BEAM)
+        first = pair.first.pose.copy()
+        first[2, 3] += tip_z - (first[2, 3] + gripper.FINGER_LENGTH * first[2, 2])  # fingertips at tip_z
+        widened = Grasp(first, pair.first.width)
+        return BimanualGrasp(widened, pair.second, 1.0)
+
+    inside = run_trial(BEAM, ON_TABLE, lowered_to(-0.0015))
+    assert not inside.success and inside.reason == grasp_trial.PENETRATION_TABLE
+    above = run_trial(BEAM, ON_TABLE, lowered_to(0.0015))
+    assert above.reason != grasp_trial.PENETRATION_TABLE
 
 
 def test_disturbance_cube_shakes_the_object_more() -> None:
-    calm = run_trial(BOARD, both_ends(BOARD), "normal")
-    shaken = run_trial(BOARD, both_ends(BOARD), "disturbance")
+    calm = run_trial(BEAM, ON_TABLE, both_ends(BEAM), "normal")
+    shaken = run_trial(BEAM, ON_TABLE, both_ends(BEAM), "disturbance")
     assert shaken.rotation + shaken.slip > calm.rotation + calm.slip
 
 
-def test_one_gripper_alone_fails_on_a_long_board() -> None:
-    th = LONG_BOARD.size[2]
-    near = end_grasp(-0.6, 0, th / 2, 1, th)
-    far_in_the_air = end_grasp(3.0, 0, 1.0, -1, th)
-    result = run_trial(LONG_BOARD, BimanualGrasp(near, far_in_the_air, 1.0))
-    assert not result.success
-    assert result.reason == grasp_trial.NO_CONTACT
+def test_one_gripper_alone_fails() -> None:
+    far_in_the_air = grasp_at((3.0, 0.0, 1.0), (0, 0, -1), (0, 1, 0), 0.08)
+    result = run_trial(LONG_BEAM, ON_TABLE, BimanualGrasp(top_grasp(-0.5, LONG_BEAM), far_in_the_air, 1.0))
+    assert not result.success and result.reason == grasp_trial.NO_CONTACT
 
 
-def test_long_board_held_at_one_end_tips_out() -> None:
-    """Both grippers on the same end: all pads touch, but the board rotates out."""
-    th = LONG_BOARD.size[2]
-    pair = BimanualGrasp(end_grasp(-0.6, -0.08, th / 2, 1, th), end_grasp(-0.6, 0.08, th / 2, 1, th), 1.0)
-    result = run_trial(LONG_BOARD, pair)
+def test_long_beam_held_at_one_end_stays_on_the_table() -> None:
+    """Both grippers at one end: all pads touch, but the far end stays down (the table is no help)."""
+    pair = BimanualGrasp(top_grasp(-0.55, LONG_BEAM), top_grasp(-0.42, LONG_BEAM), 1.0)
+    result = run_trial(LONG_BEAM, ON_TABLE, pair)
     assert not result.success
-    assert result.reason in (grasp_trial.SLIPPED, grasp_trial.LOST_CONTACT)
-    assert result.rotation > 0.1 or result.slip > TrialParams().max_slip
-    assert run_trial(LONG_BOARD, both_ends(LONG_BOARD)).success  # the same board held at both ends
+    assert result.reason in (grasp_trial.SLIPPED, grasp_trial.LOST_CONTACT, grasp_trial.NOT_LIFTED)
+    assert run_trial(LONG_BEAM, ON_TABLE, both_ends(LONG_BEAM)).success  # the same beam held at both ends
 
 
 def test_grippers_closing_in_the_air_fail() -> None:
-    th = LONG_BOARD.size[2]
-    pair = BimanualGrasp(end_grasp(-2.0, 0, th / 2, 1, th), end_grasp(2.0, 0, th / 2, -1, th), 1.0)
-    result = run_trial(LONG_BOARD, pair)
+    pair = BimanualGrasp(top_grasp(-1.0, BEAM), top_grasp(1.0, BEAM), 1.0)
+    result = run_trial(BEAM, ON_TABLE, pair)
     assert not result.success and result.reason == grasp_trial.NO_CONTACT
 
 
 def test_gripper_starting_inside_the_object_fails() -> None:
-    th = BOARD.size[2]
-    inside = end_grasp(-0.1, 0, th / 2, 1, th, standoff=-0.1)  # palm buried 10 cm deep
-    result = run_trial(BOARD, BimanualGrasp(inside, both_ends(BOARD).second, 1.0))
+    inside = top_grasp(-0.2, BEAM, depth=0.085)  # palm 1.5 cm deep in the beam, fingertips clear of the table
+    result = run_trial(BEAM, ON_TABLE, BimanualGrasp(inside, both_ends(BEAM).second, 1.0))
     assert not result.success and result.reason == grasp_trial.PENETRATION_OBJECT
     assert result.sim_time == 0.0
 
 
 def test_grippers_inside_each_other_fail() -> None:
-    grasp = both_ends(BOARD).first
+    grasp = both_ends(BEAM).first
     T = grasp.pose.copy()
-    T[1, 3] += 0.01
-    result = run_trial(BOARD, BimanualGrasp(grasp, Grasp(T, grasp.width), 1.0))
+    T[0, 3] += 0.01
+    result = run_trial(BEAM, ON_TABLE, BimanualGrasp(grasp, Grasp(T, grasp.width), 1.0))
     assert not result.success and result.reason == grasp_trial.PENETRATION_GRIPPERS
 
 
 def test_parallel_trials_equal_sequential_ones() -> None:
-    th = LONG_BOARD.size[2]
-    pairs = [
-        both_ends(LONG_BOARD),
-        BimanualGrasp(end_grasp(-2.0, 0, th / 2, 1, th), end_grasp(2.0, 0, th / 2, -1, th), 1.0),
-        BimanualGrasp(end_grasp(-0.6, -0.08, th / 2, 1, th), end_grasp(-0.6, 0.08, th / 2, 1, th), 1.0),
-    ]
-    sequential = run_trials(LONG_BOARD, pairs, "normal", TrialParams(), workers=1)
-    parallel = run_trials(LONG_BOARD, pairs, "normal", TrialParams(), workers=2)
+    pairs = GraspCandidates.from_pairs([
+        both_ends(LONG_BEAM),
+        BimanualGrasp(top_grasp(-1.0, LONG_BEAM), top_grasp(1.0, LONG_BEAM), 1.0),
+        BimanualGrasp(top_grasp(-0.55, LONG_BEAM), top_grasp(-0.42, LONG_BEAM), 1.0),
+    ])  # fmt: skip
+    sequential = run_trials(LONG_BEAM, ON_TABLE, pairs, "normal", TrialParams(), workers=1)
+    parallel = run_trials(LONG_BEAM, ON_TABLE, pairs, "normal", TrialParams(), workers=2)
     assert [r.success for r in sequential] == [True, False, False]
     assert parallel == sequential
 
@@ -134,16 +173,41 @@ def test_bad_parameters_and_conditions_raise() -> None:
     with pytest.raises(TrialError, match="timestep"):
         TrialParams(timestep=0.0)
     with pytest.raises(TrialError, match="Allowed conditions"):
-        run_trial(BOARD, both_ends(BOARD), "windy")  # type: ignore[arg-type]
+        run_trial(BEAM, ON_TABLE, both_ends(BEAM), "windy")  # type: ignore[arg-type]
+    with pytest.raises(TrialError, match="one pair"):
+        run_trial(BEAM, ON_TABLE, GraspCandidates.from_pairs([both_ends(BEAM)] * 2))
+    with pytest.raises(TrialError, match="T_world_object"):
+        TrialRunner(1).run(BEAM, np.eye(3), [both_ends(BEAM)])
 
 
-def test_a_procedural_object_is_lifted_by_its_ends() -> None:
-    """H2's SimObject (primitive geoms, explicit inertia) in the same trial."""
+def test_a_procedural_tote_is_lifted_by_its_end_walls() -> None:
+    """A SimObject (primitive geoms, explicit inertia) at a table pose, pinched at both end rims."""
+    from grasping.gripper_collision import ObjectCollisionModel
     from sim_cell.objects import make_object
 
-    board = make_object("long_board", 0)
-    (x0, _, z0), (x1, _, z1) = board.mesh.bounds
-    th = z1 - z0
-    pair = BimanualGrasp(end_grasp(x0, 0, th / 2, 1, th + 0.01), end_grasp(x1, 0, th / 2, -1, th + 0.01), 1.0)
-    result = run_trial(board, pair, "disturbance")
+    tote = make_object("tote", 0)
+    model = ObjectCollisionModel(tote.mesh)
+    top = tote.mesh.bounds[1, 2]
+    z = top - 0.008
+    grasps = []
+    for side in (-1, 1):  # the end wall's inner face and the ledge's outer face
+        t_in, _ = model.cast_rays(np.array([[0.0, 0.0, z]]), np.array([[side, 0.0, 0.0]]))
+        far = np.array([[side * (tote.mesh.bounds[1, 0] + 0.1), 0.0, z]])
+        t_out, _ = model.cast_rays(far, np.array([[-side, 0.0, 0.0]]))
+        x_in, x_out = side * t_in[0], far[0, 0] - side * t_out[0]
+        grasps.append(grasp_at(((x_in + x_out) / 2, 0.0, z), (0, 0, -1), (side, 0, 0), abs(x_out - x_in) + 0.02))
+    T = pose((0.05, -0.03, 0.0), yaw_matrix(0.4))
+    pair = BimanualGrasp(*grasps, 1.0).transformed(T)
+    result = run_trial(tote, T, pair, "disturbance")
     assert result.success, result
+    assert result.cube_hit is True
+
+
+@pytest.mark.parametrize("family", __import__("sim_cell.objects", fromlist=["FAMILIES"]).FAMILIES)
+def test_the_cube_hits_an_object_of_every_family(family: str) -> None:
+    from sim_cell.objects import make_object
+    from sim_cell.placement import random_table_pose
+
+    obj = make_object(family, 1_000_003)
+    T = random_table_pose(obj, np.random.default_rng(3))
+    assert grasp_trial.cube_hits_object(obj, T, TrialParams(timestep=0.004))

@@ -1,0 +1,223 @@
+"""The benchmark's methods: each an adapter `propose(cloud_world, context) -> GraspCandidates`.
+
+Every method gets the same observed cloud (`cell.evaluation.observation`: points (N, 3)
+in the world frame, the object resting on the table) and a `MethodContext` with what the
+cameras also gave (outward normals), the table height and the request (how many ranked
+pairs, how many single grasps, a seed). It returns at most `n_pairs` pairs in the world
+frame, best first.
+
+- `bigraspformer`, `bigraspformer_refined`: the network on the cloud (`GraspPredictor.
+  predict`), the second with its pairs snapped onto the cloud (`grasping.refinement`),
+  as the cell deploys it.
+- `analytic`, `distance`, `approach`, `random`: the cloud-only antipodal sampler
+  (`grasping.cloud_sampler`, one sampling per object, shared) paired by a baseline rule
+  (`grasping.baselines`); `analytic` scores pairs with the DA2 quality from the cloud
+  (contacts = the sampler's point pairs, normals the cloud's, com = `estimate_com`).
+- `oracle` (privileged): today's mesh-based method, kept as a reference: antipodal grasps
+  sampled on the true mesh (free of the table), paired by the DA2 quality with the mesh's
+  exact contacts and the true centre of mass. Only it reads `context.truth`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Protocol
+
+import numpy as np
+import trimesh
+
+from cell.errors import EvaluationError
+from grasping.baselines import analytic_pairs, baseline_pairs
+from grasping.candidates import GraspCandidates
+from grasping.cloud_sampler import TABLE_CLEARANCE, sample_cloud_antipodal
+from grasping.gripper_collision import lowest_box_z
+from grasping.sampler import sample_antipodal
+
+NETWORK_METHODS: tuple[str, ...] = ("bigraspformer", "bigraspformer_refined")
+CLOUD_METHODS: tuple[str, ...] = ("analytic", "distance", "approach", "random")
+PRIVILEGED_METHODS: tuple[str, ...] = ("oracle",)
+METHODS: tuple[str, ...] = NETWORK_METHODS + CLOUD_METHODS + PRIVILEGED_METHODS
+"""`bigraspformer_refined` is the network as the cell deploys it: its pairs snapped onto the
+cloud by `grasping.refinement` (pairs it cannot snap are dropped, so it may rank fewer)."""
+ORACLE_OVERSAMPLE = 1.5  # mesh grasps sampled per wanted one: some are lost to the table
+
+
+class MethodUnavailable(EvaluationError):
+    """A method cannot run here (e.g. no network checkpoint)."""
+
+
+@dataclass(frozen=True, eq=False)
+class GroundTruth:
+    """What only the simulator knows, for the privileged `oracle`: the mesh and com, world frame."""
+
+    mesh_world: trimesh.Trimesh
+    com_world: np.ndarray
+
+
+@dataclass(eq=False)
+class MethodContext:
+    """What a method may use besides the cloud, for one object.
+
+    normals: (N, 3) the cloud's outward normals (perception's). table_z: [m] the table top.
+    n_pairs: ranked pairs asked for. n_single: single grasps a pairing baseline pairs.
+    seed: the object's seed. truth: privileged, read by the oracle alone.
+    Work shared between methods (the cloud sampler's grasps) is computed once by
+    `shared`; `reused_seconds` is what a method was spared by it, added to its time.
+    """
+
+    normals: np.ndarray
+    n_pairs: int
+    n_single: int
+    seed: int
+    table_z: float = 0.0
+    truth: GroundTruth | None = field(default=None, repr=False)
+    reused_seconds: float = 0.0
+    _shared: dict[str, tuple[Any, float]] = field(default_factory=dict, repr=False)
+
+    def shared(self, key: str, compute: Callable[[], Any]) -> Any:
+        """`compute()`'s value, computed the first time it is asked for under `key`."""
+        if key in self._shared:
+            value, seconds = self._shared[key]
+            self.reused_seconds += seconds
+            return value
+        t0 = time.perf_counter()
+        value = compute()
+        self._shared[key] = (value, time.perf_counter() - t0)
+        return value
+
+
+class Method(Protocol):
+    """A grasp method under test. `fingerprint` joins the records' settings key (weights' hash)."""
+
+    name: str
+    privileged: bool
+    fingerprint: str
+
+    def propose(self, cloud_world: np.ndarray, context: MethodContext) -> GraspCandidates: ...
+
+
+class CloudPairingMethod:
+    """A pairing baseline on the cloud-only sampler's grasps (never reads the mesh)."""
+
+    privileged = False
+    fingerprint = ""
+
+    def __init__(self, name: str) -> None:
+        if name not in CLOUD_METHODS:
+            raise EvaluationError(f"cloud pairing {name!r} is unknown. Available: {list(CLOUD_METHODS)}")
+        self.name = name
+
+    def propose(self, cloud_world: np.ndarray, context: MethodContext) -> GraspCandidates:
+        sampled = context.shared(
+            "cloud_grasps",
+            lambda: sample_cloud_antipodal(
+                cloud_world, context.n_single, np.random.default_rng(context.seed), normals=context.normals,
+                table_z=context.table_z,
+            ),
+        )  # fmt: skip
+        if len(sampled) < 2:
+            return GraspCandidates.empty(self.name)
+        return baseline_pairs(
+            self.name, sampled.grasps, cloud_world, np.random.default_rng(context.seed + 1), context.n_pairs,
+            contacts=sampled.contacts, normals=sampled.normals,
+        )  # fmt: skip
+
+
+class OracleMethod:
+    """Privileged: antipodal grasps on the true mesh (table-free), DA2 pairs with the true com."""
+
+    name = "oracle"
+    privileged = True
+    fingerprint = ""
+
+    def propose(self, cloud_world: np.ndarray, context: MethodContext) -> GraspCandidates:
+        truth = context.truth
+        if truth is None:
+            raise EvaluationError("the oracle needs the object's true mesh and com (MethodContext.truth)")
+        rng = np.random.default_rng(context.seed)
+        found = sample_antipodal(truth.mesh_world, int(np.ceil(ORACLE_OVERSAMPLE * context.n_single)), rng)
+        if len(found):
+            free = lowest_box_z(found.grasps.poses, found.grasps.widths) >= context.table_z + TABLE_CLEARANCE
+            found = found.select(np.flatnonzero(free))
+        if len(found) > context.n_single:
+            found = found.select(np.sort(rng.choice(len(found), size=context.n_single, replace=False)))
+        if len(found) < 2:
+            return GraspCandidates.empty(self.name)
+        return analytic_pairs(
+            found.grasps, truth.com_world, found.contacts, found.normals, context.n_pairs, source=self.name
+        )
+
+
+class NetworkMethod:
+    """BiGraspFormer through its predictor (`GraspPredictor.predict`), optionally refined onto the cloud."""
+
+    privileged = False
+
+    def __init__(self, name: str, predictor: Any, fingerprint: str) -> None:
+        if name not in NETWORK_METHODS:
+            raise EvaluationError(f"network method {name!r} is unknown. Available: {list(NETWORK_METHODS)}")
+        self.name = name
+        self.predictor = predictor
+        self.fingerprint = fingerprint
+
+    def propose(self, cloud_world: np.ndarray, context: MethodContext) -> GraspCandidates:
+        pairs = self.predictor.predict(cloud_world, top_k=context.n_pairs)
+        if self.name == "bigraspformer_refined":
+            from grasping.refinement import refine_pairs  # imports torch
+
+            pairs = refine_pairs(pairs, cloud_world)
+        return GraspCandidates.from_pairs(list(pairs)[: context.n_pairs], self.name)
+
+
+def checkpoint_fingerprint(checkpoint: str | None) -> str:
+    """A short hash of the checkpoint file's bytes, so records of other weights are not resumed."""
+    if checkpoint is None:
+        from grasping.predictor import default_checkpoint_path
+
+        path = default_checkpoint_path()
+    else:
+        path = Path(checkpoint)
+    return hashlib.sha1(path.read_bytes()).hexdigest()[:10]
+
+
+def load_predictor(checkpoint: str | None) -> tuple[Any, str]:
+    """(the network's predictor, its weights' fingerprint), or `MethodUnavailable`."""
+    try:
+        from grasping import load_model
+
+        predictor = load_model(checkpoint)
+    except Exception as error:  # noqa: BLE001 - a missing/broken checkpoint just drops the method
+        raise MethodUnavailable(f"bigraspformer: cannot load the checkpoint ({error})") from error
+    return predictor, checkpoint_fingerprint(checkpoint)
+
+
+def build_methods(
+    names: list[str],
+    checkpoint: str | None = None,
+    predictor: Any = None,
+    warn: Callable[[str], None] = lambda message: None,
+) -> list[Method]:
+    """The adapters for `names` (subset of `METHODS`), in order; network methods whose weights
+    cannot be loaded are left out with a warning. `predictor`: an already loaded one."""
+    unknown = [m for m in names if m not in METHODS]
+    if unknown or not names:
+        raise EvaluationError(f"unknown methods {unknown}. Available methods: {list(METHODS)}")
+    network: tuple[Any, str] | None = None
+    if any(m in NETWORK_METHODS for m in names):
+        try:
+            network = (predictor, "injected") if predictor is not None else load_predictor(checkpoint)
+        except MethodUnavailable as error:
+            warn(str(error))
+    methods: list[Method] = []
+    for name in names:
+        if name in NETWORK_METHODS:
+            if network is not None:
+                methods.append(NetworkMethod(name, *network))
+        elif name in CLOUD_METHODS:
+            methods.append(CloudPairingMethod(name))
+        else:
+            methods.append(OracleMethod())
+    return methods

@@ -1,0 +1,182 @@
+"""A benchmark run: methods x objects x conditions, in simulated trials on the table.
+
+For every object: one observed cloud (`observation.observe`, at a seeded table pose);
+every method proposes up to `n_pairs` ranked pairs from it (`methods`); the sampled ranks
+(`ranks.sample_ranks` of `n_pairs`, the same for everyone) are tried in
+`sim_cell.grasp_trial` with the object on the table at that pose, a rank a method left
+empty counting as a failure; and the trials are scored (`scoring.score`) into one
+`EvalRecord` per (object, method, condition), appended to the resumable JSONL file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+import zlib
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from cell.errors import EvaluationError
+from cell.evaluation.methods import GroundTruth, Method, MethodContext, build_methods
+from cell.evaluation.objects import ObjectFactory
+from cell.evaluation.observation import observe
+from cell.evaluation.ranks import DEFAULT_MAX_TRIALS, sample_ranks
+from cell.evaluation.records import EvalRecord, append_record, read_records
+from cell.evaluation.scoring import score
+from robots.cell_config import load_cell_config
+from sim_cell.diversity import surface_points
+from sim_cell.errors import SimCellError
+from sim_cell.grasp_trial import CONDITIONS, LABEL_PARAMS, TrialParams, TrialRunner
+
+PROTOCOL = "table-v1"
+"""The trial protocol's version (object on the table, observed cloud for all, 512 ranks for all).
+It is part of the settings key, so records of an older protocol are never resumed."""
+EVAL_PARAMS = LABEL_PARAMS
+"""`cell eval`'s trial parameters: the full protocol shortened to fit the 30-minute budget
+(`sim_cell.grasp_trial.LABEL_PARAMS`, the dataset's physics labels use the same)."""
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """Everything that decides a record's numbers (its hash marks resumable lines).
+
+    cloud_points: points of the observed cloud (the cell's registration gives 2048).
+    """
+
+    n_pairs: int = 512
+    max_trials: int = DEFAULT_MAX_TRIALS
+    n_single: int = 256
+    seed: int = 0
+    diversity_points: int = 2048
+    cloud_points: int = 2048
+    params: dict = field(default_factory=dict)  # overrides of EVAL_PARAMS' fields
+    protocol: str = PROTOCOL
+
+    def key(self) -> str:
+        return hashlib.sha1(json.dumps(asdict(self), sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def object_seed(label: str, seed: int) -> int:
+    """The seed of one object's pose, camera noise and sampling: from its label, not its place in the list."""
+    return int(np.random.SeedSequence([int(seed), zlib.crc32(label.encode())]).generate_state(1)[0])
+
+
+def _check(methods: Sequence[str], conditions: Sequence[str], settings: EvalSettings) -> None:
+    bad = [c for c in conditions if c not in CONDITIONS]
+    if bad or not conditions:
+        raise EvaluationError(f"unknown conditions {bad}. Available conditions: {list(CONDITIONS)}")
+    if settings.n_pairs < 1:
+        raise EvaluationError(f"--pairs {settings.n_pairs} must be at least 1")
+    if settings.cloud_points < 16:
+        raise EvaluationError(f"cloud_points {settings.cloud_points} must be at least 16")
+
+
+def evaluate(
+    object_factories: Sequence[ObjectFactory],
+    methods: Sequence[str],
+    conditions: Sequence[str],
+    settings: EvalSettings = EvalSettings(),
+    workers: int = 2,
+    out: Path | None = None,
+    checkpoint: str | None = None,
+    progress: Callable[[str], None] | None = None,
+    warn: Callable[[str], None] = lambda message: None,
+    predictor: Any = None,
+) -> list[EvalRecord]:
+    """Run the benchmark; returns every record (resumed ones included).
+
+    Args:
+        object_factories: from `resolve_objects`.
+        methods: subset of `METHODS`.
+        conditions: subset of ("normal", "disturbance").
+        out: JSONL file to append each record to and to resume from.
+        checkpoint: BiGraspFormer checkpoint (default: the shipped one).
+        predictor: an already loaded `GraspPredictor` to use instead of `checkpoint`.
+        progress: called with a label after each (object, method, condition).
+        warn: called with a message when a method or an object is left out.
+    """
+    _check(methods, conditions, settings)
+    params = replace(EVAL_PARAMS, **settings.params)
+    key = settings.key()
+    done = {r.key: r for r in read_records(out)} if out is not None else {}
+    records: list[EvalRecord] = []
+    cell_config = load_cell_config()
+    with TrialRunner(workers) as runner:  # workers fork before torch is loaded here
+        adapters = build_methods(list(methods), checkpoint, predictor, warn)
+        for index, factory in enumerate(object_factories):
+            label = getattr(factory, "label", str(index))
+            job = _ObjectJob(label, factory, settings, cell_config)
+            for method in adapters:
+                method_key = f"{key}:{method.fingerprint}" if method.fingerprint else key
+                pending = [c for c in conditions if (label, method.name, c, method_key) not in done]
+                for c in conditions:
+                    if c not in pending:
+                        records.append(done[(label, method.name, c, method_key)])
+                        if progress:
+                            progress(f"{label} {method.name} {c} (resumed)")
+                if not pending:
+                    continue
+                try:
+                    new = job.run(method, pending, runner, params, method_key)
+                except SimCellError as error:  # an object the simulator cannot take: skip it, go on
+                    warn(f"skipping object {label}: {error}")
+                    break
+                for record in new:
+                    records.append(record)
+                    if out is not None:
+                        append_record(out, record)
+                    if progress:
+                        progress(f"{label} {method.name} {record.condition}")
+    return records
+
+
+class _ObjectJob:
+    """One object of a run: built, observed and given its context once, on first use."""
+
+    def __init__(self, label: str, factory: ObjectFactory, settings: EvalSettings, cell_config: Any) -> None:
+        self.label = label
+        self.factory = factory
+        self.settings = settings
+        self.cell_config = cell_config
+        self._ready: tuple | None = None
+
+    def _prepare(self) -> tuple:
+        if self._ready is None:
+            s = self.settings
+            obj = self.factory()
+            seed = object_seed(self.label, s.seed)
+            cloud = observe(obj, seed, self.cell_config, s.cloud_points)
+            T = cloud.T_world_object
+            truth = GroundTruth(obj.mesh_in_world(T), T[:3, :3] @ obj.com + T[:3, 3])
+            context = MethodContext(cloud.normals, s.n_pairs, s.n_single, seed, 0.0, truth)
+            surface = surface_points(obj.mesh, s.diversity_points, seed=s.seed) @ T[:3, :3].T + T[:3, 3]
+            self._ready = (obj, cloud, context, surface)
+        return self._ready
+
+    def run(
+        self, method: Method, conditions: Sequence[str], runner: TrialRunner, params: TrialParams, settings_key: str
+    ) -> list[EvalRecord]:
+        obj, cloud, context, surface = self._prepare()
+        s = self.settings
+        context.reused_seconds = 0.0
+        t0 = time.perf_counter()
+        candidates = method.propose(cloud.points, context).top(s.n_pairs)
+        seconds = time.perf_counter() - t0 + context.reused_seconds
+        ranks = sample_ranks(s.n_pairs, s.max_trials)
+        tried = candidates[ranks[ranks < len(candidates)]]
+        records = []
+        for condition in conditions:
+            results = runner.run(obj, cloud.T_world_object, tried, condition, params)
+            sc = score(candidates, s.n_pairs, ranks, results, surface)
+            records.append(
+                EvalRecord(
+                    self.label, obj.family, method.name, condition, len(candidates), len(ranks), sc.top1, sc.top30,
+                    sc.top50, sc.diversity30, sc.diversity50, seconds, cloud.source, sc.reasons, settings_key,
+                    s.n_pairs, method.privileged, sc.cube_hits, sc.cube_drops,
+                )
+            )  # fmt: skip
+        return records
