@@ -14,7 +14,8 @@ from robots import robotiq_2f140 as gripper
 from sim_cell import grasp_trial
 from sim_cell.errors import TrialError
 from sim_cell.grasp_trial import TrialParams, TrialRunner, run_trial, run_trials
-from sim_cell.objects.primitive import pose, rotation_to_quat, yaw_matrix
+from sim_cell.objects.primitive import rotation_to_quat
+from spatial import pose, yaw_rotation
 
 ON_TABLE = np.eye(4)  # object frame origin at its bottom centre: resting on the table top
 
@@ -80,7 +81,7 @@ def test_top_grasps_lift_a_beam_off_the_table(condition: str) -> None:
 
 
 def test_the_same_pair_at_another_table_pose_gives_the_same_trial() -> None:
-    T = pose((0.1, -0.2, 0.0), yaw_matrix(0.7))
+    T = pose(yaw_rotation(0.7), (0.1, -0.2, 0.0))
     moved = both_ends(BEAM).transformed(T)
     here, there = run_trial(BEAM, ON_TABLE, both_ends(BEAM)), run_trial(BEAM, T, moved)
     assert there.success and there.reason == here.reason
@@ -196,7 +197,7 @@ def test_a_procedural_tote_is_lifted_by_its_end_walls() -> None:
         t_out, _ = model.cast_rays(far, np.array([[-side, 0.0, 0.0]]))
         x_in, x_out = side * t_in[0], far[0, 0] - side * t_out[0]
         grasps.append(grasp_at(((x_in + x_out) / 2, 0.0, z), (0, 0, -1), (side, 0, 0), abs(x_out - x_in) + 0.02))
-    T = pose((0.05, -0.03, 0.0), yaw_matrix(0.4))
+    T = pose(yaw_rotation(0.4), (0.05, -0.03, 0.0))
     pair = BimanualGrasp(*grasps, 1.0).transformed(T)
     result = run_trial(tote, T, pair, "disturbance")
     assert result.success, result
