@@ -36,6 +36,8 @@ from __future__ import annotations
 
 import hashlib
 import multiprocessing
+import os
+import time
 from dataclasses import asdict, dataclass
 from typing import Callable, Iterable, Literal, NamedTuple, Protocol, Sequence
 
@@ -594,7 +596,11 @@ def run_trial(
 _WORKER_CACHE: dict[str, TrialSimulator] = {}
 
 
-def _worker_run(task: tuple[str, str, float, dict, np.ndarray, np.ndarray]) -> list[TrialResult]:
+_Task = tuple[str, str, float, dict, np.ndarray, np.ndarray]  # key, xml, cube fall time, params, poses, widths
+
+
+def _worker_run(task: _Task) -> tuple[list[TrialResult], int, float]:
+    """One chunk's results, and the worker's process id and CPU time so far [s]."""
     key, xml, fall, params_dict, poses, widths = task
     simulator = _WORKER_CACHE.get(key)
     if simulator is None:
@@ -602,13 +608,16 @@ def _worker_run(task: tuple[str, str, float, dict, np.ndarray, np.ndarray]) -> l
             _WORKER_CACHE.clear()
         simulator = TrialSimulator(xml, TrialParams(**params_dict), fall)
         _WORKER_CACHE[key] = simulator
-    return [simulator.run(poses[i], widths[i]) for i in range(len(poses))]
+    results = [simulator.run(poses[i], widths[i]) for i in range(len(poses))]
+    return results, os.getpid(), time.process_time()
 
 
 class TrialRunner:
     """A pool of worker processes for trials, kept alive across objects.
 
     Use as a context manager. `workers=1` runs in this process (no pool).
+    `worker_cpu_seconds`: CPU time the pool's workers have spent so far [s] (0 without a
+    pool; the kernel's count of reaped children misses pool workers, so they report it).
     """
 
     def __init__(self, workers: int = 2, chunk: int = 4) -> None:
@@ -619,6 +628,7 @@ class TrialRunner:
         self.workers = int(workers)
         self.chunk = int(chunk)
         self._pool = None
+        self._worker_cpu: dict[int, float] = {}
 
     def __enter__(self) -> "TrialRunner":
         if self.workers > 1:
@@ -631,6 +641,10 @@ class TrialRunner:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    @property
+    def worker_cpu_seconds(self) -> float:
+        return float(sum(self._worker_cpu.values()))
 
     def close(self) -> None:
         if self._pool is not None:
@@ -664,13 +678,15 @@ class TrialRunner:
             for i in range(0, len(poses), self.chunk)
         ]
         results: list[TrialResult] = []
-        chunks: Iterable[list[TrialResult]]
+        chunks: Iterable[tuple[list[TrialResult], int, float]]
         if self._pool is None:
             chunks = (_worker_run(task) for task in tasks)
         else:
             chunks = self._pool.imap(_worker_run, tasks)
-        for chunk in chunks:
+        for chunk, pid, cpu in chunks:
             results.extend(chunk)
+            if self._pool is not None:
+                self._worker_cpu[pid] = max(self._worker_cpu.get(pid, 0.0), cpu)
             if progress is not None:
                 progress(len(chunk))
         return results

@@ -32,9 +32,9 @@ DEFAULT_METHODS = "bigraspformer,bigraspformer_refined,analytic,distance,approac
 
 
 def _cpu_seconds() -> float:
-    """CPU seconds of this process and its finished children (the trial workers, once the pool ends)."""
+    """CPU seconds of this process so far."""
     t = os.times()
-    return t.user + t.system + t.children_user + t.children_system
+    return t.user + t.system
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -81,7 +81,9 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from cell.errors import EvaluationError
-    from cell.evaluation import EvalSettings, cube_hit_rate, evaluate, markdown_table, resolve_objects, summarize
+    from cell.evaluation import (
+        EvalSettings, RunCost, cube_hit_rate, evaluate, markdown_table, resolve_objects, summarize,
+    )  # fmt: skip
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     conditions = ["normal", "disturbance"] if args.condition == "both" else [args.condition]
@@ -114,10 +116,10 @@ def run(args: argparse.Namespace) -> int:
         def warn(message: str) -> None:
             tqdm.write(f"cell eval: warning: {message}; leaving it out", file=sys.stderr)
 
-        t0, cpu0 = time.perf_counter(), _cpu_seconds()
+        t0, cpu0, cost = time.perf_counter(), _cpu_seconds(), RunCost()
         records = evaluate(factories, methods, conditions, settings, args.workers, args.out, args.checkpoint,
-                           progress, warn)  # fmt: skip
-        wall, cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0
+                           progress, warn, cost=cost)  # fmt: skip
+        wall, cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0 + cost.worker_cpu_seconds
     summaries = summarize(records)
     clouds = sorted({r.cloud for r in records})
     disturbed = [r for r in records if r.condition == "disturbance"]

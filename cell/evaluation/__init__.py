@@ -28,9 +28,17 @@ orchestration, `evaluate`).
 from cell.evaluation.methods import METHODS, NETWORK_METHODS, MethodContext, MethodUnavailable, build_methods
 from cell.evaluation.objects import MESH_SUFFIXES, TEST_SEED_OFFSET, resolve_objects
 from cell.evaluation.observation import ObservedCloud, observe
-from cell.evaluation.ranks import DEFAULT_MAX_TRIALS, TOP_DIVERSITY, TOP_SUCCESS, bucket_size, sample_ranks, strata, success_rates
+from cell.evaluation.ranks import (
+    DEFAULT_MAX_TRIALS,
+    TOP_DIVERSITY,
+    TOP_SUCCESS,
+    bucket_size,
+    sample_ranks,
+    strata,
+    success_rates,
+)
 from cell.evaluation.records import EvalRecord, append_record, read_records
-from cell.evaluation.run import EVAL_PARAMS, PROTOCOL, EvalSettings, evaluate, object_seed
+from cell.evaluation.run import EVAL_PARAMS, PROTOCOL, EvalSettings, RunCost, evaluate, object_seed
 from cell.evaluation.scoring import MISSING_RANK, Score, score
 from cell.evaluation.summary import PRIVILEGED_MARK, MethodSummary, cube_hit_rate, markdown_table, summarize
 
@@ -52,6 +60,7 @@ __all__ = [
     "MethodSummary",
     "MethodUnavailable",
     "ObservedCloud",
+    "RunCost",
     "Score",
     "append_record",
     "bucket_size",

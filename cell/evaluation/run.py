@@ -60,6 +60,13 @@ class EvalSettings:
         return hashlib.sha1(json.dumps(asdict(self), sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
+@dataclass
+class RunCost:
+    """What a run cost besides this process's own time: its trial workers' CPU time [s]."""
+
+    worker_cpu_seconds: float = 0.0
+
+
 def object_seed(label: str, seed: int) -> int:
     """The seed of one object's pose, camera noise and sampling: from its label, not its place in the list."""
     return int(np.random.SeedSequence([int(seed), zlib.crc32(label.encode())]).generate_state(1)[0])
@@ -86,6 +93,7 @@ def evaluate(
     progress: Callable[[str], None] | None = None,
     warn: Callable[[str], None] = lambda message: None,
     predictor: Any = None,
+    cost: RunCost | None = None,
 ) -> list[EvalRecord]:
     """Run the benchmark; returns every record (resumed ones included).
 
@@ -98,6 +106,7 @@ def evaluate(
         predictor: an already loaded `GraspPredictor` to use instead of `checkpoint`.
         progress: called with a label after each (object, method, condition).
         warn: called with a message when a method or an object is left out.
+        cost: filled in with the trial workers' CPU time.
     """
     _check(methods, conditions, settings)
     params = replace(EVAL_PARAMS, **settings.params)
@@ -131,6 +140,8 @@ def evaluate(
                         append_record(out, record)
                     if progress:
                         progress(f"{label} {method.name} {record.condition}")
+        if cost is not None:
+            cost.worker_cpu_seconds = runner.worker_cpu_seconds
     return records
 
 

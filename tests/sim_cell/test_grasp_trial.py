@@ -212,3 +212,12 @@ def test_the_cube_hits_an_object_of_every_family(family: str) -> None:
     obj = make_object(family, 1_000_003)
     T = random_table_pose(obj, np.random.default_rng(3))
     assert grasp_trial.cube_hits_object(obj, T, TrialParams(timestep=0.004))
+
+
+def test_a_pool_reports_its_workers_cpu_time() -> None:
+    with TrialRunner(2) as runner:
+        runner.run(BEAM, ON_TABLE, [both_ends(BEAM)] * 2)
+        assert runner.worker_cpu_seconds > 0.0
+    with TrialRunner(1) as alone:
+        alone.run(BEAM, ON_TABLE, [both_ends(BEAM)])
+        assert alone.worker_cpu_seconds == 0.0  # it ran in this process
