@@ -132,3 +132,16 @@ def _check_writable_parent(folder: Path, text: str) -> None:
         raise argparse.ArgumentTypeError(f"cannot write {text!r}: {str(existing)!r} is a file, not a folder")
     if not os.access(existing, os.W_OK | os.X_OK):
         raise argparse.ArgumentTypeError(f"cannot write {text!r}: folder {str(existing)!r} is not writable")
+
+
+def ray_address(text: str) -> str:
+    """A Ray instance to join: auto, local, HOST:PORT (a head node) or ray://HOST:PORT (Ray Client);
+    "" (the option without a value) for `ray.init()` on this machine."""
+    if text in ("", "auto", "local"):
+        return text
+    host, _, port = text.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a Ray address; give auto, local, HOST:PORT or ray://HOST:PORT (or nothing: this machine)"
+        )
+    return text

@@ -28,6 +28,11 @@ records the settings (`sim_cell.dataset_settings`); a rerun with the same settin
 resumes: it checks every existing file in full, keeps the whole ones and redoes the
 rest; a rerun with other settings is refused. DIR/splits.json splits the objects that
 really are there into train / val / test.
+
+The objects are scheduled by an executor (`ObjectExecutor`): local processes by default
+(`LocalPoolExecutor`), or Ray tasks (`sim_cell.ray_generation.RayExecutor`, `cell dataset
+--ray`). Every executor runs the same per-object function, so the files do not depend
+on which one made them.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Callable, Iterator, NamedTuple, Sequence
 
 import numpy as np
 
@@ -308,12 +313,43 @@ def generate_object(
     return ObjectResult(index, name, time.perf_counter() - start, len(found), len(keep), len(points), "")
 
 
-def _worker(task: tuple) -> ObjectResult:
+class GenerationTask(NamedTuple):
+    """One object to make: its index, the dataset seed, the folder its file goes to, the meshes, the settings."""
+
+    index: int
+    seed: int
+    out: str
+    mesh_paths: list[Path] | None
+    config: GenerationConfig
+
+
+ObjectExecutor = Callable[[Sequence[GenerationTask]], Iterator[ObjectResult]]
+"""Runs tasks and yields each one's result, in any order, once its file is in `task.out`
+(or with `error` set); `generate_dataset` writes nothing per object itself."""
+
+
+def run_generation_task(task: GenerationTask) -> ObjectResult:
+    """The per-object work of every executor: `generate_object`, its failure reported, not raised."""
     index, seed, out, mesh_paths, config = task
     try:
         return generate_object(index, seed, Path(out), mesh_paths, config)
     except Exception as error:  # report and go on: one bad mesh must not stop the run
         return ObjectResult(index, object_file_name(index), 0.0, 0, 0, 0, f"{type(error).__name__}: {error}")
+
+
+@dataclass(frozen=True)
+class LocalPoolExecutor:
+    """Tasks in `workers` processes of this machine (1: in this process)."""
+
+    workers: int
+
+    def __call__(self, tasks: Sequence[GenerationTask]) -> Iterator[ObjectResult]:
+        if self.workers == 1 or len(tasks) <= 1:
+            yield from map(run_generation_task, tasks)
+            return
+        context = multiprocessing.get_context("spawn")  # no forked torch / Open3D state
+        with context.Pool(min(self.workers, len(tasks))) as pool:
+            yield from pool.imap_unordered(run_generation_task, tasks)
 
 
 def generate_dataset(
@@ -324,12 +360,14 @@ def generate_dataset(
     workers: int | None = None,
     config: GenerationConfig = GenerationConfig(),
     progress: bool = True,
+    executor: ObjectExecutor | None = None,
 ) -> DatasetSummary:
     """Generate (or resume) a dataset of `n_objects` objects in folder `out` (see module doc).
 
     Args:
         workers: processes (default: all cores); 1 runs in this process.
         progress: show a tqdm bar on stderr.
+        executor: what runs the objects (default: `LocalPoolExecutor(workers)`).
     """
     from tqdm import tqdm
 
@@ -356,19 +394,13 @@ def generate_dataset(
     redone = _damaged_files(out, names, int(seed), progress)
     pending = [i for i in range(n_objects) if not (out / names[i]).is_file() or names[i] in redone]
     start = time.perf_counter()
-    tasks = [(i, int(seed), str(out), mesh_paths, config) for i in pending]
+    tasks = [GenerationTask(i, int(seed), str(out), mesh_paths, config) for i in pending]
+    run_tasks = LocalPoolExecutor(workers) if executor is None else executor
     results: list[ObjectResult] = []
     bar = tqdm(total=len(tasks), desc="objects", unit="obj", file=sys.stderr, disable=not progress)
-    if workers == 1 or len(tasks) <= 1:
-        for task in tasks:
-            results.append(_worker(task))
-            bar.update(1)
-    else:
-        context = multiprocessing.get_context("spawn")  # no forked torch / Open3D state
-        with context.Pool(min(workers, len(tasks))) as pool:
-            for result in pool.imap_unordered(_worker, tasks):
-                results.append(result)
-                bar.update(1)
+    for result in run_tasks(tasks) if tasks else ():
+        results.append(result)
+        bar.update(1)
     bar.close()
     elapsed = time.perf_counter() - start
     failed = [f"{r.file}: {r.error}" for r in sorted(results, key=lambda r: r.index) if r.error]

@@ -8,6 +8,8 @@ import sys
 
 from cell import arguments
 
+THIS_MACHINE = ""  # `--ray` without an address
+
 HELP = "Generate training data: objects on the table, two Kinect views, antipodal grasps, 2,001 DA2-scored pairs each."
 
 
@@ -16,7 +18,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objects", type=arguments.positive_int, required=True, metavar="N", help="number of objects")
     parser.add_argument("--seed", type=arguments.seed, default=0, metavar="S", help="dataset seed (default 0)")
     parser.add_argument("--mesh-dir", default=None, type=arguments.existing_dir, metavar="DIR", help="use these mesh files instead of procedural objects")
-    parser.add_argument("--workers", type=arguments.positive_int, default=None, metavar="W", help="processes (default: all cores)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=arguments.positive_int, default=None, metavar="W", help="processes (default: all cores)")
+    where.add_argument(
+        "--ray", nargs="?", const=THIS_MACHINE, default=None, type=arguments.ray_address, metavar="ADDRESS",
+        help="one Ray task per object on the Ray cluster at ADDRESS (auto, HOST:PORT, ray://HOST:PORT; none: ray.init() "
+        "on this machine); needs the ray extra",
+    )  # fmt: skip
     parser.add_argument("--grasps", type=arguments.int_at_least(2), default=512, metavar="K", help="single grasps per object (default 512)")
     parser.add_argument("--pairs", type=arguments.positive_int, default=2001, metavar="M", help="bimanual pairs per object (default 2001)")
     parser.add_argument("--points", type=arguments.positive_int, default=4096, metavar="N", help="cloud points per object (default 4096)")
@@ -41,9 +49,16 @@ def run(args: argparse.Namespace) -> int:
         dense_points=args.dense_points,
         dense_partners=args.dense_partners,
     )
+    executor = None
+    if args.ray is not None:
+        from sim_cell.ray_generation import RayExecutor
+        from sim_cell.ray_runtime import import_ray
+
+        import_ray()  # a missing extra is reported before any work
+        executor = RayExecutor(args.ray or None)
     summary = generate_dataset(
         args.out, args.objects, args.seed, mesh_dir=args.mesh_dir, workers=args.workers, config=config,
-        progress=not args.json or sys.stderr.isatty(),
+        progress=not args.json or sys.stderr.isatty(), executor=executor,
     )
     if args.json:
         print(json.dumps(asdict(summary), indent=1))
