@@ -19,5 +19,6 @@ PYTHON="${PYTHON:-python3}"
 .venv/bin/pip install -q --upgrade pip
 # The CPU build of torch first: an unpinned torch would pull a multi-GB CUDA build.
 .venv/bin/pip install -q torch==2.13.0
-.venv/bin/pip install -q -e '.[dev]'
+# ray: the optional extra of `--ray`, installed so that its tests run too.
+.venv/bin/pip install -q -e '.[dev,ray]'
 echo "BiGrasp Cell is set up in .venv"
