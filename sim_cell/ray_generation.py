@@ -11,32 +11,36 @@ Crashes: a task whose worker process or node dies is run again by Ray, up to
 `max_retries` times, then reported as failed (the run goes on; a rerun redoes it). The
 driver writes each file as its result arrives, so a crash of the driver loses only the
 objects in flight: the same command again resumes (`generate_dataset`), never redoing a
-finished object. At most `IN_FLIGHT_PER_CPU` tasks per cluster CPU are submitted at a
-time, so results do not pile up in the object store of a large run.
+finished object. Scheduling: `sim_cell.ray_runtime.map_unordered`.
 """
 
 from __future__ import annotations
 
-import itertools
 import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
+from typing import Callable, Iterator, NamedTuple, Sequence
 
 from sim_cell.dataset_generation import GenerationTask, ObjectResult, object_file_name, run_generation_task
-from sim_cell.ray_runtime import ray_session
+from sim_cell.ray_runtime import MAX_RETRIES, map_unordered, ray_session
 
-MAX_RETRIES = 3  # runs of a task after the first whose worker died
-IN_FLIGHT_PER_CPU = 2
 
-MeshFile = tuple[str, bytes]  # (file name, content)
+
+class ShippedTask(NamedTuple):
+    """What a Ray task receives: the object's task and, for a mesh object, its mesh file (name, bytes)."""
+
+    task: GenerationTask
+    mesh: tuple[str, bytes] | None
+
+
 TaskOutput = tuple[ObjectResult, bytes | None]  # the result and the file (None if it failed)
-RunTask = Callable[[GenerationTask, MeshFile | None], TaskOutput]  # what a task runs on its worker
+RunTask = Callable[[ShippedTask], TaskOutput]  # what a task runs on its worker
 
 
-def generate_in_scratch(task: GenerationTask, mesh: MeshFile | None) -> TaskOutput:
-    """On a worker: make `task`'s object file in a scratch folder; its result and bytes."""
+def generate_in_scratch(shipped: ShippedTask) -> TaskOutput:
+    """On a worker: make the object's file in a scratch folder; its result and bytes."""
+    task, mesh = shipped
     with tempfile.TemporaryDirectory(prefix="bigrasp-object-") as scratch:
         folder = Path(scratch)
         mesh_paths = None
@@ -66,36 +70,18 @@ class RayExecutor:
 
     def __call__(self, tasks: Sequence[GenerationTask]) -> Iterator[ObjectResult]:
         with ray_session(self.address) as ray:
-            remote = ray.remote(num_cpus=1, max_retries=self.max_retries)(_on_worker)
-            window = IN_FLIGHT_PER_CPU * max(1, int(ray.cluster_resources().get("CPU", 1)))
-            queue = iter(tasks)
-            in_flight: dict = {}  # ObjectRef -> GenerationTask
-            while True:
-                for task in itertools.islice(queue, window - len(in_flight)):
-                    in_flight[remote.remote(self.run_task, task, _mesh_file(task))] = task
-                if not in_flight:
-                    return
-                [ref], _ = ray.wait(list(in_flight), num_returns=1)
-                yield self._deliver(ray, ref, in_flight.pop(ref))
-
-    def _deliver(self, ray, ref, task: GenerationTask) -> ObjectResult:
-        """Fetch a finished task's output and put its file into the dataset folder."""
-        try:
-            result, content = ray.get(ref)
-        except ray.exceptions.RayError as error:  # retries used up (worker or node lost, task cancelled)
-            first_line = str(error).strip().splitlines()[0] if str(error).strip() else ""
-            why = f"{type(error).__name__} after {self.max_retries} retries: {first_line}"
-            return ObjectResult(task.index, object_file_name(task.index), 0.0, 0, 0, 0, why)
-        if content is not None:
-            _write_atomically(Path(task.out) / result.file, content)
-        return result
+            shipped = (ShippedTask(task, _mesh_file(task)) for task in tasks)  # meshes read as they are sent
+            for (task, _), output, error in map_unordered(ray, self.run_task, shipped, self.max_retries):
+                if error:
+                    yield ObjectResult(task.index, object_file_name(task.index), 0.0, 0, 0, 0, error)
+                    continue
+                result, content = output
+                if content is not None:
+                    _write_atomically(Path(task.out) / result.file, content)
+                yield result
 
 
-def _on_worker(run_task: RunTask, task: GenerationTask, mesh: MeshFile | None) -> TaskOutput:
-    return run_task(task, mesh)  # a plain function for ray.remote, whatever callable run_task is
-
-
-def _mesh_file(task: GenerationTask) -> MeshFile | None:
+def _mesh_file(task: GenerationTask) -> tuple[str, bytes] | None:
     if not task.mesh_paths:
         return None
     path = task.mesh_paths[task.index % len(task.mesh_paths)]

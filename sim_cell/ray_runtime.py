@@ -1,6 +1,9 @@
 """Ray, an optional extra, imported only when a command is asked to use it (`--ray`).
 
-`ray_session(address)` joins a Ray instance for the length of a block: the cluster at
+`ray_session(address)` joins a Ray instance; `map_unordered(ray, function, tasks)` runs
+`function(task)` as one Ray task per task and yields each outcome as it arrives.
+
+`ray_session(address)` joins it for the length of a block: the cluster at
 `address` ("auto", "HOST:PORT" of a head node, "ray://HOST:10001" for Ray Client), or,
 with None, `ray.init()` on this machine (it joins the instance `ray start` left running
 here, if any, and starts one otherwise). An instance this process has already joined
@@ -10,13 +13,16 @@ Every node must run this project's code at the same version as the driver.
 
 from __future__ import annotations
 
+import itertools
 import logging
 from contextlib import contextmanager
 from types import ModuleType
-from typing import Iterator
+from typing import Any, Callable, Iterable, Iterator, NamedTuple
 
 from sim_cell.errors import SimCellError
 
+MAX_RETRIES = 3  # runs of a task after the first whose worker process or node died
+IN_FLIGHT_PER_CPU = 2  # tasks submitted ahead per cluster CPU: results do not pile up in the object store
 RAY_EXTRA = "pip install 'bigrasp-cell[ray]' (in a checkout: pip install '.[ray]')"
 
 
@@ -49,3 +55,43 @@ def ray_session(address: str | None = None) -> Iterator[ModuleType]:
         yield ray
     finally:
         ray.shutdown()
+
+
+class TaskOutcome(NamedTuple):
+    """What became of one task: its output, or why it has none (retries used up, cancelled)."""
+
+    task: Any
+    output: Any
+    error: str  # '' when it ran
+
+
+def map_unordered(
+    ray: ModuleType, function: Callable[[Any], Any], tasks: Iterable[Any], max_retries: int = MAX_RETRIES
+) -> Iterator[TaskOutcome]:
+    """`function(task)` for every task, one Ray task each (1 CPU), outcomes in the order they finish.
+
+    A task whose worker dies is run again up to `max_retries` times, then given up with
+    its error; an exception raised by `function` is not retried (`function` reports its
+    own failures in its output). `function` travels pickled with every task, so it may be
+    any picklable callable (a `functools.partial` too).
+    """
+    remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_call)
+    window = IN_FLIGHT_PER_CPU * max(1, int(ray.cluster_resources().get("CPU", 1)))
+    queue = iter(tasks)
+    in_flight: dict = {}  # ObjectRef -> task
+    while True:
+        for task in itertools.islice(queue, window - len(in_flight)):
+            in_flight[remote.remote(function, task)] = task
+        if not in_flight:
+            return
+        [ref], _ = ray.wait(list(in_flight), num_returns=1)
+        task = in_flight.pop(ref)
+        try:
+            yield TaskOutcome(task, ray.get(ref), "")
+        except ray.exceptions.RayError as error:
+            lines = str(error).strip().splitlines()
+            yield TaskOutcome(task, None, f"{type(error).__name__} after {max_retries} retries: {lines[0] if lines else ''}")
+
+
+def _call(function: Callable[[Any], Any], task: Any) -> Any:
+    return function(task)  # a plain function for ray.remote, whatever callable `function` is

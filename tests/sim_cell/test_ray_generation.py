@@ -37,10 +37,10 @@ def _same_files(a: Path, b: Path) -> None:
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
 
-def _die_once(marker: Path, index: int, task, mesh):
+def _die_once(marker: Path, index: int, shipped):
     """Object `index`'s first run makes its file, then its worker is killed before it can answer."""
-    output = generate_in_scratch(task, mesh)
-    if task.index == index:
+    output = generate_in_scratch(shipped)
+    if shipped.task.index == index:
         try:
             os.close(os.open(marker, os.O_CREAT | os.O_EXCL))
         except FileExistsError:  # the retry
@@ -49,7 +49,7 @@ def _die_once(marker: Path, index: int, task, mesh):
     return output
 
 
-def _always_die(task, mesh):
+def _always_die(shipped):
     os.kill(os.getpid(), signal.SIGKILL)
 
 
