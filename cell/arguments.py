@@ -134,10 +134,13 @@ def _check_writable_parent(folder: Path, text: str) -> None:
         raise argparse.ArgumentTypeError(f"cannot write {text!r}: folder {str(existing)!r} is not writable")
 
 
+RAY_THIS_MACHINE = ""  # `--ray` given without an address: `ray.init()` on this machine
+
+
 def ray_address(text: str) -> str:
     """A Ray instance to join: auto, local, HOST:PORT (a head node) or ray://HOST:PORT (Ray Client);
     "" (the option without a value) for `ray.init()` on this machine."""
-    if text in ("", "auto", "local"):
+    if text in (RAY_THIS_MACHINE, "auto", "local"):
         return text
     host, _, port = text.removeprefix("ray://").rpartition(":")
     if not host or not port.isdigit() or not 1 <= int(port) <= 65535:

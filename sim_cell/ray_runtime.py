@@ -71,26 +71,31 @@ def map_unordered(
     """`function(task)` for every task, one Ray task each (1 CPU), outcomes in the order they finish.
 
     A task whose worker dies is run again up to `max_retries` times, then given up with
-    its error; an exception raised by `function` is not retried (`function` reports its
-    own failures in its output). `function` travels pickled with every task, so it may be
-    any picklable callable (a `functools.partial` too).
+    its error. An exception raised by `function` is not retried: it is raised here, an
+    instance of its own class, as a local call would raise it. `function` may be any
+    picklable callable (a `functools.partial`, an object with `__call__`).
     """
     remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_call)
+    function_ref = ray.put(function)  # sent to the object store once, not with every task
     window = IN_FLIGHT_PER_CPU * max(1, int(ray.cluster_resources().get("CPU", 1)))
     queue = iter(tasks)
     in_flight: dict = {}  # ObjectRef -> task
     while True:
         for task in itertools.islice(queue, window - len(in_flight)):
-            in_flight[remote.remote(function, task)] = task
+            in_flight[remote.remote(function_ref, task)] = task
         if not in_flight:
             return
         [ref], _ = ray.wait(list(in_flight), num_returns=1)
         task = in_flight.pop(ref)
         try:
-            yield TaskOutcome(task, ray.get(ref), "")
-        except ray.exceptions.RayError as error:
+            output = ray.get(ref)
+        except ray.exceptions.RayTaskError as error:  # `function` raised: raise it here, as a local run would
+            raise (error.cause if isinstance(error.cause, Exception) else error) from None
+        except ray.exceptions.RayError as error:  # the task was lost: its worker or node died, or it was cancelled
             lines = str(error).strip().splitlines()
             yield TaskOutcome(task, None, f"{type(error).__name__} after {max_retries} retries: {lines[0] if lines else ''}")
+            continue
+        yield TaskOutcome(task, output, "")
 
 
 def _call(function: Callable[[Any], Any], task: Any) -> Any:

@@ -8,8 +8,6 @@ import sys
 
 from cell import arguments
 
-THIS_MACHINE = ""  # `--ray` without an address
-
 HELP = "Generate training data: objects on the table, two Kinect views, antipodal grasps, 2,001 DA2-scored pairs each."
 
 
@@ -21,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", type=arguments.positive_int, default=None, metavar="W", help="processes (default: all cores)")
     where.add_argument(
-        "--ray", nargs="?", const=THIS_MACHINE, default=None, type=arguments.ray_address, metavar="ADDRESS",
+        "--ray", nargs="?", const=arguments.RAY_THIS_MACHINE, default=None, type=arguments.ray_address, metavar="ADDRESS",
         help="one Ray task per object on the Ray cluster at ADDRESS (auto, HOST:PORT, ray://HOST:PORT; none: ray.init() "
         "on this machine); needs the ray extra",
     )  # fmt: skip

@@ -62,7 +62,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="single grasp candidates the baselines pair (default 256, as in the paper)")
     parser.add_argument("--cloud-points", type=arguments.int_at_least(16), default=2048,
                         help="points of the observed cloud every method gets (default 2048, the cell's)")
-    parser.add_argument("--workers", type=arguments.positive_int, default=2, help="trial processes (default 2)")
+    where = parser.add_mutually_exclusive_group()
+    # default None, not 2: argparse takes an explicit `--workers 2` for its default and would let it pass with --ray
+    where.add_argument("--workers", type=arguments.positive_int, default=None, help="trial processes (default 2)")
+    where.add_argument(
+        "--ray", nargs="?", const=arguments.RAY_THIS_MACHINE, default=None, type=arguments.ray_address, metavar="ADDRESS",
+        help="one Ray task per object, method and condition on the Ray cluster at ADDRESS (auto, HOST:PORT, "
+        "ray://HOST:PORT; none: ray.init() on this machine); needs the ray extra",
+    )  # fmt: skip
     parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of objects, sampling and poses (default 0)")
     parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, help="BiGraspFormer checkpoint (default: the shipped one)")
     parser.add_argument("--protocol", default="eval", choices=("eval", "full"),
@@ -89,8 +96,9 @@ def run(args: argparse.Namespace) -> int:
     conditions = ["normal", "disturbance"] if args.condition == "both" else [args.condition]
     if args.max_trials < 0:
         raise EvaluationError(f"--max-trials {args.max_trials} must be >= 0")
-    if args.workers < 1:
-        raise EvaluationError(f"--workers {args.workers} must be >= 1")
+    workers = 2 if args.workers is None else args.workers
+    if workers < 1:
+        raise EvaluationError(f"--workers {workers} must be >= 1")
     params: dict = {}
     if args.protocol == "full":
         from sim_cell.grasp_trial import TrialParams
@@ -101,6 +109,13 @@ def run(args: argparse.Namespace) -> int:
         for name, value in (("timestep", args.timestep), ("grip_force", args.grip_force), ("friction", args.friction))
         if value is not None
     }
+    executor = None
+    if args.ray is not None:
+        from cell.evaluation.ray_executor import RayEvalExecutor
+        from sim_cell.ray_runtime import import_ray
+
+        import_ray()  # a missing extra is reported before any work
+        executor = RayEvalExecutor(args.ray or None)
     factories = resolve_objects(args.objects, args.seed, args.target_size)
     settings = EvalSettings(
         n_pairs=args.pairs, max_trials=args.max_trials, n_single=args.singles, seed=args.seed,
@@ -117,8 +132,8 @@ def run(args: argparse.Namespace) -> int:
             tqdm.write(f"cell eval: warning: {message}; leaving it out", file=sys.stderr)
 
         t0, cpu0, cost = time.perf_counter(), _cpu_seconds(), RunCost()
-        records = evaluate(factories, methods, conditions, settings, args.workers, args.out, args.checkpoint,
-                           progress, warn, cost=cost)  # fmt: skip
+        records = evaluate(factories, methods, conditions, settings, workers, args.out, args.checkpoint,
+                           progress, warn, cost=cost, executor=executor)  # fmt: skip
         wall, cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0 + cost.worker_cpu_seconds
     summaries = summarize(records)
     clouds = sorted({r.cloud for r in records})

@@ -8,6 +8,7 @@ killed run left half-written is skipped when read.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -74,6 +75,12 @@ def read_records(path: Path) -> list[EvalRecord]:
 
 
 def append_record(path: Path, record: EvalRecord) -> None:
-    with Path(path).open("a") as f:
-        f.write(record.to_json() + "\n")
+    """Append `record` as one line; a line a killed run left cut stays on its own line (skipped when read)."""
+    with Path(path).open("a+b") as f:
+        end = f.seek(0, os.SEEK_END)
+        if end:
+            f.seek(end - 1)
+            if f.read(1) != b"\n":
+                f.write(b"\n")
+        f.write((record.to_json() + "\n").encode())
         f.flush()

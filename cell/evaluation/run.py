@@ -6,6 +6,9 @@ every method proposes up to `n_pairs` ranked pairs from it (`methods`); the samp
 `sim_cell.grasp_trial` with the object on the table at that pose, a rank a method left
 empty counting as a failure; and the trials are scored (`scoring.score`) into one
 `EvalRecord` per (object, method, condition), appended to the resumable JSONL file.
+
+The work is cut into units (`EvalUnit`), each computed by one function (`UnitRunner`),
+in this process (`run_here`) or as Ray tasks (`ray_executor`, `cell eval --ray`).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import time
 import zlib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, NamedTuple, Sequence
 
 import numpy as np
 
@@ -31,6 +34,7 @@ from robots.cell_config import load_cell_config
 from sim_cell.diversity import surface_points
 from sim_cell.errors import SimCellError
 from sim_cell.grasp_trial import CONDITIONS, LABEL_PARAMS, TrialParams, TrialRunner
+from sim_cell.ray_runtime import TaskOutcome
 
 PROTOCOL = "table-v1"
 """The trial protocol's version (object on the table, observed cloud for all, 512 ranks for all).
@@ -82,6 +86,81 @@ def _check(methods: Sequence[str], conditions: Sequence[str], settings: EvalSett
         raise EvaluationError(f"cloud_points {settings.cloud_points} must be at least 16")
 
 
+class EvalUnit(NamedTuple):
+    """Records to compute: object `index` of the run (`factory`, `label`), one method, its conditions.
+
+    settings_key: the records' settings (`EvalSettings.key()`, + the weights' fingerprint
+    for the network). A local run makes one unit per (object, method) with every pending
+    condition (one proposal for all); `--ray` one per (object, method, condition).
+    """
+
+    index: int
+    label: str
+    factory: ObjectFactory
+    method: str
+    conditions: tuple[str, ...]
+    settings_key: str
+
+
+class UnitOutput(NamedTuple):
+    """A unit's records, or none and why the simulator cannot take its object; and the CPU
+    time [s] the unit took in the process that ran it."""
+
+    records: list[EvalRecord]
+    skipped: str
+    cpu_seconds: float
+
+
+EvalExecutor = Callable[[Sequence[EvalUnit], Callable[[EvalUnit], UnitOutput]], Iterator[TaskOutcome]]
+"""Runs `run_unit(unit)` for every unit and yields each outcome, in any order: `run_here`,
+or `cell.evaluation.ray_executor.RayEvalExecutor`."""
+
+
+def run_here(units: Sequence[EvalUnit], run_unit: Callable[[EvalUnit], UnitOutput]) -> Iterator[TaskOutcome]:
+    """The local executor: the units one after the other in this process (trials in its pool)."""
+    for unit in units:
+        yield TaskOutcome(unit, run_unit(unit), "")
+
+
+class UnitRunner:
+    """The records of one unit (`__call__`), the same wherever it runs.
+
+    It keeps the last object's `_ObjectJob`, so a local run, going object by object, builds
+    and observes each object once for all its methods. Sent to a Ray worker it travels with
+    the method adapters (the loaded network too) but without the trial pool and the job:
+    there each unit observes its object afresh and runs its trials in the worker's process.
+    """
+
+    def __init__(
+        self, methods: Sequence[Method], settings: EvalSettings, cell_config: Any, trials: TrialRunner | None = None
+    ) -> None:
+        self.methods = {method.name: method for method in methods}
+        self.settings = settings
+        self.params = replace(EVAL_PARAMS, **settings.params)
+        self.cell_config = cell_config
+        self.trials = trials  # None: trials in this process (`TrialRunner(1)`), made on first use
+        self._job: _ObjectJob | None = None
+        self._skipped: dict[str, str] = {}  # label -> why the simulator cannot take the object
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "trials": None, "_job": None, "_skipped": {}}
+
+    def __call__(self, unit: EvalUnit) -> UnitOutput:
+        cpu0 = time.process_time()
+        if unit.label not in self._skipped:
+            if self._job is None or self._job.label != unit.label:
+                self._job = _ObjectJob(unit.label, unit.factory, self.settings, self.cell_config)
+            if self.trials is None:
+                self.trials = TrialRunner(1)
+            method = self.methods[unit.method]
+            try:
+                records = self._job.run(method, unit.conditions, self.trials, self.params, unit.settings_key)
+                return UnitOutput(records, "", time.process_time() - cpu0)
+            except SimCellError as error:  # an object the simulator cannot take: skipped, the run goes on
+                self._skipped[unit.label] = str(error)
+        return UnitOutput([], self._skipped[unit.label], time.process_time() - cpu0)
+
+
 def evaluate(
     object_factories: Sequence[ObjectFactory],
     methods: Sequence[str],
@@ -94,55 +173,70 @@ def evaluate(
     warn: Callable[[str], None] = lambda message: None,
     predictor: Any = None,
     cost: RunCost | None = None,
+    executor: EvalExecutor | None = None,
 ) -> list[EvalRecord]:
-    """Run the benchmark; returns every record (resumed ones included).
+    """Run the benchmark; returns every record (resumed ones included), in object, method, condition order.
 
     Args:
         object_factories: from `resolve_objects`.
         methods: subset of `METHODS`.
         conditions: subset of ("normal", "disturbance").
-        out: JSONL file to append each record to and to resume from.
+        workers: trial processes of a local run.
+        out: JSONL file to append each record to (as it arrives) and to resume from.
         checkpoint: BiGraspFormer checkpoint (default: the shipped one).
         predictor: an already loaded `GraspPredictor` to use instead of `checkpoint`.
         progress: called with a label after each (object, method, condition).
         warn: called with a message when a method or an object is left out.
-        cost: filled in with the trial workers' CPU time.
+        cost: filled in with the trial workers' (or Ray tasks') CPU time.
+        executor: what runs the units (default: `run_here`; `ray_executor.RayEvalExecutor`).
+
+    Raises `EvaluationError` at the end if an executor lost units (their records are
+    missing from `out`; the same call again computes just those).
     """
     _check(methods, conditions, settings)
-    params = replace(EVAL_PARAMS, **settings.params)
     key = settings.key()
     done = {r.key: r for r in read_records(out)} if out is not None else {}
-    records: list[EvalRecord] = []
     cell_config = load_cell_config()
-    with TrialRunner(workers) as runner:  # workers fork before torch is loaded here
+    with TrialRunner(workers if executor is None else 1) as runner:  # workers fork before torch is loaded here
         adapters = build_methods(list(methods), checkpoint, predictor, warn)
+        slots: list[tuple[str, str, str, str]] = []  # every record's key, in order
+        units: list[EvalUnit] = []
         for index, factory in enumerate(object_factories):
             label = getattr(factory, "label", str(index))
-            job = _ObjectJob(label, factory, settings, cell_config)
             for method in adapters:
                 method_key = f"{key}:{method.fingerprint}" if method.fingerprint else key
-                pending = [c for c in conditions if (label, method.name, c, method_key) not in done]
+                slots += [(label, method.name, c, method_key) for c in conditions]
                 for c in conditions:
-                    if c not in pending:
-                        records.append(done[(label, method.name, c, method_key)])
-                        if progress:
-                            progress(f"{label} {method.name} {c} (resumed)")
-                if not pending:
-                    continue
-                try:
-                    new = job.run(method, pending, runner, params, method_key)
-                except SimCellError as error:  # an object the simulator cannot take: skip it, go on
-                    warn(f"skipping object {label}: {error}")
-                    break
-                for record in new:
-                    records.append(record)
-                    if out is not None:
-                        append_record(out, record)
-                    if progress:
-                        progress(f"{label} {method.name} {record.condition}")
+                    if (label, method.name, c, method_key) in done and progress:
+                        progress(f"{label} {method.name} {c} (resumed)")
+                pending = tuple(c for c in conditions if (label, method.name, c, method_key) not in done)
+                split = [(c,) for c in pending] if executor is not None else [pending] if pending else []
+                units += [EvalUnit(index, label, factory, method.name, cs, method_key) for cs in split]
+        skipped: set[str] = set()
+        lost: list[str] = []
+        task_cpu_seconds = 0.0
+        for unit, output, error in (executor or run_here)(units, UnitRunner(adapters, settings, cell_config, runner)):
+            if error:
+                lost.append(f"{unit.label} {unit.method} {'/'.join(unit.conditions)}: {error}")
+                continue
+            task_cpu_seconds += output.cpu_seconds if executor is not None else 0.0
+            if output.skipped and unit.label not in skipped:
+                skipped.add(unit.label)
+                warn(f"skipping object {unit.label}: {output.skipped}")
+            for record in output.records:
+                done[record.key] = record
+                if out is not None:
+                    append_record(out, record)
+                if progress:
+                    progress(f"{record.object} {record.method} {record.condition}")
         if cost is not None:
-            cost.worker_cpu_seconds = runner.worker_cpu_seconds
-    return records
+            cost.worker_cpu_seconds = runner.worker_cpu_seconds + task_cpu_seconds
+    if lost:
+        raise EvaluationError(
+            f"{len(lost)} unit(s) lost, their records missing (rerun the same command to compute just those): "
+            + "; ".join(lost)
+        )
+    return [done[k] for k in slots if k in done]
 
 
 class _ObjectJob:
