@@ -10,7 +10,7 @@ pool's do (Ray's default makes them 15 nicer, which only matters on a machine sh
 with other jobs, as this one is). It also checks that the two runs wrote the same files
 and the same records. Overhead = local rate / Ray rate - 1.
 
-    .venv/bin/python benchmarks/bench_scale_out.py [--cores 2] [--objects 4] [--eval-objects 2]
+    .venv/bin/python benchmarks/bench_scale_out.py [--cores 2] [--objects 4] [--eval-objects 2] [--skip eval]
 """
 
 from __future__ import annotations
@@ -53,6 +53,37 @@ def bench_dataset(args: argparse.Namespace) -> tuple[float, float]:
     return rates["local"], rates["ray"]
 
 
+def bench_eval(args: argparse.Namespace) -> tuple[float, float]:
+    """trials/s of `evaluate` in local processes and on Ray."""
+    from dataclasses import asdict
+
+    from cell.evaluation import EvalSettings, evaluate, resolve_objects
+    from cell.ray_evaluation import RayEvalExecutor
+
+    methods = args.methods.split(",")
+    settings = EvalSettings(n_pairs=args.eval_pairs, max_trials=args.max_trials, seed=args.seed)
+    factories = resolve_objects(str(args.eval_objects), args.seed)
+    runs = {"local": {"workers": args.cores}, "ray": {"executor": RayEvalExecutor()}}
+    rates, records = {}, {}
+    for name, how in runs.items():
+        t0 = time.perf_counter()
+        records[name] = evaluate(factories, methods, ["normal"], settings, **how)
+        seconds = time.perf_counter() - t0
+        trials = sum(r.n_trials for r in records[name])
+        rates[name] = trials / seconds
+        print(f"cell eval, {name:5s}: {trials} trials in {seconds:6.1f} s = {rates[name]:.2f} trials/s "
+              f"({len(records[name])} records: {args.eval_objects} objects x {len(methods)} methods)")  # fmt: skip
+
+    def without_time(rs):
+        return [{k: v for k, v in asdict(r).items() if k != "seconds"} for r in rs]
+
+    same = [a == b for a, b in zip(without_time(records["local"]), without_time(records["ray"]))]
+    differ = sorted({r.method for r, ok in zip(records["local"], same) if not ok})
+    print(f"cell eval: Ray overhead {100 * (rates['local'] / rates['ray'] - 1):+.1f}%; records identical but for the "
+          f"seconds: {all(same)}" + (f" (differ: {differ})" if differ else ""))  # fmt: skip
+    return rates["local"], rates["ray"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cores", type=int, default=2, help="local processes = Ray CPUs (default 2)")
@@ -62,6 +93,11 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=2001, help="as `cell dataset --pairs` (default 2001)")
     parser.add_argument("--points", type=int, default=4096, help="as `cell dataset --points` (default 4096)")
     parser.add_argument("--dense-points", type=int, default=2048, help="as `cell dataset --dense-points` (default 2048)")
+    parser.add_argument("--eval-objects", type=int, default=2, help="`cell eval --objects` (default 2)")
+    parser.add_argument("--methods", default="bigraspformer,analytic,distance,random", help="`cell eval --methods`")
+    parser.add_argument("--eval-pairs", type=int, default=512, help="`cell eval --pairs` (default 512)")
+    parser.add_argument("--max-trials", type=int, default=64, help="`cell eval --max-trials` (default 64)")
+    parser.add_argument("--skip", choices=("dataset", "eval"), default=None, help="leave one job out")
     args = parser.parse_args()
 
     import ray
@@ -70,7 +106,10 @@ def main() -> None:
     ray.init(num_cpus=args.cores, include_dashboard=False, _system_config={"worker_niceness": 0})
     print(f"local Ray instance of {args.cores} CPUs started in {time.perf_counter() - t0:.1f} s (not counted below)")
     try:
-        bench_dataset(args)
+        if args.skip != "dataset":
+            bench_dataset(args)
+        if args.skip != "eval":
+            bench_eval(args)
     finally:
         ray.shutdown()
 
