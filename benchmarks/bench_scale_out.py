@@ -58,7 +58,7 @@ def bench_eval(args: argparse.Namespace) -> tuple[float, float]:
     from dataclasses import asdict
 
     from cell.evaluation import EvalSettings, evaluate, resolve_objects
-    from cell.ray_evaluation import RayEvalExecutor
+    from cell.evaluation.ray_executor import RayEvalExecutor
 
     methods = args.methods.split(",")
     settings = EvalSettings(n_pairs=args.eval_pairs, max_trials=args.max_trials, seed=args.seed)
@@ -94,7 +94,7 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=4096, help="as `cell dataset --points` (default 4096)")
     parser.add_argument("--dense-points", type=int, default=2048, help="as `cell dataset --dense-points` (default 2048)")
     parser.add_argument("--eval-objects", type=int, default=2, help="`cell eval --objects` (default 2)")
-    parser.add_argument("--methods", default="bigraspformer,analytic,distance,random", help="`cell eval --methods`")
+    parser.add_argument("--methods", default="bigraspformer,analytic,distance,oracle", help="`cell eval --methods`")
     parser.add_argument("--eval-pairs", type=int, default=512, help="`cell eval --pairs` (default 512)")
     parser.add_argument("--max-trials", type=int, default=64, help="`cell eval --max-trials` (default 64)")
     parser.add_argument("--skip", choices=("dataset", "eval"), default=None, help="leave one job out")
