@@ -1,14 +1,15 @@
 """Ray, an optional extra, imported only when a command is asked to use it (`--ray`).
 
-`ray_session(address)` joins a Ray instance; `map_unordered(ray, function, tasks)` runs
-`function(task)` as one Ray task per task and yields each outcome as it arrives.
-
-`ray_session(address)` joins it for the length of a block: the cluster at
+`ray_session(address)` joins a Ray instance for the length of a block: the cluster at
 `address` ("auto", "HOST:PORT" of a head node, "ray://HOST:10001" for Ray Client), or,
 with None, `ray.init()` on this machine (it joins the instance `ray start` left running
 here, if any, and starts one otherwise). An instance this process has already joined
 (a benchmark's or a test's, with its own CPU count) is used as it is and left running.
 Every node must run this project's code at the same version as the driver.
+
+`map_unordered(ray, function, tasks)` runs `function(task)` as one Ray task per task and
+yields each outcome as it finishes: the one scheduler of `cell dataset --ray` and `cell
+eval --ray`.
 """
 
 from __future__ import annotations

@@ -143,7 +143,8 @@ def run(args: argparse.Namespace) -> int:
         f"{len(factories)} objects, {settings.n_pairs} pairs asked of every method, max {settings.max_trials or 'all'} "
         f"trials per object/method/condition; observed cloud: {', '.join(clouds)} ({settings.cloud_points} points)."
         + (f" Cube hit rate over all disturbed trials: {hits:.1f}%." if disturbed else "")
-        + f" Wall time {wall:.0f} s, CPU time {cpu:.0f} s (this process and its trial workers or Ray tasks).\n{SAMPLING_NOTE}"
+        + f" Wall time {wall:.0f} s, CPU time {cpu:.0f} s (this process and its trial workers or Ray tasks)."
+        + f"\n{SAMPLING_NOTE}"
     )
     if args.json:
         print(json.dumps(
