@@ -1,24 +1,32 @@
 """Ray's overhead on one machine: `cell dataset` objects/s and `cell eval` trials/s, local vs Ray.
 
-Each job runs twice with the same cores: in local processes (`--workers CORES`, as the
-commands do by default) and as Ray tasks on a local Ray instance of CORES CPUs (as
-`--ray` does on a cluster). Both runs start their worker processes from cold (the
-local pool spawns them, Ray starts them at its first tasks), so both pay the imports;
-the Ray instance's own start-up (`ray.init`) is printed apart: on a cluster it happens
-once, with `ray start`. Ray's workers run at the driver's priority here, as the local
-pool's do (Ray's default makes them 15 nicer, which only matters on a machine shared
-with other jobs, as this one is). It also checks that the two runs wrote the same files
-and the same records. Overhead = local rate / Ray rate - 1.
+Each job runs in local processes (`--workers CORES`, as the commands do by default) and
+as Ray tasks on a local Ray instance of CORES CPUs (as `--ray` does on a cluster), in
+the order local, Ray, Ray, local, ... (`--repeats` pairs: a drift of the machine's load
+during the benchmark falls on both alike); rates are the means over the runs. Every
+run starts its worker processes from cold (the local pool spawns them; a new Ray
+instance is started for each Ray run), so both pay the imports; the Ray instance's own
+start-up (`ray.init`, and `--settle` seconds for its daemons to finish starting) is not
+counted: on a cluster it happens once, with `ray start`. For the
+same cores: every process gets one BLAS/OpenMP thread (Ray gives its 1-CPU tasks one;
+OMP_NUM_THREADS and friends are set to 1 before anything starts) and Ray's workers run
+at the driver's priority, as the local pool's do (Ray's default makes them 15 nicer,
+which only matters on a machine shared with other jobs). The runs' files and records
+are compared. Overhead = local rate / Ray rate - 1.
 
-    .venv/bin/python benchmarks/bench_scale_out.py [--cores 2] [--objects 4] [--eval-objects 2] [--skip eval]
+    .venv/bin/python benchmarks/bench_scale_out.py [--cores 2] [--objects 4] [--eval-objects 2] [--repeats 1]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
+from typing import Callable
+
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def same_files(a: Path, b: Path) -> bool:
@@ -26,7 +34,53 @@ def same_files(a: Path, b: Path) -> bool:
     return names == sorted(p.name for p in b.iterdir()) and all((a / n).read_bytes() == (b / n).read_bytes() for n in names)
 
 
-def bench_dataset(args: argparse.Namespace) -> tuple[float, float]:
+def alternating(repeats: int) -> list[str]:
+    """local, ray, ray, local, ... (`repeats` pairs)."""
+    return [name for k in range(repeats) for name in (("local", "ray") if k % 2 == 0 else ("ray", "local"))]
+
+
+def _worker_pid() -> int:
+    return os.getpid()
+
+
+def start_ray(cores: int, settle: float) -> str:
+    """A new local Ray instance of `cores` CPUs, its workers up and its daemons given `settle`
+    seconds to finish starting (as on a cluster, where `ray start` ran long before); a note."""
+    import ray
+
+    t0 = time.perf_counter()
+    ray.init(num_cpus=cores, include_dashboard=False, _system_config={"worker_niceness": 0})
+    ray.get([ray.remote(num_cpus=1)(_worker_pid).remote() for _ in range(cores)])
+    started = time.perf_counter() - t0
+    time.sleep(settle)
+    return f" (Ray instance started in {started:.1f} s, then {settle:.0f} s to settle, not counted)"
+
+
+def timed_runs(
+    job: str, unit: str, args: argparse.Namespace, run: Callable[[str, int], tuple[int, object]]
+) -> tuple[dict, dict]:
+    """Mean rate [unit/s] per way of running, and each way's last output; prints every run."""
+    seconds: dict[str, list[float]] = {"local": [], "ray": []}
+    counts: dict[str, int] = {}
+    outputs: dict[str, object] = {}
+    for k, name in enumerate(alternating(args.repeats)):
+        started = start_ray(args.cores, args.settle) if name == "ray" else ""
+        t0 = time.perf_counter()
+        try:
+            counts[name], outputs[name] = run(name, k)
+            seconds[name].append(time.perf_counter() - t0)
+        finally:
+            if name == "ray":
+                import ray
+
+                ray.shutdown()
+        print(f"{job}, {name:5s}: {counts[name]} {unit} in {seconds[name][-1]:6.1f} s = "
+              f"{counts[name] / seconds[name][-1]:.3f} {unit}/s{started}")  # fmt: skip
+    rates = {name: counts[name] * len(s) / sum(s) for name, s in seconds.items()}
+    return rates, outputs
+
+
+def bench_dataset(args: argparse.Namespace) -> None:
     """objects/s of `generate_dataset` in local processes and on Ray."""
     from sim_cell.dataset_generation import GenerationConfig, generate_dataset
     from sim_cell.ray_generation import RayExecutor
@@ -34,26 +88,24 @@ def bench_dataset(args: argparse.Namespace) -> tuple[float, float]:
     config = GenerationConfig(
         n_grasps=args.grasps, n_pairs=args.pairs, n_cloud_points=args.points, dense_points=args.dense_points
     )
+    ways = {"local": {"workers": args.cores}, "ray": {"executor": RayExecutor()}}
     with tempfile.TemporaryDirectory(prefix="bench-scale-out-") as scratch:
-        runs = {"local": {"workers": args.cores}, "ray": {"executor": RayExecutor()}}
-        rates = {}
-        for name, how in runs.items():
-            t0 = time.perf_counter()
-            summary = generate_dataset(Path(scratch) / name, args.objects, args.seed, config=config, progress=False, **how)
-            seconds = time.perf_counter() - t0
+
+        def run(name: str, k: int) -> tuple[int, Path]:
+            out = Path(scratch) / f"{name}_{k}"
+            summary = generate_dataset(out, args.objects, args.seed, config=config, progress=False, **ways[name])
             if summary.failed or summary.written != args.objects:
                 raise SystemExit(f"{name} run failed: {summary.failed}")
-            rates[name] = args.objects / seconds
-            print(
-                f"cell dataset, {name:5s}: {args.objects} objects in {seconds:6.1f} s = {rates[name]:.3f} objects/s "
-                f"({summary.seconds_per_object:.1f} s per object in one process)"
-            )
-        identical = same_files(Path(scratch) / "local", Path(scratch) / "ray")
-    print(f"cell dataset: Ray overhead {100 * (rates['local'] / rates['ray'] - 1):+.1f}%; files identical: {identical}")
-    return rates["local"], rates["ray"]
+            print(f"  {summary.seconds_per_object:.1f} s per object in its process")
+            return summary.written, out
+
+        rates, folders = timed_runs("cell dataset", "objects", args, run)
+        identical = same_files(folders["local"], folders["ray"])
+    print(f"cell dataset: local {rates['local']:.3f}, Ray {rates['ray']:.3f} objects/s; "
+          f"Ray overhead {100 * (rates['local'] / rates['ray'] - 1):+.1f}%; files identical: {identical}")  # fmt: skip
 
 
-def bench_eval(args: argparse.Namespace) -> tuple[float, float]:
+def bench_eval(args: argparse.Namespace) -> None:
     """trials/s of `evaluate` in local processes and on Ray."""
     from dataclasses import asdict
 
@@ -63,30 +115,30 @@ def bench_eval(args: argparse.Namespace) -> tuple[float, float]:
     methods = args.methods.split(",")
     settings = EvalSettings(n_pairs=args.eval_pairs, max_trials=args.max_trials, seed=args.seed)
     factories = resolve_objects(str(args.eval_objects), args.seed)
-    runs = {"local": {"workers": args.cores}, "ray": {"executor": RayEvalExecutor()}}
-    rates, records = {}, {}
-    for name, how in runs.items():
-        t0 = time.perf_counter()
-        records[name] = evaluate(factories, methods, ["normal"], settings, **how)
-        seconds = time.perf_counter() - t0
-        trials = sum(r.n_trials for r in records[name])
-        rates[name] = trials / seconds
-        print(f"cell eval, {name:5s}: {trials} trials in {seconds:6.1f} s = {rates[name]:.2f} trials/s "
-              f"({len(records[name])} records: {args.eval_objects} objects x {len(methods)} methods)")  # fmt: skip
+    ways = {"local": {"workers": args.cores}, "ray": {"executor": RayEvalExecutor()}}
 
-    def without_time(rs):
+    def run(name: str, k: int) -> tuple[int, list]:
+        records = evaluate(factories, methods, ["normal"], settings, **ways[name])
+        return sum(r.n_trials for r in records), records
+
+    print(f"cell eval: {args.eval_objects} objects x {len(methods)} methods ({args.methods}), normal condition")
+    rates, records = timed_runs("cell eval", "trials", args, run)
+
+    def without_time(rs: list) -> list[dict]:
         return [{k: v for k, v in asdict(r).items() if k != "seconds"} for r in rs]
 
     same = [a == b for a, b in zip(without_time(records["local"]), without_time(records["ray"]))]
     differ = sorted({r.method for r, ok in zip(records["local"], same) if not ok})
-    print(f"cell eval: Ray overhead {100 * (rates['local'] / rates['ray'] - 1):+.1f}%; records identical but for the "
-          f"seconds: {all(same)}" + (f" (differ: {differ})" if differ else ""))  # fmt: skip
-    return rates["local"], rates["ray"]
+    print(f"cell eval: local {rates['local']:.2f}, Ray {rates['ray']:.2f} trials/s; "
+          f"Ray overhead {100 * (rates['local'] / rates['ray'] - 1):+.1f}%; records identical but for the seconds: "
+          f"{all(same)}" + (f" (differ: {differ})" if differ else ""))  # fmt: skip
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cores", type=int, default=2, help="local processes = Ray CPUs (default 2)")
+    parser.add_argument("--repeats", type=int, default=1, help="pairs of runs per job (default 1)")
+    parser.add_argument("--settle", type=float, default=10.0, help="seconds a new Ray instance is left to settle (default 10)")
     parser.add_argument("--objects", type=int, default=4, help="dataset objects (default 4)")
     parser.add_argument("--seed", type=int, default=5)
     parser.add_argument("--grasps", type=int, default=512, help="per object, as `cell dataset --grasps` (default 512)")
@@ -99,19 +151,13 @@ def main() -> None:
     parser.add_argument("--max-trials", type=int, default=64, help="`cell eval --max-trials` (default 64)")
     parser.add_argument("--skip", choices=("dataset", "eval"), default=None, help="leave one job out")
     args = parser.parse_args()
+    for name in THREAD_VARIABLES:  # before numpy and torch are imported, and inherited by every worker
+        os.environ[name] = "1"
 
-    import ray
-
-    t0 = time.perf_counter()
-    ray.init(num_cpus=args.cores, include_dashboard=False, _system_config={"worker_niceness": 0})
-    print(f"local Ray instance of {args.cores} CPUs started in {time.perf_counter() - t0:.1f} s (not counted below)")
-    try:
-        if args.skip != "dataset":
-            bench_dataset(args)
-        if args.skip != "eval":
-            bench_eval(args)
-    finally:
-        ray.shutdown()
+    if args.skip != "dataset":
+        bench_dataset(args)
+    if args.skip != "eval":
+        bench_eval(args)
 
 
 if __name__ == "__main__":
