@@ -8,6 +8,11 @@ around it lies over the object (the fraction of the grid rays within the footpri
 hit). The aim is the best-supported hit, ties (within 10 % of the best support) going to
 the hit nearest the centroid of the object's top view, so that the cube lands near the
 middle of what it can land on.
+
+A trial's grippers stand on the object too, and a cube that lands on a gripper's
+housing never touches the object: so the candidates come ranked (`cube_aim_points`),
+and a trial takes the first whose column the pair's grippers leave free
+(`clear_of_grippers`).
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import numpy as np
 import open3d as o3d
 import trimesh
 
+from grasping.gripper_collision import gripper_boxes
 from sim_cell.errors import TrialError
 
 MAX_GRID = 96  # rays per side at most (a 1.2 m object: 12.5 mm spacing)
@@ -57,8 +63,9 @@ def _window_share(mask: np.ndarray, rx: int, ry: int) -> np.ndarray:
     return box_sum(mask.astype(np.float64)) / box_sum(np.ones(mask.shape))
 
 
-def cube_aim_point(mesh_world: trimesh.Trimesh, cube_size: float) -> np.ndarray:
-    """(3,) [m] world point on the object's top surface to drop a cube of edge `cube_size` [m] on.
+def cube_aim_points(mesh_world: trimesh.Trimesh, cube_size: float, max_points: int = 256) -> np.ndarray:
+    """(K, 3) [m] world points on the object's top surface to drop a cube of edge `cube_size` on,
+    the preferred first (module doc); K <= `max_points`.
 
     mesh_world: the object's mesh as it rests on the table (world frame).
     """
@@ -71,10 +78,33 @@ def cube_aim_point(mesh_world: trimesh.Trimesh, cube_size: float) -> np.ndarray:
     half = cube_size / 2
     rx = int(half / max(xs[1] - xs[0], 1e-9))
     ry = int(half / max(ys[1] - ys[0], 1e-9))
-    support = np.where(hit, _window_share(hit, rx, ry), -1.0)
+    support = _window_share(hit, rx, ry)[hit]
     X, Y = np.meshgrid(xs, ys, indexing="ij")
-    centre = np.array([X[hit].mean(), Y[hit].mean()])
+    points = np.column_stack([X[hit], Y[hit], z[hit]])
+    distance = np.hypot(*(points[:, :2] - points[:, :2].mean(axis=0)).T)
     tied = support >= SUPPORT_TIE * support.max()
-    distance = np.where(tied, np.hypot(X - centre[0], Y - centre[1]), np.inf)
-    i, j = np.unravel_index(int(np.argmin(distance)), z.shape)
-    return np.array([xs[i], ys[j], z[i, j]])
+    order = np.lexsort((distance, -np.where(tied, np.inf, support)))  # ties by distance, then by support
+    return points[order[:max_points]]
+
+
+def cube_aim_point(mesh_world: trimesh.Trimesh, cube_size: float) -> np.ndarray:
+    """(3,) [m] the preferred aim point of `cube_aim_points`."""
+    return cube_aim_points(mesh_world, cube_size, 1)[0]
+
+
+def clear_of_grippers(
+    aims: np.ndarray, T_world_grasps: np.ndarray, widths: np.ndarray, cube_size: float
+) -> np.ndarray:
+    """(K,) bool: which aim points (K, 3) [m] a cube of edge `cube_size` can fall onto past the grippers.
+
+    A gripper blocks an aim when one of its collision boxes (bounding sphere) reaches
+    above the aim point and comes within the cube's half diagonal of its vertical line.
+    T_world_grasps: (G, 4, 4) poses, widths: (G,) [m].
+    """
+    centres, halves = gripper_boxes(widths)  # (G, 5, 3) grasp frame
+    T = np.asarray(T_world_grasps, dtype=np.float64).reshape(-1, 4, 4)
+    world = (np.einsum("gij,gbj->gbi", T[:, :3, :3], centres) + T[:, None, :3, 3]).reshape(-1, 3)  # (B, 3)
+    radius = np.linalg.norm(halves, axis=-1).reshape(-1)  # (B,)
+    above = world[None, :, 2] + radius[None] > aims[:, None, 2]  # (K, B)
+    near = np.hypot(*(aims[:, None, :2] - world[None, :, :2]).transpose(2, 0, 1)) < radius[None] + cube_size / np.sqrt(2)
+    return ~(above & near).any(axis=1)

@@ -19,8 +19,9 @@ A trial (the paper's protocol, with the gripper we deploy and the table the cell
 3. Gravity comes on; after `settle_time` both grippers lift together by `lift_height` at
    `lift_speed`, then hold still for `hold_time`. In the "disturbance" condition a cube of
    `disturbance_mass` is released when gravity comes on, `disturbance_height` above the
-   object's top, over a point of its top surface (`sim_cell.disturbance.cube_aim_point`),
-   so it lands during the lift; whether it touched the object is reported (`cube_hit`).
+   object's top, over a point of its top surface (`sim_cell.disturbance`: the best
+   supported point near the middle that the pair's grippers do not shield), so it lands
+   during the lift; whether it touched the object is reported (`cube_hit`).
 4. Success: at every check (every `check_interval`) through lift and hold, all four pads
    touch the object, and the object's pose in the grippers' frame has moved less than
    `max_slip` [m] and `max_rotation` [rad] since the end of closing; and at the end the
@@ -48,7 +49,7 @@ from grasping.grasp import BimanualGrasp
 from robots import robotiq_2f140 as gripper
 from robots.cell_config import CellConfig, load_cell_config
 from robots.collision_shapes import table_box
-from sim_cell.disturbance import cube_aim_point
+from sim_cell.disturbance import clear_of_grippers, cube_aim_points
 from sim_cell.errors import TrialError
 from sim_cell.floating_gripper import (
     HALF_STROKE,
@@ -212,20 +213,33 @@ def _object_mesh_world(obj: TrialObject, T_world_object: np.ndarray) -> "object"
 
 
 class CubeDrop(NamedTuple):
-    """Where the disturbance cube starts: its centre (3,) [m] world, and when it lands [s after release]."""
+    """Where the disturbance cube can start: over one of `aims` (K, 3) [m] world (preferred first,
+    `sim_cell.disturbance.cube_aim_points`), its centre at `start_z` [m]; `half` [m] its half edge."""
 
-    position: np.ndarray
-    fall_time: float
+    aims: np.ndarray
+    start_z: float
+    half: float
+
+    def start(self, k: int = 0) -> np.ndarray:
+        """(3,) [m] the cube's centre at release over aim `k`."""
+        return np.array([self.aims[k, 0], self.aims[k, 1], self.start_z])
+
+    def fall_time(self, k: int = 0) -> float:
+        """[s] how long the cube falls onto aim `k` (the object at rest)."""
+        return float(np.sqrt(2.0 * max(self.start_z - self.half - self.aims[k, 2], 0.0) / GRAVITY))
+
+    def aim_for(self, T_world_grasps: np.ndarray, widths: np.ndarray) -> int:
+        """The first aim whose column the grippers leave free (0 if none does)."""
+        free = np.flatnonzero(clear_of_grippers(self.aims, T_world_grasps, widths, 2 * self.half))
+        return int(free[0]) if len(free) else 0
 
 
 def cube_drop(obj: TrialObject, T_world_object: np.ndarray, params: TrialParams) -> CubeDrop:
-    """The cube's start: over the aim point, its bottom `disturbance_height` above the object's top."""
+    """The cube's starts: over the top surface's aim points, its bottom `disturbance_height` above the object's top."""
     mesh = _object_mesh_world(obj, T_world_object)
-    aim = cube_aim_point(mesh, params.disturbance_size)
+    aims = cube_aim_points(mesh, params.disturbance_size)
     half = params.disturbance_size / 2
-    start = np.array([aim[0], aim[1], float(mesh.bounds[1, 2]) + params.disturbance_height + half])
-    fall = start[2] - half - aim[2]
-    return CubeDrop(start, float(np.sqrt(2.0 * fall / GRAVITY)))
+    return CubeDrop(aims, float(mesh.bounds[1, 2]) + params.disturbance_height + half, half)
 
 
 def _table_xml(cell_config: CellConfig | None) -> str:
@@ -267,7 +281,7 @@ def trial_model_xml(
     object_xml = obj.mjcf_body("object", T_world_object, free=True)
     assets = obj.mjcf_assets("object") if hasattr(obj, "mjcf_assets") else ""
     if condition == "disturbance":
-        p = (cube_drop(obj, T_world_object, params) if cube is None else cube).position
+        p = (cube_drop(obj, T_world_object, params) if cube is None else cube).start()
         half = params.disturbance_size / 2
         bodies.append(
             f'<body name="disturbance" pos="{p[0]:.6g} {p[1]:.6g} {p[2]:.6g}"><freejoint/>'
@@ -317,16 +331,18 @@ class TrialSimulator:
     Args:
         xml: `trial_model_xml(...)` of the object, its pose and the condition.
         params: the parameters the XML was built with.
-        cube_fall_time: [s] how long the cube falls before it can land (`cube_drop`); trials
-            that end sooner report `cube_hit` None.
+        cube: where the cube can start (`cube_drop`), for a scene with one: each trial drops
+            it over the first aim its grippers leave free; trials that end before it can have
+            landed report `cube_hit` None.
     """
 
-    def __init__(self, xml: str, params: TrialParams, cube_fall_time: float = 0.0) -> None:
+    def __init__(self, xml: str, params: TrialParams, cube: CubeDrop | None = None) -> None:
         import mujoco
 
         self._mj = mujoco
         self.params = params
-        self.cube_fall_time = float(cube_fall_time)
+        self.cube = cube
+        self._fall_time = 0.0
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -345,6 +361,10 @@ class TrialSimulator:
             if geom >= 0:
                 self._geom_owner[geom] = owner
         self.has_cube = bool(np.any(self._geom_owner == _CUBE))
+        if self.has_cube and cube is None:
+            raise TrialError("a trial scene with the disturbance cube needs its CubeDrop")
+        cube_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "disturbance")
+        self._cube_qpos = int(m.jnt_qposadr[m.body_jntadr[cube_body]]) if cube_body >= 0 else -1
         self._pads = np.zeros((2, 2), dtype=np.int64)
         self._palm_ids = np.zeros(2, dtype=np.int64)
         self._mocap_ids = np.zeros(2, dtype=np.int64)
@@ -371,6 +391,11 @@ class TrialSimulator:
         mj, m, d = self._mj, self.model, self.data
         mj.mj_resetData(m, d)
         m.opt.gravity[:] = 0.0
+        if self.has_cube:  # over the first aim these grippers leave free
+            k = self.cube.aim_for(T_world_grasps, 2 * open_half)
+            d.qpos[self._cube_qpos : self._cube_qpos + 3] = self.cube.start(k)
+            d.qpos[self._cube_qpos + 3 : self._cube_qpos + 7] = (1.0, 0.0, 0.0, 0.0)
+            self._fall_time = self.cube.fall_time(k)
         for g in range(2):
             pos, quat = _pose_to_pos_quat(T_world_grasps[g])
             d.mocap_pos[self._mocap_ids[g]] = pos
@@ -451,7 +476,7 @@ class TrialSimulator:
         released = self.params.close_time
         if self._cube_seen:
             return True
-        return None if t < released + self.cube_fall_time + self.params.check_interval else False
+        return None if t < released + self._fall_time + self.params.check_interval else False
 
     def drop_cube(self) -> bool:
         """Drop the cube on the object resting on the table, grippers parked far away: whether it hits.
@@ -464,7 +489,7 @@ class TrialSimulator:
         parked[:, :3, 3] = [[10.0, 10.0, 5.0], [-10.0, -10.0, 5.0]]
         self._reset(parked, np.full(2, HALF_STROKE))
         self.model.opt.gravity[:] = (0.0, 0.0, -GRAVITY)
-        self._step_for(self.cube_fall_time + 0.2)
+        self._step_for(self._fall_time + 0.2)
         return self._cube_seen
 
     # -- one trial -------------------------------------------------------------------
@@ -560,19 +585,18 @@ def as_candidates(pairs: GraspCandidates | BimanualGrasp | Sequence[BimanualGras
 def _scene(
     obj: TrialObject, T_world_object: np.ndarray, condition: Condition, params: TrialParams, cell_config: CellConfig | None
 ) -> tuple[str, float]:
-    """The trial scene's XML and the cube's fall time [s] (0 without a cube)."""
+    """The trial scene's XML and where its cube can start (None without a cube)."""
     _check_condition(condition)
     cube = cube_drop(obj, _check_pose(T_world_object), params) if condition == "disturbance" else None
-    xml = trial_model_xml(obj, T_world_object, condition, params, cell_config, cube)
-    return xml, 0.0 if cube is None else cube.fall_time
+    return trial_model_xml(obj, T_world_object, condition, params, cell_config, cube), cube
 
 
 def cube_hits_object(
     obj: TrialObject, T_world_object: np.ndarray, params: TrialParams = TrialParams(), cell_config: CellConfig | None = None
 ) -> bool:
     """Whether the disturbance cube, dropped with no gripper in the way, lands on `obj` at `T_world_object`."""
-    xml, fall = _scene(obj, T_world_object, "disturbance", params, cell_config)
-    return TrialSimulator(xml, params, fall).drop_cube()
+    xml, cube = _scene(obj, T_world_object, "disturbance", params, cell_config)
+    return TrialSimulator(xml, params, cube).drop_cube()
 
 
 def run_trial(
@@ -587,8 +611,8 @@ def run_trial(
     candidates = as_candidates(pair)
     if len(candidates) != 1:
         raise TrialError(f"run_trial runs one pair, got {len(candidates)}; use TrialRunner for several")
-    xml, fall = _scene(obj, T_world_object, condition, params, cell_config)
-    return TrialSimulator(xml, params, fall).run(candidates.poses[0], candidates.widths[0])
+    xml, cube = _scene(obj, T_world_object, condition, params, cell_config)
+    return TrialSimulator(xml, params, cube).run(candidates.poses[0], candidates.widths[0])
 
 
 # -- parallel trials ----------------------------------------------------------------------
@@ -596,17 +620,17 @@ def run_trial(
 _WORKER_CACHE: dict[str, TrialSimulator] = {}
 
 
-_Task = tuple[str, str, float, dict, np.ndarray, np.ndarray]  # key, xml, cube fall time, params, poses, widths
+_Task = tuple[str, str, CubeDrop | None, dict, np.ndarray, np.ndarray]  # key, xml, cube, params, poses, widths
 
 
 def _worker_run(task: _Task) -> tuple[list[TrialResult], int, float]:
     """One chunk's results, and the worker's process id and CPU time so far [s]."""
-    key, xml, fall, params_dict, poses, widths = task
+    key, xml, cube, params_dict, poses, widths = task
     simulator = _WORKER_CACHE.get(key)
     if simulator is None:
         if len(_WORKER_CACHE) > 8:
             _WORKER_CACHE.clear()
-        simulator = TrialSimulator(xml, TrialParams(**params_dict), fall)
+        simulator = TrialSimulator(xml, TrialParams(**params_dict), cube)
         _WORKER_CACHE[key] = simulator
     results = [simulator.run(poses[i], widths[i]) for i in range(len(poses))]
     return results, os.getpid(), time.process_time()
@@ -669,12 +693,12 @@ class TrialRunner:
         candidates = as_candidates(pairs)
         if len(candidates) == 0:
             return []
-        xml, fall = _scene(obj, T_world_object, condition, params, cell_config)
+        xml, cube = _scene(obj, T_world_object, condition, params, cell_config)
         params_dict = asdict(params)
         key = hashlib.sha1((xml + repr(sorted(params_dict.items()))).encode()).hexdigest()
         poses, widths = candidates.poses, candidates.widths
         tasks = [
-            (key, xml, fall, params_dict, poses[i : i + self.chunk], widths[i : i + self.chunk])
+            (key, xml, cube, params_dict, poses[i : i + self.chunk], widths[i : i + self.chunk])
             for i in range(0, len(poses), self.chunk)
         ]
         results: list[TrialResult] = []

@@ -27,12 +27,14 @@ from cell.evaluation.observation import observe
 from cell.evaluation.ranks import DEFAULT_MAX_TRIALS, sample_ranks
 from cell.evaluation.records import EvalRecord, append_record, read_records
 from cell.evaluation.scoring import score
+from grasping.candidates import GraspCandidates
+from grasping.errors import GraspingError
 from robots.cell_config import load_cell_config
 from sim_cell.diversity import surface_points
 from sim_cell.errors import SimCellError
 from sim_cell.grasp_trial import CONDITIONS, LABEL_PARAMS, TrialParams, TrialRunner
 
-PROTOCOL = "table-v1"
+PROTOCOL = "table-v2"
 """The trial protocol's version (object on the table, observed cloud for all, 512 ranks for all).
 It is part of the settings key, so records of an older protocol are never resumed."""
 EVAL_PARAMS = LABEL_PARAMS
@@ -175,7 +177,10 @@ class _ObjectJob:
         s = self.settings
         context.reused_seconds = 0.0
         t0 = time.perf_counter()
-        candidates = method.propose(cloud.points, context).top(s.n_pairs)
+        try:
+            candidates = method.propose(cloud.points, context).top(s.n_pairs)
+        except GraspingError:  # a cloud too poor to work on: the method proposes nothing
+            candidates = GraspCandidates.empty(method.name)
         seconds = time.perf_counter() - t0 + context.reused_seconds
         ranks = sample_ranks(s.n_pairs, s.max_trials)
         tried = candidates[ranks[ranks < len(candidates)]]

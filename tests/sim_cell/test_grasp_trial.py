@@ -221,3 +221,15 @@ def test_a_pool_reports_its_workers_cpu_time() -> None:
     with TrialRunner(1) as alone:
         alone.run(BEAM, ON_TABLE, [both_ends(BEAM)])
         assert alone.worker_cpu_seconds == 0.0  # it ran in this process
+
+
+def test_the_cube_falls_past_grippers_that_stand_over_the_middle() -> None:
+    """A pair holding the beam near its middle shields the preferred aim: the cube goes elsewhere, and hits."""
+    from sim_cell.disturbance import clear_of_grippers, cube_aim_points
+
+    aims = cube_aim_points(BEAM.mesh, TrialParams().disturbance_size)
+    middle = BimanualGrasp(top_grasp(-0.06, BEAM), top_grasp(0.06, BEAM), 1.0)
+    poses, widths = GraspCandidates.from_pairs([middle]).poses[0], np.full(2, BEAM.size[1] + 0.02)
+    assert abs(aims[0, 0]) < 0.05 and not clear_of_grippers(aims[:1], poses, widths, 0.1)[0]
+    result = run_trial(BEAM, ON_TABLE, middle, "disturbance")
+    assert result.cube_hit is True
