@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -262,6 +263,11 @@ def resolve_objects(spec: str, seed: int = 0, target_size: float = 0.8) -> list[
         files = sorted(p for p in path.iterdir() if p.suffix.lower() in MESH_SUFFIXES)
         if not files:
             raise EvaluationError(f"--objects {spec!r}: the folder holds no mesh files ({', '.join(MESH_SUFFIXES)})")
+        files, skipped = sim_objects.readable_mesh_files(path)  # a broken file is skipped, not fatal
+        for s in skipped:
+            print(f"--objects: skipping {s.path.name}: {s.reason}", file=sys.stderr)
+        if not files:
+            raise EvaluationError(f"--objects {spec!r}: none of the folder's mesh files can be imported")
         if not np.isfinite(target_size) or target_size <= 0:
             raise EvaluationError(f"--target-size {target_size!r} must be a positive size in [m]")
         return [_mesh_factory(p, target_size) for p in files]

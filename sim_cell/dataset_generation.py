@@ -57,7 +57,7 @@ from grasping.pair_matcher import DEFAULT_MIN_DISTANCE, BimanualPairMatcher, Gra
 from grasping.quality import DEFAULT_FRICTION
 from grasping.sampler import AntipodalGrasps, sample_antipodal
 from sim_cell.dataset_settings import check_resume, dataset_settings, write_settings
-from sim_cell.errors import SimCellError
+from sim_cell.errors import ObjectError, SimCellError
 
 if TYPE_CHECKING:
     import trimesh
@@ -125,13 +125,20 @@ def object_file_name(index: int) -> str:
 
 
 def find_meshes(mesh_dir: str | Path) -> list[Path]:
-    """Mesh files (OBJ, STL, PLY, GLB, GLTF, OFF) in `mesh_dir`, sorted by name."""
+    """Mesh files (OBJ, STL, PLY, GLB, GLTF, OFF) in `mesh_dir` that can be imported, sorted by name."""
+    from sim_cell.objects import readable_mesh_files
+
     folder = Path(mesh_dir)
     if not folder.is_dir():
         raise DatasetGenerationError(f"mesh folder {str(folder)!r} does not exist")
-    meshes = sorted(p for p in folder.iterdir() if p.suffix.lower() in MESH_SUFFIXES)
+    try:
+        meshes, skipped = readable_mesh_files(folder)
+    except ObjectError as error:  # no mesh file at all
+        raise DatasetGenerationError(str(error)) from None
+    for s in skipped:  # a broken file is skipped with its reason, the others are used
+        print(f"--mesh-dir: skipping {s.path.name}: {s.reason}", file=sys.stderr)
     if not meshes:
-        raise DatasetGenerationError(f"no mesh files ({', '.join(MESH_SUFFIXES)}) in {str(folder)!r}")
+        raise DatasetGenerationError(f"no mesh files that can be imported ({', '.join(MESH_SUFFIXES)}) in {str(folder)!r}")
     return meshes
 
 

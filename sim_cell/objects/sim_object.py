@@ -22,10 +22,12 @@ class SimObject:
 
     name: e.g. "chair_0007"; family: e.g. "chair" ("mesh" for imported meshes).
     mesh: watertight triangle mesh [m], object frame.
-    parts: solid primitives whose union is `mesh` (convex hull pieces for imported meshes).
-    convex_pieces: one convex trimesh per part, for physics and FCL.
+    parts: solid primitives whose union is `mesh` (for imported meshes: convex pieces and
+        closed non-convex `sdf` pieces, see `sim_cell.objects.mesh_import`).
+    convex_pieces: one closed trimesh per part (convex, except for `sdf` parts).
     mass [kg], com (3,) [m] object frame, inertia (3, 3) [kg m^2] about the com, object axes.
     density [kg/m^3]: mass / mesh volume (an effective density for thin-walled shells).
+    repairs: what the mesh import did to make the file a solid (empty: nothing, or procedural).
     """
 
     name: str
@@ -37,6 +39,7 @@ class SimObject:
     com: np.ndarray = field(repr=False)
     inertia: np.ndarray = field(repr=False)
     density: float
+    repairs: tuple[str, ...] = ()
 
     @property
     def extents(self) -> np.ndarray:
@@ -58,7 +61,7 @@ class SimObject:
         return self.mesh.copy().apply_transform(np.asarray(T_world_object, dtype=np.float64))
 
     def mjcf_assets(self, name: str) -> str:
-        """`<asset>` children the body needs (mesh assets of convex pieces); "" for primitive objects.
+        """`<asset>` children the body needs (mesh assets of convex and sdf pieces); "" for primitive objects.
 
         Insert these inside the model's `<asset>` element, with the same `name` as `mjcf_body`.
         """
