@@ -10,12 +10,13 @@ collision model of the imported meshes (`load_mesh_object(collision=...)`):
 - s/trial: wall time per trial (one process); in_object: share of `gripper_in_object`;
 - top30: success [%] of the drawn top-30% ranks.
 
-Models: "sdf" (default: convex pieces as hulls, the rest as MuJoCo mesh SDFs),
-"sdf@10" (the same with `<option sdf_initpoints="10">`, 40 by default), "convex"
-(CoACD, threshold 0.08, 16 pieces: the import before), "convex-fine" (CoACD 0.03, 64).
+Models: "cut" (default: convex pieces as hulls, the rest cut on an adaptive grid),
+"sdf" (the rest as MuJoCo mesh SDFs), "sdf@10" (the same with `<option sdf_initpoints="10">`,
+40 by default), "coacd" (CoACD, threshold 0.08, 16 pieces: the import before),
+"coacd-fine" (CoACD 0.03, 64 pieces).
 
     PYTHONPATH=. .venv/bin/python benchmarks/bench_mesh_physics.py --meshes DIR [--trials 24] \
-        [--models sdf,sdf@10,convex,convex-fine] [--procedural 8] [--size 0.7]
+        [--models cut,sdf,sdf@10,coacd,coacd-fine] [--procedural 8] [--size 0.7]
 
 DIR: e.g. the user-like set of `benchmarks/make_user_meshes.py`.
 """
@@ -29,10 +30,11 @@ from collections import Counter
 import numpy as np
 
 MODELS = {
+    "cut": dict(collision="cut"),
     "sdf": dict(collision="sdf"),
     "sdf@10": dict(collision="sdf"),
-    "convex": dict(collision="convex", threshold=0.08, max_pieces=16),
-    "convex-fine": dict(collision="convex", threshold=0.03, max_pieces=64),
+    "coacd": dict(collision="coacd", threshold=0.08, max_pieces=16),
+    "coacd-fine": dict(collision="coacd", threshold=0.03, max_pieces=64),
 }
 
 
@@ -90,7 +92,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--meshes", required=True, metavar="DIR")
     parser.add_argument("--trials", type=int, default=24, help="top-30%% ranks tried per object")
-    parser.add_argument("--models", default="sdf,sdf@10,convex,convex-fine")
+    parser.add_argument("--models", default="cut,sdf,sdf@10,coacd,coacd-fine")
     parser.add_argument("--procedural", type=int, default=8, help="seeded procedural test objects")
     parser.add_argument("--size", type=float, default=0.7, help="imported meshes' largest extent [m]")
     args = parser.parse_args()
@@ -102,7 +104,7 @@ def main() -> None:
     for s in skipped:
         print(f"skipped {s.path.name}: {s.reason}")
     procedural = []
-    for k, factory in enumerate(resolve_objects(str(args.procedural))):
+    for k, factory in enumerate(resolve_objects(str(args.procedural)) if args.procedural > 0 else []):
         obj = factory()
         procedural.append(row(obj.name, "procedural", 0.0, len(obj.parts), trial(obj, top_pairs(obj, args.trials, k), None)))
     summary("procedural", procedural)

@@ -10,13 +10,16 @@
 4. Move it into the object frame (bounding-box bottom centre at the origin, the file's
    z axis kept as up); mass from `density` or `mass`, at most `max_mass` (as for the
    procedural objects, an effective density: two arms must be able to lift it).
-5. Physics (`collision`):
-   - "sdf" (default): each closed piece of the repair (a shell of the file, closed, or a
-     thickened surface) that is convex collides as its hull, every other piece as a
-     MuJoCo mesh SDF (`<geom type="sdf">`), which follows the concave surface; so a
-     gripper placed against the true surface never starts inside the physics shape.
-   - "convex": a CoACD convex decomposition (coarse and quick, but its hulls bridge
-     concavities: `benchmarks/bench_mesh_physics.py` measures the difference).
+5. Physics (`collision`). Each closed piece of the repair (a shell of the file, closed,
+   or a thickened surface) that is convex collides as its hull (exact: a teddy of convex
+   hulls, a chair of boxes). A non-convex piece:
+   - "cut" (default): is cut into convex pieces on an adaptive grid (`convex_cuts`), whose
+     hulls stand at most a few mm proud of the true surface;
+   - "sdf": collides as a MuJoCo mesh SDF (`<geom type="sdf">`): exact, but 3-10x slower
+     per trial, and MuJoCo's default octree is coarse for thin walls;
+   - "coacd": the whole solid is a CoACD decomposition (the import before: its hulls
+     bridge concavities, so grasps on the true surface start inside them).
+   `benchmarks/bench_mesh_physics.py` measures the three against procedural objects.
 """
 
 from __future__ import annotations
@@ -27,13 +30,14 @@ import numpy as np
 import trimesh
 
 from sim_cell.errors import ObjectError
+from sim_cell.objects.convex_cuts import convex_cuts
 from sim_cell.objects.families import MAX_MASS
 from sim_cell.objects.mesh_repair import RepairedMesh, repair_mesh
 from sim_cell.objects.primitive import Primitive
 from sim_cell.objects.sim_object import SimObject, mass_properties, recentre_transform
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
-COLLISIONS = ("sdf", "convex")
+COLLISIONS = ("cut", "sdf", "coacd")
 CONVEX_TOLERANCE = 1e-3  # a piece within 0.1 % of its hull's volume collides as its hull
 MAX_PARTS = 64  # more pieces than this collide as one SDF of the whole solid
 
@@ -90,14 +94,22 @@ def _is_convex(piece: trimesh.Trimesh) -> bool:
     return bool(piece.convex_hull.volume <= piece.volume * (1 + CONVEX_TOLERANCE))
 
 
-def sdf_parts(pieces: tuple[trimesh.Trimesh, ...], mesh: trimesh.Trimesh) -> list[Primitive]:
-    """Physics parts of the repaired pieces: convex ones as hulls, the others as mesh SDFs.
+def physics_parts(pieces: tuple[trimesh.Trimesh, ...], mesh: trimesh.Trimesh, collision: str) -> list[Primitive]:
+    """Physics parts of the repaired pieces: convex ones as hulls, the others cut ("cut") or as mesh SDFs ("sdf").
 
-    More than `MAX_PARTS` pieces (a mesh of many small shells) collide as one SDF of `mesh`.
+    More than `MAX_PARTS` pieces (a mesh of many small shells) are treated as one piece, `mesh`.
     """
     if len(pieces) > MAX_PARTS:
-        return [Primitive.sdf(mesh)]
-    return [Primitive.convex(piece) if _is_convex(piece) else Primitive.sdf(piece) for piece in pieces]
+        pieces = (mesh,)
+    parts = []
+    for piece in pieces:
+        if _is_convex(piece):
+            parts.append(Primitive.convex(piece))
+        elif collision == "sdf":
+            parts.append(Primitive.sdf(piece))
+        else:
+            parts += [Primitive.convex(hull) for hull in convex_cuts(piece)]
+    return parts
 
 
 def convex_pieces(mesh: trimesh.Trimesh, max_pieces: int = 16, threshold: float = 0.08, seed: int = 0) -> list[trimesh.Trimesh]:
@@ -150,7 +162,7 @@ def mesh_object(
     mass: float | None = None,
     max_mass: float | None = MAX_MASS,
     repair: bool = True,
-    collision: str = "sdf",
+    collision: str = "cut",
     max_pieces: int = 16,
     threshold: float = 0.08,
 ) -> SimObject:
@@ -159,8 +171,8 @@ def mesh_object(
     density [kg/m^3] of the solid; or give `mass` [kg] and the density becomes mass / volume
     (an effective density, for meshes of hollow objects). Either way the mass is at most
     `max_mass` [kg] (None: no limit). `repair` (default) makes any mesh with triangles a solid
-    (see the module doc); without it an open mesh is refused. `collision`: "sdf" or "convex"
-    (CoACD with `max_pieces` and concavity `threshold`).
+    (see the module doc); without it an open mesh is refused. `collision`: "cut", "sdf" or
+    "coacd" (with `max_pieces` and concavity `threshold`), see the module doc.
     """
     if not (np.isfinite(target_size) and target_size > 0):
         raise ObjectError(f"target_size must be a positive length [m], got {target_size!r}")
@@ -185,10 +197,10 @@ def mesh_object(
         density = mass / volume
     if max_mass is not None and density * volume > max_mass:
         density = max_mass / volume
-    if collision == "sdf":
-        parts = sdf_parts(pieces, solid)
-    else:
+    if collision == "coacd":
         parts = [Primitive.convex(piece) for piece in convex_pieces(solid, max_pieces=max_pieces, threshold=threshold)]
+    else:
+        parts = physics_parts(pieces, solid, collision)
     mass, com, inertia = mass_properties(solid, density)
     return SimObject(
         name=name,
@@ -212,7 +224,7 @@ def load_mesh_object(
     mass: float | None = None,
     max_mass: float | None = MAX_MASS,
     repair: bool = True,
-    collision: str = "sdf",
+    collision: str = "cut",
     max_pieces: int = 16,
     threshold: float = 0.08,
 ) -> SimObject:

@@ -2,8 +2,8 @@
 
 Generated objects are unions of boxes and cylinders, so MuJoCo and FCL collide against
 the exact shapes rather than a triangulated approximation. Imported meshes are made of
-convex pieces (`kind = "convex"`, collided exactly) and, where a piece is not convex,
-closed meshes that MuJoCo collides through their signed distance field (`kind = "sdf"`:
+convex pieces (`kind = "convex"`, collided exactly) or, on request, closed non-convex
+meshes that MuJoCo collides through their signed distance field (`kind = "sdf"`:
 `<geom type="sdf" mesh=...>`, MuJoCo >= 3.3.5), so no hull bridges a concavity.
 """
 

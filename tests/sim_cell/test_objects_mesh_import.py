@@ -56,12 +56,20 @@ def test_the_unit_of_the_file_changes_nothing(tmp_path: Path, unit: str) -> None
     np.testing.assert_allclose(in_unit.extents, in_metres.extents, atol=1e-6)
 
 
-def test_concave_pieces_collide_as_mesh_sdfs_and_compile_in_mujoco() -> None:
+def test_a_concave_piece_is_cut_into_convex_pieces_that_compile_in_mujoco() -> None:
     obj = mesh_object(_l_shape(), target_size=0.8, mass=2.0)
-    assert [part.kind for part in obj.parts] == ["sdf"]  # an L is not convex: no hull may bridge it
+    assert len(obj.parts) >= 2 and all(part.kind == "convex" for part in obj.parts)
+    # Cut from the solid itself: together they hold exactly its volume (an L cuts into boxes).
+    assert sum(part.to_mesh().volume for part in obj.parts) == pytest.approx(obj.volume, rel=1e-3)
+    model = mujoco.MjModel.from_xml_string(obj.mjcf_model())
+    assert model.ngeom == len(obj.parts) and model.body_mass[model.body("object").id] == pytest.approx(2.0, rel=1e-6)
+
+
+def test_a_concave_piece_can_collide_as_a_mesh_sdf() -> None:
+    obj = mesh_object(_l_shape(), target_size=0.8, collision="sdf")
+    assert [part.kind for part in obj.parts] == ["sdf"]
     model = mujoco.MjModel.from_xml_string(obj.mjcf_model())
     assert model.ngeom == 1 and model.geom_type[0] == mujoco.mjtGeom.mjGEOM_SDF
-    assert model.body_mass[model.body("object").id] == pytest.approx(2.0, rel=1e-6)
     piece = obj.parts[0].to_mesh()
     assert piece.is_watertight and piece.volume == pytest.approx(obj.volume, rel=1e-6)
 
@@ -74,7 +82,7 @@ def test_convex_shells_stay_exact_convex_parts() -> None:
 
 
 def test_coacd_decomposition_is_still_available() -> None:
-    obj = mesh_object(_l_shape(), target_size=0.8, collision="convex", max_pieces=8)
+    obj = mesh_object(_l_shape(), target_size=0.8, collision="coacd", max_pieces=8)
     assert 2 <= len(obj.parts) <= 8 and all(part.kind == "convex" for part in obj.parts)
     with pytest.raises(ObjectError, match="collision"):
         mesh_object(_l_shape(), 0.8, collision="voxels")
@@ -99,7 +107,7 @@ def test_files_that_cannot_be_repaired_raise(tmp_path: Path) -> None:
 
 def test_without_repair_an_open_mesh_is_refused(tmp_path: Path) -> None:
     box = trimesh.creation.box([0.3, 0.3, 0.3])
-    box.faces = box.faces[:-2]  # one side open
+    box.update_faces(box.face_normals[:, 2] > -0.5)  # no bottom
     box.export(tmp_path / "open.stl")
     with pytest.raises(ObjectError, match="open"):
         load_mesh_object(tmp_path / "open.stl", 0.5, repair=False)

@@ -34,7 +34,6 @@ def _reasons(obj, pairs: list[BimanualGrasp]) -> list[str]:
 
 def test_grasps_on_a_bowl_do_not_start_inside_it() -> None:
     obj = mesh_object(trimesh.util.concatenate(bowl()), 0.5)
-    assert [part.kind for part in obj.parts] == ["sdf"]
     found = sample_antipodal(obj.mesh, 32, np.random.default_rng(0))
     assert len(found) >= 8
     # Grasps that pinch the wall: one pad on the inner, concave side of the bowl.
@@ -52,10 +51,20 @@ def test_grasps_on_a_concave_handle_do_not_start_inside_it() -> None:
     assert PENETRATION_OBJECT not in reasons, reasons
 
 
-@pytest.mark.parametrize("build", [bowl, pail_with_handle])
-def test_sdf_pieces_cover_the_solid_exactly(build) -> None:
-    obj = mesh_object(trimesh.util.concatenate(build()), 0.5)
-    pieces = [part.to_mesh() for part in obj.parts]
-    points, _ = trimesh.sample.sample_surface(obj.mesh, 500, seed=0)
-    distance = np.min([np.abs(trimesh.proximity.signed_distance(p, points)) for p in pieces], axis=0)
-    assert distance.max() < 1e-6  # every surface point of the object lies on a piece's surface
+def _inside_hull(hull: trimesh.Trimesh, points: np.ndarray, tolerance: float = 1e-6) -> np.ndarray:
+    offsets = np.einsum("ij,ij->i", hull.face_normals, hull.triangles[:, 0])
+    return np.all(points @ hull.face_normals.T - offsets <= tolerance, axis=1)
+
+
+def test_cut_pieces_cover_the_solid_and_stand_proud_only_a_little() -> None:
+    from sim_cell.objects.sheet_thickening import _distance_scene, _distances
+
+    obj = mesh_object(trimesh.util.concatenate(bowl()), 0.5)
+    assert len(obj.parts) > 1 and all(part.kind == "convex" for part in obj.parts)
+    hulls = [part.to_mesh() for part in obj.parts]
+    surface, _ = trimesh.sample.sample_surface(obj.mesh, 2000, seed=0)
+    covered = np.any([_inside_hull(hull, surface) for hull in hulls], axis=0)
+    assert covered.all()  # every surface point lies in (or on) some hull: nothing is missing
+    proud = np.concatenate([trimesh.sample.sample_surface(hull, 20, seed=1)[0] for hull in hulls])
+    proud = proud[~obj.mesh.contains(proud)]
+    assert _distances(_distance_scene(obj.mesh), proud).max() < 0.008  # [m] hulls bridge concavities by mm only
