@@ -186,7 +186,9 @@ def mesh_object(
     mesh = _checked_triangles(mesh, what)
     mesh.apply_scale(target_size / mesh.extents.max())
     repaired = repair_mesh(mesh) if repair else _strict_solid(mesh, what)
-    T_object_mesh = recentre_transform(repaired.mesh)
+    # Thickened walls grow the extent by a wall's thickness: scale back to the size asked for.
+    rescale = np.diag([*[target_size / repaired.mesh.extents.max()] * 3, 1.0])
+    T_object_mesh = recentre_transform(repaired.mesh.copy().apply_transform(rescale)) @ rescale
     solid = repaired.mesh.copy().apply_transform(T_object_mesh)
     pieces = tuple(piece.copy().apply_transform(T_object_mesh) for piece in repaired.pieces)
     with np.errstate(invalid="ignore", divide="ignore"):  # trimesh divides by a zero volume

@@ -109,7 +109,7 @@ class Primitive:
         """A closed non-convex piece from `mesh` (object frame, watertight, outward); part frame at its centroid."""
         vertices = np.asarray(mesh.vertices, dtype=np.float64)
         centre = vertices.mean(axis=0)
-        return Primitive("sdf", np.zeros(0), pose(centre), vertices=vertices - centre, faces=np.asarray(mesh.faces))
+        return Primitive("sdf", np.zeros(0), pose(translation=centre), vertices=vertices - centre, faces=np.asarray(mesh.faces))
 
     # ------------------------------------------------------------------- geometry
     def moved(self, T_new_object: np.ndarray) -> "Primitive":
