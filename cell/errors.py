@@ -1,4 +1,23 @@
-"""Errors raised by `cell`."""
+"""Errors raised by `cell`.
+
+A camera's faults are `perception.errors.CameraError` (re-exported here): the camera
+classes live in `perception`, and one class for one fault is what callers catch.
+"""
+
+from perception.errors import CameraError
+
+__all__ = [
+    "ArmFaultError",
+    "CameraError",
+    "CellError",
+    "DeviceConnectionError",
+    "DeviceNotConnectedError",
+    "EvaluationError",
+    "GripperFaultError",
+    "HardwareConfigError",
+    "RoutineError",
+    "TrajectoryError",
+]
 
 
 class CellError(Exception):
@@ -31,10 +50,6 @@ class ArmFaultError(CellError):
 
 class GripperFaultError(CellError):
     """A gripper reports a fault or did not activate."""
-
-
-class CameraError(CellError):
-    """A camera returned no usable frame."""
 
 
 class RoutineError(CellError):

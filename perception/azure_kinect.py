@@ -2,7 +2,9 @@
 
 Two devices run in wired master/subordinate sync (the subordinate's depth pulse is
 delayed by `subordinate_delay_usec`, at least 160 us, so the two time-of-flight emitters
-do not see each other's light), NFOV unbinned depth (640 x 576, 0.5-3.86 m). Depth comes
+do not see each other's light), NFOV unbinned depth (640 x 576, 0.5-3.86 m). The active
+infrared image comes from the same sensor (`capture_infrared`, for `cell calibrate`).
+Orbbec Femto cameras with the K4A wrapper speak the same API. Depth comes
 from the device as uint16 millimetres along the optical axis and is returned in metres;
 intrinsics and Brown-Conrady distortion come from the device's factory calibration of
 the depth camera. The extrinsic T_world_camera is the cell's calibration, passed in.
@@ -22,6 +24,7 @@ import numpy as np
 
 from perception.errors import CameraError
 from perception.frame import CameraIntrinsics, Frame
+from perception.infrared_image import InfraredImage
 
 SyncMode = Literal["standalone", "master", "subordinate"]
 NFOV_UNBINNED_SIZE = (576, 640)  # (H, W) [px]
@@ -42,6 +45,10 @@ def _import_pyk4a() -> ModuleType:
 class AzureKinectConfig:
     """One Azure Kinect: which device, its role in the sync chain and its pose in the cell.
 
+    The one description of a Kinect's settings: the cell's camera backend
+    (`cell.backends.azure_kinect_camera.AzureKinectCameraConfig`) extends this class
+    rather than copying its fields.
+
     device_id: index among connected devices; sync: "standalone", "master" or
     "subordinate"; subordinate_delay_usec: depth delay of a subordinate [us];
     T_world_camera: (4, 4) extrinsic of the depth camera (OpenCV axes);
@@ -58,6 +65,8 @@ class AzureKinectConfig:
     color: bool = False
 
     def __post_init__(self) -> None:
+        if isinstance(self.device_id, bool) or not isinstance(self.device_id, int) or self.device_id < 0:
+            raise CameraError(f"camera {self.name!r}: device_id must be an index >= 0, got {self.device_id!r}")
         if self.sync not in ("standalone", "master", "subordinate"):
             raise CameraError(f"camera {self.name!r}: sync is {self.sync!r}. Allowed: ['standalone', 'master', 'subordinate']")
         if self.sync == "subordinate" and self.subordinate_delay_usec < MIN_SUBORDINATE_DELAY_USEC:
@@ -141,26 +150,32 @@ class AzureKinect:
             raise CameraError(f"camera {self.config.name!r} is not connected; its calibration is read on connect()")
         return self._intrinsics
 
-    def capture(self) -> Frame:
-        """The next depth frame [m] (0 = no reading), with the device timestamp [s]."""
+    def _next_capture(self):
         if not self.is_connected:
             raise CameraError(f"camera {self.config.name!r} is not connected")
         pyk4a = self._pyk4a
         try:
-            capture = self._device.get_capture(timeout=self.config.timeout_ms)
+            return self._device.get_capture(timeout=self.config.timeout_ms)
         except pyk4a.K4ATimeoutException:
             raise CameraError(f"camera {self.config.name!r}: no frame within {self.config.timeout_ms} ms") from None
         except pyk4a.K4AException as error:
             raise CameraError(f"camera {self.config.name!r}: capture failed: {error}") from None
-        depth = capture.depth
-        if depth is None:
-            raise CameraError(f"camera {self.config.name!r}: the capture holds no depth image")
-        depth = np.asarray(depth)
-        if depth.shape != NFOV_UNBINNED_SIZE:
+
+    def _checked_image(self, image, what: str) -> np.ndarray:
+        if image is None:
+            raise CameraError(f"camera {self.config.name!r}: the capture holds no {what} image")
+        image = np.asarray(image)
+        if image.shape != NFOV_UNBINNED_SIZE:
             raise CameraError(
-                f"camera {self.config.name!r}: depth image is {depth.shape[1]} x {depth.shape[0]} px, "
+                f"camera {self.config.name!r}: {what} image is {image.shape[1]} x {image.shape[0]} px, "
                 f"NFOV unbinned gives {NFOV_UNBINNED_SIZE[1]} x {NFOV_UNBINNED_SIZE[0]}"
             )
+        return image
+
+    def capture(self) -> Frame:
+        """The next depth frame [m] (0 = no reading), with the device timestamp [s]."""
+        capture = self._next_capture()
+        depth = self._checked_image(capture.depth, "depth")
         color = None
         if self.config.color and capture.transformed_color is not None:
             color = np.ascontiguousarray(np.asarray(capture.transformed_color)[..., 2::-1])  # BGRA -> RGB
@@ -172,6 +187,12 @@ class AzureKinect:
             timestamp=capture.depth_timestamp_usec * 1e-6,
             color=color,
         )
+
+    def capture_infrared(self) -> InfraredImage:
+        """The next active-infrared image (uint16 brightness as float32), in the depth camera's geometry."""
+        capture = self._next_capture()
+        ir = self._checked_image(capture.ir, "infrared")
+        return InfraredImage(ir.astype(np.float32), self.intrinsics, self.config.name, capture.depth_timestamp_usec * 1e-6)
 
 
 class AzureKinectPair:

@@ -14,7 +14,8 @@ class CloudFileError(PerceptionError):
 
 
 class CameraError(PerceptionError):
-    """A depth camera cannot be opened, configured or read (e.g. pyk4a or the device is missing)."""
+    """A depth camera cannot be opened, configured or read (pyk4a or the device missing, a bad
+    setting, no frame in time, an empty frame). The one camera error: `cell` raises it too."""
 
 
 class RegistrationError(PerceptionError):

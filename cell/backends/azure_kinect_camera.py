@@ -1,42 +1,34 @@
 """An Azure Kinect as a `Camera`: perception's pyk4a camera class behind the device interface.
 
 The depth intrinsics and distortion come from the device's factory calibration
-(`perception.azure_kinect.AzureKinect` reads them on connect); the extrinsic is the cell
-file's calibration of this camera. Two Kinects in wired sync: give one `sync =
-"master"` and the other `sync = "subordinate"`; the subordinate is connected first
-(`connect_order`), since the master's sync pulse starts both.
+(`perception.azure_kinect.AzureKinect` reads them on connect, through the k4a API that
+Orbbec Femto cameras with the K4A wrapper speak too); the extrinsic is the cell file's
+calibration of this camera. Two Kinects in wired sync: give one `sync = "master"` and
+the other `sync = "subordinate"`; the subordinate is connected first (`connect_order`),
+since the master's sync pulse starts both.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-from cell.errors import CameraError, DeviceConnectionError, HardwareConfigError
+from cell.errors import DeviceConnectionError, HardwareConfigError
 from cell.hardware.camera import Camera, CameraDeviceConfig
-from perception.frame import Frame
+from perception.azure_kinect import AzureKinect, AzureKinectConfig
+from perception.errors import CameraError, PerceptionError
+from perception.frame import CameraIntrinsics, Frame
+from perception.infrared_image import InfraredImage
 
 
 @dataclass(frozen=True)
-class AzureKinectCameraConfig(CameraDeviceConfig):
-    """device_id: index among the connected Kinects; sync: "standalone", "master" or
-    "subordinate"; subordinate_delay_usec [us] (>= 160); timeout_ms: longest wait for a
-    frame; color: also return the colour image registered to depth."""
+class AzureKinectCameraConfig(CameraDeviceConfig, AzureKinectConfig):
+    """perception's `AzureKinectConfig` (device_id, sync, subordinate_delay_usec,
+    timeout_ms, color: one definition, validated there) plus the fields every camera
+    backend has. Its `T_world_camera` is taken from the cell file's calibration."""
 
     kind: str = "azure_kinect"
-    device_id: int = 0
-    sync: str = "standalone"
-    subordinate_delay_usec: int = 160
-    timeout_ms: int = 1000
-    color: bool = False
-
-    def __post_init__(self) -> None:
-        if self.sync not in ("standalone", "master", "subordinate"):
-            raise HardwareConfigError(
-                f"azure_kinect camera {self.name!r}: sync {self.sync!r}. Allowed: ['standalone', 'master', 'subordinate']"
-            )
-        if not isinstance(self.device_id, int) or self.device_id < 0:
-            raise HardwareConfigError(f"azure_kinect camera {self.name!r}: device_id must be an index >= 0, got {self.device_id!r}")
 
 
 class AzureKinectCamera(Camera):
@@ -65,22 +57,9 @@ class AzureKinectCamera(Camera):
         return -1 if self.config.sync == "subordinate" else 0
 
     def _connect(self) -> None:
-        from perception.azure_kinect import AzureKinect, AzureKinectConfig
-        from perception.errors import PerceptionError
-
         c = self.config
         try:
-            kinect = AzureKinect(
-                AzureKinectConfig(
-                    name=c.name,
-                    T_world_camera=c.calibration.T_world_camera,
-                    device_id=c.device_id,
-                    sync=c.sync,  # type: ignore[arg-type]
-                    subordinate_delay_usec=c.subordinate_delay_usec,
-                    timeout_ms=c.timeout_ms,
-                    color=c.color,
-                )
-            )
+            kinect = AzureKinect(dataclasses.replace(c, T_world_camera=c.calibration.T_world_camera))
             kinect.connect()
         except PerceptionError as error:
             raise DeviceConnectionError(f"Azure Kinect {c.name!r} (device {c.device_id}): {error}") from None
@@ -91,10 +70,26 @@ class AzureKinectCamera(Camera):
         if kinect is not None and kinect.is_connected:
             kinect.disconnect()
 
-    def _capture(self) -> Frame:
-        from perception.errors import PerceptionError
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        """The device's factory intrinsics and distortion of the depth camera (read on connect)."""
+        self.require_connected()
+        return self._kinect.intrinsics
 
-        try:
-            return self._kinect.capture()
-        except PerceptionError as error:
-            raise CameraError(str(error)) from None
+    def _capture(self) -> Frame:
+        return _as_camera_error(self._kinect.capture)
+
+    def capture_infrared(self) -> InfraredImage:
+        """The active-infrared image, in the depth camera's geometry (for `cell calibrate`)."""
+        self.require_connected()
+        return _as_camera_error(self._kinect.capture_infrared)
+
+
+def _as_camera_error(read: Any) -> Any:
+    """`read()`, with any perception fault of the read reported as the camera's."""
+    try:
+        return read()
+    except CameraError:
+        raise
+    except PerceptionError as error:
+        raise CameraError(str(error)) from None

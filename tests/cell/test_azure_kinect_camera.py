@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from cell.backends.azure_kinect_camera import AzureKinectCamera
-from cell.errors import HardwareConfigError
+from cell.errors import CameraError
+from perception.errors import CameraError as PerceptionCameraError
 from cell.hardware.factory import camera_config_from_table, make_camera
 from robots.cell_config import load_cell_config
 from tests.perception.test_azure_kinect import _fake_pyk4a
@@ -42,5 +43,6 @@ def test_missing_sdk_and_bad_config(monkeypatch):
 
     with pytest.raises(DeviceConnectionError, match="pyk4a"):
         camera.connect()
-    with pytest.raises(HardwareConfigError, match="sync"):
+    with pytest.raises(CameraError, match="sync"):  # perception's one Kinect config validates
         _camera("kinect_left", sync="slave")
+    assert CameraError is PerceptionCameraError  # one camera error for the device layer and perception

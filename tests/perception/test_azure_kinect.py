@@ -62,6 +62,7 @@ def _fake_pyk4a(log: list, depth_shape=(576, 640), timeout=False) -> types.Modul
             self.depth, self.depth_timestamp_usec = depth, 2_500_000
             self.transformed_color = np.zeros((*depth_shape, 4), dtype=np.uint8)
             self.transformed_color[..., 0] = 255  # blue in BGRA
+            self.ir = np.full(depth_shape, 300 + device_id, dtype=np.uint16)
 
     class PyK4A:
         def __init__(self, config=None, device_id=0, thread_safe=True):
@@ -130,6 +131,14 @@ def test_pair_syncs_master_and_subordinate(fake_pyk4a) -> None:
     starts = [entry[1] for entry in log if entry[0] == "start"]
     stops = [entry[1] for entry in log if entry[0] == "stop"]
     assert starts == [1, 0] and stops == [0, 1]  # subordinate first, master last; reverse on stop
+
+
+def test_infrared_shares_the_depth_calibration(fake_pyk4a) -> None:
+    with AzureKinect(AzureKinectConfig("k", device_id=2)) as camera:
+        ir = camera.capture_infrared()
+    assert ir.image.shape == (576, 640) and ir.image[0, 0] == 302.0 and ir.camera_name == "k"
+    assert ir.intrinsics == camera.intrinsics and ir.timestamp == pytest.approx(2.5)
+    assert ir.as_uint8().max() == 255
 
 
 def test_colour_is_reordered_to_rgb(fake_pyk4a) -> None:
