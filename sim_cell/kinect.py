@@ -88,7 +88,7 @@ class SimulatedKinect:
         if self.noise:
             normals = result["primitive_normals"].numpy().reshape(-1, 3)
             cos_incidence = np.abs(np.einsum("ij,ij->i", normals, self._directions_world)).reshape(h, w) / self._ray_norm
-            depth = self.noise_model.apply(depth, self._ray_norm, cos_incidence, hit, (near, far), rng)
+            depth = self.noise_model.apply(depth, self._ray_norm, cos_incidence, hit, (near, far), rng, self.camera.name)
         else:
             depth = np.where(hit & (depth >= near) & (depth <= far), depth, 0.0)
         return Frame(depth.astype(np.float32), self.intrinsics, self.camera.T_world_camera.copy(), self.camera.name, timestamp)
@@ -101,29 +101,32 @@ def render_object_views(
     rng: np.random.Generator,
     noise: bool = True,
     floor: bool = True,
+    noise_model: KinectNoiseModel | None = None,
 ) -> list[Frame]:
     """Depth frames of `obj` at `T_world_object` on the table, from each of the cell's cameras (config order).
 
     cell_config: the cell (table and cameras); None for the shipped default. With `floor`
     the floor (z = -table height) is in the scene too. The arms are not rendered.
+    noise_model: the error model with `noise` (None: `KinectNoiseModel()`, whose device
+    errors are off; `sim_cell.kinect_noise.KINECT_ERRORS` has settings with them on).
     """
     if cell_config is None:
         cell_config = load_cell_config()
     scene = build_scene([obj.mesh_in_world(T_world_object), *table_mesh(cell_config, floor)])
-    return [kinect_for(camera, noise).capture_scene(scene, rng) for camera in cell_config.cameras]
+    return [kinect_for(camera, noise, noise_model).capture_scene(scene, rng) for camera in cell_config.cameras]
 
 
 _KINECTS: dict[tuple, SimulatedKinect] = {}
 
 
-def kinect_for(camera: CameraConfig, noise: bool = True) -> SimulatedKinect:
+def kinect_for(camera: CameraConfig, noise: bool = True, noise_model: KinectNoiseModel | None = None) -> SimulatedKinect:
     """A cached `SimulatedKinect` for `camera` (its rays are built once per camera model and pose)."""
     key = (camera.name, camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy,
-           camera.T_world_camera.tobytes(), camera.depth_range, noise)
+           camera.T_world_camera.tobytes(), camera.depth_range, noise, noise_model)
     if key not in _KINECTS:
         if len(_KINECTS) >= 8:
             _KINECTS.pop(next(iter(_KINECTS)))
-        _KINECTS[key] = SimulatedKinect(camera, noise)
+        _KINECTS[key] = SimulatedKinect(camera, noise, noise_model)
     return _KINECTS[key]
 
 

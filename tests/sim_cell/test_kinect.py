@@ -12,8 +12,8 @@ import trimesh
 from perception.frame import Frame
 from robots.cell_config import load_cell_config
 from sim_cell.errors import SceneError
-from sim_cell.kinect import SimulatedKinect, build_scene, frame_points, render_object_views, table_mesh
-from sim_cell.kinect_noise import KinectNoiseModel
+from sim_cell.kinect import SimulatedKinect, build_scene, camera_intrinsics, frame_points, render_object_views, table_mesh
+from sim_cell.kinect_noise import KINECT_ERRORS, KinectNoiseModel
 from sim_cell.objects import make_object
 from sim_cell.placement import random_table_pose
 
@@ -156,3 +156,83 @@ def test_same_seed_gives_the_same_images() -> None:
 def test_empty_scene_mesh_raises() -> None:
     with pytest.raises(SceneError):
         SimulatedKinect(CAMERA).capture([trimesh.Trimesh()], np.random.default_rng(0))
+
+
+# --- the Kinect's device errors (options, off by default) ---------------------------------
+
+
+def test_device_errors_are_off_by_default() -> None:
+    model = KinectNoiseModel()
+    assert model.camera_bias("kinect_left") == (0.0, 0.0)
+    assert model.flying_pixel_fraction == 0.0 and model.multipath_max == 0.0
+
+
+def test_per_camera_bias_is_fixed_per_device_and_measured_on_a_wall() -> None:
+    model = dataclasses.replace(
+        KinectNoiseModel(), offset_max=0.0, field_max=0.0, scale_max=0.0, camera_scale_std=0.002, camera_offset_std=0.003
+    )
+    left, right = model.camera_bias("kinect_left"), model.camera_bias("kinect_right")
+    assert left == model.camera_bias("kinect_left") and left != right  # fixed per camera, differs between them
+    assert dataclasses.replace(model, camera_seed=3).camera_bias("kinect_left") != left
+    kinect = SimulatedKinect(CAMERA, noise=True, noise_model=model)
+    ideal = SimulatedKinect(CAMERA, noise=False)
+    rng = np.random.default_rng(0)
+    for depth in (1.0, 2.0):
+        scene = build_scene([_wall(depth)])
+        centre = (slice(268, 308), slice(300, 340))
+        error = float(np.mean(kinect.capture_scene(scene, rng).depth[centre] - ideal.capture_scene(scene, rng).depth[centre]))
+        scale, offset = left
+        assert error == pytest.approx(offset + scale * depth, abs=4e-4)
+
+
+def test_flying_pixels_read_between_foreground_and_background(scene_views: tuple) -> None:
+    obj, T, ideal, _ = scene_views
+    model = dataclasses.replace(KinectNoiseModel(), flying_pixel_fraction=1.0, random_std_near=1e-4, random_std_far=1e-4,
+                                offset_max=0.0, field_max=0.0, scale_max=0.0)
+    meshes = [obj.mesh_in_world(T), *table_mesh(CONFIG, floor=False)]
+    frame = SimulatedKinect(CAMERA, noise=True, noise_model=model).capture(meshes, np.random.default_rng(0))
+    clean = ideal[0].depth
+    edges = KinectNoiseModel().edge_mask(clean, clean > 0)
+    both = edges & (frame.depth > 0)
+    assert both.sum() > 0.5 * (edges & (minimum_filter_3(clean) > 0)).sum()  # most mixed pixels now read
+    low, high = minimum_filter_3(clean)[both], maximum_filter_3(clean)[both]
+    assert np.all(frame.depth[both] >= low - 0.003) and np.all(frame.depth[both] <= high + 0.003)
+
+
+def minimum_filter_3(depth: np.ndarray) -> np.ndarray:
+    from scipy.ndimage import minimum_filter
+
+    return minimum_filter(np.where(depth > 0, depth, np.inf), size=3, mode="nearest")
+
+
+def maximum_filter_3(depth: np.ndarray) -> np.ndarray:
+    from scipy.ndimage import maximum_filter
+
+    return maximum_filter(depth, size=3, mode="nearest")
+
+
+def test_multipath_lengthens_concave_corners_only() -> None:
+    """A floor and a wall meeting at 90 deg, seen from 45 deg: the crease reads long, the planes do not."""
+    model = dataclasses.replace(KinectNoiseModel(), multipath_max=0.006)
+    T_world_camera = CAMERA.T_world_camera
+    floor = trimesh.creation.box([2.0, 2.0, 0.02], transform=trimesh.transformations.translation_matrix([0, 0, -0.01]))
+    wall = trimesh.creation.box([2.0, 0.02, 1.0], transform=trimesh.transformations.translation_matrix([0, -0.01, 0.5]))
+    scene = build_scene([floor, wall])
+    kinect = SimulatedKinect(dataclasses.replace(CAMERA, T_world_camera=T_world_camera), noise=False)
+    depth = kinect.capture_scene(scene, np.random.default_rng(0)).depth
+    hit = depth > 0
+    bias = model.multipath_bias(depth, hit, model.edge_mask(depth, hit))
+    assert 0.003 < bias.max() <= 0.006
+    assert np.all(bias >= 0)
+    points = frame_points(Frame(depth, camera_intrinsics(CAMERA), T_world_camera, "k"))
+    crease = (np.abs(points[:, 1]) < 0.02) & (np.abs(points[:, 2]) < 0.02)
+    flat = (np.abs(points[:, 1]) > 0.25) | (points[:, 2] > 0.25)
+    values = bias[hit]
+    assert np.median(values[crease]) > 0.002 and np.percentile(values[flat], 99) < 5e-4
+
+
+def test_named_error_settings_have_the_device_errors_on() -> None:
+    for name in ("kinect", "kinect_b"):
+        model = KINECT_ERRORS[name]
+        assert model.camera_scale_std > 0 and model.flying_pixel_fraction > 0 and model.multipath_max > 0
+    assert KINECT_ERRORS["default"] == KinectNoiseModel()
