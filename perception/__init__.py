@@ -5,6 +5,7 @@ Heavy modules (Open3D) load only with `perception.registration`.
 """
 
 from perception.errors import (
+    CalibrationError,
     CameraError,
     CaptureError,
     CloudFileError,
@@ -19,6 +20,7 @@ from perception.errors import (
 from perception.frame import CameraIntrinsics, Frame
 
 __all__ = [
+    "CalibrationError",
     "CameraError",
     "CameraIntrinsics",
     "CaptureError",

@@ -40,3 +40,7 @@ class ObjectOutsideWorkspaceError(RegistrationError):
 
 class IcpConvergenceError(RegistrationError):
     """ICP between the two cameras did not converge: calibration too far off, or too little overlap."""
+
+
+class CalibrationError(PerceptionError):
+    """Calibration input is unusable (too few views, a bad board) or its result is too poor to write."""
