@@ -22,11 +22,12 @@ GRIPPERS = ("robotiq_2f140",)
 ARM_NAMES = ("left", "right")
 DEFAULT_CELL_FILE = "default_cell.toml"
 
-_TOP_KEYS = {"table", "workspace", "arms", "cameras", "hardware"}
+_TOP_KEYS = {"table", "workspace", "arms", "cameras", "hardware", "calibration"}
 _TABLE_KEYS = {"size", "height", "thickness"}
 _WORKSPACE_KEYS = {"min", "max"}
 _ARM_KEYS = {"name", "base_xyz", "base_rpy", "home", "gripper"}
 _CAMERA_KEYS = {"name", "position", "look_at", "width", "height", "fx", "fy", "cx", "cy", "depth_range"}
+_CALIBRATED_CAMERA_KEYS = {"T_world_camera", "depth_correction"}  # written by `cell calibrate`
 
 # Layout limits (`check_layout`): loose enough for any sensible cell, tight enough to
 # catch a typo'd or swapped coordinate before anything is planned or moved.
@@ -113,6 +114,7 @@ class CameraConfig:
     cy: float
     T_world_camera: np.ndarray  # (4, 4), OpenCV axes (z forward, y down)
     depth_range: tuple[float, float]  # [m]
+    depth_correction: tuple[float, float] = (1.0, 0.0)  # (scale, offset [m]): measured = scale * true + offset
 
     @property
     def K(self) -> np.ndarray:
@@ -130,6 +132,7 @@ class CellConfig:
     cameras: tuple[CameraConfig, ...]
     source: str
     hardware: dict[str, Any] = field(default_factory=dict)  # raw; read by cell/ only
+    calibration: dict[str, Any] = field(default_factory=dict)  # raw: what `cell calibrate` measured (residuals)
 
     def arm(self, name: str) -> ArmConfig:
         for arm in self.arms:
@@ -222,13 +225,48 @@ def _parse_arm(i: int, raw: Any) -> ArmConfig:
     return ArmConfig(name=name, T_world_base=T, home=home, gripper=gripper)
 
 
-def _parse_camera(i: int, raw: Any) -> CameraConfig:
-    where = f"cameras[{i}]"
-    _check_keys(where, raw, _CAMERA_KEYS, _CAMERA_KEYS - {"depth_range"})
+def _calibrated_camera_pose(where: str, raw: dict[str, Any]) -> np.ndarray:
+    """A calibrated camera's T_world_camera (4, 4), a rigid transform, from `cell calibrate`."""
+    try:
+        T = np.asarray(raw["T_world_camera"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise CellConfigError(f"{where}.T_world_camera must be a 4 x 4 list of numbers") from None
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)) or not np.allclose(T[3], [0, 0, 0, 1]):
+        raise CellConfigError(f"{where}.T_world_camera must be a finite 4 x 4 rigid transform, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise CellConfigError(f"{where}.T_world_camera: its rotation part is not a rotation matrix")
+    return T
+
+
+def _depth_correction(where: str, raw: dict[str, Any]) -> tuple[float, float]:
+    """(scale, offset [m]) of `depth_correction = {scale = ..., offset = ...}`; the identity when absent."""
+    value = raw.get("depth_correction", {"scale": 1.0, "offset": 0.0})
+    _check_keys(f"{where}.depth_correction", value, {"scale", "offset"}, {"scale", "offset"})
+    scale, offset = _number(f"{where}.depth_correction.scale", value["scale"]), _number(f"{where}.depth_correction.offset", value["offset"])
+    if not 0.9 < scale < 1.1 or abs(offset) > 0.1:
+        raise CellConfigError(f"{where}.depth_correction must have scale in (0.9, 1.1) and |offset| <= 0.1 m, got {value!r}")
+    return scale, offset
+
+
+def _camera_pose(where: str, raw: dict[str, Any]) -> np.ndarray:
+    """T_world_camera from a calibrated `T_world_camera`, or from `position` and `look_at`."""
+    if "T_world_camera" in raw:
+        return _calibrated_camera_pose(where, raw)
+    for key in ("position", "look_at"):
+        if key not in raw:
+            raise CellConfigError(f"{where} needs `position` and `look_at` (or a calibrated `T_world_camera`)")
     position = _vector(f"{where}.position", raw["position"], 3)
     look_at = _vector(f"{where}.look_at", raw["look_at"], 3)
     if np.linalg.norm(look_at - position) < 1e-6:
         raise CellConfigError(f"{where}.look_at must differ from {where}.position")
+    return look_at_pose(position, look_at)
+
+
+def _parse_camera(i: int, raw: Any) -> CameraConfig:
+    where = f"cameras[{i}]"
+    _check_keys(where, raw, _CAMERA_KEYS | _CALIBRATED_CAMERA_KEYS, _CAMERA_KEYS - {"depth_range", "position", "look_at"})
+    T_world_camera = _camera_pose(where, raw)
     width, height = raw["width"], raw["height"]
     for key, value in (("width", width), ("height", height)):
         if not isinstance(value, int) or value <= 0:
@@ -244,8 +282,9 @@ def _parse_camera(i: int, raw: Any) -> CameraConfig:
         fy=_positive(f"{where}.fy", raw["fy"]),
         cx=_number(f"{where}.cx", raw["cx"]),
         cy=_number(f"{where}.cy", raw["cy"]),
-        T_world_camera=look_at_pose(position, look_at),
+        T_world_camera=T_world_camera,
         depth_range=(float(depth_range[0]), float(depth_range[1])),
+        depth_correction=_depth_correction(where, raw),
     )
 
 
@@ -269,6 +308,9 @@ def parse_cell_config(raw: dict[str, Any], source: str = "<dict>") -> CellConfig
     hardware = raw.get("hardware", {})
     if not isinstance(hardware, dict):
         raise CellConfigError("[hardware] must be a table")
+    calibration = raw.get("calibration", {})
+    if not isinstance(calibration, dict):
+        raise CellConfigError("[calibration] must be a table")
     config = CellConfig(
         table=_parse_table(raw["table"]),
         workspace=_parse_workspace(raw["workspace"]),
@@ -276,6 +318,7 @@ def parse_cell_config(raw: dict[str, Any], source: str = "<dict>") -> CellConfig
         cameras=cameras,
         source=source,
         hardware=hardware,
+        calibration=calibration,
     )
     check_layout(config)
     return config

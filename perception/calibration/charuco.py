@@ -16,6 +16,11 @@ import numpy as np
 from perception.errors import CalibrationError
 from perception.frame import CameraIntrinsics
 
+# OpenCV 4.13's ChArUco detector returns corners half a pixel right of and below where they
+# are in the centre-of-pixel convention the intrinsics use (measured on the board's own
+# printed image: a square boundary between pixels 169 and 170, at 169.5, is found at 169.99).
+DETECTOR_OFFSET_PX = 0.5
+
 DICTIONARIES = {"4x4_50": cv2.aruco.DICT_4X4_50, "5x5_100": cv2.aruco.DICT_5X5_100, "6x6_250": cv2.aruco.DICT_6X6_250}
 
 
@@ -24,14 +29,15 @@ class CharucoBoardSpec:
     """A ChArUco board: `squares_x` x `squares_y` squares of `square_length` [m], markers of
     `marker_length` [m] from `dictionary` (a key of `DICTIONARIES`).
 
-    The default (5 x 7 squares of 60 mm, 0.30 x 0.42 m) is read by an Azure Kinect's
-    640 x 576 infrared image at up to about 1.8 m and 50 deg of tilt.
+    The default (5 x 6 squares of 70 mm, 0.35 x 0.42 m) is read in full by an Azure
+    Kinect's 640 x 576 infrared image up to about 1.3 m away and 30 deg of tilt, and in
+    part up to 1.6 m (measured on the simulated infrared image, `sim_cell.board_scene`).
     """
 
     squares_x: int = 5
-    squares_y: int = 7
-    square_length: float = 0.06
-    marker_length: float = 0.045
+    squares_y: int = 6
+    square_length: float = 0.07
+    marker_length: float = 0.052
     dictionary: str = "4x4_50"
 
     def __post_init__(self) -> None:
@@ -99,7 +105,8 @@ def detect_board(
     corners, ids, _, _ = detector.detectBoard(image)
     if ids is None or len(ids) < min_corners:
         return None
-    return BoardDetection(camera_name, np.asarray(ids, dtype=np.int64).ravel(), np.asarray(corners, dtype=np.float64).reshape(-1, 2))
+    pixels = np.asarray(corners, dtype=np.float64).reshape(-1, 2) - DETECTOR_OFFSET_PX
+    return BoardDetection(camera_name, np.asarray(ids, dtype=np.int64).ravel(), pixels)
 
 
 def _distortion(intrinsics: CameraIntrinsics) -> np.ndarray:
