@@ -14,6 +14,7 @@ import sys
 
 COMMANDS: tuple[str, ...] = (
     "info",
+    "calibrate",
     "dataset",
     "train",
     "grasp",
