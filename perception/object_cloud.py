@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from perception.calibration_check import CalibrationCheck
 from perception.table_edges import TableEdgeFit
 from perception.table_plane import TablePlane
 
@@ -35,6 +36,10 @@ class ObjectCloud:
     T_correction (slide, yaw); for the reference camera how far its own calibration is
     off the table in-plane (not applied: it is the reference). Its status says what the
     edges pinned: "fitted", "partial", "not_visible", "poor_fit", or "no_table_given".
+    calibration_check: what the capture says about the calibration
+    (`perception.calibration_check`): T_correction holds only the components of the
+    estimated correction larger than their uncertainty; `calibration_drift` is set when a
+    camera or the pair is off by more than the limits.
     timings: [s] per stage.
     """
 
@@ -54,10 +59,16 @@ class ObjectCloud:
     registration_mode: str = "icp"
     free_space_violations: float = 0.0
     table_edges: tuple[TableEdgeFit, ...] = ()
+    calibration_check: CalibrationCheck | None = None
     timings: dict[str, float] = field(default_factory=dict, compare=False)
 
     def __len__(self) -> int:
         return len(self.points)
+
+    @property
+    def calibration_drift(self) -> bool:
+        """Whether this capture found the calibration off beyond the limits (run `cell calibrate`)."""
+        return self.calibration_check is not None and self.calibration_check.drift
 
     @property
     def plane_residual(self) -> float:
@@ -106,5 +117,7 @@ class ObjectCloud:
                 for name, plane in zip(self.camera_names, self.table_planes)
             },
             "table_edges": {name: fit.summary() for name, fit in zip(self.camera_names, self.table_edges)},
+            "calibration_drift": self.calibration_drift,
+            "calibration_check": None if self.calibration_check is None else self.calibration_check.summary(),
             "timings_ms": {k: v * 1000.0 for k, v in self.timings.items()},
         }

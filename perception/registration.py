@@ -38,6 +38,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from perception.backproject import workspace_points
+from perception.calibration_check import CalibrationCheckOptions, check_calibration, significant_part
 from perception.consistency import free_space_violations
 from perception.errors import IcpConvergenceError, NoObjectError, RegistrationError
 from perception.frame import Frame
@@ -58,6 +59,8 @@ from perception.sampling import farthest_point_sample, oriented_normals
 from perception.segmentation import check_inside_workspace, select_object_cluster
 from perception.table_edges import TableEdgeFit, TableEdgeOptions, TableRectangle, fit_table_edges, no_table_fit
 from perception.table_plane import TablePlane, fit_table_plane
+
+TABLE_TOP = TablePlane(np.array([0.0, 0.0, 1.0]), 0.0, 0.0, 0, 0.0, 0.0)  # the cell's table: z = 0
 
 
 @dataclass(frozen=True)
@@ -90,6 +93,7 @@ class RegistrationOptions:
     max_icp_rmse: float = 0.006
     max_correction_translation: float = 0.10
     max_correction_rotation_deg: float = 10.0
+    check: CalibrationCheckOptions = CalibrationCheckOptions()  # what counts as drift, what is applied
 
 
 class CameraCloud(NamedTuple):
@@ -267,9 +271,11 @@ def register_object(
 
     t1 = time.perf_counter()
     pivot = reference.object_points.mean(axis=0)
-    T_init = table_alignment(second.plane, reference.plane, pivot) if options.table_alignment else np.eye(4)
-    edge_fits = _table_edge_fits(clouds, (np.eye(4), T_init), table, pivot, options.table_edges)
-    T_init = edge_fits[1].T_correction @ T_init  # the identity where the edges pin nothing
+    # each camera against the table: its plane (tilt, height), then its edges (slide, yaw)
+    T_planes = [table_alignment(c.plane, TABLE_TOP, pivot) if options.table_alignment else np.eye(4) for c in clouds]
+    edge_fits = _table_edge_fits(clouds, T_planes, table, pivot, options.table_edges)
+    T_table = [fit.T_correction @ T for fit, T in zip(edge_fits, T_planes)]
+    T_init = np.linalg.inv(T_table[0]) @ T_table[1]  # the second camera into the reference's view of the table
     target = ProjectiveTarget(
         reference.object_points, reference.object_normals, reference.object_pixels, reference.frame, options.pixel_stride
     )
@@ -321,9 +327,19 @@ def register_object(
             f"cameras {reference.camera_name!r} and {second.camera_name!r} disagree: {violations:.0%} of one camera's "
             f"object points lie where the other sees through to a farther surface, far from anything it saw (allowed: "
             f"{options.max_free_space_violations:.0%}){overlap}. ICP did not converge to a consistent alignment; "
-            "the calibrations are off by more than it can correct (e.g. several cm sideways): recalibrate."
+            "the calibrations are off by more than it can correct (e.g. several cm sideways): run `cell calibrate`."
         )
     mode = "icp" if shared_enough else "table_only"
+    T_estimate = T_correction
+    # ICP steps only along motions pinned to `degenerate_std`, the rest come from the table
+    # edges (pinned to `max_std`): the fit's own uncertainty is at most the larger of them.
+    fit_std = max(options.icp_prior.degenerate_std or 0.0, options.table_edges.max_std)
+    T_correction = significant_part(T_estimate, pivot, fit_std, options.icp_prior.length, options.check)
+    second_points = _transform(second.object_points, T_correction)
+    unchecked = tuple(axis for axis, pinned in zip(("x", "y", "yaw"), edge_fits[1].pinned) if not pinned and not shared_enough)
+    calibration = check_calibration(
+        (reference.camera_name, second.camera_name), (T_table[0], T_table[1]), T_estimate, T_correction, pivot, unchecked, options.check
+    )
     timings["icp"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
@@ -347,6 +363,7 @@ def register_object(
         plane_residuals=tuple(c.plane.residual for c in clouds),
         table_planes=tuple(c.plane for c in clouds),
         table_edges=edge_fits,
+        calibration_check=calibration,
         points_per_camera=tuple(len(c.object_points) for c in clouds),
         camera_names=tuple(c.camera_name for c in clouds),
         centre=(lo + hi) / 2.0,

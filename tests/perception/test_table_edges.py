@@ -99,7 +99,8 @@ def test_hidden_far_edge_pins_x_and_yaw_only(cell, box_centre) -> None:
     T = cloud.T_correction @ T_error
     shift = T[:3, :3] @ box_centre + T[:3, 3] - box_centre
     assert abs(shift[0]) < 0.004 and abs(np.rad2deg(np.arctan2(T[1, 0], T[0, 0]))) < 0.3
-    assert abs(shift[1]) > 0.01  # y keeps the calibration's error: nothing saw it
+    assert abs(shift[1]) > 0.005  # y keeps most of the calibration's error: only ICP's weak view of it
+    assert cloud.calibration_drift  # but the capture says the calibration is off
 
 
 def test_edge_fit_refuses_a_rectangle_the_edges_contradict(cell, box_frames) -> None:
