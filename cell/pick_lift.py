@@ -104,6 +104,7 @@ class PickLiftOptions:
     settle_time: float = 1.0  # [s] over which that blend happens
     set_down_release_height: float = 0.05  # [m] a grip lost this close above the set-down pose is the table taking the object
     min_points_between_fingers: int = 3  # pairs with fewer cloud points in a closing region are dropped (0: keep all)
+    accept_drift: bool = False  # go on from a capture that reports calibration_drift (default: stop there)
 
     def __post_init__(self) -> None:
         if not isinstance(self.attempts, int) or self.attempts < 1:
@@ -113,6 +114,13 @@ class PickLiftOptions:
             raise RoutineError(f"grip_force {self.grip_force} N is outside the 2F-140's range [{lo}, {hi}] N")
         if not 0.0 < self.min_lift_fraction <= 1.0:
             raise RoutineError(f"min_lift_fraction must be in (0, 1], got {self.min_lift_fraction}")
+
+
+def drift_reason(check: Any) -> str:
+    """The text of a `perception.calibration_check.CalibrationCheck` that found drift."""
+    from perception.calibration_check import ADVICE
+
+    return f"calibration_drift: {'; '.join(check.reasons)}; {ADVICE} (or pass --accept-drift to go on)"
 
 
 def default_planner() -> Planner:
@@ -322,6 +330,11 @@ class PickLiftRoutine:
             )
         except PerceptionError as error:
             raise _Abort("perceive", "perception_failed", str(error)) from None
+        check = getattr(cloud, "calibration_check", None)
+        if check is not None and check.drift:
+            if not self.options.accept_drift:
+                raise _Abort("perceive", "calibration_drift", drift_reason(check))
+            self._event(f"calibration drift accepted: {'; '.join(check.reasons)}")
         self._state["detail"] = f"{len(cloud.points)} points"
         return cloud
 

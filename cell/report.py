@@ -35,6 +35,7 @@ FAULTS: tuple[str, ...] = (
     "home_blocked",  # no collision-free move home was found: nothing moved
     "camera_empty",  # a camera returned no depth
     "perception_failed",  # no object could be registered from the clouds
+    "calibration_drift",  # the capture says the cameras' calibration is off: run `cell calibrate`
     "no_grasps",  # the grasp source proposed nothing
     "no_feasible_plan",  # no proposed pair could be planned
     "plan_invalid",  # the chosen plan failed validation

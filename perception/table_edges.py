@@ -9,7 +9,9 @@ and both side edges, which pin x, y and yaw of that camera's extrinsic.
 Boundary model. A time-of-flight camera invalidates mixed pixels at a depth jump (the
 Azure Kinect does; `sim_cell`'s noise model drops every pixel with a jump in its 3 x 3
 neighbourhood), so the last valid table pixel lies `invalid_radius` pixels plus a fraction
-of a pixel inside the true edge. For a pixel grid against a straight edge whose image
+of a pixel inside the true edge. How many the sensor drops is measured in the image (the
+gap between the table's last pixel and the floor's first, `measured_invalid_radius`), so a
+sensor that drops none, or keeps flying pixels, is fitted as right. For a pixel grid against a straight edge whose image
 normal is (n_u, n_v) that distance is uniform on (D0, D0 + max|n|], D0 = r (|n_u| + |n_v|),
 so each boundary pixel is expected D0 + max|n| / 2 pixels inside; the fit converts that to
 metres on the table through the camera's projection at the pixel. A boundary point is its
@@ -53,7 +55,9 @@ class TableEdgeOptions:
     """Tuning of `fit_table_edges`; lengths in [m], angles in [rad]."""
 
     table_threshold: float = 0.025  # a pixel within this of the table plane is table
-    invalid_radius: int = 1  # pixels the sensor invalidates around a depth jump (Kinect / sim_cell: 1)
+    invalid_radius: float | None = None  # pixels the sensor invalidates around a depth jump; None: measured
+    max_band: int = 8  # a gap of invalid pixels between table and floor longer than this is not measured
+    fallback_radius: float = 1.0  # when no table-to-floor gap is seen (Kinect, sim_cell: 1)
     bands: tuple[float, ...] = (0.10, 0.05, 0.03, 0.015, 0.01, 0.01)  # per iteration: max distance to an edge
     outward_steps: int = 4  # pixels beyond a boundary pixel that must not be table (holes) nor in front (occluders)
     min_points: int = 25  # boundary points in all, fewer: not visible
@@ -151,7 +155,41 @@ def _boundary_pixels(frame: Frame, plane: TablePlane, threshold: float) -> tuple
     return pixels, rays[pixels] * scale[:, None], table, front
 
 
-def _pixel_offsets(points_believed: np.ndarray, frame: Frame, invalid_radius: int) -> tuple[np.ndarray, np.ndarray]:
+def measured_invalid_radius(pixels: np.ndarray, depth: np.ndarray, table: np.ndarray, options: "TableEdgeOptions") -> float:
+    """How many pixels this sensor drops on the table's side of its edge, measured.
+
+    Beyond a boundary pixel (`pixels`, flat indices) the image shows first the invalid
+    pixels the sensor dropped around the depth jump, then the floor (or whatever lies
+    behind). Sensors drop mixed pixels on both sides alike, so the table's share is half
+    the gap: 1 for the Kinect's 3 x 3 rule, 0 for a sensor that drops none (or keeps
+    flying pixels). The median over the boundary, in the 4 image directions; where no
+    valid surface is seen within `max_band` pixels beyond, nothing is measured and
+    `fallback_radius` is used.
+    """
+    h, w = depth.shape
+    rows, cols = pixels // w, pixels % w
+    gaps = []
+    for dr, dc in _STEPS:
+        gap = np.full(len(pixels), -1)
+        open_ = np.ones(len(pixels), dtype=bool)
+        for k in range(1, options.max_band + 2):
+            r, c = rows + k * dr, cols + k * dc
+            inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+            r, c = np.where(inside, r, 0), np.where(inside, c, 0)
+            valid = inside & (depth[r, c] > 0)
+            hit = open_ & valid & ~table[r, c]
+            gap[hit] = k - 1
+            open_ &= inside & ~valid
+        gaps.append(gap)
+    gaps = np.stack(gaps, axis=1)
+    measured = np.where(gaps >= 0, gaps, np.iinfo(np.int64).max).min(axis=1)
+    measured = measured[measured < np.iinfo(np.int64).max]
+    if len(measured) < options.min_points:
+        return options.fallback_radius
+    return float(np.median(measured)) / 2.0
+
+
+def _pixel_offsets(points_believed: np.ndarray, frame: Frame, invalid_radius: float) -> tuple[np.ndarray, np.ndarray]:
     """Expected inset [m] of a boundary pixel from an edge, and the edge's outward image step.
 
     points_believed: (B, 3) boundary points in the camera's calibrated cell frame. For
@@ -391,7 +429,10 @@ def fit_table_edges(
     half = rectangle.half_sizes()
     near = _near_edge_lines(q, half, options.bands[0])
     pixels, believed, q = pixels[near], believed[near], q[near]
-    insets, steps = _pixel_offsets(believed, frame, options.invalid_radius)
+    radius = options.invalid_radius
+    if radius is None:
+        radius = measured_invalid_radius(pixels, frame.depth, table, options)
+    insets, steps = _pixel_offsets(believed, frame, radius)
     clear = _clear_beyond_each_edge(pixels, steps, table, front, options.outward_steps)
     pivot_xy = pivot[:2]
     refined = _refine_correction(q, pivot_xy, half, insets, clear, options)

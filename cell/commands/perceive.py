@@ -62,6 +62,18 @@ def _print_text(summary: dict, out: str | None) -> None:
             f"table edges ({name})  {edges['status']}: in-plane offset x {x:.1f} mm, y {y:.1f} mm, "
             f"yaw {edges['yaw_deg']:.2f} deg, rmse {edges['rmse_mm']:.2f} mm"
         )
+    check = summary.get("calibration_check")
+    if check:
+        applied, relative = check["applied"], check["relative"]
+        print(f"calibration      {'calibration_drift' if check['calibration_drift'] else 'ok'}: cameras disagree by "
+              f"{relative['mm']:.1f} mm / {relative['deg']:.2f} deg, applied {applied['mm']:.1f} mm / {applied['deg']:.2f} deg"
+              + "".join(f"; table: {name} {o['mm']:.1f} mm / {o['deg']:.2f} deg" for name, o in check["table_offsets"].items()))
+        for reason in check["reasons"]:
+            print(f"                 {reason}")
+        if check["calibration_drift"]:
+            print(f"                 {check['advice']}")
+        if check["unchecked"]:
+            print(f"                 not checked (nothing pinned them): {', '.join(check['unchecked'])}")
     print(f"time             {summary['timings_ms']['total']:.0f} ms")
     if out:
         print(f"wrote            {out}")

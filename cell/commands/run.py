@@ -56,6 +56,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--allow-recorded-camera", action="store_true",
                         help="with --execute: accept a recorded camera with real arms (they move to where the object "
                              "was when it was recorded)")
+    parser.add_argument("--accept-drift", action="store_true",
+                        help="go on from a capture whose calibration check reports calibration_drift (default: stop, move nothing)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
@@ -99,6 +101,40 @@ def operator_confirmation(args: argparse.Namespace, cell, bar):
     return confirm
 
 
+def drift_before_motion(hardware, cell) -> object | None:
+    """One capture, registered and checked before anything moves: its `CalibrationCheck` when it
+    reports drift, else None (a capture that does not register is left to the routine to report)."""
+    import numpy as np
+
+    from perception.errors import PerceptionError
+    from perception.registration import register_object
+    from perception.table_edges import TableRectangle
+
+    ws = cell.config.workspace
+    try:
+        cloud = register_object(hardware.capture(), ws.min, ws.max, rng=np.random.default_rng(0), table=TableRectangle(*cell.config.table.size))
+    except PerceptionError:
+        return None
+    return cloud.calibration_check if cloud.calibration_drift else None
+
+
+def _report_drift(check, args: argparse.Namespace) -> int:
+    import json
+
+    from cell.pick_lift import drift_reason
+
+    report = {
+        "success": False, "outcome": "failed", "failure_stage": "perceive", "fault": "calibration_drift",
+        "failure_reason": drift_reason(check), "safe_state": "nothing moved", "config": args.config, "executed": False,
+        "calibration_check": check.summary(),
+    }
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"failed at perceive: {report['failure_reason']}\nnothing moved")
+    return 1
+
+
 def run(args: argparse.Namespace) -> int:
     from cell.commands.dry_run import print_report, progress_bar
     from cell.errors import HardwareConfigError
@@ -112,7 +148,9 @@ def run(args: argparse.Namespace) -> int:
 
     # Every option first (the paths and numbers while parsing, `cell.arguments`): nothing
     # is connected, or run, on a command line that is wrong.
-    options = PickLiftOptions(execute=args.execute, grip_force=args.grip_force, attempts=args.attempts)
+    options = PickLiftOptions(
+        execute=args.execute, grip_force=args.grip_force, attempts=args.attempts, accept_drift=args.accept_drift
+    )
     cell = load_cell(args.config)
     if not cell.config.hardware:
         raise HardwareConfigError(
@@ -128,6 +166,9 @@ def run(args: argparse.Namespace) -> int:
     with stop_on_signals(hardware.stop):
         try:
             hardware.connect(read_only=True)  # commands are enabled by the routine after the go-ahead
+            drift = None if args.accept_drift or not args.execute else drift_before_motion(hardware, cell)
+            if drift is not None:  # before homing: nothing moves on a drifted calibration
+                return _report_drift(drift, args)
             report = routine.run()
         finally:
             bar.close()

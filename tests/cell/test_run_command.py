@@ -125,3 +125,45 @@ def test_run_needs_a_hardware_table(tmp_path, capsys):
     config.write_text(resources.files("robots.data").joinpath(DEFAULT_CELL_FILE).read_text())
     assert main(["run", "--config", str(config)]) == 2
     assert "[hardware]" in capsys.readouterr().err
+
+
+def _drifted_capture(tmp_path, config) -> None:
+    """Rewrite the recorded capture with kinect_right's extrinsic 2 cm / 2 deg off its truth."""
+    from dataclasses import replace
+
+    from perception.capture import read_capture
+    from tests.perception.synthetic import perturbation
+
+    frames = read_capture(tmp_path / "capture")
+    T_error = perturbation(0.02, np.deg2rad(2.0), np.random.default_rng(3))
+    frames[1] = replace(frames[1], T_world_camera=T_error @ frames[1].T_world_camera)
+    write_capture(tmp_path / "capture", frames)
+
+
+def test_run_on_a_drifted_calibration_moves_nothing(real_cell, tmp_path, capsys):
+    config, controls, servers = real_cell
+    _drifted_capture(tmp_path, config)
+    code = main(["run", "--config", str(config), "--execute", "--preview", str(tmp_path / "p.html"), "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 1 and report["fault"] == "calibration_drift" and report["safe_state"] == "nothing moved"
+    assert "cell calibrate" in report["failure_reason"] and report["calibration_check"]["calibration_drift"]
+    assert all(control.servo == [] for control in controls.values())  # no arm was commanded, not even home
+    assert all(not any(line.startswith("SET POS") for line in s.received) for s in servers)
+
+
+def test_run_plans_nothing_on_a_drifted_calibration_without_execute(real_cell, tmp_path, capsys):
+    config, controls, _ = real_cell
+    _drifted_capture(tmp_path, config)
+    code = main(["run", "--config", str(config), "--preview", str(tmp_path / "p.html"), "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 1 and report["fault"] == "calibration_drift" and report["failure_stage"] == "perceive"
+    assert all(control.servo == [] for control in controls.values())
+
+
+def test_accept_drift_goes_on(real_cell, tmp_path, capsys):
+    config, controls, _ = real_cell
+    _drifted_capture(tmp_path, config)
+    code = main(["run", "--config", str(config), "--accept-drift", "--preview", str(tmp_path / "p.html"), "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 0 and report["outcome"] == "planned"
+    assert any("calibration drift accepted" in e for e in report["events"])
