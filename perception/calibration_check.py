@@ -31,7 +31,10 @@ class CalibrationCheckOptions:
     max_translation: float = 0.005
     max_rotation_deg: float = 0.5
     significance: float = 2.0
-    systematic_translation: float = 0.0015  # a calibrated Kinect's remaining depth error, as a pose error
+    # a calibrated Kinect's remaining error as a pose error, per cell axis [m]: 1.5 mm from
+    # the depth bias left after calibration; along y (the default cameras' viewing
+    # direction, seen only at the far table edge 2.1 m away, where +-0.5 px is +-5.6 mm) 3 mm
+    systematic_translation: tuple[float, float, float] = (0.0015, 0.003, 0.0015)
     systematic_rotation_deg: float = 0.1
 
 
@@ -90,7 +93,7 @@ def significant_part(T: np.ndarray, pivot: np.ndarray, fit_std: float, length: f
     `length` [m]) with the systematic floor. The rest is the identity (trust the calibration)."""
     rotation, shift = twist_at(T, pivot)
     fit = fit_std if np.isfinite(fit_std) else 0.0
-    sigma_t = np.hypot(fit, options.systematic_translation)
+    sigma_t = np.hypot(fit, np.asarray(options.systematic_translation, dtype=np.float64))
     sigma_r = np.hypot(fit / length, np.deg2rad(options.systematic_rotation_deg))
     rotation = np.where(np.abs(rotation) > options.significance * sigma_r, rotation, 0.0)
     shift = np.where(np.abs(shift) > options.significance * sigma_t, shift, 0.0)

@@ -42,6 +42,7 @@ from perception.calibration_check import CalibrationCheckOptions, check_calibrat
 from perception.consistency import free_space_violations
 from perception.errors import IcpConvergenceError, NoObjectError, RegistrationError
 from perception.frame import Frame
+from perception.mixed_pixels import drop_mixed_pixels
 from perception.icp import (
     DEFAULT_SCALES,
     IcpPrior,
@@ -68,6 +69,7 @@ class RegistrationOptions:
     """Tuning of `register_object`; lengths in [m], angles in [deg]."""
 
     pixel_stride: int = 2  # back-project every 2nd pixel: ~6 mm spacing at 1.4 m, 4x fewer points
+    drop_mixed_pixels: bool = True  # drop flying pixels at depth edges, whatever the sensor did (`perception.mixed_pixels`)
     plane_threshold: float = 0.008  # RANSAC inlier distance to the table plane
     plane_iterations: int = 100
     plane_sample: int = 3000  # RANSAC scores candidate planes on this many points
@@ -98,7 +100,8 @@ class RegistrationOptions:
 
 class CameraCloud(NamedTuple):
     """One camera's share of the scene, cell frame: object points (K, 3), their outward
-    normals (K, 3), their flat pixel indices (K,), the table plane, the frame."""
+    normals (K, 3), their flat pixel indices (K,), the table plane, the frame (mixed pixels
+    dropped) and the sensor's own depth image."""
 
     camera_name: str
     object_points: np.ndarray
@@ -107,6 +110,7 @@ class CameraCloud(NamedTuple):
     plane: TablePlane
     camera_position: np.ndarray
     frame: Frame
+    raw_depth: np.ndarray  # (H, W) the sensor's depth, before mixed pixels were dropped
 
 
 def _camera_cloud(
@@ -116,6 +120,9 @@ def _camera_cloud(
     options: RegistrationOptions,
     rng: np.random.Generator,
 ) -> CameraCloud:
+    raw_depth = frame.depth
+    if options.drop_mixed_pixels:
+        frame = drop_mixed_pixels(frame)
     points, pixels = workspace_points(frame, workspace_min, workspace_max, stride=options.pixel_stride)
     if len(points) < options.min_object_points:
         raise NoObjectError(
@@ -149,7 +156,7 @@ def _camera_cloud(
     object_points = above[index]
     camera_position = frame.T_world_camera[:3, 3].copy()
     normals = oriented_normals(object_points, camera_position, options.normal_neighbours)
-    return CameraCloud(frame.camera_name, object_points, normals, above_pixels[index], plane, camera_position, frame)
+    return CameraCloud(frame.camera_name, object_points, normals, above_pixels[index], plane, camera_position, frame, raw_depth)
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -187,7 +194,7 @@ def _table_edge_fits(
     """Each camera's in-plane fit of the known table rectangle, after its plane alignment."""
     if table is None:
         return tuple(no_table_fit("no_table_given") for _ in clouds)
-    return tuple(fit_table_edges(c.frame, c.plane, T, table, pivot, options) for c, T in zip(clouds, T_planes))
+    return tuple(fit_table_edges(c.frame, c.plane, T, table, pivot, options, c.raw_depth) for c, T in zip(clouds, T_planes))
 
 
 def _keep_edge_pinned(T_icp: np.ndarray, T_init: np.ndarray, edges: TableEdgeFit, pivot: np.ndarray) -> np.ndarray:

@@ -9,9 +9,10 @@ and both side edges, which pin x, y and yaw of that camera's extrinsic.
 Boundary model. A time-of-flight camera invalidates mixed pixels at a depth jump (the
 Azure Kinect does; `sim_cell`'s noise model drops every pixel with a jump in its 3 x 3
 neighbourhood), so the last valid table pixel lies `invalid_radius` pixels plus a fraction
-of a pixel inside the true edge. How many the sensor drops is measured in the image (the
-gap between the table's last pixel and the floor's first, `measured_invalid_radius`), so a
-sensor that drops none, or keeps flying pixels, is fitted as right. For a pixel grid against a straight edge whose image
+of a pixel inside the true edge. Perception drops mixed pixels itself
+(`perception.mixed_pixels`), which makes that 2 pixels for a sensor that drops or mixes
+edge pixels (the Kinect, flying pixels) and 1 for one that does neither; which of the two
+the sensor is is read from its own image (`_sensor_loses_edge_pixels`), not assumed. For a pixel grid against a straight edge whose image
 normal is (n_u, n_v) that distance is uniform on (D0, D0 + max|n|], D0 = r (|n_u| + |n_v|),
 so each boundary pixel is expected D0 + max|n| / 2 pixels inside; the fit converts that to
 metres on the table through the camera's projection at the pixel. A boundary point is its
@@ -31,12 +32,14 @@ import numpy as np
 
 from perception.backproject import pixel_rays, project
 from perception.frame import Frame
+from perception.mixed_pixels import drop_mixed_pixels
 from perception.table_plane import TablePlane
 
 EDGE_NAMES = ("x_min", "x_max", "y_min", "y_max")
 _OUTWARD = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])  # (4, 2) edge normals, out of the table
 _NORMAL_AXIS = np.array([0, 0, 1, 1])  # which cell axis each edge's normal runs along
 _STEPS = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]])  # (row, col) 4-neighbour steps
+FLOOR_DEPTH = 0.1  # [m] below the table plane: the floor beyond an edge
 
 
 class TableRectangle(NamedTuple):
@@ -55,9 +58,9 @@ class TableEdgeOptions:
     """Tuning of `fit_table_edges`; lengths in [m], angles in [rad]."""
 
     table_threshold: float = 0.025  # a pixel within this of the table plane is table
-    invalid_radius: float | None = None  # pixels the sensor invalidates around a depth jump; None: measured
-    max_band: int = 8  # a gap of invalid pixels between table and floor longer than this is not measured
-    fallback_radius: float = 1.0  # when no table-to-floor gap is seen (Kinect, sim_cell: 1)
+    invalid_radius: float | None = None  # pixels lost on the table's side of its edge; None: from the sensor's image
+    lossy_radius: float = 2.0  # a sensor that drops or mixes edge pixels (the Kinect), after `perception.mixed_pixels`
+    clean_radius: float = 1.0  # a sensor without mixed pixels, after `perception.mixed_pixels`
     bands: tuple[float, ...] = (0.10, 0.05, 0.03, 0.015, 0.01, 0.01)  # per iteration: max distance to an edge
     outward_steps: int = 4  # pixels beyond a boundary pixel that must not be table (holes) nor in front (occluders)
     min_points: int = 25  # boundary points in all, fewer: not visible
@@ -123,12 +126,15 @@ def _shifted(mask: np.ndarray, dr: int, dc: int, fill: bool) -> np.ndarray:
     return out
 
 
-def _boundary_pixels(frame: Frame, plane: TablePlane, threshold: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _boundary_pixels(
+    frame: Frame, plane: TablePlane, threshold: float, raw_depth: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Table pixels next to a non-table pixel, and the per-pixel classes.
 
     Returns flat indices (B,) of the boundary pixels, their camera-frame rays (B, 3) cut
-    with the plane, and the (H, W) masks `table` (valid, near the plane) and `front`
-    (valid, above the plane: an occluder).
+    with the plane, the (H, W) masks `table` (valid, near the plane) and `front` (valid,
+    above the plane: an occluder), and the (H, W) height above the plane [m] of the
+    sensor's own `raw_depth`.
     """
     h, w = frame.depth.shape
     R, t = frame.T_world_camera[:3, :3], frame.T_world_camera[:3, 3]
@@ -152,41 +158,31 @@ def _boundary_pixels(frame: Frame, plane: TablePlane, threshold: float) -> tuple
         inner &= _shifted(table, dr, dc, fill=True)  # the image border is no table edge
     pixels = np.flatnonzero(table & ~inner)
     scale = -d_camera / (rays[pixels] @ n_camera)  # ray length to the plane
-    return pixels, rays[pixels] * scale[:, None], table, front
+    return pixels, rays[pixels] * scale[:, None], table, front, raw_depth * along + np.float32(d_camera)
 
 
-def measured_invalid_radius(pixels: np.ndarray, depth: np.ndarray, table: np.ndarray, options: "TableEdgeOptions") -> float:
-    """How many pixels this sensor drops on the table's side of its edge, measured.
+def _sensor_loses_edge_pixels(raw_depth: np.ndarray, raw_height: np.ndarray, threshold: float) -> bool:
+    """Whether the sensor itself loses the pixels at the table's edge (drops them, as the
+    Kinect does, or reads them flying between table and floor), rather than showing the
+    floor right beyond the table's last pixel (a sensor or renderer without mixed pixels).
 
-    Beyond a boundary pixel (`pixels`, flat indices) the image shows first the invalid
-    pixels the sensor dropped around the depth jump, then the floor (or whatever lies
-    behind). Sensors drop mixed pixels on both sides alike, so the table's share is half
-    the gap: 1 for the Kinect's 3 x 3 rule, 0 for a sensor that drops none (or keeps
-    flying pixels). The median over the boundary, in the 4 image directions; where no
-    valid surface is seen within `max_band` pixels beyond, nothing is measured and
-    `fallback_radius` is used.
+    Looks, in the sensor's own (H, W) depth and height above the plane [m], at the pixel
+    beyond each table pixel toward a non-table pixel that is not in front of the table: on
+    a sensor without mixed pixels it is the floor, steady with the pixel beyond it.
     """
-    h, w = depth.shape
-    rows, cols = pixels // w, pixels % w
-    gaps = []
+    valid = raw_depth > 0
+    table = valid & (np.abs(raw_height) < threshold)
+    floor_like = valid & (raw_height < -FLOOR_DEPTH)
+    clean, lost = 0, 0
     for dr, dc in _STEPS:
-        gap = np.full(len(pixels), -1)
-        open_ = np.ones(len(pixels), dtype=bool)
-        for k in range(1, options.max_band + 2):
-            r, c = rows + k * dr, cols + k * dc
-            inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-            r, c = np.where(inside, r, 0), np.where(inside, c, 0)
-            valid = inside & (depth[r, c] > 0)
-            hit = open_ & valid & ~table[r, c]
-            gap[hit] = k - 1
-            open_ &= inside & ~valid
-        gaps.append(gap)
-    gaps = np.stack(gaps, axis=1)
-    measured = np.where(gaps >= 0, gaps, np.iinfo(np.int64).max).min(axis=1)
-    measured = measured[measured < np.iinfo(np.int64).max]
-    if len(measured) < options.min_points:
-        return options.fallback_radius
-    return float(np.median(measured)) / 2.0
+        beyond = _shifted(raw_depth, dr, dc, fill=0.0)
+        beyond2 = _shifted(raw_depth, 2 * dr, 2 * dc, fill=0.0)
+        below = ~_shifted(valid, dr, dc, fill=False) | (_shifted(raw_height, dr, dc, fill=0.0) < -threshold)
+        edge = table & below & ~_shifted(table, dr, dc, fill=True)
+        steady = _shifted(floor_like, dr, dc, fill=False) & (np.abs(beyond - beyond2) < 0.03 * np.maximum(beyond, 1e-6))
+        clean += int(np.sum(edge & steady))
+        lost += int(np.sum(edge & ~steady))
+    return lost >= clean
 
 
 def _pixel_offsets(points_believed: np.ndarray, frame: Frame, invalid_radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -413,8 +409,13 @@ def fit_table_edges(
     rectangle: TableRectangle,
     pivot: np.ndarray,
     options: TableEdgeOptions = TableEdgeOptions(),
+    raw_depth: np.ndarray | None = None,
 ) -> TableEdgeFit:
     """Fit the known table rectangle to the table boundary `frame` sees.
+
+    raw_depth: the sensor's (H, W) depth when `frame` already had its mixed pixels dropped
+    (`perception.mixed_pixels`); None: `frame` is as the sensor gave it, and they are
+    dropped here.
 
     plane: the table plane fitted to this camera's points (cell frame, calibrated pose);
     T_plane: (4, 4) cell-frame correction already found for this camera (its plane
@@ -422,20 +423,25 @@ def fit_table_edges(
     `TableEdgeOptions.rotation_length` (the object centre). Returns the in-plane correction
     to apply after T_plane; motions the visible edges do not pin stay at identity.
     """
-    pixels, rays_on_plane, table, front = _boundary_pixels(frame, plane, options.table_threshold)
+    if raw_depth is None:  # a frame as the sensor gave it: drop its mixed pixels as registration does
+        raw_depth, frame = frame.depth, drop_mixed_pixels(frame)
+    raw = raw_depth
+    pixels, rays_on_plane, table, front, raw_height = _boundary_pixels(frame, plane, options.table_threshold, raw)
     if len(pixels) < options.min_points:
         return no_table_fit("not_visible")
     believed, q = _boundary_points_in_cell(rays_on_plane, frame.T_world_camera, T_plane)
     half = rectangle.half_sizes()
     near = _near_edge_lines(q, half, options.bands[0])
     pixels, believed, q = pixels[near], believed[near], q[near]
-    radius = options.invalid_radius
-    if radius is None:
-        radius = measured_invalid_radius(pixels, frame.depth, table, options)
-    insets, steps = _pixel_offsets(believed, frame, radius)
+    insets0, steps = _pixel_offsets(believed, frame, 0.0)
+    insets1, _ = _pixel_offsets(believed, frame, 1.0)
     clear = _clear_beyond_each_edge(pixels, steps, table, front, options.outward_steps)
     pivot_xy = pivot[:2]
-    refined = _refine_correction(q, pivot_xy, half, insets, clear, options)
+    radius = options.invalid_radius
+    if radius is None:
+        lossy = _sensor_loses_edge_pixels(raw, raw_height, options.table_threshold)
+        radius = options.lossy_radius if lossy else options.clean_radius
+    refined = _refine_correction(q, pivot_xy, half, insets0 + radius * (insets1 - insets0), clear, options)
     if refined is None:
         return no_table_fit("not_visible")
     theta, shift, assignment, H = refined
