@@ -56,7 +56,9 @@ class CalibrationCheck:
     """What one capture says about the calibration.
 
     table_offsets: camera name -> (mm, deg) how far the table says that camera is off at
-    the object; relative: (mm, deg) how far ICP says the second camera is off the first;
+    the object; relative: (mm, deg) how far the surfaces both see say the second camera
+    is off the first (the components the table edges set are left to the table check:
+    two cameras' table fits differ by both their errors);
     applied: (mm, deg) of the correction applied to the second camera; unchecked: cell
     axes of the second camera's slide/yaw that neither the edges nor ICP pinned;
     drift: any of them beyond the limits; reasons: which.
@@ -85,6 +87,16 @@ def size_at(T: np.ndarray, pivot: np.ndarray) -> tuple[float, float]:
     """(mm, deg) a correction moves `pivot` and turns."""
     rotation, shift = twist_at(T, pivot)
     return float(np.linalg.norm(shift) * 1000.0), float(np.rad2deg(np.linalg.norm(rotation)))
+
+
+def shared_surface_part(T: np.ndarray, pivot: np.ndarray, table_pinned: tuple[bool, bool, bool]) -> np.ndarray:
+    """T without the components the table edges set (`table_pinned`: x, y, yaw), which the
+    per-camera table check covers: what the surfaces both cameras see say about the pair."""
+    rotation, shift = twist_at(T, pivot)
+    x, y, yaw = table_pinned
+    rotation[2] = 0.0 if yaw else rotation[2]
+    shift[0], shift[1] = (0.0 if x else shift[0]), (0.0 if y else shift[1])
+    return from_twist(rotation, shift, pivot)
 
 
 def significant_part(T: np.ndarray, pivot: np.ndarray, fit_std: float, length: float, options: CalibrationCheckOptions) -> np.ndarray:

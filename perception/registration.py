@@ -38,7 +38,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from perception.backproject import workspace_points
-from perception.calibration_check import CalibrationCheckOptions, check_calibration, significant_part
+from perception.calibration_check import CalibrationCheckOptions, check_calibration, shared_surface_part, significant_part
 from perception.consistency import free_space_violations
 from perception.errors import IcpConvergenceError, NoObjectError, RegistrationError
 from perception.frame import Frame
@@ -337,13 +337,18 @@ def register_object(
             "the calibrations are off by more than it can correct (e.g. several cm sideways): run `cell calibrate`."
         )
     mode = "icp" if shared_enough else "table_only"
-    T_estimate = T_correction
+    T_estimate = shared_surface_part(T_correction, pivot, edge_fits[1].pinned)
     # ICP steps only along motions pinned to `degenerate_std`, the rest come from the table
     # edges (pinned to `max_std`): the fit's own uncertainty is at most the larger of them.
     fit_std = max(options.icp_prior.degenerate_std or 0.0, options.table_edges.max_std)
     T_correction = significant_part(T_estimate, pivot, fit_std, options.icp_prior.length, options.check)
     second_points = _transform(second.object_points, T_correction)
-    unchecked = tuple(axis for axis, pinned in zip(("x", "y", "yaw"), edge_fits[1].pinned) if not pinned and not shared_enough)
+    unchecked = tuple(
+        f"{cloud.camera_name} {axis}"
+        for cloud, fit in zip(clouds, edge_fits)
+        for axis, pinned in zip(("x", "y", "yaw"), fit.pinned)
+        if not pinned
+    )
     calibration = check_calibration(
         (reference.camera_name, second.camera_name), (T_table[0], T_table[1]), T_estimate, T_correction, pivot, unchecked, options.check
     )

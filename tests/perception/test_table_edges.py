@@ -37,20 +37,23 @@ def _table_points(frame: Frame) -> np.ndarray:
 
 
 @pytest.mark.parametrize("error", [(0.015, -0.012, 1.5, 0.5), (-0.02, 0.01, -2.0, 0.0)])
-def test_slide_and_yaw_come_back_from_the_table_edges(cell, box_frames, box_centre, error) -> None:
+def test_slide_and_yaw_are_measured_by_the_table_edges(cell, box_frames, box_centre, error) -> None:
     # The facing cameras' shared surfaces do not see this error at all (slide and yaw);
-    # the table edges each camera sees must bring it back within 5 mm and 0.5 deg.
+    # the table edges each camera sees measure it to within 5 mm and 0.5 deg, and the
+    # capture is flagged (the edges check the calibration; they do not replace it).
     T_error = _in_plane_error(*error, pivot=box_centre)
     frames = [box_frames[0], with_pose_error(box_frames[1], T_error)]
     cloud = register_object(frames, cell.workspace.min, cell.workspace.max, n_points=1024, rng=0, table=_table(cell))
-    moved, angle = residual_error(cloud.T_correction, T_error, box_centre)
-    assert moved < 0.005 and np.rad2deg(angle) < 0.5
     assert [fit.status for fit in cloud.table_edges] == ["fitted", "fitted"]
     second = cloud.table_edges[1]
     assert second.pinned == (True, True, True) and second.rmse < 0.004
-    assert np.rad2deg(abs(second.yaw)) > 1.0  # the correction came from the edges
+    T = second.T_correction @ T_error  # the edges' in-plane correction undoes slide and yaw
+    slide = (T[:3, :3] @ box_centre + T[:3, 3] - box_centre)[:2]
+    assert np.linalg.norm(slide) < 0.005 and np.rad2deg(abs(np.arctan2(T[1, 0], T[0, 0]))) < 0.5
     assert sum(n > 100 for n in second.points_per_edge) == 3  # far edge and both side edges
-    assert cloud.summary()["table_edges"]["kinect_right"]["status"] == "fitted"
+    assert cloud.calibration_drift and cloud.summary()["table_edges"]["kinect_right"]["status"] == "fitted"
+    # nothing the shared surfaces did not see was applied
+    assert residual_error(cloud.T_correction, np.eye(4), box_centre)[0] < 0.002
 
 
 def test_a_good_calibration_is_confirmed_by_the_edges(cell, box_frames, box_centre) -> None:
@@ -98,9 +101,12 @@ def test_hidden_far_edge_pins_x_and_yaw_only(cell, box_centre) -> None:
     assert fit.status == "partial" and fit.pinned == (True, False, True)
     T = cloud.T_correction @ T_error
     shift = T[:3, :3] @ box_centre + T[:3, 3] - box_centre
-    assert abs(shift[0]) < 0.004 and abs(np.rad2deg(np.arctan2(T[1, 0], T[0, 0]))) < 0.3
-    assert abs(shift[1]) > 0.005  # y keeps most of the calibration's error: only ICP's weak view of it
-    assert cloud.calibration_drift  # but the capture says the calibration is off
+    T_edges = fit.T_correction @ T_error  # the edges measured x and yaw
+    edge_shift = T_edges[:3, :3] @ box_centre + T_edges[:3, 3] - box_centre
+    assert abs(edge_shift[0]) < 0.004 and abs(np.rad2deg(np.arctan2(T_edges[1, 0], T_edges[0, 0]))) < 0.3
+    assert abs(shift[1]) > 0.01  # nothing applied along y: nothing saw it
+    assert cloud.calibration_drift  # x and yaw, which the edges saw, are off: flagged
+    assert "kinect_right y" in cloud.calibration_check.unchecked
 
 
 def test_edge_fit_refuses_a_rectangle_the_edges_contradict(cell, box_frames) -> None:
