@@ -19,7 +19,18 @@ the object centre, shift `--shift` in a random direction). Prints, per scene and
   fastest of `--repeat` runs, wall clock and this process's CPU time (the machine is
   shared: with OMP_NUM_THREADS=1 the CPU time is what an idle machine's wall clock shows).
 
+- calibration check: how many captures report `calibration_drift`, the correction applied
+  [mm, deg], and "silent": captures not flagged whose object is more than 5 mm / 0.5 deg
+  off (goal: none);
+
+`--errors NAME` renders with a named Kinect error setting (`sim_cell.kinect_noise.
+KINECT_ERRORS`: "kinect", "kinect_b" with per-camera depth bias, flying pixels, multipath);
+`--calibrate N` first runs `cell calibrate`'s procedure in the simulated cell (N board
+poses per arm and camera) and registers with what it measured: the cameras' poses and
+depth corrections (a correct calibration, as a real cell has one).
+
 Run: OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_perception.py --scenes 36
+     OMP_NUM_THREADS=1 MUJOCO_GL=egl .venv/bin/python benchmarks/bench_perception.py --errors kinect --calibrate 6 --shift 0 --angle 0
 (Open3D's OpenMP threads spin when the 2 cores are shared; one thread is faster then.)
 """
 
@@ -76,6 +87,31 @@ def _components(T: np.ndarray, pivot: np.ndarray) -> dict[str, float]:
     }
 
 
+def _calibrated(truth, noise_model, views: int):
+    """The cell as `cell calibrate` measures it in the simulated cell whose truth is `truth`."""
+    from cell.calibration import CalibrationOptions, nominal_mount, run_calibration
+    from sim_cell.calibration_rig import SimulatedRig, random_rigid
+
+    rng = np.random.default_rng(123)
+    options = CalibrationOptions(views_per_camera=views)
+    mounts = {arm: nominal_mount(options.board) @ random_rigid(0.005, np.deg2rad(2.0), rng) for arm in ("left", "right")}
+    with SimulatedRig(truth, mounts, rng, options.board, noise_model) as rig:
+        result = run_calibration(rig, truth, options)
+    print(f"calibrated: {json.dumps(result.summary()['cameras'])}", file=sys.stderr)
+    return result.config
+
+
+def _as_calibrated(frames, cell):
+    """Frames as the calibrated cell reads them: its extrinsics, its depth corrections."""
+    from cell.hardware.camera import calibrated_depth
+
+    out = []
+    for frame in frames:
+        camera = cell.camera(frame.camera_name)
+        out.append(replace(calibrated_depth(frame, camera), T_world_camera=camera.T_world_camera))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=36)
@@ -91,6 +127,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--noise", default=None, help="Kinect noise model overrides 'field=value,...' (e.g. field_max=0)")
     parser.add_argument("--no-table-edges", action="store_true", help="do not give the table size (slide and yaw keep the calibration)")
     parser.add_argument("--repeat", type=int, default=1, help="time each registration this many times, keep the fastest")
+    parser.add_argument("--errors", default=None, help="a named Kinect error setting (sim_cell.kinect_noise.KINECT_ERRORS)")
+    parser.add_argument("--calibrate", type=int, default=0, metavar="N", help="calibrate the simulated cell first (N poses per arm and camera)")
+    parser.add_argument("--camera", type=int, default=1, help="which camera the pose error is put on (0 or 1)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
 
@@ -111,7 +150,13 @@ def main(argv: list[str] | None = None) -> int:
         sim_cell.kinect.KinectNoiseModel = functools.partial(KinectNoiseModel, **overrides)
         sim_cell.kinect._KINECTS.clear()
 
-    cell = load_cell_config()
+    truth = load_cell_config()
+    noise_model = None
+    if args.errors:
+        from sim_cell.kinect_noise import KINECT_ERRORS
+
+        noise_model = KINECT_ERRORS[args.errors]
+    cell = _calibrated(truth, noise_model, args.calibrate) if args.calibrate else truth
     families = args.families.split(",") if args.families else list(FAMILIES)
     options = RegistrationOptions()
     if args.scales:
@@ -129,12 +174,14 @@ def main(argv: list[str] | None = None) -> int:
     for i in range(args.scenes):
         family = families[i % len(families)]
         obj = make_object(family, seed=args.seed * 1000 + i)
-        T_world_object = random_table_pose(obj, rng, cell)
-        frames = render_object_views(obj, T_world_object, cell, rng, noise=not args.no_noise)
+        T_world_object = random_table_pose(obj, rng, truth)
+        frames = render_object_views(obj, T_world_object, truth, rng, noise=not args.no_noise, noise_model=noise_model)
+        frames = _as_calibrated(frames, cell)
         mesh = obj.mesh.copy().apply_transform(T_world_object)
         pivot = mesh.bounds.mean(axis=0)
         T_error = _error_transform(args.shift, np.deg2rad(args.angle), pivot, rng)
-        frames = [frames[0], replace(frames[1], T_world_camera=T_error @ frames[1].T_world_camera)]
+        k = args.camera
+        frames[k] = replace(frames[k], T_world_camera=T_error @ frames[k].T_world_camera)
         row = {"scene": i, "family": family, "size_m": np.round(mesh.extents, 3).tolist()}
         try:
             ms = cpu_ms = np.inf
@@ -148,7 +195,10 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
             print(f"{i:3d} {family:14s} FAILED {row['error'][:150]}", file=sys.stderr)
             continue
-        moved, angle = _residual(cloud.T_correction, T_error, pivot)
+        # how far the merged object is off: the second camera's error after its correction,
+        # or the first camera's (never corrected: it is the reference)
+        moved, angle = _residual(cloud.T_correction, T_error, pivot) if k == 1 else _residual(np.eye(4), T_error, pivot)
+        check = cloud.calibration_check
         _, distance, _ = trimesh.proximity.closest_point(mesh, cloud.points)
         row.update(
             ok=True,
@@ -165,6 +215,10 @@ def main(argv: list[str] | None = None) -> int:
             rmse_mm=cloud.icp_rmse * 1000,
             ms=ms,
             cpu_ms=cpu_ms,
+            drift=check.drift,
+            applied_mm=check.applied[0],
+            applied_deg=check.applied[1],
+            silent=bool(not check.drift and (moved * 1000 > 5.0 or np.rad2deg(angle) > 0.5)),
             stages_ms={k: round(v * 1000, 1) for k, v in cloud.timings.items()},
         )
         rows.append(row)
@@ -172,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{i:3d} {family:14s} err {row['error_mm']:5.1f} mm {row['error_deg']:5.2f} deg  "
             f"surface {row['surface_median_mm']:4.1f} mm  fit {cloud.icp_fitness:.2f} rmse {row['rmse_mm']:4.1f} mm  "
             f"free {cloud.free_space_violations:.2f} {cloud.registration_mode} edges {'/'.join(row['table_edges'])}  "
+            f"{'DRIFT' if check.drift else 'ok'} applied {check.applied[0]:.1f} mm  "
             f"{ms:4.0f} ms (cpu {cpu_ms:4.0f} ms) {row['stages_ms']}",
             file=sys.stderr,
         )
@@ -200,6 +255,11 @@ def main(argv: list[str] | None = None) -> int:
             reference_offset_mm=stats_of([r["reference_offset"]["slide_mm"] for r in ok]),
             reference_offset_deg=stats_of([r["reference_offset"]["yaw_deg"] for r in ok]),
             within_goal=int(sum(r["error_mm"] <= 5.0 and r["error_deg"] <= 0.5 for r in ok)),
+            flagged_drift=int(sum(r["drift"] for r in ok)),
+            silent_off=int(sum(r["silent"] for r in ok)),
+            applied_mm=stats("applied_mm"),
+            applied_deg=stats("applied_deg"),
+            failed=len(rows) - len(ok),
         )
     if args.json:
         print(json.dumps({"summary": summary, "scenes": rows}, indent=2))

@@ -89,7 +89,10 @@ def run(args: argparse.Namespace) -> int:
     if args.points <= 0:
         raise CellError(f"--points must be a positive integer, got {args.points}")
     config = load_cell_config(args.config)
-    frames = read_capture(args.frames)
+    from cell.hardware.camera import calibrated_depth
+
+    cameras = {c.name: c for c in config.cameras}
+    frames = [calibrated_depth(f, cameras.get(f.camera_name)) for f in read_capture(args.frames)]
     table = TableRectangle(*config.table.size)
     cloud = register_object(
         frames, config.workspace.min, config.workspace.max, n_points=args.points, rng=args.seed, table=table

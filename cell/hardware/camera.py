@@ -27,6 +27,17 @@ class CameraDeviceConfig:
     calibration: Any = field(default=None, repr=False, compare=False)
 
 
+def calibrated_depth(frame: Frame, calibration: Any) -> Frame:
+    """`frame` with the depth correction `cell calibrate` measured for its camera removed
+    (`calibration`: the camera's `robots.cell_config.CameraConfig`, or None: as it is)."""
+    correction = getattr(calibration, "depth_correction", (1.0, 0.0))
+    if tuple(correction) == (1.0, 0.0):
+        return frame
+    from perception.depth_correction import DepthCorrection
+
+    return DepthCorrection(*correction).apply(frame)
+
+
 class Camera(Device):
     """One depth camera. Backends implement `_capture`."""
 
@@ -43,9 +54,10 @@ class Camera(Device):
         return 0
 
     def capture(self) -> Frame:
-        """One depth frame. Raises `CameraError` when the frame has (almost) no depth."""
+        """One depth frame, its depth corrected by the cell file's calibration (the device
+        and a recorded capture give raw depth). Raises `CameraError` when it has (almost) no depth."""
         self.require_connected()
-        frame = self._capture()
+        frame = calibrated_depth(self._capture(), self.config.calibration)
         valid = float(frame.valid.mean())
         if valid < self.config.min_valid_fraction:
             raise CameraError(
