@@ -1,32 +1,29 @@
-"""Two depth frames -> one registered object cloud in the cell frame.
+"""Two depth frames -> one registered object cloud in the cell frame, and a check of the calibration.
 
-Per camera (`_camera_cloud`): back-project every 2nd pixel into the cell frame and crop
-to the workspace box first, so everything after works on few points; fit the table plane
-(own vectorised RANSAC with a horizontal prior, least-squares refit; refuses a table
-tilted or shifted beyond the limits, i.e. a camera far off); keep what stands above it;
-keep the one object cluster (voxel connectivity; refuses no object or several); drop
-statistical outliers on the pixel grid; estimate normals facing the camera.
+Per camera (`_camera_cloud`): drop mixed ("flying") pixels at depth edges whatever the
+sensor did (`perception.mixed_pixels`); back-project every 2nd pixel into the cell frame
+and crop to the workspace box first, so everything after works on few points; fit the
+table plane (own vectorised RANSAC with a horizontal prior, least-squares refit; refuses
+a table tilted or shifted beyond the limits, i.e. a camera far off); keep what stands
+above it; keep the one object cluster (voxel connectivity; refuses no object or
+several); drop statistical outliers on the pixel grid; estimate normals facing the camera.
 
-Across cameras: the second camera is first aligned so its table plane matches the
-reference camera's (fixes tilt and height); then, given the table's size, each camera's
-view of the table edges fits the known rectangle (`perception.table_edges`), which fixes
-the second camera's in-plane slide and yaw and tells how far the reference camera is off;
-then projective point-to-plane ICP refines on the surfaces both cameras see
-(`perception.icp`: 5 -> 2 -> 1 cm, Tukey kernel; it moves only along motions those
-surfaces pin, the rest keep the table-based correction). A poor fit (rmse, size of the
-correction) or cameras that see through each other's points (`perception.consistency`)
-raise `IcpConvergenceError`; a scene whose views share almost no surface but agree on the
-footprint keeps the table alignment alone. The clouds are merged, the object checked
-against the workspace border, and the result farthest-point sampled to exactly
-`n_points` with unit normals.
+The calibration (`cell calibrate`: a board, both arms, both cameras) is trusted; the
+capture checks it (`perception.calibration_check`). Each camera against the table: its
+plane gives tilt and height, its view of the known rectangle's edges slide and yaw
+(`perception.table_edges`). The pair: projective point-to-plane ICP on the surfaces both
+cameras see (`perception.icp`: 5 -> 2 -> 1 cm, Tukey kernel; only along motions those
+surfaces pin), started from the table-based alignment. A correction of the second camera
+is applied only from what the shared surfaces say and only in components larger than
+their uncertainty; a camera or the pair off by more than 5 mm / 0.5 deg at the object is
+reported as `calibration_drift` (the cloud still comes back; `cell run` stops). A poor
+fit or cameras that see through each other's points (`perception.consistency`) still
+raise `IcpConvergenceError`. The clouds are merged, the object checked against the
+workspace border, and the result farthest-point sampled to exactly `n_points` with unit
+normals.
 
-Measured on the simulated Kinects (benchmarks/bench_perception.py, 36 scenes, 2 cm / 2 deg
-error in the second camera): tilt and height come back from the shared surfaces, slide
-and yaw from the table edges (see the benchmark's printout for the figures). Without the
-table size, slide and yaw between two facing cameras stay as calibrated (median 16 mm /
-1.1 deg left). What remains is mostly y: it is seen only at each camera's far table edge,
-2.1 m away at 26 deg, where the Kinect's systematic depth error (a few mm) slides the edge
-along the ray; where an object hides the far edge, y keeps the calibration ("partial").
+Measured in benchmarks/bench_perception.py (the simulated Kinects with named error
+settings, a simulated `cell calibrate` first): see the report of that script.
 """
 
 from __future__ import annotations
