@@ -26,7 +26,7 @@ from perception.calibration.depth_bias import DepthBiasFit, board_face_samples, 
 from perception.calibration.hand_eye import BoardView, HandEyeSolution, solve_hand_eye
 from perception.frame import CameraIntrinsics, Frame
 from perception.infrared_image import InfraredImage
-from robots import ur5e
+from robots.arm_kinematics import ur5e_kinematics
 from robots.cell_config import CellConfig
 
 ARMS = ("left", "right")
@@ -224,7 +224,7 @@ def collect_views(
         targets = plan_views(config, arm, options, config.arm(other).home)
         for q in targets:
             q_measured = rig.move_arm(arm, q)
-            T_base_flange = ur5e.forward_kinematics(q_measured)
+            T_base_flange = ur5e_kinematics().tool_pose(q_measured)
             images, frames = rig.capture()
             by_name = {f.camera_name: f for f in frames}
             for name, image in images.items():

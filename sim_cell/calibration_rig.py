@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 from perception.calibration.charuco import CharucoBoardSpec
 from perception.frame import CameraIntrinsics, Frame
 from perception.infrared_image import InfraredImage
-from robots import ur5e
+from robots.arm_kinematics import ur5e_kinematics
 from robots.cell_config import CellConfig
 from sim_cell.board_scene import BoardScene
 from sim_cell.kinect import camera_intrinsics
@@ -45,10 +45,15 @@ def perturbed_cell(
         T[:3, :3] = E[:3, :3] @ T[:3, :3]
         T[:3, 3] = T[:3, 3] + E[:3, 3]
         cameras.append(replace(camera, T_world_camera=T))
-    arms = tuple(
-        replace(a, T_world_base=a.T_world_base @ random_rigid(*base_error, rng)) if a.name == "right" else a for a in nominal.arms
-    )
+    arms = tuple(replace(a, T_world_base=_standing(a.T_world_base @ random_rigid(*base_error, rng))) if a.name == "right" else a for a in nominal.arms)
     return replace(nominal, cameras=tuple(cameras), arms=arms)
+
+
+def _standing(T_world_base: np.ndarray) -> np.ndarray:
+    """A base moved by an error still stands on the table top, not in it (z >= 0)."""
+    T = T_world_base.copy()
+    T[2, 3] = abs(T[2, 3])
+    return T
 
 
 class SimulatedRig:
@@ -76,7 +81,7 @@ class SimulatedRig:
         return self._q + self.rng.normal(0.0, self.joint_noise, 6)
 
     def capture(self) -> tuple[dict[str, InfraredImage], list[Frame]]:
-        T_world_board = self.truth.arm(self._arm).T_world_base @ ur5e.forward_kinematics(self._q) @ self.mounts[self._arm]
+        T_world_board = self.truth.arm(self._arm).T_world_base @ ur5e_kinematics().tool_pose(self._q) @ self.mounts[self._arm]
         return self.scene.capture(T_world_board, self.rng)
 
     def close(self) -> None:

@@ -143,7 +143,8 @@ def _drifted_capture(tmp_path, config) -> None:
 def test_run_on_a_drifted_calibration_moves_nothing(real_cell, tmp_path, capsys):
     config, controls, servers = real_cell
     _drifted_capture(tmp_path, config)
-    code = main(["run", "--config", str(config), "--execute", "--preview", str(tmp_path / "p.html"), "--json"])
+    code = main(["run", "--config", str(config), "--execute", "--yes", "--allow-recorded-camera",
+                 "--preview", str(tmp_path / "p.html"), "--json"])  # fmt: skip
     report = json.loads(capsys.readouterr().out)
     assert code == 1 and report["fault"] == "calibration_drift" and report["safe_state"] == "nothing moved"
     assert "cell calibrate" in report["failure_reason"] and report["calibration_check"]["calibration_drift"]
