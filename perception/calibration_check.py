@@ -9,8 +9,9 @@ about and shift at the object centre, per cell axis) that are larger than
 `significance` times their uncertainty, which counts the depth camera's systematic error
 after calibration (`systematic_translation`, `systematic_rotation`) besides the fit's own.
 Any camera or the pair off by more than `max_translation` / `max_rotation_deg` at the
-object is `calibration_drift`: reported, with the advice to run `cell calibrate`, and
-`cell run` stops before moving.
+object, beyond the same uncertainty (each component shrunk by it first), is
+`calibration_drift`: reported, with the advice to run `cell calibrate`, and `cell run`
+stops before moving.
 """
 
 from __future__ import annotations
@@ -112,6 +113,18 @@ def significant_part(T: np.ndarray, pivot: np.ndarray, fit_std: float, length: f
     return from_twist(rotation, shift, pivot)
 
 
+def beyond_uncertainty(T: np.ndarray, pivot: np.ndarray, options: CalibrationCheckOptions) -> tuple[float, float]:
+    """(mm, deg) of correction T after each component (rotation and shift at `pivot`, per
+    cell axis) is shrunk by its systematic uncertainty: how far the camera is off for sure
+    (a far edge along a pixel row alone is known to +-5.6 mm)."""
+    rotation, shift = twist_at(T, pivot)
+    sigma_t = np.asarray(options.systematic_translation, dtype=np.float64)
+    sigma_r = np.deg2rad(options.systematic_rotation_deg)
+    shift = np.sign(shift) * np.maximum(np.abs(shift) - sigma_t, 0.0)
+    rotation = np.sign(rotation) * np.maximum(np.abs(rotation) - sigma_r, 0.0)
+    return float(np.linalg.norm(shift) * 1000.0), float(np.rad2deg(np.linalg.norm(rotation)))
+
+
 def check_calibration(
     camera_names: tuple[str, str],
     T_table: tuple[np.ndarray, np.ndarray],
@@ -121,15 +134,19 @@ def check_calibration(
     unchecked: tuple[str, ...],
     options: CalibrationCheckOptions,
 ) -> CalibrationCheck:
-    """Compare each camera's table correction and the pair's relative one with the limits."""
+    """Compare each camera's table correction and the pair's relative one with the limits:
+    drift where one is beyond them by more than its systematic uncertainty."""
     offsets = {name: size_at(T, pivot) for name, T in zip(camera_names, T_table)}
     relative = size_at(T_relative, pivot)
     reasons = []
     limit_mm, limit_deg = options.max_translation * 1000.0, options.max_rotation_deg
-    for name, (mm, deg) in offsets.items():
+    for name, T in zip(camera_names, T_table):
+        mm, deg = beyond_uncertainty(T, pivot, options)
         if mm > limit_mm or deg > limit_deg:
-            reasons.append(f"the table says camera {name!r} is off by {mm:.1f} mm / {deg:.2f} deg at the object")
-    if relative[0] > limit_mm or relative[1] > limit_deg:
+            seen = offsets[name]
+            reasons.append(f"the table says camera {name!r} is off by {seen[0]:.1f} mm / {seen[1]:.2f} deg at the object")
+    mm, deg = beyond_uncertainty(T_relative, pivot, options)
+    if mm > limit_mm or deg > limit_deg:
         reasons.append(
             f"camera {camera_names[1]!r} disagrees with {camera_names[0]!r} by {relative[0]:.1f} mm / {relative[1]:.2f} deg"
         )

@@ -18,25 +18,33 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import cv2
 import numpy as np
-from scipy.ndimage import maximum_filter, minimum_filter, uniform_filter
 
 from perception.frame import Frame
 
 
+def _max(image: np.ndarray, size: int) -> np.ndarray:
+    return cv2.dilate(image, np.ones((size, size), np.uint8), borderType=cv2.BORDER_REPLICATE)
+
+
+def _min(image: np.ndarray, size: int) -> np.ndarray:
+    return cv2.erode(image, np.ones((size, size), np.uint8), borderType=cv2.BORDER_REPLICATE)
+
+
 def mixed_pixel_mask(depth: np.ndarray, relative: float = 0.02, absolute: float = 0.01) -> np.ndarray:
     """(H, W) bool: valid pixels of the (H, W) depth image [m] next to a depth jump or to an invalid edge pixel."""
+    depth = np.ascontiguousarray(depth, dtype=np.float32)
     valid = depth > 0
-    high = maximum_filter(np.where(valid, depth, 0.0), size=3, mode="nearest")
-    low = minimum_filter(np.where(valid, depth, np.inf), size=3, mode="nearest")
+    low_fill = np.where(valid, depth, np.float32(1e6))
+    high, low = _max(depth, 3), _min(low_fill, 3)
     # invalid pixels of a depth edge: the valid depths around them jump, or the surface ends
     # there (mostly invalid around: nothing within range behind it); not lone dropouts
-    high5 = maximum_filter(np.where(valid, depth, 0.0), size=5, mode="nearest")
-    low5 = minimum_filter(np.where(valid, depth, np.inf), size=5, mode="nearest")
-    jump = np.isfinite(low5) & (high5 - low5 > relative * high5 + absolute)
-    mostly_invalid = uniform_filter((~valid).astype(np.float32), size=5, mode="nearest") > 0.4
-    edge_gap = ~valid & (jump | mostly_invalid)
-    next_to_gap = maximum_filter(edge_gap, size=3, mode="nearest")
+    high5, low5 = _max(depth, 5), _min(low_fill, 5)
+    jump = (low5 < 1e5) & (high5 - low5 > relative * high5 + absolute)
+    mostly_invalid = cv2.blur((~valid).astype(np.float32), (5, 5), borderType=cv2.BORDER_REPLICATE) > 0.4
+    edge_gap = (~valid & (jump | mostly_invalid)).astype(np.uint8)
+    next_to_gap = _max(edge_gap, 3) > 0
     return valid & (next_to_gap | (np.maximum(high - depth, depth - low) > relative * depth + absolute))
 
 

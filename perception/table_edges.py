@@ -161,27 +161,33 @@ def _boundary_pixels(
     return pixels, rays[pixels] * scale[:, None], table, front, raw_depth * along + np.float32(d_camera)
 
 
-def _sensor_loses_edge_pixels(raw_depth: np.ndarray, raw_height: np.ndarray, threshold: float) -> bool:
+def _sensor_loses_edge_pixels(pixels: np.ndarray, raw_depth: np.ndarray, raw_height: np.ndarray, threshold: float, steps: int = 4) -> bool:
     """Whether the sensor itself loses the pixels at the table's edge (drops them, as the
     Kinect does, or reads them flying between table and floor), rather than showing the
     floor right beyond the table's last pixel (a sensor or renderer without mixed pixels).
 
-    Looks, in the sensor's own (H, W) depth and height above the plane [m], at the pixel
-    beyond each table pixel toward a non-table pixel that is not in front of the table: on
-    a sensor without mixed pixels it is the floor, steady with the pixel beyond it.
+    From each boundary pixel (`pixels`, flat) outward in the 4 image directions, in the
+    sensor's own (H, W) depth and height above the plane [m]: the first pixel that is not
+    the table's, if it is not in front of the table, is on a sensor without mixed pixels
+    the floor, steady with the pixel beyond it.
     """
-    valid = raw_depth > 0
-    table = valid & (np.abs(raw_height) < threshold)
-    floor_like = valid & (raw_height < -FLOOR_DEPTH)
-    clean, lost = 0, 0
+    h, w = raw_depth.shape
+    rows, cols = pixels // w, pixels % w
+    clean = lost = 0
     for dr, dc in _STEPS:
-        beyond = _shifted(raw_depth, dr, dc, fill=0.0)
-        beyond2 = _shifted(raw_depth, 2 * dr, 2 * dc, fill=0.0)
-        below = ~_shifted(valid, dr, dc, fill=False) | (_shifted(raw_height, dr, dc, fill=0.0) < -threshold)
-        edge = table & below & ~_shifted(table, dr, dc, fill=True)
-        steady = _shifted(floor_like, dr, dc, fill=False) & (np.abs(beyond - beyond2) < 0.03 * np.maximum(beyond, 1e-6))
-        clean += int(np.sum(edge & steady))
-        lost += int(np.sum(edge & ~steady))
+        found = np.zeros(len(pixels), dtype=bool)
+        for k in range(1, steps + 1):
+            r, c = rows + k * dr, cols + k * dc
+            inside = (r >= 0) & (r < h) & (c >= 0) & (c < w) & (r + dr >= 0) & (r + dr < h) & (c + dc >= 0) & (c + dc < w)
+            r, c = np.where(inside, r, 0), np.where(inside, c, 0)
+            d, height = raw_depth[r, c], raw_height[r, c]
+            first = inside & ~found & ~((d > 0) & (np.abs(height) < threshold))  # left the table here
+            found |= first | ~inside
+            behind = first & ((d <= 0) | (height < -threshold))  # not an occluder in front of the table
+            d2, h2 = raw_depth[r + dr * inside, c + dc * inside], raw_height[r + dr * inside, c + dc * inside]
+            steady = behind & (d > 0) & (height < -FLOOR_DEPTH) & (h2 < -FLOOR_DEPTH) & (np.abs(d - d2) < 0.03 * d)
+            clean += int(np.sum(steady))
+            lost += int(np.sum(behind & ~steady))
     return lost >= clean
 
 
@@ -439,7 +445,7 @@ def fit_table_edges(
     pivot_xy = pivot[:2]
     radius = options.invalid_radius
     if radius is None:
-        lossy = _sensor_loses_edge_pixels(raw, raw_height, options.table_threshold)
+        lossy = _sensor_loses_edge_pixels(pixels, raw, raw_height, options.table_threshold)
         radius = options.lossy_radius if lossy else options.clean_radius
     refined = _refine_correction(q, pivot_xy, half, insets0 + radius * (insets1 - insets0), clear, options)
     if refined is None:
