@@ -34,6 +34,7 @@ _CALIBRATED_CAMERA_KEYS = {"T_world_camera", "depth_correction"}  # written by `
 MIN_BASE_SEPARATION = 0.30  # [m] between the two bases: each UR5e base is 0.15 m across
 MAX_BASE_OFF_TABLE = 0.50  # [m] horizontally beyond the table top's edge: a UR5e reaches 0.85 m
 MAX_BASE_ABOVE_TABLE = 0.50  # [m] above the table top (a pedestal, not a ceiling)
+BASE_BELOW_TOP_TOLERANCE = 0.005  # [m] a calibrated base a few millimetres low still stands on the top
 MIN_CAMERA_ABOVE_TABLE = 0.10  # [m] a camera looks down at the table from above it
 MIN_CAMERA_SEPARATION = 0.10  # [m] two cameras at one place are one view
 
@@ -358,7 +359,7 @@ def check_arm_bases(arms: tuple[ArmConfig, ...], table: TableConfig) -> None:
             raise CellConfigError(f"{where} is under the floor (z = {-table.height} m); the table top is at z = 0")
         if z > MAX_BASE_ABOVE_TABLE:
             raise CellConfigError(f"{where} is {z:.2f} m above the table top; at most {MAX_BASE_ABOVE_TABLE} m is allowed")
-        if off_table == 0.0 and z < 0.0:
+        if off_table == 0.0 and z < -BASE_BELOW_TOP_TOLERANCE:
             inside = "inside the table top" if z > -table.thickness else "under the table top"
             raise CellConfigError(f"{where} is {inside}; a base over the table stands on it (z >= 0)")
     left, right = (arm.T_world_base[:3, 3] for arm in arms)
