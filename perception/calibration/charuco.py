@@ -8,6 +8,7 @@ into the board; the printed face looks toward -z. Lengths in [m].
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import NamedTuple
 
 import cv2
@@ -16,10 +17,12 @@ import numpy as np
 from perception.errors import CalibrationError
 from perception.frame import CameraIntrinsics
 
-# OpenCV 4.13's ChArUco detector returns corners half a pixel right of and below where they
-# are in the centre-of-pixel convention the intrinsics use (measured on the board's own
-# printed image: a square boundary between pixels 169 and 170, at 169.5, is found at 169.99).
-DETECTOR_OFFSET_PX = 0.5
+# The pixel convention of the ChArUco detector's corners changed between OpenCV releases
+# (4.13 reports a square boundary between pixels 169 and 170 at 169.99, half a pixel off
+# the centre-of-pixel convention the intrinsics use; 4.14 at 169.49). The offset is therefore
+# measured on the board's own printed image, where every corner's pixel is known exactly.
+_OFFSET_IMAGE_PX_PER_M = 1000.0
+_OFFSET_IMAGE_MARGIN_PX = 50
 
 DICTIONARIES = {"4x4_50": cv2.aruco.DICT_4X4_50, "5x5_100": cv2.aruco.DICT_5X5_100, "6x6_250": cv2.aruco.DICT_6X6_250}
 
@@ -95,18 +98,44 @@ def detect_board(
     image = np.ascontiguousarray(image, dtype=np.uint8)
     if image.ndim != 2:
         raise CalibrationError(f"detect_board needs a single-channel (H, W) image, got shape {image.shape}")
+    found = _detect_raw(image, spec, intrinsics.K, _distortion(intrinsics))
+    if found is None or len(found[0]) < min_corners:
+        return None
+    ids, pixels = found
+    return BoardDetection(camera_name, ids, pixels - detector_offset_px(spec))
+
+
+def _detect_raw(
+    image: np.ndarray, spec: CharucoBoardSpec, K: np.ndarray, distortion: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(ids (K,), pixels (K, 2)) as OpenCV's detector reports them, in its own pixel convention."""
     params = cv2.aruco.CharucoParameters()
-    params.cameraMatrix = intrinsics.K
-    params.distCoeffs = _distortion(intrinsics)
+    params.cameraMatrix = K
+    params.distCoeffs = distortion
     params.minMarkers = 2
     detector_params = cv2.aruco.DetectorParameters()
     detector_params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
     detector = cv2.aruco.CharucoDetector(spec.board(), params, detector_params)
     corners, ids, _, _ = detector.detectBoard(image)
-    if ids is None or len(ids) < min_corners:
+    if ids is None:
         return None
-    pixels = np.asarray(corners, dtype=np.float64).reshape(-1, 2) - DETECTOR_OFFSET_PX
-    return BoardDetection(camera_name, np.asarray(ids, dtype=np.int64).ravel(), pixels)
+    return np.asarray(ids, dtype=np.int64).ravel(), np.asarray(corners, dtype=np.float64).reshape(-1, 2)
+
+
+@lru_cache(maxsize=8)
+def detector_offset_px(spec: CharucoBoardSpec) -> float:
+    """How far [px] right of and below the centre-of-pixel convention this OpenCV's detector
+    reports corners: the mean error on the board's own printed image, rounded to 0.5 px."""
+    margin, scale = _OFFSET_IMAGE_MARGIN_PX, _OFFSET_IMAGE_PX_PER_M
+    image = np.pad(spec.image(pixels_per_metre=scale), margin, constant_values=255)
+    K = np.array([[scale, 0.0, 0.0], [0.0, scale, 0.0], [0.0, 0.0, 1.0]])
+    found = _detect_raw(image, spec, K, np.zeros(5))
+    if found is None:
+        raise CalibrationError(f"OpenCV {cv2.__version__} does not find the board {spec} on its own printed image")
+    ids, pixels = found
+    # A corner at x [m] lies on the boundary between pixels, at x * scale + margin - 0.5.
+    expected = spec.corner_points()[ids, :2] * scale + margin - 0.5
+    return float(np.round(2.0 * np.mean(pixels - expected)) / 2.0) + 0.0  # + 0.0: no -0.0
 
 
 def _distortion(intrinsics: CameraIntrinsics) -> np.ndarray:

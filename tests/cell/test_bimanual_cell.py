@@ -118,6 +118,7 @@ def test_ctrl_c_stops_both_arms():
     hardware, controls = _rtde_cell()
     hardware.connect()
     timer = threading.Timer(0.15, lambda: os.kill(os.getpid(), signal.SIGINT))
+    handler_before = signal.getsignal(signal.SIGINT)  # SIG_IGN where the tests run in the background
     with pytest.raises(KeyboardInterrupt):
         with stop_on_interrupt(hardware):
             timer.start()
@@ -128,5 +129,5 @@ def test_ctrl_c_stops_both_arms():
         assert 0 < n < 2501
     threading.Event().wait(0.05)
     assert [len(controls[s].servo) for s in ("left", "right")] == [len(controls["left"].servo), len(controls["right"].servo)]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is handler_before
     hardware.disconnect()

@@ -66,11 +66,12 @@ def test_stop_on_signals_stops_first_then_raises_once(signum):
     from cell.interrupt import StopSignal, stop_on_signals
 
     calls = []
+    before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT)}
     with pytest.raises(StopSignal, match=signal.Signals(signum).name):
         with stop_on_signals(lambda: calls.append("stop")):
             signal.raise_signal(signum)
     assert calls == ["stop"]
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert {s: signal.getsignal(s) for s in before} == before  # the handlers found on entry are back
 
     calls.clear()
     with pytest.raises(StopSignal):

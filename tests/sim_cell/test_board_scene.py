@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perception.calibration.charuco import DETECTOR_OFFSET_PX, CharucoBoardSpec, detect_board, project_points
+from perception.calibration.charuco import CharucoBoardSpec, detect_board, detector_offset_px, project_points
 from robots.cell_config import load_cell_config
 from sim_cell.board_scene import BoardScene
 from sim_cell.kinect_noise import KINECT_ERRORS
@@ -57,13 +57,15 @@ def test_the_other_camera_sees_the_back_of_the_board(scene) -> None:
     assert detect_board(other.as_uint8(), SPEC, other.intrinsics) is None
 
 
-def test_detector_offset_is_what_opencv_does_on_the_printed_board() -> None:
-    """OpenCV finds the corners of the board's own image half a pixel off the centre convention."""
+def test_detected_corners_are_in_the_centre_convention_whatever_the_opencv_release() -> None:
+    """The board's own printed image, at another scale than the offset is measured at: every
+    corner is found on the boundary between its pixels, at most 0.05 px off."""
     from perception.frame import CameraIntrinsics
 
-    image = np.pad(SPEC.image(pixels_per_metre=1000.0), 50, constant_values=255)
-    intrinsics = CameraIntrinsics(image.shape[1], image.shape[0], 1000.0, 1000.0, 0.0, 0.0)
+    image = np.pad(SPEC.image(pixels_per_metre=1400.0), 30, constant_values=255)
+    intrinsics = CameraIntrinsics(image.shape[1], image.shape[0], 1400.0, 1400.0, 0.0, 0.0)
     detection = detect_board(image, SPEC, intrinsics)
-    expected = SPEC.corner_points()[detection.ids, :2] * 1000.0 + 50 - 0.5  # boundary between pixels
+    assert detection is not None and len(detection) == len(SPEC.corner_points())
+    expected = SPEC.corner_points()[detection.ids, :2] * 1400.0 + 30 - 0.5  # boundary between pixels
     np.testing.assert_allclose(detection.pixels, expected, atol=0.05)
-    assert DETECTOR_OFFSET_PX == 0.5
+    assert detector_offset_px(SPEC) in (0.0, 0.5)  # the two conventions OpenCV releases have used
