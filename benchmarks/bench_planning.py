@@ -15,7 +15,8 @@ Sections:
   (`sim_cell.placement.random_table_pose`), ranked pairs from `grasping.load_model()`
   when its checkpoint exists, else H3's antipodal sampler + analytic DA2 pairing. For each
   scene: whether the search finds a feasible pair, against an exhaustive search (all IK
-  branches, 3 s OMPL budget); time to the first feasible pair and to the full plan.
+  branches, 3 s OMPL budget); time to the first feasible pair and to the full plan; the
+  rejections counted by code (and stage), as the planner types them.
 
 Timings are wall-clock on this (shared) machine; the load average is printed with them.
 """
@@ -34,9 +35,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import robots  # noqa: E402
+from grasping.candidates import GraspCandidates  # noqa: E402
 from planning import NoFeasiblePairError, PlannerOptions, plan_pick_lift  # noqa: E402
 from planning import ik  # noqa: E402
 from robots.arm_kinematics import ur5e_kinematics  # noqa: E402
+from planning.example_scenes import BOX_CENTER, BOX_HALF, box_cloud, left_at, side_pair, wall_world  # noqa: E402
+from planning.rejection import count_by_code  # noqa: E402
+from robots import robotiq_2f140 as gripper  # noqa: E402
+
+OPEN = np.full(2, gripper.MAX_OPENING)  # both grippers open [m]
 
 
 def _load() -> str:
@@ -85,20 +92,21 @@ def bench_ik(n_poses: int = 100, n_seeds: int = 20) -> None:
 
 # -- Cartesian -------------------------------------------------------------------------------
 def box_scene():
-    from tests.planning.conftest import BOX_CENTER, BOX_HALF, box_cloud, side_pair
-
     return box_cloud(BOX_CENTER, BOX_HALF, 3000, np.random.default_rng(0)), side_pair()
 
 
 def bench_cartesian(repeats: int = 5) -> None:
     from planning.cartesian import AnalyticCartesianSolver, MinkCartesianSolver, grasp_poses, line_targets
+    from planning.rejection import Rejection
     from planning.search import PickLiftSearch
 
     cell = robots.load_cell()
     q0 = np.concatenate([cell.config.arm("left").home, cell.config.arm("right").home])
     points, pair = box_scene()
     search = PickLiftSearch(cell, points)
-    candidate = next(c for c in search.screen(0, pair, q0) if not isinstance(c, str))
+    candidates = GraspCandidates.from_pairs([pair])
+    candidate = next(c for c in search.screen(candidates, 0, search.deployability(candidates), q0)
+                     if not isinstance(c, Rejection))  # fmt: skip
     Tb = search.T_world_base
     q_grasp = candidate.approach[-1]
     up = np.array([0.0, 0.0, 0.15])
@@ -121,7 +129,6 @@ def bench_cartesian(repeats: int = 5) -> None:
 # -- planners --------------------------------------------------------------------------------
 def bench_planners(seeds: int = 5) -> None:
     from planning.motion_planner import JointSpacePlanner, MotionPlanningError
-    from tests.planning.test_motion_planner import OPEN, left_at, wall_world
 
     cell = robots.load_cell()
     q0 = np.concatenate([cell.config.arm("left").home, cell.config.arm("right").home])
@@ -148,7 +155,7 @@ def bench_planners(seeds: int = 5) -> None:
 
 # -- scenes ----------------------------------------------------------------------------------
 def scene(index: int, cell, n_pairs: int = 50, pairs_from: str = "auto"):
-    """(name, world cloud (N, 3), ranked pairs in the world frame, source of the pairs).
+    """(name, world cloud (N, 3), ranked `GraspCandidates` in the world frame, source of the pairs).
 
     pairs_from: "network" (`grasping.load_model()`), "analytic" (antipodal sampler + DA2
     pairing on the mesh) or "auto" (the network when its checkpoint loads).
@@ -166,22 +173,19 @@ def scene(index: int, cell, n_pairs: int = 50, pairs_from: str = "auto"):
     mesh.apply_transform(T_world_object)
     points, _ = trimesh.sample.sample_surface(mesh, 2048, seed=index)
     points = points[points[:, 2] > 0.005]  # the face on the table is not seen
-    pairs, source = None, "analytic"
     if pairs_from in ("auto", "network"):
         try:
-            pairs, source = _predictor().predict(points, top_k=n_pairs), "network"
+            p = _predictor().predict_arrays(points)
+            return obj.name, points, GraspCandidates(p.pair_poses, p.pair_widths, p.quality, "network").top(n_pairs), "network"
         except Exception:  # no checkpoint yet: the analytic pairs stand in
             if pairs_from == "network":
                 raise
-            pairs = None
-    if pairs is None:
-        from grasping.baselines import analytic_pairs
-        from grasping.sampler import sample_antipodal
+    from grasping.baselines import analytic_pairs
+    from grasping.sampler import sample_antipodal
 
-        sampled = sample_antipodal(obj.mesh, 64, rng)
-        pairs = [p.transformed(T_world_object) for p in
-                 analytic_pairs(sampled.grasps, obj.com, sampled.contacts, sampled.normals, n_pairs=n_pairs)]
-    return obj.name, points, pairs, source
+    sampled = sample_antipodal(obj.mesh, 64, rng)
+    pairs = analytic_pairs(sampled.grasps, obj.com, sampled.contacts, sampled.normals, n_pairs=n_pairs)
+    return obj.name, points, GraspCandidates.from_pairs(pairs, "analytic").transformed(T_world_object), "analytic"
 
 
 _PREDICTOR = []
@@ -195,16 +199,6 @@ def _predictor():
     return _PREDICTOR[0]
 
 
-def _category(reason: str) -> str:
-    text = reason.split(": ", 1)[-1]
-    for key in ("approaches from below", "below the table", "out of reach", "unreachable", "share no IK branch",
-                "approach line infeasible", "at the grasp", "at the pre-grasp", "on the approach", "lift",
-                "transit"):
-        if key in text:
-            return key
-    return text[:40]
-
-
 def bench_scenes(n_scenes: int = 50, exhaustive: bool = True, planner: str = "RRTConnect", pairs_from: str = "auto") -> None:
     from tqdm import tqdm
 
@@ -212,7 +206,7 @@ def bench_scenes(n_scenes: int = 50, exhaustive: bool = True, planner: str = "RR
     q0 = np.concatenate([cell.config.arm("left").home, cell.config.arm("right").home])
     fast = PlannerOptions(planner=planner)
     full = PlannerOptions(planner=planner, ik_branches_per_arm=16, planning_time=3.0, time_budget=60.0)
-    rows, reasons = [], Counter()
+    rows, rejections = [], []
     sources = Counter()
     for index in tqdm(range(n_scenes), desc="scenes", file=sys.stderr):
         name, points, pairs, source = scene(index, cell, pairs_from=pairs_from)
@@ -225,10 +219,10 @@ def bench_scenes(n_scenes: int = 50, exhaustive: bool = True, planner: str = "RR
                        cpu=time.process_time() - c0,
                        total=plan.timings["total"], screen=plan.timings.get("screen", 0.0),
                        motion=plan.timings.get("motion", 0.0), validation=plan.timings.get("validation", 0.0))
-            reasons.update(_category(r) for r in plan.rejected)
+            rejections += plan.rejected
         except NoFeasiblePairError as error:
             row.update(found=False, total=time.perf_counter() - t0)
-            reasons.update(_category(r) for r in error.reasons)
+            rejections += error.rejections
         if exhaustive:
             try:
                 best = plan_pick_lift(cell, pairs, points, q0, full)
@@ -255,9 +249,11 @@ def bench_scenes(n_scenes: int = 50, exhaustive: bool = True, planner: str = "RR
         for key in ("screen", "motion", "validation"):
             print(f"  {key:10s} median {np.median([r[key] for r in found]) * 1000:.0f} ms")
         print(f"rank of the chosen pair: median {np.median([r['rank'] for r in found]):.0f}")
-    print("rejections by first failing test:")
-    for key, count in reasons.most_common():
-        print(f"  {count:5d}  {key}")
+    print("rejections by code (first failing test), and by stage within each code:")
+    by_stage = Counter((r.code.label, str(r.stage)) for r in rejections)
+    for code, count in count_by_code(rejections).items():
+        stages = ", ".join(f"{stage} {n}" for (c, stage), n in by_stage.most_common() if c == code)
+        print(f"  {count:5d}  {code:20s} ({stages})")
     for r in rows:
         print(f"  {r['name']:18s} found={r['found']!s:5s} rank={r.get('rank', '-')!s:3s} exists={r.get('exists', '?')!s:5s} "
               f"total={r['total'] * 1000:.0f} ms")

@@ -12,13 +12,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
 from cell.errors import RoutineError
-from cell.pick_lift import PickLiftOptions, PickLiftRoutine
-from cell.report import Report
+from cell.pick_lift_options import PickLiftOptions
+from cell.stages import Fault, Stage
+
+if TYPE_CHECKING:  # the planner, perception and physics load in the functions: `cell --help` stays fast
+    from cell.pick_lift import GraspSource
+    from cell.report import Report
+    from planning.planner_options import PlannerOptions
 
 DEFAULT_OBJECT = "tote"
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
@@ -27,11 +32,11 @@ MESH_SIZE = 0.6  # [m] largest extent an imported mesh is scaled to
 SIM_FAULTS: tuple[str, ...] = ("gripper_empty", "object_slip", "camera_empty", "arm_stop")
 """Injectable faults and the routine fault each must produce (see `EXPECTED_FAULT`)."""
 
-EXPECTED_FAULT: dict[str, tuple[str, str]] = {
-    "gripper_empty": ("grasp_check", "gripper_empty"),
-    "object_slip": ("lift", "object_slipped"),
-    "camera_empty": ("capture", "camera_empty"),
-    "arm_stop": ("approach", "arm_stopped"),
+EXPECTED_FAULT: dict[str, tuple[Stage, Fault]] = {
+    "gripper_empty": (Stage.GRASP_CHECK, Fault.GRIPPER_EMPTY),
+    "object_slip": (Stage.LIFT, Fault.OBJECT_SLIPPED),
+    "camera_empty": (Stage.CAPTURE, Fault.CAMERA_EMPTY),
+    "arm_stop": (Stage.APPROACH, Fault.ARM_STOPPED),
 }
 
 
@@ -43,8 +48,10 @@ class DryRunSetup:
     seed: picks the object instance and its pose (and seeds noise and sampling).
     grasp_source: "model" (the network), "analytic" (antipodal + DA2 quality on the
         true mesh), "auto" (the model if its checkpoint exists, else analytic), or any
-        callable points -> pairs.
+        callable points -> `GraspCandidates`.
     fault: one of `SIM_FAULTS` to inject, or None.
+    planner_options: of the planner and of the grasp source's deployability filter (None:
+        the defaults with the planner seeded by `seed`, as `cell plan --seed` does).
     """
 
     object: str = DEFAULT_OBJECT
@@ -54,7 +61,13 @@ class DryRunSetup:
     fault: str | None = None
     camera_noise: bool = True
     options: PickLiftOptions = field(default_factory=PickLiftOptions)
-    planner_options: Any = None  # planning.PlannerOptions or None for its defaults
+    planner_options: PlannerOptions | None = None
+
+    def planner(self) -> PlannerOptions:
+        """The planner options this run uses."""
+        from planning.planner_options import PlannerOptions
+
+        return PlannerOptions(seed=self.seed) if self.planner_options is None else self.planner_options
 
 
 @dataclass(frozen=True)
@@ -115,24 +128,20 @@ def fault_injector(world: Any, fault: str | None) -> Callable[[str], None]:
     return on_stage
 
 
-def make_grasp_source(setup: DryRunSetup, scene: SimScene) -> Callable[[np.ndarray], list]:
-    from cell.grasp_sources import (
-        AnalyticGraspSource,
-        ModelGraspSource,
-        analytic_source_for,
-        model_checkpoint_available,
-        shoulder_positions,
-    )
+def make_grasp_source(setup: DryRunSetup, scene: SimScene) -> GraspSource:
+    """The grasp source of `setup`, filtering with the run's planner options."""
+    from cell.grasp_sources import ModelGraspSource, analytic_source_for, model_checkpoint_available
 
     source = setup.grasp_source
     if callable(source):
         return source
     if source == "auto":
         source = "model" if model_checkpoint_available(setup.checkpoint) else "analytic"
+    options = setup.planner()
     if source == "model":
-        return ModelGraspSource(setup.checkpoint, shoulders=shoulder_positions(scene.cell.config))
+        return ModelGraspSource(setup.checkpoint, cell=scene.cell.config, planner_options=options)
     if source == "analytic":
-        return analytic_source_for(scene.obj, scene.world.object_pose(), scene.cell.config, seed=setup.seed)
+        return analytic_source_for(scene.obj, scene.world.object_pose(), scene.cell.config, setup.seed, options)
     raise RoutineError(f"grasp source {source!r} does not exist. Available: 'auto', 'model', 'analytic'")
 
 
@@ -156,20 +165,13 @@ def dry_run(
     `on_stage` is called with each stage's name as it starts (progress display).
     """
     from cell.backends.sim import sim_bimanual_cell
+    from cell.pick_lift import PickLiftRoutine, default_planner
 
     scene = build_scene(setup.object, setup.seed) if scene is None else scene
     world = scene.world
     hardware = sim_bimanual_cell(world, camera_noise=setup.camera_noise, seed=setup.seed)
     source = make_grasp_source(setup, scene)
-    planner = None
-    if setup.planner_options is not None:
-        from cell.pick_lift import default_planner
-
-        plan_pick_lift = default_planner()
-
-        def planner(cell: Any, pairs: list, points: np.ndarray, q_start: np.ndarray) -> Any:
-            return plan_pick_lift(cell, pairs, points, q_start, setup.planner_options)
-
+    planner = default_planner(setup.planner())
     inject = fault_injector(world, setup.fault)
 
     def stage_started(stage: str) -> None:

@@ -1,21 +1,27 @@
 """Where the routine's ranked pairs come from: the network, or an analytic source.
 
-A grasp source is a callable `(points (N, 3) world [m]) -> list[BimanualGrasp]`, best
-first (`cell.pick_lift.GraspSource`).
+A grasp source is a callable `(points (N, 3) world [m]) -> GraspCandidates`, best first
+(`cell.pick_lift.GraspSource`). Given the cell, every source drops what the cell cannot
+execute with the planner's own filter (`planning.deployability`, constants in
+`PlannerOptions`), so the source and the planner agree on it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Collection
 
 import numpy as np
 
+import grasping
 from cell.errors import RoutineError
-from grasping.grasp import BimanualGrasp
-from robots import robotiq_2f140 as gripper
-from robots import ur5e
+from grasping.candidates import GraspCandidates
+from grasping.refinement import refine_pairs
+from planning.deployability import PAIR_RULES, grasp_checks, select_deployable
+from planning.planner_options import PlannerOptions
+from planning.rejection import RejectionCode
+from robots.cell_config import CellConfig
 
 GRASP_SOURCES: tuple[str, ...] = ("model", "analytic")
 
@@ -37,38 +43,33 @@ class ModelGraspSource:
     refine: bool = True  # snap the predicted grasps onto the cloud (grasping.refinement)
     max_refined_pairs: int | None = 48
     max_refine_tries: int = 256  # pairs tried at most: a cloud nothing snaps onto fails in seconds
-    shoulders: np.ndarray | None = None  # (2, 3) [m]; pairs beyond reach are dropped before refining
-    reach: float = 0.95  # [m] shoulder to tool flange (planning.PlannerOptions.shoulder_reach)
+    cell: CellConfig | None = None  # None: no deployability filter; else pairs beyond reach go before refining
+    planner_options: PlannerOptions = PlannerOptions()  # the filter's constants
 
     def __post_init__(self) -> None:
-        import grasping
-
         self.predictor = grasping.load_model(self.checkpoint, self.device, views=self.views)
 
-    def __call__(self, points: np.ndarray) -> list[BimanualGrasp]:
-        pairs = self.predictor.predict(points, top_k=self.top_k)
-        if self.shoulders is not None:
-            pairs = [p for p in pairs if self._reachable(p)]
+    def __call__(self, points: np.ndarray) -> GraspCandidates:
+        p = self.predictor.predict_arrays(points)
+        candidates = GraspCandidates(p.pair_poses, p.pair_widths, p.quality, "bigraspformer").top(self.top_k)
+        if self.cell is not None:  # the snap moves a grasp a few cm at most: reach first, the rest after
+            candidates = self._deployable(candidates, points, {RejectionCode.OUT_OF_REACH})
         if not self.refine:
-            return pairs
-        from grasping.refinement import refine_pairs
-
-        refined = refine_pairs(
-            pairs[: self.max_refine_tries],
+            return self._deployable(candidates, points)
+        refined = refine_pairs(  # takes and gives BimanualGrasp lists (it does not keep `origin`)
+            candidates.top(self.max_refine_tries).to_pairs(),
             points,
             max_pairs=None if self.max_refined_pairs is None else 2 * self.max_refined_pairs,
         )
-        if self.shoulders is not None:  # the snap may have moved a grasp out of reach
-            refined = [p for p in refined if self._reachable(p)]
-        return refined[: self.max_refined_pairs]
+        candidates = GraspCandidates.from_pairs(refined, "bigraspformer_refined")
+        return self._deployable(candidates, points).top(self.max_refined_pairs)
 
-    def _reachable(self, pair: BimanualGrasp) -> bool:
-        """Whether one arm can reach each grasp, the two arms taking different grasps."""
-        # The planner's reach test is on the tool flange, FLANGE_TO_BASE behind the grasp.
-        positions = np.stack([g.position - gripper.FLANGE_TO_BASE * g.approach for g in (pair.first, pair.second)])
-        d = np.linalg.norm(positions[:, None] - np.asarray(self.shoulders)[None], axis=-1)  # (grasp, arm)
-        ok = d <= self.reach
-        return bool((ok[0, 0] and ok[1, 1]) or (ok[0, 1] and ok[1, 0]))
+    def _deployable(self, candidates: GraspCandidates, points: np.ndarray,
+                    rules: Collection[RejectionCode] = PAIR_RULES) -> GraspCandidates:  # fmt: skip
+        """The rows the cell can execute (`planning.deployability`); all of them without a cell."""
+        if self.cell is None:
+            return candidates
+        return select_deployable(candidates, self.cell, points, self.planner_options, rules)
 
 
 @dataclass
@@ -79,11 +80,12 @@ class AnalyticGraspSource:
     for tests: the routine can run end to end without a trained network.
 
     Before pairing, single grasps the cell cannot use are dropped (`deployable`): ones
-    that approach from below the horizontal, whose gripper would dip into the table, or
-    that lie beyond both shoulders' reach.
+    that approach from below, whose gripper would dip into the table, or that neither
+    arm reaches; after pairing, the pairs the planner's filter turns down
+    (`planning.deployability`, constants in `planner_options`).
 
     mesh_world: trimesh in the world frame; com_world (3,) [m].
-    shoulders: (2, 3) [m] shoulder positions of the arms (None: no reach filter).
+    cell: the cell's layout (None: no deployability filter).
     """
 
     mesh_world: Any
@@ -91,51 +93,46 @@ class AnalyticGraspSource:
     n_grasps: int = 256
     n_pairs: int = 512
     seed: int = 0
-    shoulders: np.ndarray | None = None
-    reach: float = 0.9  # [m] shoulder to grasp origin
-    max_approach_z: float = 0.2  # approach z component; > 0 means from below
-    table_clearance: float = 0.005  # [m] lowest gripper box corner above the table top
+    cell: CellConfig | None = None
+    planner_options: PlannerOptions = PlannerOptions()
 
     def deployable(self, poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
-        """(N,) mask of grasps (N, 4, 4), (N,) the cell can execute (see class doc)."""
-        keep = poses[:, 2, 2] <= self.max_approach_z
-        lowest = np.full(len(poses), np.inf)
-        signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T  # (8, 3)
-        for i, (T, w) in enumerate(zip(poses, widths)):
-            for box in gripper.collision_boxes(float(w)):
-                corners = (signs * box.half_extents) @ box.T_grasp_box[:3, :3].T + box.T_grasp_box[:3, 3]
-                lowest[i] = min(lowest[i], float(np.min(corners @ T[2, :3] + T[2, 3])))
-        keep &= lowest >= self.table_clearance
-        if self.shoulders is not None:
-            d = np.linalg.norm(poses[:, None, :3, 3] - np.asarray(self.shoulders)[None], axis=-1)  # (N, 2)
-            keep &= d.min(axis=1) <= self.reach
-        return keep
+        """(N,) mask of grasps (N, 4, 4), (N,) some arm can execute (the per-grasp rules but the cloud's)."""
+        if self.cell is None:
+            return np.ones(len(poses), dtype=bool)
+        rules = (RejectionCode.APPROACH_FROM_BELOW, RejectionCode.BELOW_TABLE, RejectionCode.OUT_OF_REACH)
+        return grasp_checks(poses, widths, self.cell, None, self.planner_options, rules).ok.any(axis=1)
 
-    def __call__(self, points: np.ndarray) -> list[BimanualGrasp]:
+    def __call__(self, points: np.ndarray) -> GraspCandidates:
         from grasping.baselines import analytic_pairs
         from grasping.sampler import sample_antipodal
 
         rng = np.random.default_rng(self.seed)
         sampled = sample_antipodal(self.mesh_world, self.n_grasps, rng)
         if len(sampled) < 2:
-            return []
+            return GraspCandidates.empty("analytic")
         keep = np.flatnonzero(self.deployable(sampled.grasps.poses, sampled.grasps.widths))
         if keep.size < 2:
-            return []
+            return GraspCandidates.empty("analytic")
         sampled = sampled.select(keep)
-        return analytic_pairs(sampled.grasps, np.asarray(self.com_world, float), sampled.contacts, sampled.normals, self.n_pairs)
+        pairs = analytic_pairs(sampled.grasps, np.asarray(self.com_world, float), sampled.contacts, sampled.normals, self.n_pairs)
+        candidates = GraspCandidates.from_pairs(pairs, "analytic")
+        if self.cell is None or len(candidates) == 0:
+            return candidates
+        return select_deployable(candidates, self.cell, points, self.planner_options)
 
 
-def shoulder_positions(cell_config: Any) -> np.ndarray:
-    """(2, 3) [m] the arms' shoulder joints (base + the first DH offset), left then right."""
-    return np.array([(arm.T_world_base @ np.array([0.0, 0.0, ur5e.DH_D[0], 1.0]))[:3] for arm in cell_config.arms])
-
-
-def analytic_source_for(obj: Any, T_world_object: np.ndarray, cell_config: Any = None, seed: int = 0) -> AnalyticGraspSource:
+def analytic_source_for(
+    obj: Any,
+    T_world_object: np.ndarray,
+    cell_config: CellConfig | None = None,
+    seed: int = 0,
+    planner_options: PlannerOptions = PlannerOptions(),
+) -> AnalyticGraspSource:
     """The analytic source for a `SimObject` at `T_world_object` in the cell `cell_config`."""
     T = np.asarray(T_world_object, float)
-    shoulders = None if cell_config is None else shoulder_positions(cell_config)
-    return AnalyticGraspSource(obj.mesh_in_world(T), T[:3, :3] @ obj.com + T[:3, 3], seed=seed, shoulders=shoulders)
+    return AnalyticGraspSource(obj.mesh_in_world(T), T[:3, :3] @ obj.com + T[:3, 3], seed=seed, cell=cell_config,
+                               planner_options=planner_options)  # fmt: skip
 
 
 def model_checkpoint_available(checkpoint: str | Path | None = None) -> bool:

@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+from cell.stages import Stage
+
 
 @dataclass(frozen=True)
 class MotionRequest:
@@ -19,11 +21,11 @@ class MotionRequest:
         activation and opening; "approach": the whole pick-lift plan).
     summary: one line saying what will move. details: more lines (per arm, per grasp).
     duration: [s] of arm motion asked for (0 when only the grippers move).
-    artifacts: for "approach", the cloud, pairs and plan (`cell.report.Artifacts`), so
+    artifacts: for "approach", the cloud, candidates and plan (`cell.report.Artifacts`), so
         the caller can write the preview before asking; None for "home".
     """
 
-    stage: str
+    stage: Stage
     summary: str
     details: tuple[str, ...] = ()
     duration: float = 0.0

@@ -298,7 +298,7 @@ def content_from_artifacts(
     return PreviewContent(
         cell=cell,
         points=points,
-        pairs=tuple(artifacts.pairs),
+        pairs=tuple(artifacts.candidates.top(top_n).to_pairs()),
         chosen=None if artifacts.plan is None else artifacts.plan.pair,
         plan=artifacts.plan,
         object_mesh=object_mesh,

@@ -7,44 +7,18 @@ from typing import Any
 
 import numpy as np
 
-from grasping.grasp import BimanualGrasp
+from cell.stages import Fault, Stage
+from grasping.candidates import GraspCandidates
+from grasping.grasp import BimanualGrasp, Grasp
+from perception.frame import Frame
+from perception.object_cloud import ObjectCloud
+from planning.pick_lift_plan import PickLiftPlan
+from planning.rejection import Rejection, count_by_code
 
-STAGES: tuple[str, ...] = (
-    "home",
-    "capture",
-    "perceive",
-    "predict",
-    "plan",
-    "validate",
-    "approach",
-    "close",
-    "grasp_check",
-    "lift",
-    "hold",
-    "hold_check",
-    "set_down",
-    "open",
-    "retreat",
-    "home_return",
-)
+STAGES: tuple[Stage, ...] = tuple(Stage)
 """The routine's stages in order; `Report.failure_stage` is one of them."""
 
-FAULTS: tuple[str, ...] = (
-    "not_confirmed",  # the operator did not give the go-ahead: nothing more was sent
-    "device_error",  # a device could not be readied for motion, failed or stopped answering
-    "home_blocked",  # no collision-free move home was found: nothing moved
-    "camera_empty",  # a camera returned no depth
-    "perception_failed",  # no object could be registered from the clouds
-    "calibration_drift",  # the capture says the cameras' calibration is off: run `cell calibrate`
-    "no_grasps",  # the grasp source proposed nothing
-    "no_feasible_plan",  # no proposed pair could be planned
-    "plan_invalid",  # the chosen plan failed validation
-    "arm_stopped",  # an arm stopped mid-trajectory (protective stop, fault, Ctrl-C)
-    "trajectory_rejected",  # an arm refused a segment (it is not where the segment starts)
-    "gripper_empty",  # a gripper closed on nothing
-    "object_slipped",  # a gripper lost the object (or it did not rise) during lift/hold
-    "gripper_fault",  # a gripper reported a fault
-)
+FAULTS: tuple[Fault, ...] = tuple(Fault)
 """Why a routine stops; `Report.fault` is one of them (None on success)."""
 
 
@@ -53,7 +27,7 @@ class StageRecord:
     """One stage as it ran: wall time [s] (computing and waiting), and the robot's clock time
     [s] it took (the simulation's clock in a dry run; equal to the wall time on the real cell)."""
 
-    name: str
+    name: Stage
     ok: bool
     wall_time: float
     detail: str = ""
@@ -65,8 +39,8 @@ class AttemptRecord:
     """An earlier attempt of the same run that failed (`Report.earlier_attempts`)."""
 
     attempt: int
-    failure_stage: str | None
-    fault: str | None
+    failure_stage: Stage | None
+    fault: Fault | None
     failure_reason: str | None
     safe_state: str
 
@@ -78,10 +52,10 @@ class AttemptRecord:
 class Artifacts:
     """What the routine computed on the way (for the preview); never serialised."""
 
-    frames: list[Any] = field(default_factory=list)
-    cloud: Any = None  # perception.object_cloud.ObjectCloud
-    pairs: list[BimanualGrasp] = field(default_factory=list)
-    plan: Any = None  # planning.PickLiftPlan
+    frames: list[Frame] = field(default_factory=list)
+    cloud: ObjectCloud | None = None
+    candidates: GraspCandidates = field(default_factory=GraspCandidates.empty)
+    plan: PickLiftPlan | None = None
 
 
 @dataclass(frozen=True)
@@ -104,12 +78,14 @@ class Report:
     earlier_attempts: the attempts before the last one, each with its fault and the
         state it left the cell in (the report's own fields describe the last attempt).
     stages: every stage run, in order (over all attempts), with its times.
+    rejections: why the planner turned down the pairs ranked before the chosen one (or
+        every pair, when none could be planned), last attempt.
     """
 
     success: bool
     outcome: str
-    failure_stage: str | None = None
-    fault: str | None = None
+    failure_stage: Stage | None = None
+    fault: Fault | None = None
     failure_reason: str | None = None
     safe_state: str = ""
     pair: BimanualGrasp | None = None
@@ -124,6 +100,7 @@ class Report:
     earlier_attempts: tuple[AttemptRecord, ...] = ()
     stages: tuple[StageRecord, ...] = ()
     events: tuple[str, ...] = ()
+    rejections: tuple[Rejection, ...] = ()
     artifacts: Artifacts = field(default_factory=Artifacts, repr=False, compare=False)
 
     @property
@@ -160,7 +137,7 @@ class Report:
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able dict (poses as nested lists)."""
 
-        def grasp(g: Any) -> dict[str, Any]:
+        def grasp(g: Grasp) -> dict[str, Any]:
             return {"pose": np.asarray(g.pose).tolist(), "width": float(g.width)}
 
         pair = None
@@ -187,6 +164,7 @@ class Report:
                  "failure_reason": a.failure_reason, "safe_state": a.safe_state}
                 for a in self.earlier_attempts
             ],  # fmt: skip
+            "rejections": count_by_code(self.rejections),
             "stage_timings": self.stage_timings,
             "robot_timings": self.robot_timings,
             "stages": [

@@ -26,7 +26,8 @@ from typing import Callable
 
 import numpy as np
 
-from grasping.errors import BaselineError, InvalidCloudError
+from grasping.cloud import check_object_cloud
+from grasping.errors import BaselineError
 from grasping.grasp import BimanualGrasp, Grasp
 from grasping.grasp_set import GraspSet
 
@@ -207,13 +208,8 @@ def analytic_pairs(
 
 
 def check_cloud(points: np.ndarray) -> np.ndarray:
-    """`points` as a finite (N, 3) float array with N >= 16, or `InvalidCloudError`."""
-    points = np.asarray(points, dtype=np.float64)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise InvalidCloudError(f"an object cloud is (N, 3), got shape {points.shape}")
-    if len(points) < 16 or not np.all(np.isfinite(points)):
-        raise InvalidCloudError(f"an object cloud needs >= 16 finite points, got {len(points)} (or NaN)")
-    return points
+    """`points` as a finite (N, 3) float array (`grasping.cloud`'s rule), or `InvalidCloudError`."""
+    return check_object_cloud(points)
 
 
 def baseline_pairs(

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasping.errors import InvalidGraspError
-from grasping.grasp import BimanualGrasp, Grasp
+from grasping.grasp import BimanualGrasp, Grasp, control_point_distance, poses_to_control_points
 from grasping.grasp_set import GraspSet
 
 
@@ -115,6 +115,24 @@ class GraspCandidates:
         """The same pairs in another frame: T_new_frame @ T_frame_grasp."""
         T = np.asarray(T_new_frame, dtype=np.float64)
         return GraspCandidates(T @ self.poses, self.widths, self.quality, self.source, self.origin)
+
+    def control_points(self) -> np.ndarray:
+        """(M, 2, 5, 3) both grippers' control points (`grasping.grasp`) in the poses' frame."""
+        M = len(self)
+        return poses_to_control_points(self.poses.reshape(-1, 4, 4), self.widths.reshape(-1)).reshape(M, 2, 5, 3)
+
+    def pair_distance(self, other: "GraspCandidates") -> np.ndarray:
+        """(M, K) [m] how far each pair here is from each pair of `other` (same frame).
+
+        The larger of the two grasps' symmetric control-point distances, in the better of
+        the two ways of matching the grasps (a pair's grasps have no order).
+        """
+        a = self.control_points()[:, None, :, None]  # (M, 1, 2, 1, 5, 3)
+        b = other.control_points()[None, :, None, :]  # (1, K, 1, 2, 5, 3)
+        d = control_point_distance(a, b)  # (M, K, 2, 2): grasp i here against grasp j there
+        same = np.maximum(d[..., 0, 0], d[..., 1, 1])
+        swapped = np.maximum(d[..., 0, 1], d[..., 1, 0])
+        return np.minimum(same, swapped)
 
     def grasps(self, side: int) -> GraspSet:
         """Grasp `side` (0 or 1) of every pair as a `GraspSet`."""

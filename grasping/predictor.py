@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 from grasping.candidates import GraspCandidates
+from grasping.cloud import MIN_POINTS, check_object_cloud
 from grasping.errors import CheckpointError, GraspingError, InvalidCloudError
 from grasping.grasp import BimanualGrasp
 from grasping.model.anchored import PAIR_OUTPUTS
@@ -46,7 +47,6 @@ ArmFilter = Callable[[np.ndarray, np.ndarray], np.ndarray]
 can take each grasp (the planner's cheap per-grasp checks: reach, approach, table)."""
 
 DEFAULT_CHECKPOINT = "bigraspformer_small.pt"
-MIN_POINTS = 64
 EXTENT_RANGE = (0.1, 3.0)  # [m], largest side of the bounding box (see check_cloud)
 
 
@@ -88,19 +88,7 @@ def check_cloud(points: np.ndarray) -> np.ndarray:
     bounding-box side within `EXTENT_RANGE` [m]: smaller is one hand's object (or
     noise), larger is a room, not an object on the table (or millimetres, not metres).
     """
-    try:
-        points = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise InvalidCloudError(f"a point cloud must be a numeric (N, 3) array: {error}") from error
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise InvalidCloudError(f"a point cloud must have shape (N, 3), got {points.shape}")
-    if len(points) == 0:
-        raise InvalidCloudError("the point cloud is empty; the object was not seen (check the crop and cameras)")
-    bad = ~np.isfinite(points).all(axis=1)
-    if bad.any():
-        raise InvalidCloudError(f"the point cloud has {int(bad.sum())} points with NaN or infinite coordinates; drop them first")
-    if len(points) < MIN_POINTS:
-        raise InvalidCloudError(f"the point cloud has {len(points)} points; at least {MIN_POINTS} are needed")
+    points = check_object_cloud(points)
     extent = float((points.max(0) - points.min(0)).max())
     if not EXTENT_RANGE[0] <= extent <= EXTENT_RANGE[1]:
         raise InvalidCloudError(

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from grasping.errors import InvalidCloudError
+from grasping.cloud import check_object_cloud
 from grasping.grasp import BimanualGrasp, Grasp
 from robots import robotiq_2f140 as gripper
 from spatial import yaw_rotation
@@ -150,11 +150,8 @@ def refine_grasp(grasp: Grasp, points: np.ndarray, params: RefinementParams = Re
 
 
 def check_refinement_cloud(points: np.ndarray) -> np.ndarray:
-    """The cloud as float64 (N, 3), or `InvalidCloudError`."""
-    points = np.asarray(points, dtype=np.float64)
-    if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0 or not np.all(np.isfinite(points)):
-        raise InvalidCloudError(f"refinement needs a finite, non-empty (N, 3) cloud, got shape {points.shape}")
-    return points
+    """The cloud as float64 (N, 3) (`grasping.cloud`'s rule), or `InvalidCloudError`."""
+    return check_object_cloud(points)
 
 
 def refine_pairs(

@@ -1,5 +1,9 @@
 """Errors raised by `planning`."""
 
+from __future__ import annotations
+
+from planning.rejection import Rejection
+
 
 class PlanningError(Exception):
     """Root of every error raised by `planning`."""
@@ -10,11 +14,11 @@ class UnreachableError(PlanningError):
 
 
 class NoFeasiblePairError(PlanningError):
-    """No bimanual grasp pair could be planned; `reasons` says why each one failed."""
+    """No bimanual grasp pair could be planned; `rejections` says why each one failed."""
 
-    def __init__(self, message: str, reasons: list[str] | None = None):
+    def __init__(self, message: str, rejections: list[Rejection] | None = None):
         super().__init__(message)
-        self.reasons = reasons or []
+        self.rejections: list[Rejection] = rejections or []
 
 
 class PlanValidationError(PlanningError):
@@ -34,3 +38,7 @@ class MotionPlanningError(PlanningError):
 
 class CartesianError(PlanningError):
     """A straight-line segment cannot be followed (no IK on the branch, or a singular jump)."""
+
+
+class TrajectoryFileError(PlanningError):
+    """A trajectory file cannot be written or read (wrong suffix, format, version or shape)."""

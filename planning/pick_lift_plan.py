@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from grasping.grasp import BimanualGrasp
+from grasping.grasp import BimanualGrasp, Grasp
+from planning.rejection import Rejection
 
 SEGMENT_NAMES: tuple[str, ...] = (
     "approach_transit",
@@ -48,10 +49,12 @@ class PickLiftPlan:
 
     t: (T,) [s] on a fixed-rate grid from 0; q: (T, 12) [rad], left joints then right;
     qd: (T, 12) [rad/s]; qdd: (T, 12) [rad/s^2]. `segments` covers [0, t[-1]] in the
-    order of `SEGMENT_NAMES`. `assignment` maps each arm to the grasp of `pair` it takes
-    ("first" or "second"). `widths` (T, 2) is each gripper's commanded opening [m] over
-    time (what the collision checks assumed). `rejected` lists why better-ranked pairs
-    failed; `timings` the planner's time per stage [s].
+    order of `SEGMENT_NAMES`. `pair_index` is the pair's row in the candidates the
+    planner was given, `origin` its index in the grasp source's own output (None: not
+    known). `assignment` maps each arm to the grasp of `pair` it takes ("first" or
+    "second"). `widths` (T, 2) is each gripper's commanded opening [m] over time (what
+    the collision checks assumed). `rejected` holds why better-ranked pairs failed;
+    `timings` the planner's time per stage [s].
     """
 
     t: np.ndarray
@@ -64,8 +67,9 @@ class PickLiftPlan:
     pair_index: int
     assignment: dict[str, str]
     widths: np.ndarray
-    rejected: list[str] = field(default_factory=list)
+    rejected: tuple[Rejection, ...] = ()
     timings: dict[str, float] = field(default_factory=dict)
+    origin: int | None = None
 
     @property
     def duration(self) -> float:
@@ -78,7 +82,7 @@ class PickLiftPlan:
                 return seg
         raise KeyError(f"segment {name!r} does not exist. Available segments: {[s.name for s in self.segments]}")
 
-    def grasp_for(self, arm: str):
+    def grasp_for(self, arm: str) -> Grasp:
         """The `Grasp` the given arm executes."""
         return getattr(self.pair, self.assignment[arm])
 

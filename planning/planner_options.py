@@ -12,9 +12,23 @@ CARTESIAN_SOLVERS = ("analytic", "mink")
 
 @dataclass(frozen=True)
 class PlannerOptions:
-    """Options of `plan_pick_lift`.
+    """Options of `plan_pick_lift`, and the one set of constants of the deployability
+    filter (`planning.deployability`) that the search and every grasp source apply.
 
     Distances [m], times [s], forces [N], angles [rad].
+
+    The filter's rules, per grasp (and arm) unless said otherwise:
+    - reach: the tool flange, `FLANGE_TO_BASE` behind the grasp origin along its approach
+      axis, within `shoulder_reach` of the arm's shoulder joint (the base frame raised by
+      the UR5e's first DH offset);
+    - approach: a grasp whose approach axis has a world z component above
+      `max_approach_z` comes from below;
+    - table: the lowest corner of the gripper's collision boxes, at the grasp (its width)
+      and at the pre-grasp (its opening), at least `table_clearance` above the table top;
+    - fingers: at least `min_points_between_fingers` cloud points inside the closing
+      region (the volume the pads sweep from the grasp's width), grown by
+      `finger_region_margin` on every side (0 points: rule off);
+    - per pair: the two grippers at their grasps (and widths) do not overlap.
     """
 
     pregrasp_offset: float = 0.10  # back along each grasp's approach axis
@@ -26,8 +40,11 @@ class PlannerOptions:
     cartesian_step: float = 0.005  # waypoint spacing of straight-line segments
     max_tcp_step: float = 0.01  # dense-validation resolution along any path
     voxel_size: float = 0.025  # object cloud -> FCL boxes
-    table_clearance: float = 0.01  # TCP and grasp origins must stay this far above the table
-    shoulder_reach: float = 0.95  # grasp origins beyond this from the shoulder are rejected at once
+    table_clearance: float = 0.005  # lowest gripper box corner (grasp and pre-grasp) above the table top
+    shoulder_reach: float = 0.95  # shoulder joint to the tool flange behind the grasp
+    max_approach_z: float = 0.5  # world z of the approach axis above which a grasp comes from below
+    min_points_between_fingers: int = 3  # cloud points a closing region must hold (0: rule off)
+    finger_region_margin: float = 0.01  # the closing region grown on every side: the cloud is sparse and noisy
     planner: str = "RRTConnect"
     planning_time: float = 1.0  # OMPL budget per call
     time_budget: float = 10.0  # the whole search: no OMPL run starts, no new pair is tried after it
@@ -51,5 +68,12 @@ class PlannerOptions:
             value = getattr(self, name)
             if not value > 0:
                 raise PlanningError(f"PlannerOptions.{name} must be > 0, got {value!r}")
+        if not -1.0 <= self.max_approach_z <= 1.0:
+            raise PlanningError(f"PlannerOptions.max_approach_z is a direction's z component in [-1, 1], got {self.max_approach_z!r}")
+        if self.min_points_between_fingers < 0 or self.finger_region_margin < 0 or self.shoulder_reach <= 0:
+            raise PlanningError(
+                "PlannerOptions.min_points_between_fingers and finger_region_margin must be >= 0 and shoulder_reach > 0, "
+                f"got {self.min_points_between_fingers!r}, {self.finger_region_margin!r}, {self.shoulder_reach!r}"
+            )
         if not 0 < self.velocity_scale <= 1:
             raise PlanningError(f"PlannerOptions.velocity_scale must be in (0, 1], got {self.velocity_scale!r}")

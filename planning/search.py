@@ -1,11 +1,13 @@
 """The first feasible bimanual pair, best first, and its complete pick-lift plan.
 
 For each pair (best first) and each assignment of its grasps to the arms, the tests run
-from the cheapest to the dearest and the first failure rejects the candidate with its
-reason:
+from the cheapest to the dearest and the first failure rejects the candidate with a
+typed `Rejection` (stage, code, detail; `planning.rejection`):
 
-1. geometry: a grasp approaching from below (approach z up), a grasp, TCP or pre-grasp
-   below the table top, a tool flange beyond the arm's reach from its shoulder;
+1. deployability, for all pairs at once (`planning.deployability`, the filter every
+   grasp source applies too): approach from below, gripper below the table top, tool
+   flange out of the shoulder's reach, no cloud points between the pads, the two
+   grippers overlapping;
 2. IK for the grasp and the pre-grasp (closed form, all branches, both grasp versions
    turned 180 deg about the approach), kept where both lie on one branch;
 3. collision at the grasp (fingers may touch the object) and at the pre-grasp (nothing
@@ -18,84 +20,65 @@ reason:
    routes, one arm at a time, then OMPL).
 
 The first candidate through all of them is timed (Ruckig), assembled into a
-`PickLiftPlan` and validated. When none passes, `NoFeasiblePairError` lists the reason
-of each pair.
+`PickLiftPlan` and validated. When none passes, `NoFeasiblePairError` holds the
+rejection of each pair and assignment.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
-from typing import Iterator
+from dataclasses import dataclass, replace
+from typing import Iterator, NamedTuple
 
 import numpy as np
 
+from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp, Grasp
 from planning import ik
 from planning.cartesian import AnalyticCartesianSolver, CartesianError, MinkCartesianSolver, line_targets
 from planning.cartesian import grasp_poses as cartesian_grasp_poses
-from planning.collision_world import FINGERS_ON_OBJECT, NOTHING_ALLOWED, CollisionWorld
+from planning.collision_world import FINGERS_ON_OBJECT, NOTHING_ALLOWED, CollisionReport, CollisionWorld
+from planning.deployability import PairChecks, deployable_pairs, opening, rejection
 from planning.errors import NoFeasiblePairError, PlanningError
+from planning.inputs import cell_config_of, check_cloud, check_start
 from planning.motion_planner import JointSpacePlanner, MotionPlanningError, densify
-from planning.pick_lift_plan import GripperCommand, PickLiftPlan, Segment
+from planning.pick_lift_plan import ARMS, GripperCommand, PickLiftPlan, Segment
 from planning.planner_options import PlannerOptions
+from planning.rejection import PlanStage, Rejection, RejectionCode, collision_code
 from planning.timing import TimedPath, concatenate, hold, time_curved_path, time_linear_path
+from planning.validation import validate_plan
 from robots import robotiq_2f140 as gripper
-from robots import ur5e
 from robots.cell_config import CellConfig
+from robots.cell_model import CellModel
 from robots.joint_limits import JointLimits
 
-ARMS = ("left", "right")
-ASSIGNMENTS = (("first", "second"), ("second", "first"))  # (left takes, right takes)
-MAX_APPROACH_UP = 0.5  # approach z component above which a grasp comes from below
+GRASP_NAMES = ("first", "second")  # plan.assignment's names of a pair's grasps 0 and 1
 FLIP_Z = np.diag([-1.0, -1.0, 1.0, 1.0])  # a half turn about the grasp's approach axis
 
 
-def cell_config_of(cell) -> CellConfig:
-    """The `CellConfig` of a `CellModel` (or a `CellConfig` itself)."""
-    if isinstance(cell, CellConfig):
-        return cell
-    config = getattr(cell, "config", None)
-    if not isinstance(config, CellConfig):
-        raise PlanningError(f"expected a robots CellModel or CellConfig, got {type(cell).__name__}")
-    return config
+class _Fail(NamedTuple):
+    """Why one assignment of a pair failed a stage (made a `Rejection` by the caller)."""
+
+    stage: PlanStage
+    code: RejectionCode
+    detail: str
+
+    @staticmethod
+    def collision(stage: PlanStage, report: CollisionReport, where: str) -> "_Fail":
+        return _Fail(stage, collision_code(report.pairs), f"{where}: {report.reason()}")
 
 
-def check_start(q_start: np.ndarray) -> np.ndarray:
-    """q_start as a (12,) float array within the joint limits, else `PlanningError`."""
-    q = np.asarray(q_start, dtype=np.float64)
-    if q.shape != (12,) or not np.all(np.isfinite(q)):
-        raise PlanningError(f"q_start must be a finite (12,) vector [rad] (left then right), got shape {q.shape}")
-    lo, hi = np.tile(ur5e.Q_MIN, 2), np.tile(ur5e.Q_MAX, 2)
-    bad = np.flatnonzero((q < lo) | (q > hi))
-    if len(bad):
-        raise PlanningError(f"q_start joint {int(bad[0])} = {q[bad[0]]:.3f} rad is outside [{lo[bad[0]]:.3f}, {hi[bad[0]]:.3f}]")
-    return q
+class _StageError(Exception):
+    """A transit of a screened candidate failed (raised out of `build_plan`)."""
+
+    def __init__(self, fail: _Fail) -> None:
+        super().__init__(fail.detail)
+        self.fail = fail
 
 
-def check_cloud(points: np.ndarray | None) -> np.ndarray | None:
-    """The object cloud as a finite (N, 3) float array with N >= 1 (None stays None), else `PlanningError`."""
-    if points is None:
-        return None
-    points = np.asarray(points, dtype=np.float64)
-    if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
-        raise PlanningError(f"the object cloud must be a non-empty (N, 3) array [m], got shape {points.shape}")
-    if not np.all(np.isfinite(points)):
-        bad = int(np.count_nonzero(~np.all(np.isfinite(points), axis=1)))
-        raise PlanningError(f"the object cloud has {bad} non-finite points; pass finite points [m] (or None for no object)")
-    return points
-
-
-def open_width(grasp: Grasp, margin: float) -> float:
-    """The opening [m] held while approaching `grasp`: its width plus a margin, within the stroke."""
-    return float(min(grasp.width + margin, gripper.MAX_OPENING))
-
-
-def pregrasp_pose(grasp: Grasp, offset: float) -> np.ndarray:
-    """T_world_pregrasp: the grasp pose moved `offset` [m] back along its approach axis."""
-    T = grasp.pose.copy()
-    T[:3, 3] -= offset * grasp.approach
-    return T
+def open_width(grasp: Grasp, options: PlannerOptions) -> float:
+    """The opening [m] held while approaching `grasp` (`deployability.opening`)."""
+    return float(opening(np.array(grasp.width), options))
 
 
 @dataclass
@@ -117,7 +100,7 @@ class _Candidate:
 
     index: int
     pair: BimanualGrasp
-    assignment: dict[str, str]
+    assignment: int  # which grasp (0 or 1) the left arm takes
     grasps: tuple[Grasp, Grasp]  # (left's, right's)
     q_pre: np.ndarray  # (12,)
     approach: np.ndarray  # (K, 12) knots pre-grasp -> grasp
@@ -129,49 +112,37 @@ class _Candidate:
 class PickLiftSearch:
     """The search over ranked pairs, with the collision world built once per object."""
 
-    def __init__(self, cell, object_points: np.ndarray | None, options: PlannerOptions = PlannerOptions()):
+    def __init__(self, cell: CellModel | CellConfig, object_points: np.ndarray | None,
+                 options: PlannerOptions = PlannerOptions()) -> None:  # fmt: skip
         self.config = cell_config_of(cell)
         self.options = options
+        self.object_points = object_points
         self.world = CollisionWorld(self.config, object_points, options.voxel_size)
         self.T_world_base = np.stack([self.config.arm(a).T_world_base for a in ARMS])
         self.T_base_world = np.linalg.inv(self.T_world_base)
-        self.shoulders = (self.T_world_base @ np.array([0.0, 0.0, ur5e.DH_D[0], 1.0]))[:, :3]
         self.cartesian = AnalyticCartesianSolver(self.T_world_base)
         self.lift_solver = self.cartesian
         if options.cartesian_solver == "mink":
-            if not hasattr(cell, "mjcf"):
+            if not isinstance(cell, CellModel):
                 raise PlanningError("cartesian_solver='mink' needs the CellModel (its MJCF), not only a CellConfig")
             self.lift_solver = MinkCartesianSolver(cell.mjcf())
         self.motion = JointSpacePlanner(self.world, options.planner, options.max_tcp_step)
         self.limits = JointLimits.ur5e_pair(options.velocity_scale)
 
-    # -- stage 1: geometry ---------------------------------------------------------------
-    def geometry_reason(self, grasp: Grasp, arm: int) -> str | None:
-        """Why `grasp` is impossible for `arm` (0 left, 1 right) at a glance, or None."""
-        o = self.options
-        name = ARMS[arm]
-        if grasp.approach[2] > MAX_APPROACH_UP:
-            return f"{name} grasp approaches from below (approach z = {grasp.approach[2]:.2f})"
-        tcp_z = grasp.center[2]
-        if min(grasp.position[2], tcp_z) < o.table_clearance:
-            return f"{name} grasp is below the table top (z = {min(grasp.position[2], tcp_z):.3f} m)"
-        if pregrasp_pose(grasp, o.pregrasp_offset)[2, 3] < o.table_clearance:
-            return f"{name} pre-grasp is below the table top"
-        flange = grasp.position - gripper.FLANGE_TO_BASE * grasp.approach
-        reach = float(np.linalg.norm(flange - self.shoulders[arm]))
-        if reach > o.shoulder_reach:
-            return f"{name} grasp out of reach ({reach:.2f} m from the shoulder > {o.shoulder_reach} m)"
-        return None
+    # -- stage 1: deployability, all pairs at once -----------------------------------
+    def deployability(self, candidates: GraspCandidates) -> PairChecks:
+        """The vectorised filter (`planning.deployability`) on every pair of `candidates`."""
+        return deployable_pairs(candidates, self.config, self.object_points, self.options)
 
     # -- stage 2-3: IK options per arm -------------------------------------------------
-    def arm_options(self, arm: int, grasp: Grasp, q0: np.ndarray) -> tuple[list[_ArmOption], str]:
+    def arm_options(self, arm: int, grasp: Grasp, q0: np.ndarray) -> list[_ArmOption] | _Fail:
         """IK solutions (nearest q0 (6,) first) reaching both the pre-grasp and the grasp on one branch.
 
         A parallel-jaw grasp turned 180 deg about its approach axis is the same grasp, so
         both versions are solved (this often saves half a turn of the last wrist joint).
         Options whose grasp or pre-grasp puts this arm into the table, the object or
         itself are dropped (one batched check); up to `ik_branches_per_arm` of the rest
-        are returned, or, when none is left, the reason.
+        are returned, or, when none is left, why.
         """
         o = self.options
         name = ARMS[arm]
@@ -181,9 +152,9 @@ class PickLiftSearch:
         T_base = self.T_base_world[arm] @ np.concatenate([poses, pres]) @ ik.T_GRASP_FLANGE
         sols = ik.solve_batch(T_base, q6_default=np.full(4, q0[5]))
         if not sols.valid[:2].any():
-            return [], f"{name} grasp unreachable (no IK solution within the joint limits)"
+            return _Fail(PlanStage.IK, RejectionCode.NO_IK, f"{name} grasp: no IK solution within the joint limits")
         if not sols.valid[2:].any():
-            return [], f"{name} pre-grasp unreachable (no IK solution within the joint limits)"
+            return _Fail(PlanStage.IK, RejectionCode.NO_IK, f"{name} pre-grasp: no IK solution within the joint limits")
         found: list[_ArmOption] = []
         for v in range(2):
             branches = np.flatnonzero(sols.valid[v] & sols.valid[2 + v])
@@ -192,7 +163,7 @@ class PickLiftSearch:
                 q_grasp = ik.nearest_duplicate(sols.q[v, b], qp)
                 found.append(_ArmOption(float(np.abs(qp - q0).sum()), arm, qp, q_grasp, poses[v], pres[v]))
         if not found:
-            return [], f"{name} grasp and pre-grasp share no IK branch"
+            return _Fail(PlanStage.IK, RejectionCode.NO_COMMON_BRANCH, f"{name} grasp and pre-grasp share no IK branch")
         found.sort(key=lambda f: f.cost)
         # This arm alone against the table, the object and itself, all options at once.
         q12 = np.zeros((len(found), 12))
@@ -200,15 +171,14 @@ class PickLiftSearch:
         w = np.full(2, grasp.width)
         at_grasp = self.world.check_batch(q12, w, FINGERS_ON_OBJECT, arms=(name,))
         q12[:, 6 * arm : 6 * arm + 6] = [f.q_pre for f in found]
-        w = np.full(2, open_width(grasp, o.open_margin))
+        w = np.full(2, open_width(grasp, o))
         at_pre = self.world.check_batch(q12, w, NOTHING_ALLOWED, arms=(name,))
         free = [f for f, g, p in zip(found, at_grasp, at_pre) if not g.collides and not p.collides]
-        if not free:
-            k = 0
-            if at_grasp[k].collides:
-                return [], f"at the grasp: {at_grasp[k].reason()}"
-            return [], f"at the pre-grasp: {at_pre[k].reason()}"
-        return free[: o.ik_branches_per_arm], ""
+        if not free:  # the nearest option's reason
+            if at_grasp[0].collides:
+                return _Fail.collision(PlanStage.GRASP, at_grasp[0], f"{name} arm at the grasp")
+            return _Fail.collision(PlanStage.PREGRASP, at_pre[0], f"{name} arm at the pre-grasp")
+        return free[: o.ik_branches_per_arm]
 
     def approach_knots(self, option: "_ArmOption") -> np.ndarray:
         """Joint knots (K, 6) of one arm's straight approach, pre-grasp to grasp (cached)."""
@@ -220,71 +190,71 @@ class PickLiftSearch:
         return option.knots
 
     # -- stage 4-5: the candidate ---------------------------------------------------------
-    def screen(self, index: int, pair: BimanualGrasp, q_start: np.ndarray) -> Iterator[_Candidate | str]:
-        """Both assignments of one pair through stages 1-5: yields a candidate or a reason each."""
-        o = self.options
-        order = list(ASSIGNMENTS)
-        # Try first the assignment that keeps each arm on its own side (left arm at +y).
-        if pair.first.position[1] < pair.second.position[1]:
-            order.reverse()
-        for left_takes, right_takes in order:
-            tag = f"pair {index} (left={left_takes})"
-            grasps = (getattr(pair, left_takes), getattr(pair, right_takes))
-            why = next((r for a in range(2) if (r := self.geometry_reason(grasps[a], a))), None)
-            if why:
-                yield f"{tag}: {why}"
+    def screen(self, candidates: GraspCandidates, index: int, checks: PairChecks,
+               q_start: np.ndarray) -> Iterator[_Candidate | Rejection]:  # fmt: skip
+        """Both assignments of pair `index` through stages 1-5: yields a candidate or a rejection each.
+
+        The assignment the filter prefers (`checks.assignment`) is tried first.
+        """
+        first = int(checks.assignment[index])
+        pair = None
+        for a in (first, 1 - first):
+            if checks.assignment_codes[index, a] != RejectionCode.OK:
+                yield rejection(checks, index, a, self.options)
                 continue
-            arm_opts = []
-            for a in range(2):
-                opts, why = self.arm_options(a, grasps[a], q_start[6 * a : 6 * a + 6])
-                if not opts:
-                    break
-                arm_opts.append(opts)
-            if len(arm_opts) < 2:
-                yield f"{tag}: {why}"
-                continue
-            open_w = np.array([open_width(g, o.open_margin) for g in grasps])
-            grasp_w = np.array([g.width for g in grasps])
-            combos = sorted(((x, y) for x in arm_opts[0] for y in arm_opts[1]), key=lambda xy: xy[0].cost + xy[1].cost)
-            first_why = ""
-            for left, right in combos:
-                why = self._candidate_reason(left, right, open_w, grasp_w)
-                if not isinstance(why, str):
-                    q_pre, approach, lift = why
-                    yield _Candidate(index, pair, {"left": left_takes, "right": right_takes}, grasps,
-                                     q_pre, approach, lift, open_w, grasp_w)
-                    break
-                first_why = first_why or why
-            else:
-                yield f"{tag}: {first_why}"
+            pair = candidates.pair(index) if pair is None else pair
+            outcome = self.screen_assignment(index, pair, a, q_start)
+            yield Rejection(index, a, *outcome) if isinstance(outcome, _Fail) else outcome
+
+    def screen_assignment(self, index: int, pair: BimanualGrasp, assignment: int,
+                          q_start: np.ndarray) -> _Candidate | _Fail:  # fmt: skip
+        """Stages 2-5 of one pair with the left arm taking grasp `assignment`."""
+        grasps = (pair.first, pair.second) if assignment == 0 else (pair.second, pair.first)
+        arm_opts = []
+        for a in range(2):
+            opts = self.arm_options(a, grasps[a], q_start[6 * a : 6 * a + 6])
+            if isinstance(opts, _Fail):
+                return opts
+            arm_opts.append(opts)
+        open_w = np.array([open_width(g, self.options) for g in grasps])
+        grasp_w = np.array([g.width for g in grasps])
+        combos = sorted(((x, y) for x in arm_opts[0] for y in arm_opts[1]), key=lambda xy: xy[0].cost + xy[1].cost)
+        first_fail = None
+        for left, right in combos:
+            outcome = self._candidate_reason(left, right, open_w, grasp_w)
+            if not isinstance(outcome, _Fail):
+                q_pre, approach, lift = outcome
+                return _Candidate(index, pair, assignment, grasps, q_pre, approach, lift, open_w, grasp_w)
+            first_fail = first_fail or outcome
+        return first_fail
 
     def _candidate_reason(self, left: "_ArmOption", right: "_ArmOption", open_w: np.ndarray,
-                          grasp_w: np.ndarray) -> str | tuple[np.ndarray, np.ndarray, np.ndarray]:
+                          grasp_w: np.ndarray) -> _Fail | tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stages 4-5 for one IK option per arm, cheapest first.
 
-        Returns the reason it fails, or (q_pre (12,), approach knots (K, 12), lift knots (K', 12)).
+        Returns why it fails, or (q_pre (12,), approach knots (K, 12), lift knots (K', 12)).
         """
         report = self.world.check(np.concatenate([left.q_grasp, right.q_grasp]), grasp_w, FINGERS_ON_OBJECT, first_only=True)
         if report.collides:
-            return f"at the grasp: {report.reason()}"
+            return _Fail.collision(PlanStage.GRASP, report, "at the grasp")
         q_pre = np.concatenate([left.q_pre, right.q_pre])
         report = self.world.check(q_pre, open_w, NOTHING_ALLOWED, first_only=True)
         if report.collides:
-            return f"at the pre-grasp: {report.reason()}"
+            return _Fail.collision(PlanStage.PREGRASP, report, "at the pre-grasp")
         try:
             approach = np.concatenate([self.approach_knots(left), self.approach_knots(right)], axis=1)
         except CartesianError as error:
-            return f"approach line infeasible: {error}"
+            return _Fail(PlanStage.APPROACH, RejectionCode.LINE_INFEASIBLE, f"approach line infeasible: {error}")
         hit = self.world.first_collision(densify(approach, self.options.max_tcp_step), open_w, FINGERS_ON_OBJECT,
                                          exact_order=False)
         if hit is not None:
-            return f"on the approach: {hit[1].reason()}"
+            return _Fail.collision(PlanStage.APPROACH, hit[1], "on the approach")
         try:
             lift = self._lift(approach[-1], (left.T_grasp, right.T_grasp))
         except CartesianError as error:
-            return f"lift infeasible: {error}"
-        why = self._lift_reason(lift, grasp_w)
-        return why or (q_pre, approach, lift)
+            return _Fail(PlanStage.LIFT, RejectionCode.LINE_INFEASIBLE, f"lift infeasible: {error}")
+        fail = self._lift_fail(lift, grasp_w)
+        return fail or (q_pre, approach, lift)
 
     def _lift(self, q_grasp: np.ndarray, T_world_grasp: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         up = np.array([0.0, 0.0, self.options.lift_height])
@@ -332,13 +302,13 @@ class PickLiftSearch:
         routes += [np.stack([wrists_first, a]) for a in above[:1]]
         return tuple(routes)
 
-    def _lift_reason(self, lift: np.ndarray, grasp_w: np.ndarray) -> str:
+    def _lift_fail(self, lift: np.ndarray, grasp_w: np.ndarray) -> _Fail | None:
         dense = densify(lift, self.options.max_tcp_step)
         offsets = self.object_offsets(dense, lift[0])
         hit = self.world.first_collision(dense, grasp_w, FINGERS_ON_OBJECT, offsets, exact_order=False)
         if hit is not None:
-            return f"during the lift: {hit[1].reason()}"
-        return ""
+            return _Fail.collision(PlanStage.LIFT, hit[1], "during the lift")
+        return None
 
     def object_offsets(self, Q: np.ndarray, q_grasp: np.ndarray) -> np.ndarray:
         """Translation (B, 3) [m] of the held object at Q (B, 12): the TCPs' mean displacement."""
@@ -348,7 +318,10 @@ class PickLiftSearch:
     # -- stage 6 and assembly ------------------------------------------------------------
     def build_plan(self, c: _Candidate, q_start: np.ndarray, timings: dict[str, float],
                    deadline: float | None = None) -> PickLiftPlan:
-        """Transits (OMPL), timing (Ruckig) and the assembled plan of a screened candidate."""
+        """Transits (OMPL), timing (Ruckig) and the assembled plan of a screened candidate.
+
+        Raises `_StageError` when a transit cannot be planned.
+        """
         o = self.options
         t0 = time.perf_counter()
         try:
@@ -356,7 +329,7 @@ class PickLiftSearch:
                                        o.planning_time, o.seed, via=self.via_routes(q_start, c.q_pre),
                                        deadline=deadline)
         except MotionPlanningError as error:
-            raise MotionPlanningError(f"approach transit: {error}", error.report) from None
+            raise _StageError(_transit_fail(PlanStage.TRANSIT, error)) from None
         home = None
         if o.plan_home:
             try:
@@ -364,7 +337,7 @@ class PickLiftSearch:
                 home = self.motion.plan(c.q_pre, q_start, c.open_widths, NOTHING_ALLOWED, "both",
                                         o.planning_time, o.seed + 1, via=routes, deadline=deadline)
             except MotionPlanningError as error:
-                raise MotionPlanningError(f"home transit: {error}", error.report) from None
+                raise _StageError(_transit_fail(PlanStage.HOME_TRANSIT, error)) from None
         timings["motion"] = timings.get("motion", 0.0) + time.perf_counter() - t0
 
         t0 = time.perf_counter()
@@ -404,14 +377,22 @@ class PickLiftSearch:
         self.transit_methods = (transit.method, home.method if home is not None else "")
         return PickLiftPlan(
             t=traj.t, q=traj.q, qd=traj.qd, qdd=traj.qdd, segments=tuple(segments),
-            gripper_commands=tuple(commands), pair=c.pair, pair_index=c.index, assignment=dict(c.assignment),
-            widths=widths, rejected=[], timings=timings,
+            gripper_commands=tuple(commands), pair=c.pair, pair_index=c.index,
+            assignment={"left": GRASP_NAMES[c.assignment], "right": GRASP_NAMES[1 - c.assignment]},
+            widths=widths, timings=timings,
         )
 
 
+def _transit_fail(stage: PlanStage, error: MotionPlanningError) -> _Fail:
+    """A failed transit: a collision code when an end of it is in collision, else no path."""
+    report = error.report
+    code = collision_code(report.pairs) if report is not None and report.collides else RejectionCode.NO_PATH
+    return _Fail(stage, code, str(error))
+
+
 def plan_pick_lift(
-    cell,
-    pairs: list[BimanualGrasp],
+    cell: CellModel | CellConfig,
+    candidates: GraspCandidates,
     object_points: np.ndarray | None,
     q_start: np.ndarray,
     options: PlannerOptions = PlannerOptions(),
@@ -420,59 +401,65 @@ def plan_pick_lift(
 
     Args:
         cell: the `robots.CellModel` (or its `CellConfig`).
-        pairs: bimanual grasps in the world frame, best first.
+        candidates: bimanual grasps in the world frame, best first (`GraspCandidates`).
         object_points: (N, 3) object cloud [m], world frame (None: no object geometry).
         q_start: (12,) current joints [rad], left then right; the plan returns here.
         options: planner settings.
     Returns:
-        the plan; `plan.rejected` holds the reasons of the better-ranked pairs that failed,
+        the plan; `plan.rejected` holds the rejections of the better-ranked pairs,
         `plan.timings` the stage times [s] ("first_feasible_pair", "total", ...).
     Raises:
-        NoFeasiblePairError: no pair works; `.reasons` says why, per pair and assignment.
-        PlanningError: bad input (empty pair list, malformed q_start).
+        NoFeasiblePairError: no pair works; `.rejections` says why, per pair and assignment.
+        PlanningError: bad input (no candidates, malformed q_start or cloud).
     """
-    from planning.validation import validate_plan
-
     t_begin = time.perf_counter()
+    if not isinstance(candidates, GraspCandidates):
+        raise PlanningError(
+            f"plan_pick_lift takes grasping.GraspCandidates, got {type(candidates).__name__} "
+            "(a list of BimanualGrasp: GraspCandidates.from_pairs(pairs))"
+        )
     q_start = check_start(q_start)
     object_points = check_cloud(object_points)
-    pairs = list(pairs)
-    if not pairs:
-        raise PlanningError("no bimanual grasp pairs to plan for (the list is empty)")
-    if options.max_pairs is not None:
-        pairs = pairs[: options.max_pairs]
+    if len(candidates) == 0:
+        raise PlanningError("no bimanual grasp pairs to plan for (the candidates are empty)")
+    candidates = candidates.top(options.max_pairs)
     timings: dict[str, float] = {}
     search = PickLiftSearch(cell, object_points, options)
     timings["setup"] = time.perf_counter() - t_begin
-    reasons: list[str] = []
     start_report = search.world.check(q_start, np.full(2, gripper.MAX_OPENING), NOTHING_ALLOWED, first_only=True)
     if start_report.collides:
         raise PlanningError(f"the start configuration is in collision: {start_report.reason()}")
+    t0 = time.perf_counter()
+    checks = search.deployability(candidates)
+    timings["deployability"] = time.perf_counter() - t0
+    rejections: list[Rejection] = []
     deadline = t_begin + options.time_budget
-    for index, pair in enumerate(pairs):
+    for index in range(len(candidates)):
         if time.perf_counter() > deadline:
-            reasons.append(f"stopped before pair {index}: the time budget of {options.time_budget:.1f} s is used up")
+            rejections.append(Rejection(index, None, PlanStage.SEARCH, RejectionCode.OUT_OF_TIME,
+                                        f"stopped here: the time budget of {options.time_budget:.1f} s is used up"))  # fmt: skip
             break
         t_pair = time.perf_counter()
-        for item in search.screen(index, pair, q_start):
-            if isinstance(item, str):
-                reasons.append(item)
+        for item in search.screen(candidates, index, checks, q_start):
+            if isinstance(item, Rejection):
+                rejections.append(item)
                 continue
             timings["screen"] = timings.get("screen", 0.0) + time.perf_counter() - t_pair
             timings.setdefault("first_feasible_pair", time.perf_counter() - t_begin)
-            tag = f"pair {index} (left={item.assignment['left']})"
             try:
                 plan = search.build_plan(item, q_start, timings, deadline)
-            except MotionPlanningError as error:
-                reasons.append(f"{tag}: {error}")
+            except _StageError as error:
+                rejections.append(Rejection(index, item.assignment, *error.fail))
                 t_pair = time.perf_counter()
                 continue
             t0 = time.perf_counter()
             validate_plan(cell, plan, object_points, options, world=search.world)
             timings["validation"] = time.perf_counter() - t0
             timings["total"] = time.perf_counter() - t_begin
-            return PickLiftPlan(**{**plan.__dict__, "rejected": reasons, "timings": timings})
+            return replace(plan, rejected=tuple(rejections), timings=timings, origin=int(candidates.origin[index]))
         timings["screen"] = timings.get("screen", 0.0) + time.perf_counter() - t_pair
     raise NoFeasiblePairError(
-        f"none of the {len(pairs)} bimanual pairs can be executed; first reasons: {reasons[:3]}", reasons
+        f"none of the {len(candidates)} bimanual pairs can be executed; first reasons: "
+        f"{[str(r) for r in rejections[:3]]}",
+        rejections,
     )

@@ -3,7 +3,7 @@
 `validate_plan` re-derives everything from the plan's samples, trusting none of the
 planner's bookkeeping: joint positions within the limits, velocities and accelerations
 within the UR5e limits (the reported `qd`/`qdd` and the finite differences of the
-samples), no collision anywhere, densely (the sampled path resampled so no gripper point
+samples), jerks within them (the finite differences of `qdd`), no collision anywhere, densely (the sampled path resampled so no gripper point
 moves more than `max_tcp_step` between two checked configurations), with the allowed contacts and the carried object
 implied by each segment's name, and both TCPs above the table top.
 """
@@ -14,10 +14,13 @@ import numpy as np
 
 from planning.collision_world import FINGERS_ON_OBJECT, NOTHING_ALLOWED, CollisionWorld
 from planning.errors import PlanValidationError
+from planning.inputs import cell_config_of
 from planning.motion_planner import resample
 from planning.pick_lift_plan import PickLiftPlan
 from planning.planner_options import PlannerOptions
 from robots import ur5e
+from robots.cell_config import CellConfig
+from robots.cell_model import CellModel
 
 JOINT_NAMES_12 = tuple(f"{arm}_{name}" for arm in ("left", "right") for name in ur5e.JOINT_NAMES)
 TRANSIT_SEGMENTS = ("approach_transit", "home")
@@ -34,7 +37,7 @@ def _first_violation(values: np.ndarray, limit: np.ndarray) -> tuple[int, int] |
 
 
 def check_limits(plan: PickLiftPlan, velocity_scale: float = 1.0) -> None:
-    """Joint position, velocity and acceleration limits; raises `PlanValidationError`."""
+    """Joint position, velocity, acceleration and jerk limits; raises `PlanValidationError`."""
     t, q, qd, qdd = plan.t, plan.q, plan.qd, plan.qdd
     T = len(t)
     for name, arr in (("q", q), ("qd", qd), ("qdd", qdd)):
@@ -51,12 +54,14 @@ def check_limits(plan: PickLiftPlan, velocity_scale: float = 1.0) -> None:
         )
     vmax = np.tile(ur5e.QD_MAX, 2) * velocity_scale
     amax = np.tile(ur5e.QDD_MAX, 2) * velocity_scale
+    jmax = np.tile(ur5e.QDDD_MAX, 2) * velocity_scale
     dt = np.diff(t)[:, None]
     checks = (
         ("velocity", qd, vmax, "rad/s"),
         ("velocity (finite difference)", np.diff(q, axis=0) / dt, vmax, "rad/s"),
         ("acceleration", qdd, amax, "rad/s^2"),
         ("acceleration (finite difference)", np.diff(qd, axis=0) / dt, amax, "rad/s^2"),
+        ("jerk (finite difference)", np.diff(qdd, axis=0) / dt, jmax, "rad/s^3"),
     )
     for what, values, limit, unit in checks:
         hit = _first_violation(values, limit)
@@ -75,7 +80,7 @@ def _segment_of(plan: PickLiftPlan) -> np.ndarray:
 
 
 def validate_plan(
-    cell,
+    cell: CellModel | CellConfig,
     plan: PickLiftPlan,
     object_points: np.ndarray | None,
     options: PlannerOptions = PlannerOptions(),
@@ -90,8 +95,6 @@ def validate_plan(
         options: resolution (`max_tcp_step`), table clearance, voxel size, limit scale.
         world: a collision world already built for this cell and object (else built here).
     """
-    from planning.search import cell_config_of
-
     check_limits(plan, options.velocity_scale)
     if not plan.segments:
         raise PlanValidationError("the plan has no segments")

@@ -58,6 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "was when it was recorded)")
     parser.add_argument("--accept-drift", action="store_true",
                         help="go on from a capture whose calibration check reports calibration_drift (default: stop, move nothing)")
+    parser.add_argument("--trajectory", default=None, metavar="FILE",
+                        help="run a plan saved by `cell plan --trajectory` (validated against this cell and the "
+                             "object as seen now) instead of planning one")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
@@ -138,12 +141,15 @@ def _report_drift(check, args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     from cell.commands.dry_run import print_report, progress_bar
     from cell.errors import HardwareConfigError
-    from cell.grasp_sources import ModelGraspSource, shoulder_positions
+    from cell.grasp_sources import ModelGraspSource
     from cell.hardware.bimanual_cell import BimanualCell
     from cell.interrupt import stop_on_signals
     from cell.pick_lift import PickLiftOptions, PickLiftRoutine
     from cell.preview import content_from_report, write_preview
     from cell.report import STAGES
+    from cell.saved_plan import saved_plan_planner, saved_plan_source
+    from planning.planner_options import PlannerOptions
+    from planning.trajectory_file import read_trajectory
     from robots import load_cell
 
     # Every option first (the paths and numbers while parsing, `cell.arguments`): nothing
@@ -158,11 +164,18 @@ def run(args: argparse.Namespace) -> int:
         )
     hardware = BimanualCell.from_hardware_table(cell.config.hardware, cell.config)
     check_cameras(hardware, args.execute, args.allow_recorded_camera)
-    source = ModelGraspSource(args.checkpoint, shoulders=shoulder_positions(cell.config))
+    extra = {"config": args.config, "executed": args.execute}
+    planner = None  # planning.plan_pick_lift with PlannerOptions()
+    if args.trajectory:
+        saved = read_trajectory(args.trajectory)
+        source, planner = saved_plan_source(saved), saved_plan_planner(saved)
+        extra["trajectory"] = {"file": args.trajectory, "planned_for": saved.cell.path, "same_cell": saved.same_cell(cell)}
+    else:
+        source = ModelGraspSource(args.checkpoint, cell=cell.config, planner_options=PlannerOptions())
     routine_stages = STAGES if args.execute else STAGES[1:6]
     bar, on_stage = progress_bar(len(routine_stages))
     confirm = operator_confirmation(args, cell, bar) if args.execute else None
-    routine = PickLiftRoutine(hardware, cell, source, options, on_stage=on_stage, confirm=confirm)
+    routine = PickLiftRoutine(hardware, cell, source, options, planner=planner, on_stage=on_stage, confirm=confirm)
     with stop_on_signals(hardware.stop):
         try:
             hardware.connect(read_only=True)  # commands are enabled by the routine after the go-ahead
@@ -173,7 +186,6 @@ def run(args: argparse.Namespace) -> int:
         finally:
             bar.close()
             hardware.disconnect()  # stops both arms first
-    extra = {"config": args.config, "executed": args.execute}
     if report.artifacts.plan is not None or report.artifacts.cloud is not None:
         write_preview(args.preview, content_from_report(cell, report))
         extra["preview"] = args.preview

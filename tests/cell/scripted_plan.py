@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from cell.hardware.trajectory import min_jerk_trajectory
+from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp, Grasp
 from planning.ik import solve_grasp
 from planning.pick_lift_plan import GripperCommand, PickLiftPlan, Segment
@@ -25,6 +26,11 @@ LIFT = 0.10  # [m]
 
 def bar_object():
     return build_object("bar", "test", [Primitive("box", np.array(BAR), pose(translation=(0.0, 0.0, BAR[2] / 2)))], 500.0)
+
+
+def bar_candidates(points=None) -> GraspCandidates:
+    """A grasp source proposing `bar_pair` alone, whatever the cloud."""
+    return GraspCandidates.from_pairs([bar_pair()], "scripted")
 
 
 def bar_pair() -> BimanualGrasp:
@@ -48,9 +54,9 @@ def _raised(T: np.ndarray, dz: float) -> np.ndarray:
     return out
 
 
-def scripted_plan(cell, pairs, points, q_start, rate: float = 100.0) -> PickLiftPlan:
+def scripted_plan(cell, candidates: GraspCandidates, points, q_start, rate: float = 100.0) -> PickLiftPlan:
     """The planner signature of `planning.plan_pick_lift`; plans the first pair (left = first)."""
-    pair = pairs[0]
+    pair = candidates.pair(0)
     targets = {"left": pair.first.pose, "right": pair.second.pose}
 
     def both(dz: float, q_ref: np.ndarray) -> np.ndarray:

@@ -82,16 +82,20 @@ class _IdleGripper(Gripper):
     def _read_object_detected(self): return False
 
 
-def _rtde_cell():
+def _rtde_cell(hold_at: int | None = None):
+    """Both arms on fake RTDE interfaces; with `hold_at`, each arm keeps moving after that
+    many points until it is told to stop (`FakeControl`)."""
     controls = {}
     arms = {}
     for side in ("left", "right"):
-        control = FakeControl(HOME, period_sleep=0.002)
+        control = FakeControl(HOME, hold_at)
         receive = FakeReceive(control)
         controls[side] = control
         config = URRTDEArmConfig(name=prefixed(side, "arm"), host=f"10.0.0.{len(arms) + 1}",
                                  control_factory=lambda h, f, c=control: c, receive_factory=lambda h, f, r=receive: r)
         arms[side] = make_arm(config)
+    for side, arm in arms.items():
+        controls[side].release = arm._stop_requested
     grippers = {s: _IdleGripper(GripperDeviceConfig(name=prefixed(s, "gripper"))) for s in ("left", "right")}
     return BimanualCell(arms, grippers, []), controls
 
@@ -103,30 +107,35 @@ def _trajectory(duration: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_both_arms_stream_and_a_protective_stop_stops_the_other():
-    hardware, controls = _rtde_cell()
+    hardware, controls = _rtde_cell(hold_at=100)
     with hardware:
-        controls["right"].period_sleep = controls["left"].period_sleep = 0.0005
         hardware.arms["right"]._receive.protective_after = 30
         execution = hardware.execute(*_trajectory(1.0))
     assert not execution.completed and execution.first_stopped == "right"
     assert execution.results["right"].reason == "protective_stop"
-    assert execution.results["left"].reason in ("stopped", "completed")
-    assert len(controls["left"].servo) < 500  # left was stopped long before its 501 points
+    assert execution.results["left"].reason == "stopped"  # it would have run on, held at point 100
+    assert len(controls["right"].servo) == 30 and len(controls["left"].servo) <= 100
 
 
 def test_ctrl_c_stops_both_arms():
-    hardware, controls = _rtde_cell()
+    hardware, controls = _rtde_cell(hold_at=50)
+    held, lock = [], threading.Lock()
+
+    def ctrl_c_once_both_are_moving() -> None:
+        with lock:
+            held.append(True)
+            if len(held) == 2:
+                os.kill(os.getpid(), signal.SIGINT)
+
+    for control in controls.values():
+        control.on_hold = ctrl_c_once_both_are_moving
     hardware.connect()
-    timer = threading.Timer(0.15, lambda: os.kill(os.getpid(), signal.SIGINT))
     with pytest.raises(KeyboardInterrupt):
         with stop_on_interrupt(hardware):
-            timer.start()
             hardware.execute(*_trajectory(5.0))
     for side in ("left", "right"):
         assert any(call.startswith("servoStop") for call in controls[side].calls), side
-        n = len(controls[side].servo)
-        assert 0 < n < 2501
-    threading.Event().wait(0.05)
-    assert [len(controls[s].servo) for s in ("left", "right")] == [len(controls["left"].servo), len(controls["right"].servo)]
+        assert not hardware.arms[side]._thread.is_alive()  # stopping joined the streaming thread
+        assert len(controls[side].servo) == 50  # of 2501: nothing after Ctrl-C
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     hardware.disconnect()

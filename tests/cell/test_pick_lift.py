@@ -15,7 +15,7 @@ from cell.dry_run import EXPECTED_FAULT, SIM_FAULTS, fault_injector
 from cell.pick_lift import PickLiftOptions, PickLiftRoutine
 from robots import load_cell
 from sim_cell.sim_cell import SimCell
-from tests.cell.scripted_plan import LIFT, bar_object, bar_pair, scripted_plan
+from tests.cell.scripted_plan import LIFT, bar_candidates, bar_object, scripted_plan
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,7 @@ def _run(cell, fault=None, options=PickLiftOptions()):
     routine = PickLiftRoutine(
         hardware,
         cell,
-        lambda points: [bar_pair()],
+        bar_candidates,
         options=options,
         planner=scripted_plan,
         validate=lambda *args: None,
@@ -95,7 +95,7 @@ def test_a_blocked_homing_move_moves_nothing(cell):
     world = SimCell(cell, bar_object(), np.eye(4), q_start=q_start)
     hardware = sim_bimanual_cell(world, camera_noise=False)
     hardware.connect()
-    report = PickLiftRoutine(hardware, cell, lambda points: [bar_pair()], planner=scripted_plan).run()
+    report = PickLiftRoutine(hardware, cell, bar_candidates, planner=scripted_plan).run()
     assert (report.failure_stage, report.fault, report.safe_state) == ("home", "home_blocked", "nothing moved")
     assert "table" in report.failure_reason
     np.testing.assert_allclose(hardware.joint_positions(), q_start, atol=1e-9)
@@ -116,21 +116,23 @@ def test_the_network_as_grasp_source_runs_the_routine(cell, tmp_path):
     source = ModelGraspSource(checkpoint, refine=False)  # the raw network output (untrained: nothing survives refining)
     seen = {}
 
-    def planner(cell_model, pairs, points, q_start):
-        seen["pairs"], seen["points"] = pairs, points
-        return scripted_plan(cell_model, [bar_pair()], points, q_start)
+    def planner(cell_model, candidates, points, q_start):
+        seen["candidates"], seen["points"] = candidates, points
+        return scripted_plan(cell_model, bar_candidates(), points, q_start)
 
     world = SimCell(cell, bar_object(), np.eye(4))
     hardware = sim_bimanual_cell(world, camera_noise=False)
     hardware.connect()
     report = PickLiftRoutine(hardware, cell, source, planner=planner, validate=lambda *a: None,
-                             options=PickLiftOptions(execute=False, min_points_between_fingers=0)).run()  # fmt: skip
+                             options=PickLiftOptions(execute=False)).run()  # fmt: skip
     assert report.outcome == "planned", report.summary()
-    qualities = [p.quality for p in seen["pairs"]]
-    assert len(qualities) == report.n_pairs > 10 and qualities == sorted(qualities, reverse=True)
+    candidates = seen["candidates"]
+    qualities = candidates.quality
+    assert len(qualities) == report.n_pairs > 10 and np.all(np.diff(qualities) <= 0)
+    assert candidates.source == "bigraspformer" and candidates.origin.tolist() == list(range(len(candidates)))
     centre = seen["points"].mean(axis=0)
     # the poses come back in the world frame, around the cloud (not around the origin of a normalised frame)
-    distances = [np.linalg.norm(p.first.position - centre) for p in seen["pairs"]]
+    distances = np.linalg.norm(candidates.poses[:, 0, :3, 3] - centre, axis=1)
     assert np.median(distances) < 1.0
 
 
@@ -157,7 +159,7 @@ def _run_with_slip_in_set_down(cell, when_lift_below: float):
         if stage == "set_down":
             world.call_when(lambda w: w.object_lift() < when_lift_below, lambda w: w.move_object(aside))
 
-    routine = PickLiftRoutine(hardware, cell, lambda points: [bar_pair()], planner=scripted_plan,
+    routine = PickLiftRoutine(hardware, cell, bar_candidates, planner=scripted_plan,
                               validate=lambda *a: None, lift_probe=world.object_lift, on_stage=on_stage)  # fmt: skip
     hardware.connect()
     return routine.run(), world, hardware

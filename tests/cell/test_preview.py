@@ -12,6 +12,7 @@ from PIL import Image
 
 from cell.errors import CellError
 from cell.preview import PreviewContent, build_scene, gripper_segments, meshcat_visualizer, quality_color, write_preview
+from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp, Grasp
 from robots import load_cell
 from tests.cell.scripted_plan import BAR, bar_pair, scripted_plan
@@ -51,7 +52,7 @@ def test_preview_page_draws_the_cell_in_chromium(cell, tmp_path):
     points = rng.uniform(-0.5, 0.5, (1500, 3)) * np.array(BAR) + np.array([0.0, 0.0, BAR[2] / 2])
     pair = bar_pair()
     worse = BimanualGrasp(Grasp(pair.first.pose, 0.08), Grasp(pair.second.pose, 0.08), 0.2)
-    plan = scripted_plan(cell, [pair], points, cell.q_home)
+    plan = scripted_plan(cell, GraspCandidates.from_pairs([pair]), points, cell.q_home)
     content = PreviewContent(cell=cell, points=points, pairs=(pair, worse), chosen=pair, plan=plan, fps=4.0)
     page = tmp_path / "preview.html"
     with meshcat_visualizer() as vis:  # the live server (`--serve`) and the static page from the same scene

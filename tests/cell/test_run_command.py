@@ -1,8 +1,10 @@
 """`cell run` on "real" backends faked at their lowest layer: RTDE interface objects, the
-Robotiq URCap socket (a loopback server), and a recorded capture folder."""
+Robotiq URCap socket (a loopback server), and a recorded capture folder. The plan is a
+scripted one (no search), and it goes through the real validation."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -18,7 +20,9 @@ from robots import load_cell
 from robots.cell_config import DEFAULT_CELL_FILE
 from sim_cell.sim_cell import SimCell
 from tests.cell.robotiq_loopback import LoopbackRobotiq
-from tests.cell.scripted_plan import bar_object, bar_pair, scripted_plan
+from grasping.candidates import GraspCandidates
+from planning.trajectory_file import write_trajectory
+from tests.cell.scripted_plan import bar_candidates, bar_object, scripted_plan
 from tests.cell.test_ur_rtde_arm import FakeControl, FakeReceive
 
 
@@ -49,11 +53,8 @@ def real_cell(tmp_path, monkeypatch):
 
     monkeypatch.setattr(ur_rtde_arm, "_rtde_receive", receive_first)
     monkeypatch.setattr(ur_rtde_arm, "_rtde_control", lambda host, frequency, timeout: controls["left" if host.endswith(".101") else "right"])
-    monkeypatch.setattr(grasp_sources, "ModelGraspSource", lambda checkpoint=None, **kw: (lambda points: [bar_pair()]))
-    monkeypatch.setattr(pick_lift, "default_planner", lambda: scripted_plan)
-    import planning.validation
-
-    monkeypatch.setattr(planning.validation, "validate_plan", lambda *args, **kw: None)
+    monkeypatch.setattr(grasp_sources, "ModelGraspSource", lambda checkpoint=None, **kw: bar_candidates)
+    monkeypatch.setattr(pick_lift, "default_planner", lambda options=None: scripted_plan)
     servers = [LoopbackRobotiq(object_count=int(round(255 * (1 - 0.06 / 0.14)))) for _ in range(2)]
     for server in servers:
         server.__enter__()
@@ -125,6 +126,47 @@ def test_run_needs_a_hardware_table(tmp_path, capsys):
     config.write_text(resources.files("robots.data").joinpath(DEFAULT_CELL_FILE).read_text())
     assert main(["run", "--config", str(config)]) == 2
     assert "[hardware]" in capsys.readouterr().err
+
+
+def _streams(controls) -> dict[str, list[list[float]]]:
+    return {side: [servo[0] for servo in control.servo] for side, control in controls.items()}
+
+
+def test_a_saved_trajectory_replays_to_the_same_joint_samples(real_cell, tmp_path, capsys):
+    config, controls, servers = real_cell
+    assert main(["run", "--config", str(config), "--execute", "--yes", "--allow-recorded-camera",
+                 "--preview", str(tmp_path / "p.html"), "--json"]) == 0  # fmt: skip
+    planned = _streams(controls)  # the scripted planner's plan, streamed
+    capsys.readouterr()
+    cell = load_cell()
+    plan = scripted_plan(cell, bar_candidates(), None, cell.q_home)
+    path = write_trajectory(tmp_path / "plan.json", plan, cell)
+    code = main(["run", "--config", str(config), "--trajectory", str(path), "--execute", "--yes", "--allow-recorded-camera",
+                 "--preview", str(tmp_path / "q.html"), "--json"])  # fmt: skip
+    report = json.loads(capsys.readouterr().out)
+    assert code == 0, report["failure_reason"]
+    assert report["trajectory"] == {"file": str(path), "planned_for": cell.config.source, "same_cell": True}
+    assert [s["name"] for s in report["stages"]][3:6] == ["predict", "plan", "validate"]
+    replayed = _streams(controls)
+    for side in ("left", "right"):
+        assert len(replayed[side]) == len(planned[side]) > 1000
+        assert replayed[side] == planned[side], side  # sample for sample
+
+
+def test_a_saved_trajectory_is_validated_sample_by_sample_before_anything_moves(real_cell, tmp_path, capsys):
+    config, controls, servers = real_cell
+    cell = load_cell()
+    plan = scripted_plan(cell, bar_candidates(), None, cell.q_home)
+    q = plan.q.copy()
+    q[len(q) // 3 :, 1] -= 0.6  # a third of the way in, the left shoulder jumps 0.6 rad (and into the table)
+    path = write_trajectory(tmp_path / "plan.csv", dataclasses.replace(plan, q=q), cell)
+    code = main(["run", "--config", str(config), "--trajectory", str(path), "--execute", "--yes", "--allow-recorded-camera",
+                 "--preview", str(tmp_path / "p.html"), "--json"])  # fmt: skip
+    report = json.loads(capsys.readouterr().out)
+    assert code == 1 and (report["failure_stage"], report["fault"]) == ("validate", "plan_invalid")
+    assert "left_shoulder_lift_joint" in report["failure_reason"]
+    assert len(controls["left"].servo) == len(controls["right"].servo)  # only the homing move, if any
+    assert all(np.allclose(servo[0], cell.q_home[:6]) for servo in controls["left"].servo)
 
 
 def _drifted_capture(tmp_path, config) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime
 import threading
 import time
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -43,10 +44,22 @@ class FakeReceive:
 
 
 class FakeControl:
-    def __init__(self, q0: np.ndarray, period_sleep: float = 0.0) -> None:
+    """The RTDE control interface; records every call.
+
+    With `hold_at`, the period after that many servoJ does not end until `release` is set
+    (a test points it at what should end the motion, e.g. the arm's stop request), calling
+    `on_hold` first: a motion caught in the middle, with no clock and no sleep.
+    `period_sleep` [s]: a controller's pace, for the tests of two arms streaming side by
+    side (tests/safety); 0 streams as fast as the loop runs.
+    """
+
+    def __init__(self, q0: np.ndarray, hold_at: int | None = None, period_sleep: float = 0.0) -> None:
         self.q = np.array(q0, float)
         self.servo: list[tuple[list[float], float, float, float, float, float]] = []
         self.calls: list[str] = []
+        self.hold_at = hold_at
+        self.release = threading.Event()
+        self.on_hold: Callable[[], None] | None = None
         self.period_sleep = period_sleep
         self.connected = True
 
@@ -60,6 +73,11 @@ class FakeControl:
     def waitPeriod(self, t_start) -> None:
         assert isinstance(t_start, datetime.timedelta)
         self.calls.append("waitPeriod")
+        if self.hold_at is not None and len(self.servo) == self.hold_at:
+            if self.on_hold is not None:
+                self.on_hold()
+            if not self.release.wait(10.0):
+                raise RuntimeError(f"FakeControl held at servoJ {self.hold_at} and never released")
         if self.period_sleep:
             time.sleep(self.period_sleep)
 
@@ -80,8 +98,8 @@ class FakeControl:
         self.calls.append("disconnect")
 
 
-def _arm(period_sleep: float = 0.0, **kw) -> tuple[URRTDEArm, FakeControl, FakeReceive]:
-    control = FakeControl(HOME, period_sleep)
+def _arm(hold_at: int | None = None, **kw) -> tuple[URRTDEArm, FakeControl, FakeReceive]:
+    control = FakeControl(HOME, hold_at)
     receive = FakeReceive(control)
     config = URRTDEArmConfig(
         name="left_arm",
@@ -144,20 +162,18 @@ def test_other_safety_fault_ends_streaming():
 
 
 def test_stop_on_request_uses_servostop():
-    arm, control, _ = _arm(period_sleep=0.002)
+    arm, control, _ = _arm(hold_at=50)
+    held = threading.Event()
+    control.on_hold = held.set
     with arm:
+        control.release = arm._stop_requested  # the arm keeps moving until it is told to stop
         arm.start(_ramp(2.0))
-        time.sleep(0.1)
-        stopper = threading.Thread(target=arm.stop)
-        stopper.start()
-        stopper.join(3.0)
+        assert held.wait(5.0)  # mid-motion: 50 of 1001 points sent
+        arm.stop()
         result = arm.wait(3.0)
         assert result is not None and result.reason == "stopped"
-        assert 0 < len(control.servo) < 1001
+        assert len(control.servo) == 50  # nothing was sent after the stop request
         assert "servoStop 10.0" in control.calls
-        n = len(control.servo)
-        time.sleep(0.02)
-        assert len(control.servo) == n
         arm.stop()  # idle: stopJ
         assert control.calls[-1] == "stopJ 2.0"
 

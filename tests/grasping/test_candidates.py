@@ -66,3 +66,13 @@ def test_one_pair_matches_its_bimanual_grasp():
     assert c.grasps(1).widths.tolist() == [0.06]
     with pytest.raises(InvalidGraspError):
         c.grasps(2)
+
+
+def test_pair_distance_ignores_the_order_of_a_pairs_grasps():
+    candidates = _candidates(3)
+    swapped = GraspCandidates(candidates.poses[:, ::-1], candidates.widths[:, ::-1], candidates.quality)
+    d = candidates.pair_distance(swapped)
+    assert d.shape == (3, 3)
+    np.testing.assert_allclose(np.diag(d), 0.0, atol=1e-12)
+    # pair i has grasps at x = +-i: pair 1 is 1 m from pair 0 and pair 2 (its farther grasp decides)
+    assert d[0, 1] == pytest.approx(1.0) and d[1, 2] == pytest.approx(1.0) and d[0, 2] == pytest.approx(2.0)

@@ -8,7 +8,7 @@ from planning.collision_world import FINGERS_ON_OBJECT, NOTHING_ALLOWED, Collisi
 from planning.ik import solve_grasp
 from robots import robotiq_2f140 as gripper
 
-from .conftest import grasp_pose
+from planning.example_scenes import grasp_pose
 
 OPEN = np.array([gripper.MAX_OPENING, gripper.MAX_OPENING])
 

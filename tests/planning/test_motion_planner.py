@@ -4,33 +4,11 @@ import numpy as np
 import pytest
 
 from planning.collision_world import CollisionWorld
+from planning.example_scenes import left_at, wall_world
 from planning.motion_planner import JOINT_LEVER, JointSpacePlanner, MotionPlanningError, densify
 from robots import robotiq_2f140 as gripper
 
 OPEN = np.full(2, gripper.MAX_OPENING)
-
-
-def wall_world(cell, q_a, q_b, half_size=0.12):
-    """A square wall of points across the left TCP's straight-line way from q_a to q_b."""
-    mid = (q_a + q_b) / 2
-    tcp = CollisionWorld(cell.config).tcp_positions(np.stack([mid - 0.01 * (q_b - q_a), mid]))[:, 0]
-    normal = (tcp[1] - tcp[0]) / np.linalg.norm(tcp[1] - tcp[0])
-    u = np.cross(normal, [0.0, 0.0, 1.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(normal, u)
-    st = np.random.default_rng(0).uniform(-half_size, half_size, (1500, 2))
-    return CollisionWorld(cell.config, tcp[1] + st[:, :1] * u + st[:, 1:] * v, voxel_size=0.02)
-
-
-def left_at(cell, q_home, position):
-    from planning.ik import solve_grasp
-
-    from .conftest import grasp_pose
-
-    T_base = np.linalg.inv(cell.config.arm("left").T_world_base) @ grasp_pose(position, [0, 0, -1], [1, 0, 0])
-    q = q_home.copy()
-    q[:6] = solve_grasp(T_base, q_ref=q_home[:6])[0]
-    return q
 
 
 def test_plans_around_a_wall_and_is_reproducible(cell, q_home):

@@ -1,7 +1,9 @@
-"""`cell plan`: cloud file -> network pairs -> planner -> printed result.
+"""`cell plan`: cloud file -> the cell's grasp source (network, refinement, deployability
+filter) -> planner -> printed result and trajectory file.
 
-The network's checkpoint is H5's to ship; here its predictor is replaced at its output
-(the ranked pairs for the cloud) so the command's own logic runs for real.
+Here the network is replaced at its output (the ranked pairs for the cloud) so the
+command's own path runs for real; `tests/cell/test_plan_matches_dry_run.py` runs it with
+the shipped network against `cell dry-run`.
 """
 
 import json
@@ -10,16 +12,23 @@ import numpy as np
 import pytest
 
 from cell.cli import main
-
-from .conftest import side_pair
+from grasping.candidates import GraspCandidates
+from grasping.grasp import BimanualGrasp
+from planning.example_scenes import side_pair
+from planning.trajectory_file import read_trajectory
 
 
 class _BoxPredictor:
-    def __init__(self, pairs):
-        self.pairs = pairs
+    """`GraspPredictor.predict_arrays` answering with fixed pairs."""
 
-    def predict(self, points, top_k=None):
-        return self.pairs[:top_k]
+    def __init__(self, pairs):
+        self.candidates = GraspCandidates.from_pairs(pairs)
+
+    def predict_arrays(self, points):
+        from grasping.predictor import Prediction
+
+        c = self.candidates
+        return Prediction(c.poses, c.widths, c.quality, c.poses[:, 0], c.widths[:, 0])
 
 
 @pytest.fixture()
@@ -29,25 +38,26 @@ def cloud_file(tmp_path, box_points):
     return path
 
 
-def test_plan_json_names_the_chosen_pair_rejections_and_timings(cloud_file, monkeypatch, capsys):
+def test_plan_json_names_the_chosen_pair_and_writes_the_trajectory(cloud_file, tmp_path, monkeypatch, capsys, cell):
     import grasping
-    from grasping.grasp import BimanualGrasp
 
     good = side_pair()
-    crossed = BimanualGrasp(good.first, good.first, 0.99)  # both hands on one spot
+    crossed = BimanualGrasp(good.first, good.first, 0.99)  # both hands on one spot: refinement drops it
     monkeypatch.setattr(grasping, "load_model", lambda *a, **k: _BoxPredictor([crossed, good]))
-    assert main(["plan", "--cloud", str(cloud_file), "--json", "--no-home"]) == 0
+    trajectory = tmp_path / "plan.csv"
+    assert main(["plan", "--cloud", str(cloud_file), "--json", "--no-home", "--trajectory", str(trajectory)]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["feasible"] and out["pair_index"] == 1
-    assert out["assignment"] == {"left": "first", "right": "second"}
-    assert any(r.startswith("pair 0") for r in out["rejected"])
+    assert out["feasible"] and out["source"] == "bigraspformer_refined" and out["n_pairs"] == 1
+    assert out["pair_index"] == 0 and out["assignment"] == {"left": "first", "right": "second"}
     assert out["segments"][-1]["name"] == "retreat"
-    assert out["timings_s"]["total"] > 0
+    assert out["timings_s"]["total"] > 0 and out["rejections"] == {}
+    saved = read_trajectory(trajectory)
+    assert saved.same_cell(cell) and len(saved.plan.t) == out["samples"]
+    assert np.allclose(saved.plan.pair.first.pose, out["left"]["pose"], atol=1e-6)
 
 
 def test_plan_reports_when_nothing_is_feasible(cloud_file, monkeypatch, capsys):
     import grasping
-    from grasping.grasp import BimanualGrasp
 
     good = side_pair()
     monkeypatch.setattr(grasping, "load_model", lambda *a, **k: _BoxPredictor([BimanualGrasp(good.first, good.first, 0.9)]))

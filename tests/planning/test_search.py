@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 
+from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp, Grasp
-from planning import NoFeasiblePairError, PlannerOptions, plan_pick_lift, validate_plan
+from planning import NoFeasiblePairError, PlannerOptions, PlanStage, RejectionCode, plan_pick_lift, validate_plan
 from planning.pick_lift_plan import SEGMENT_NAMES
 from robots import ur5e
 
-from .conftest import BOX_CENTER, BOX_HALF, grasp_pose, side_pair
+from planning.example_scenes import BOX_CENTER, BOX_HALF, grasp_pose, side_pair
 
 
 def test_box_plan_is_complete_validated_and_within_limits(cell, box_plan, box_points, q_home):
@@ -19,6 +20,7 @@ def test_box_plan_is_complete_validated_and_within_limits(cell, box_plan, box_po
     assert np.allclose(plan.q[0], q_home) and np.allclose(plan.q[-1], q_home)
     assert np.all(np.abs(plan.qd) <= np.tile(ur5e.QD_MAX, 2) + 1e-9)
     assert np.all(np.abs(plan.qdd) <= np.tile(ur5e.QDD_MAX, 2) + 1e-9)
+    assert np.all(np.abs(np.diff(plan.qdd, axis=0)) * 125.0 <= np.tile(ur5e.QDDD_MAX, 2) * (1 + 1e-6))  # jerk
     assert np.all((plan.q >= np.tile(ur5e.Q_MIN, 2)) & (plan.q <= np.tile(ur5e.Q_MAX, 2)))
     # The natural assignment: the left arm (+y) takes the +y grasp.
     assert plan.assignment == {"left": "first", "right": "second"}
@@ -58,49 +60,60 @@ def test_pair_putting_the_grippers_into_each_other_is_rejected_with_that_reason(
     a = Grasp(grasp_pose(top + [0.0, 0.02, 0.0], [0, 0, -1], [1, 0, 0]), 0.13)
     b = Grasp(grasp_pose(top - [0.0, 0.02, 0.0], [0, 0, -1], [1, 0, 0]), 0.13)
     with pytest.raises(NoFeasiblePairError) as info:
-        plan_pick_lift(cell, [BimanualGrasp(a, b, 0.9)], box_points, q_home)
-    reasons = info.value.reasons
-    assert len(reasons) == 2  # both assignments tried
-    assert all("grippers collide with each other" in r for r in reasons), reasons
-    assert reasons[0].startswith("pair 0 (left=")
+        plan_pick_lift(cell, GraspCandidates.from_pairs([BimanualGrasp(a, b, 0.9)]), box_points, q_home)
+    rejections = info.value.rejections
+    assert sorted(r.assignment for r in rejections) == [0, 1]  # both assignments tried
+    assert {(r.pair, r.stage, r.code) for r in rejections} == {
+        (0, PlanStage.DEPLOYABILITY, RejectionCode.GRIPPERS_OVERLAP)
+    }, [str(r) for r in rejections]
 
 
 def test_cheap_rejections_and_the_first_feasible_pair_wins(cell, box_points, q_home):
     good = side_pair()
     below = Grasp(grasp_pose(BOX_CENTER + [0.0, 0.0, -0.05], [0, 0, 1], [1, 0, 0]), 0.1)
     far = Grasp(grasp_pose([0.6, 0.7, 0.3], [1, 0, 0], [0, 1, 0]), 0.1)
-    pairs = [BimanualGrasp(below, good.second, 0.99), BimanualGrasp(good.first, far, 0.95), good]
-    plan = plan_pick_lift(cell, pairs, box_points, q_home, PlannerOptions(plan_home=False))
-    assert plan.pair_index == 2
+    source_order = [good, BimanualGrasp(below, good.second, 0.99), BimanualGrasp(good.first, far, 0.95)]
+    candidates = GraspCandidates.from_pairs(source_order)[np.array([1, 2, 0])]  # ranked: below, far, good
+    plan = plan_pick_lift(cell, candidates, box_points, q_home, PlannerOptions(plan_home=False))
+    assert plan.pair_index == 2 and plan.origin == 0  # the row planned, and its index in the source's output
     assert plan.segments[-1].name == "retreat"
-    text = " | ".join(plan.rejected)
-    assert "pair 0" in text and "approaches from below" in text
-    assert "pair 1" in text and ("out of reach" in text or "unreachable" in text)
+    codes = {(r.pair, r.code) for r in plan.rejected}
+    assert (0, RejectionCode.APPROACH_FROM_BELOW) in codes
+    assert (1, RejectionCode.OUT_OF_REACH) in codes or (1, RejectionCode.NO_IK) in codes
+    assert all(r.stage is PlanStage.DEPLOYABILITY for r in plan.rejected if r.code == RejectionCode.APPROACH_FROM_BELOW)
+    assert "approaches from below" in str(plan.rejected[0])
 
 
 def test_bad_input_raises_planning_errors(cell, box_points, q_home):
     from planning import PlanningError
 
+    pair = GraspCandidates.from_pairs([side_pair()])
     with pytest.raises(PlanningError, match="empty"):
-        plan_pick_lift(cell, [], box_points, q_home)
+        plan_pick_lift(cell, GraspCandidates.empty(), box_points, q_home)
+    with pytest.raises(PlanningError, match="GraspCandidates.from_pairs"):
+        plan_pick_lift(cell, [side_pair()], box_points, q_home)
     with pytest.raises(PlanningError, match=r"\(12,\)"):
-        plan_pick_lift(cell, [side_pair()], box_points, q_home[:6])
+        plan_pick_lift(cell, pair, box_points, q_home[:6])
     with pytest.raises(PlanningError, match="planner"):
         PlannerOptions(planner="AStar")
-    with pytest.raises(PlanningError, match="non-finite"):
-        plan_pick_lift(cell, [side_pair()], np.vstack([box_points, [np.nan, 0.0, 0.0]]), q_home)
-    with pytest.raises(PlanningError, match="non-empty"):
-        plan_pick_lift(cell, [side_pair()], np.zeros((0, 3)), q_home)
+    with pytest.raises(PlanningError, match="NaN"):
+        plan_pick_lift(cell, pair, np.vstack([box_points, [np.nan, 0.0, 0.0]]), q_home)
+    with pytest.raises(PlanningError, match="empty"):
+        plan_pick_lift(cell, pair, np.zeros((0, 3)), q_home)
+    with pytest.raises(PlanningError, match="at least 64"):
+        plan_pick_lift(cell, pair, box_points[:10], q_home)
 
 
 def test_time_budget_stops_the_search_with_that_reason(cell, box_points, q_home):
     with pytest.raises(NoFeasiblePairError) as info:
-        plan_pick_lift(cell, [side_pair()], box_points, q_home, PlannerOptions(time_budget=1e-9))
-    assert "time budget" in info.value.reasons[-1]
+        plan_pick_lift(cell, GraspCandidates.from_pairs([side_pair()]), box_points, q_home, PlannerOptions(time_budget=1e-9))
+    last = info.value.rejections[-1]
+    assert (last.stage, last.code, last.assignment) == (PlanStage.SEARCH, RejectionCode.OUT_OF_TIME, None)
+    assert "time budget" in last.detail
 
 
 def test_mink_lift_keeps_the_relative_pose_too(cell, box_points, q_home):
-    plan = plan_pick_lift(cell, [side_pair()], box_points, q_home,
+    plan = plan_pick_lift(cell, GraspCandidates.from_pairs([side_pair()]), box_points, q_home,
                           PlannerOptions(cartesian_solver="mink", plan_home=False))
     idx = np.flatnonzero((plan.t >= plan.segment("lift").t0) & (plan.t <= plan.segment("lift").t1))
     rel = np.array([np.linalg.inv(a) @ b for a, b in (cell.grasp_poses(plan.q[k]) for k in idx)])

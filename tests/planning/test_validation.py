@@ -8,6 +8,8 @@ import pytest
 from planning import PlanValidationError, validate_plan
 from planning.motion_planner import JointSpacePlanner
 from planning.collision_world import CollisionWorld
+from planning.example_scenes import grasp_pose
+from planning.ik import solve_grasp
 from robots import robotiq_2f140 as gripper
 
 
@@ -26,6 +28,10 @@ def test_velocity_and_joint_limit_violations_are_named(cell, box_plan, box_point
     fast = dataclasses.replace(box_plan, t=box_plan.t / 3.0, qd=box_plan.qd * 3.0)
     with pytest.raises(PlanValidationError, match="velocity"):
         validate_plan(cell, fast, box_points)
+    qdd = box_plan.qdd.copy()
+    qdd[40, 3] += 0.5  # a kick within the acceleration limit, 62 rad/s^3 of jerk at 125 Hz
+    with pytest.raises(PlanValidationError, match="left_wrist_1_joint jerk"):
+        validate_plan(cell, dataclasses.replace(box_plan, qdd=qdd), box_points)
     q = box_plan.q.copy()
     q[10:, 2] = 3.5  # left elbow past pi
     with pytest.raises(PlanValidationError, match="left_elbow_joint"):
@@ -33,10 +39,6 @@ def test_velocity_and_joint_limit_violations_are_named(cell, box_plan, box_point
 
 
 def test_tcp_below_the_table_is_rejected(cell, box_plan):
-    from planning.ik import solve_grasp
-
-    from .conftest import grasp_pose
-
     T_world_grasp = grasp_pose([-0.1, 0.45, -0.05], [0, 0, -1], [1, 0, 0])  # 5 cm under the top
     T_base = np.linalg.inv(cell.config.arm("left").T_world_base) @ T_world_grasp
     q = box_plan.q[0].copy()

@@ -24,7 +24,6 @@ def main(workdir: Path, log_path: Path) -> int:
     import cell.backends.ur_rtde_arm as ur_rtde_arm
     import cell.grasp_sources as grasp_sources
     import cell.pick_lift as pick_lift
-    import planning.validation
     from cell.backends.sim import sim_bimanual_cell
     from cell.cli import main as cell_main
     from perception.capture import write_capture
@@ -32,7 +31,7 @@ def main(workdir: Path, log_path: Path) -> int:
     from robots.cell_config import DEFAULT_CELL_FILE
     from sim_cell.sim_cell import SimCell
     from tests.cell.robotiq_loopback import LoopbackRobotiq
-    from tests.cell.scripted_plan import bar_object, bar_pair, scripted_plan
+    from tests.cell.scripted_plan import bar_candidates, bar_object, scripted_plan
     from tests.cell.test_ur_rtde_arm import FakeControl, FakeReceive
 
     log = os.open(log_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT)
@@ -89,9 +88,9 @@ def main(workdir: Path, log_path: Path) -> int:
 
     ur_rtde_arm._rtde_receive = receive
     ur_rtde_arm._rtde_control = lambda host, frequency, *deadline: controls[side_of(host)]
-    grasp_sources.ModelGraspSource = lambda checkpoint=None, **kw: (lambda points: [bar_pair()])
-    pick_lift.default_planner = lambda: scripted_plan
-    planning.validation.validate_plan = lambda *args, **kw: None
+    grasp_sources.ModelGraspSource = lambda checkpoint=None, **kw: bar_candidates
+    pick_lift.default_planner = lambda options=None: scripted_plan
+    pick_lift.validate_plan = lambda *args, **kw: None  # the routine's default validator
     servers = [LoggingGripper(object_count=int(round(255 * (1 - 0.06 / 0.14))), lifetime=120.0) for _ in range(2)]
     for server in servers:
         server.__enter__()

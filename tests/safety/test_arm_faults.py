@@ -125,16 +125,16 @@ def test_a_receive_interface_that_dies_mid_motion_is_a_fault_of_that_arm():
 def test_the_routine_reports_the_fault_and_does_not_close_the_grippers():
     from cell.pick_lift import PickLiftOptions, PickLiftRoutine
     from robots import load_cell
-    from tests.cell.scripted_plan import bar_pair, scripted_plan
+    from tests.cell.scripted_plan import bar_candidates, scripted_plan
 
     cell = load_cell()
     left = FailingControl(cell.q_home[:6], fail_after=100)
     hardware, controls = _cell(left, period_sleep=0.0)
     controls["right"].q = cell.q_home[6:].copy()
-    plan = scripted_plan(cell, [bar_pair()], None, cell.q_home)
+    plan = scripted_plan(cell, bar_candidates(), None, cell.q_home)
 
     routine = PickLiftRoutine(
-        hardware, cell, lambda points: [bar_pair()], PickLiftOptions(min_points_between_fingers=0),
+        hardware, cell, bar_candidates, PickLiftOptions(),
         planner=lambda *args: plan, validate=lambda *args: None,
         perceive=lambda *args, **kw: type("Cloud", (), {"points": np.zeros((50, 3)) + [0.0, 0.0, 0.03]})(),
     )  # fmt: skip

@@ -21,7 +21,7 @@ from cell.pick_lift import PickLiftOptions, PickLiftRoutine
 from planning.errors import PlanValidationError
 from robots import load_cell
 from sim_cell.sim_cell import SimCell
-from tests.cell.scripted_plan import bar_object, bar_pair, scripted_plan
+from tests.cell.scripted_plan import bar_candidates, bar_object, scripted_plan
 from tests.cell.test_run_command import real_cell  # noqa: F401  (the fixture)
 
 # The left arm reaching across to the right arm's gripper: the straight joint line home
@@ -86,7 +86,7 @@ def test_the_library_asks_its_confirm_callback_before_the_first_command_and_befo
         asked.append(request)
         return False
 
-    report = PickLiftRoutine(hardware, cell, lambda p: [bar_pair()], planner=scripted_plan, validate=lambda *a: None,
+    report = PickLiftRoutine(hardware, cell, bar_candidates, planner=scripted_plan, validate=lambda *a: None,
                              confirm=refuse).run()  # fmt: skip
     assert (report.failure_stage, report.fault, report.safe_state) == ("home", "not_confirmed", "nothing moved")
     assert [r.stage for r in asked] == ["home"]
@@ -100,7 +100,7 @@ def test_the_library_asks_its_confirm_callback_before_the_first_command_and_befo
         asked.append(request)
         return True
 
-    report = PickLiftRoutine(hardware, cell, lambda p: [bar_pair()], planner=scripted_plan, validate=lambda *a: None,
+    report = PickLiftRoutine(hardware, cell, bar_candidates, planner=scripted_plan, validate=lambda *a: None,
                              lift_probe=world.object_lift, confirm=approve).run()  # fmt: skip
     assert report.success, report.summary()
     assert [r.stage for r in asked] == ["home", "approach"]
@@ -126,7 +126,7 @@ def test_the_homing_move_is_planned_around_what_the_straight_line_would_hit(cell
         if stage == "capture":
             at_capture["q"] = hardware.joint_positions()
 
-    report = PickLiftRoutine(hardware, cell, lambda p: [bar_pair()], PickLiftOptions(execute=True), planner=scripted_plan,
+    report = PickLiftRoutine(hardware, cell, bar_candidates, PickLiftOptions(execute=True), planner=scripted_plan,
                              validate=validate, on_stage=on_stage).run()  # fmt: skip
     assert report.stages[0].name == "home" and report.stages[0].ok, report.summary()
     assert checked[0] == ("home",)  # validated before it was sent
@@ -149,7 +149,7 @@ def test_a_blended_segment_is_validated_before_it_is_sent(cell):
         if stage == "lift":
             q_before_lift["q"] = hardware.joint_positions()
 
-    report = PickLiftRoutine(hardware, cell, lambda p: [bar_pair()], planner=scripted_plan, validate=validate,
+    report = PickLiftRoutine(hardware, cell, bar_candidates, planner=scripted_plan, validate=validate,
                              lift_probe=world.object_lift, on_stage=on_stage).run()  # fmt: skip
     assert (report.failure_stage, report.fault) == ("lift", "trajectory_rejected"), report.summary()
     assert "failed validation" in report.failure_reason

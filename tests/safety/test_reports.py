@@ -15,9 +15,10 @@ from cell.backends.sim import sim_bimanual_cell
 from cell.cli import main
 from cell.dry_run import fault_injector
 from cell.pick_lift import PickLiftOptions, PickLiftRoutine
+from grasping.candidates import GraspCandidates
 from robots import load_cell
 from sim_cell.sim_cell import SimCell
-from tests.cell.scripted_plan import bar_object, bar_pair, scripted_plan
+from tests.cell.scripted_plan import bar_candidates, bar_object, scripted_plan
 
 
 def test_a_retry_after_a_grasp_on_nothing_reports_what_really_happened():
@@ -25,7 +26,7 @@ def test_a_retry_after_a_grasp_on_nothing_reports_what_really_happened():
     world = SimCell(cell, bar_object(), np.eye(4))
     world.advance(0.2)
     hardware = sim_bimanual_cell(world, camera_noise=False)
-    routine = PickLiftRoutine(hardware, cell, lambda points: [bar_pair()], PickLiftOptions(attempts=2),
+    routine = PickLiftRoutine(hardware, cell, bar_candidates, PickLiftOptions(attempts=2),
                               planner=scripted_plan, validate=lambda *a: None, lift_probe=world.object_lift,
                               on_stage=fault_injector(world, "gripper_empty"))  # fmt: skip
     with hardware:
@@ -48,7 +49,7 @@ def test_a_plan_only_run_still_says_nothing_moved():
     world.advance(0.2)
     hardware = sim_bimanual_cell(world, camera_noise=False)
     with hardware:
-        report = PickLiftRoutine(hardware, cell, lambda p: [], PickLiftOptions(execute=False),
+        report = PickLiftRoutine(hardware, cell, lambda p: GraspCandidates.empty(), PickLiftOptions(execute=False),
                                  planner=scripted_plan).run()  # fmt: skip
     assert (report.failure_stage, report.fault, report.safe_state) == ("predict", "no_grasps", "nothing moved")
 

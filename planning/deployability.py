@@ -1,0 +1,260 @@
+"""Which grasps and pairs the cell can execute at all: one vectorised filter.
+
+The search applies it to every pair before any IK, and every grasp source applies it to
+its own output, with the same constants (`PlannerOptions`), so a pair the planner would
+turn down at a glance never reaches it. Two levels:
+
+- `grasp_checks(poses, widths, cell, cloud, options)`: N single grasps, per arm (the
+  level a network calls on its single-grasp proposals before pairing them);
+- `deployable_pairs(candidates, cell, cloud, options)`: M pairs, per assignment of the
+  two grasps to the arms, with the gripper-gripper overlap of the pair.
+
+The rules (constants in `PlannerOptions`; its docstring says exactly what is measured):
+approach from below (`APPROACH_FROM_BELOW`), gripper below the table top at the grasp or
+the pre-grasp (`BELOW_TABLE`), tool flange out of the shoulder's reach (`OUT_OF_REACH`),
+too few cloud points between the pads (`CLOSES_ON_AIR`), the two grippers overlapping
+(`GRIPPERS_OVERLAP`). Where several fail, the first in that order is reported.
+"""
+
+from __future__ import annotations
+
+from typing import Collection, NamedTuple
+
+import numpy as np
+
+from grasping.candidates import GraspCandidates
+from grasping.gripper_collision import gripper_boxes, grippers_collide
+from planning.errors import PlanningError
+from planning.inputs import cell_config_of
+from planning.pick_lift_plan import ARMS
+from planning.planner_options import PlannerOptions
+from planning.rejection import PlanStage, Rejection, RejectionCode
+from robots import robotiq_2f140 as gripper
+from robots import ur5e
+from robots.cell_config import CellConfig
+from robots.cell_model import CellModel
+
+GRASP_RULES: tuple[RejectionCode, ...] = (
+    RejectionCode.APPROACH_FROM_BELOW,
+    RejectionCode.BELOW_TABLE,
+    RejectionCode.OUT_OF_REACH,
+    RejectionCode.CLOSES_ON_AIR,
+)
+"""The per-grasp rules, in the order they are reported."""
+PAIR_RULES: tuple[RejectionCode, ...] = GRASP_RULES + (RejectionCode.GRIPPERS_OVERLAP,)
+"""Every rule; the pair rule last."""
+_CHUNK = 64  # grasps per block when counting cloud points (bounds the (chunk, N, 3) temporary)
+
+
+class GraspChecks(NamedTuple):
+    """The filter on N single grasps: what was measured, and the verdict per arm.
+
+    approach_z: (N,) world z component of each approach axis.
+    lowest_z: (N,) [m] lowest gripper box corner above the table top, over the grasp and
+        the pre-grasp.
+    reach: (N, 2) [m] tool flange to each arm's shoulder (left, right).
+    points_between: (N,) cloud points in each closing region (-1: not counted).
+    codes: (N, 2) int8 `RejectionCode` of the first failing rule per arm (`OK` = 0).
+    """
+
+    approach_z: np.ndarray
+    lowest_z: np.ndarray
+    reach: np.ndarray
+    points_between: np.ndarray
+    codes: np.ndarray
+
+    @property
+    def ok(self) -> np.ndarray:
+        """(N, 2) bool: the grasp passes every rule for that arm."""
+        return self.codes == RejectionCode.OK
+
+
+class PairChecks(NamedTuple):
+    """The filter on M pairs.
+
+    ok: (M,) bool: some assignment of the pair passes every rule.
+    assignment: (M,) int8 the assignment to try first: which grasp (0 or 1) the left arm
+        takes; a passing one where there is one, else the natural one (each arm takes
+        the grasp nearer its shoulder).
+    codes: (M,) int8 `RejectionCode` of `assignment` (`OK` where `ok`).
+    assignment_codes: (M, 2) int8 code of each assignment (column a: left takes grasp a).
+    grasps: the `GraspChecks` of the 2M grasps (row 2 m + g is grasp g of pair m).
+    """
+
+    ok: np.ndarray
+    assignment: np.ndarray
+    codes: np.ndarray
+    assignment_codes: np.ndarray
+    grasps: GraspChecks
+
+
+def shoulder_positions(cell: CellModel | CellConfig) -> np.ndarray:
+    """(2, 3) [m] world positions of the arms' shoulder joints (base + the first DH offset), left then right."""
+    config = cell_config_of(cell)
+    shoulder_in_base = np.array([0.0, 0.0, ur5e.DH_D[0], 1.0])
+    return np.stack([(config.arm(a).T_world_base @ shoulder_in_base)[:3] for a in ARMS])
+
+
+def opening(widths: np.ndarray, options: PlannerOptions) -> np.ndarray:
+    """Openings [m] held while approaching grasps of `widths` [m]: plus `open_margin`, within the stroke."""
+    return np.minimum(np.asarray(widths, dtype=np.float64) + options.open_margin, gripper.MAX_OPENING)
+
+
+def lowest_corner_z(poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
+    """(N,) world z [m] of the lowest corner of each gripper's collision boxes at (N, 4, 4), (N,)."""
+    centres, halves = gripper_boxes(widths)  # (N, 5, 3) in each grasp frame
+    up = poses[:, 2, :3]  # (N, 3) world z axis in the grasp frame
+    z = np.einsum("nj,nbj->nb", up, centres) - np.einsum("nj,nbj->nb", np.abs(up), halves)
+    return z.min(axis=1) + poses[:, 2, 3]
+
+
+def points_between_fingers(poses: np.ndarray, widths: np.ndarray, cloud: np.ndarray, margin: float) -> np.ndarray:
+    """(N,) how many cloud points (P, 3) lie in each grasp's closing region, grown by `margin` [m].
+
+    The region is `robotiq_2f140.closing_region(width)`: the pads' extent in y and z,
+    the opening in x.
+    """
+    region = gripper.closing_region(gripper.MAX_OPENING)
+    half = np.empty((len(poses), 3))
+    half[:, 0] = np.clip(widths, gripper.MIN_OPENING, gripper.MAX_OPENING) / 2
+    half[:, 1:] = region.half_extents[1:]
+    half += margin
+    R = poses[:, :3, :3]
+    centres = R @ region.T_grasp_box[:3, 3] + poses[:, :3, 3]  # (N, 3) world
+    counts = np.zeros(len(poses), dtype=np.int64)
+    for lo in range(0, len(poses), _CHUNK):
+        sl = slice(lo, lo + _CHUNK)
+        local = np.einsum("npk,nkj->npj", cloud[None] - centres[sl, None], R[sl])  # (n, P, 3) region frame
+        counts[sl] = np.all(np.abs(local) <= half[sl, None], axis=2).sum(axis=1)
+    return counts
+
+
+def grasp_checks(
+    poses: np.ndarray,
+    widths: np.ndarray,
+    cell: CellModel | CellConfig,
+    cloud: np.ndarray | None,
+    options: PlannerOptions = PlannerOptions(),
+    rules: Collection[RejectionCode] = GRASP_RULES,
+) -> GraspChecks:
+    """The per-grasp rules on N grasps, for each arm.
+
+    Args:
+        poses: (N, 4, 4) T_world_grasp.
+        widths: (N,) grasp openings [m].
+        cell: the `CellModel` (or `CellConfig`): the shoulders.
+        cloud: (P, 3) object cloud [m, world] for the finger rule (None: rule off).
+        options: the constants.
+        rules: which of `GRASP_RULES` to apply (default all).
+    Returns:
+        `GraspChecks`; `.codes` (N, 2) int8, `.ok` (N, 2) bool.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    widths = np.asarray(widths, dtype=np.float64).reshape(-1)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4) or widths.shape != (len(poses),):
+        raise PlanningError(f"grasp_checks needs poses (N, 4, 4) and widths (N,), got {poses.shape} and {widths.shape}")
+    n = len(poses)
+    approach = poses[:, :3, 2]
+    pre = poses.copy()
+    pre[:, :3, 3] -= options.pregrasp_offset * approach
+    lowest = np.minimum(lowest_corner_z(poses, widths), lowest_corner_z(pre, opening(widths, options)))
+    flange = poses[:, :3, 3] - gripper.FLANGE_TO_BASE * approach
+    reach = np.linalg.norm(flange[:, None] - shoulder_positions(cell)[None], axis=2)  # (N, 2)
+    count_points = RejectionCode.CLOSES_ON_AIR in rules and cloud is not None and options.min_points_between_fingers > 0
+    points = np.full(n, -1, dtype=np.int64)
+    if count_points and n:
+        points = points_between_fingers(poses, widths, np.asarray(cloud, dtype=np.float64), options.finger_region_margin)
+    failing = {
+        RejectionCode.APPROACH_FROM_BELOW: np.repeat((approach[:, 2] > options.max_approach_z)[:, None], 2, axis=1),
+        RejectionCode.BELOW_TABLE: np.repeat((lowest < options.table_clearance)[:, None], 2, axis=1),
+        RejectionCode.OUT_OF_REACH: reach > options.shoulder_reach,
+        RejectionCode.CLOSES_ON_AIR: np.repeat(
+            (count_points & (points < options.min_points_between_fingers))[:, None], 2, axis=1
+        ),
+    }
+    codes = np.zeros((n, 2), dtype=np.int8)
+    for code in reversed(GRASP_RULES):  # the first rule in the order wins
+        if code in rules:
+            codes[failing[code]] = code
+    return GraspChecks(approach[:, 2].copy(), lowest, reach, points, codes)
+
+
+def deployable_pairs(
+    candidates: GraspCandidates,
+    cell: CellModel | CellConfig,
+    cloud: np.ndarray | None,
+    options: PlannerOptions = PlannerOptions(),
+    rules: Collection[RejectionCode] = PAIR_RULES,
+) -> PairChecks:
+    """The rules on M pairs, for both assignments of their grasps to the arms.
+
+    Args:
+        candidates: M pairs, world frame.
+        cell, cloud, options: as `grasp_checks`.
+        rules: which of `PAIR_RULES` to apply (default all).
+    Returns:
+        `PairChecks`: `.ok` (M,), `.assignment` (M,), `.codes` (M,) and per assignment.
+    """
+    if not isinstance(candidates, GraspCandidates):
+        raise PlanningError(f"deployable_pairs needs grasping.GraspCandidates, got {type(candidates).__name__}")
+    M = len(candidates)
+    g = grasp_checks(candidates.poses.reshape(-1, 4, 4), candidates.widths.reshape(-1), cell, cloud, options,
+                     [r for r in rules if r in GRASP_RULES])  # fmt: skip
+    codes = g.codes.reshape(M, 2, 2)  # (pair, grasp, arm)
+    reach = g.reach.reshape(M, 2, 2)
+    by_assignment = np.zeros((M, 2), dtype=np.int8)
+    for a in (0, 1):  # left takes grasp a, right takes grasp 1 - a
+        left, right = codes[:, a, 0], codes[:, 1 - a, 1]
+        # the first rule in the order either arm fails (codes follow the order)
+        by_assignment[:, a] = np.where((left == 0) | ((right != 0) & (right < left)), right, left)
+    if RejectionCode.GRIPPERS_OVERLAP in rules:
+        open_pairs = np.flatnonzero((by_assignment == RejectionCode.OK).any(axis=1))
+        p, w = candidates.poses[open_pairs], candidates.widths[open_pairs]
+        overlap = grippers_collide(p[:, 0], w[:, 0], p[:, 1], w[:, 1])
+        hit = open_pairs[overlap]
+        by_assignment[hit] = np.where(by_assignment[hit] == RejectionCode.OK, RejectionCode.GRIPPERS_OVERLAP,
+                                      by_assignment[hit])  # fmt: skip
+    # Natural assignment: each arm takes the grasp nearer its shoulder (in sum).
+    natural = (reach[:, 1, 0] + reach[:, 0, 1] < reach[:, 0, 0] + reach[:, 1, 1]).astype(np.int8)
+    rows = np.arange(M)
+    natural_ok = by_assignment[rows, natural] == RejectionCode.OK
+    other_ok = by_assignment[rows, 1 - natural] == RejectionCode.OK
+    assignment = np.where(~natural_ok & other_ok, 1 - natural, natural).astype(np.int8)
+    chosen = by_assignment[rows, assignment]
+    return PairChecks(chosen == RejectionCode.OK, assignment, chosen, by_assignment, g)
+
+
+def select_deployable(
+    candidates: GraspCandidates,
+    cell: CellModel | CellConfig,
+    cloud: np.ndarray | None,
+    options: PlannerOptions = PlannerOptions(),
+    rules: Collection[RejectionCode] = PAIR_RULES,
+) -> GraspCandidates:
+    """The rows of `candidates` some assignment of which passes `rules` (order and `origin` kept)."""
+    if len(candidates) == 0:
+        return candidates
+    return candidates[deployable_pairs(candidates, cell, cloud, options, rules).ok]
+
+
+def rejection(checks: PairChecks, pair: int, assignment: int, options: PlannerOptions) -> Rejection:
+    """The `Rejection` of row `pair` with `assignment` (which must fail), with its measurements in the detail."""
+    code = RejectionCode(int(checks.assignment_codes[pair, assignment]))
+    if code == RejectionCode.GRIPPERS_OVERLAP:
+        return Rejection(pair, assignment, PlanStage.DEPLOYABILITY, code, "the two grippers overlap at their grasps")
+    g = checks.grasps
+    arm = 0 if g.codes[2 * pair + assignment, 0] == code else 1
+    side = assignment if arm == 0 else 1 - assignment
+    k = 2 * pair + side
+    who = f"{ARMS[arm]} arm's grasp {side}"
+    o = options
+    detail = {
+        RejectionCode.APPROACH_FROM_BELOW: f"{who} approaches from below (approach z = {g.approach_z[k]:.2f} > {o.max_approach_z})",
+        RejectionCode.BELOW_TABLE: f"{who}: the gripper reaches z = {g.lowest_z[k]:.3f} m, "
+        f"under the table top + {o.table_clearance} m",
+        RejectionCode.OUT_OF_REACH: f"{who}: the tool flange is {g.reach[k, arm]:.2f} m from the shoulder "
+        f"(> {o.shoulder_reach} m)",
+        RejectionCode.CLOSES_ON_AIR: f"{who} closes on air ({g.points_between[k]} cloud points between the pads, "
+        f"fewer than {o.min_points_between_fingers})",
+    }[code]
+    return Rejection(pair, assignment, PlanStage.DEPLOYABILITY, code, detail)

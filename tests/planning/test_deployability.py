@@ -1,0 +1,145 @@
+"""The deployability filter: each rule on a hand-made grasp, agreeing with the planner, vectorised exactly."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from grasping.candidates import GraspCandidates
+from grasping.grasp import BimanualGrasp, Grasp
+from planning import (
+    NoFeasiblePairError,
+    PlannerOptions,
+    PlanStage,
+    RejectionCode,
+    deployable_pairs,
+    grasp_checks,
+    plan_pick_lift,
+    select_deployable,
+)
+from planning.deployability import lowest_corner_z, points_between_fingers, shoulder_positions
+from planning.example_scenes import BOX_CENTER, BOX_HALF, grasp_pose, side_pair
+from robots import robotiq_2f140 as gripper
+
+GOOD = side_pair()
+TOP = BOX_CENTER + [0.0, 0.0, BOX_HALF[2]]
+
+
+def _with_right(grasp: Grasp) -> GraspCandidates:
+    """`grasp` paired with the good -y end grasp of the box."""
+    return GraspCandidates.from_pairs([BimanualGrasp(grasp, GOOD.second, 0.9)])
+
+
+# One hand-made pair per rule, and a PlannerOptions that switches that rule off (None: not
+# checked with it off: a grasp from below is a policy, and the overlap cannot be switched off).
+HAND_MADE = {
+    RejectionCode.APPROACH_FROM_BELOW: (
+        _with_right(Grasp(grasp_pose(BOX_CENTER + [0.0, 0.1, -0.12], [0, 0.2, 1], [1, 0, 0]), 0.1)),
+        None,
+    ),
+    RejectionCode.BELOW_TABLE: (  # top-down at the panel's +y end, fingertips 3 cm into the table
+        _with_right(Grasp(grasp_pose([0.0, 0.3, 0.035], [0, 0, -1], [1, 0, 0]), 0.1)),
+        PlannerOptions(table_clearance=-1.0, min_points_between_fingers=0),  # it is beside the panel, too
+    ),
+    RejectionCode.OUT_OF_REACH: (
+        _with_right(Grasp(grasp_pose([0.0, 0.2, 1.6], [0, 0, -1], [1, 0, 0]), 0.1)),
+        PlannerOptions(shoulder_reach=10.0, min_points_between_fingers=0),  # up in the air
+    ),
+    RejectionCode.CLOSES_ON_AIR: (  # the +y end grasp moved 20 cm aside: nothing between the pads
+        _with_right(Grasp(grasp_pose(BOX_CENTER + [0.2, BOX_HALF[1], 0.0], [0, -1, 0], [1, 0, 0]), 0.13)),
+        PlannerOptions(min_points_between_fingers=0),
+    ),
+    RejectionCode.GRIPPERS_OVERLAP: (  # both top-down, 4 cm apart
+        GraspCandidates.from_pairs([BimanualGrasp(Grasp(grasp_pose(TOP + [0, 0.02, 0], [0, 0, -1], [1, 0, 0]), 0.13),
+                                                  Grasp(grasp_pose(TOP - [0, 0.02, 0], [0, 0, -1], [1, 0, 0]), 0.13),
+                                                  0.9)]),  # fmt: skip
+        None,
+    ),
+}
+
+
+@pytest.mark.parametrize("code", list(HAND_MADE), ids=lambda c: c.label)
+def test_each_rule_rejects_its_hand_made_pair_as_the_planner_does(cell, box_points, q_home, code):
+    candidates, _ = HAND_MADE[code]
+    checks = deployable_pairs(candidates, cell, box_points)
+    assert not checks.ok[0] and checks.codes[0] == code  # the assignment tried first fails this rule
+    with pytest.raises(NoFeasiblePairError) as info:
+        plan_pick_lift(cell, candidates, box_points, q_home)
+    rejections = info.value.rejections
+    assert {r.stage for r in rejections} == {PlanStage.DEPLOYABILITY}
+    assert {(r.assignment, r.code) for r in rejections} == {(a, checks.assignment_codes[0, a]) for a in (0, 1)}
+    assert rejections[0].assignment == checks.assignment[0] and rejections[0].code == code
+    assert all(r.detail for r in rejections)
+
+
+@pytest.mark.parametrize("code", [c for c, (_, off) in HAND_MADE.items() if off is not None], ids=lambda c: c.label)
+def test_with_its_rule_off_the_planner_judges_the_pair_itself(cell, box_points, q_home, code):
+    """The filter only says early what the dearer stages would find (the finger rule excepted:
+    kinematically a grasp on air is fine, only the cloud tells)."""
+    candidates, off = HAND_MADE[code]
+    checks = deployable_pairs(candidates, cell, box_points, off)
+    assert checks.ok[0]
+    fast = dataclasses.replace(off, plan_home=False, time_budget=30.0)
+    if code == RejectionCode.CLOSES_ON_AIR:
+        assert plan_pick_lift(cell, candidates, box_points, q_home, fast).pair_index == 0
+        return
+    with pytest.raises(NoFeasiblePairError) as info:
+        plan_pick_lift(cell, candidates, box_points, q_home, fast)
+    passed = [r for r in info.value.rejections if r.assignment == checks.assignment[0]]  # the one the filter let through
+    assert len(passed) == 1 and passed[0].stage != PlanStage.DEPLOYABILITY
+    expected = {RejectionCode.OUT_OF_REACH: RejectionCode.NO_IK, RejectionCode.BELOW_TABLE: RejectionCode.TABLE_COLLISION}
+    assert passed[0].code == expected[code], str(passed[0])
+
+
+def test_the_good_pair_passes_with_each_arm_on_its_own_side(cell, box_points):
+    checks = deployable_pairs(GraspCandidates.from_pairs([GOOD, BimanualGrasp(GOOD.second, GOOD.first, 0.8)]), cell, box_points)
+    assert checks.ok.tolist() == [True, True]
+    assert checks.assignment.tolist() == [0, 1]  # the left arm (+y) takes the +y grasp
+    crossed = RejectionCode.OUT_OF_REACH  # an arm does not reach the panel's far end
+    assert checks.assignment_codes.tolist() == [[RejectionCode.OK, crossed], [crossed, RejectionCode.OK]]
+
+
+def test_reach_is_measured_from_the_shoulder_to_the_flange(cell):
+    shoulders = shoulder_positions(cell)
+    T = grasp_pose(shoulders[0] + [0.5, 0.0, 0.0], [1, 0, 0], [0, 1, 0])  # pointing away from the left shoulder
+    checks = grasp_checks(T[None], np.array([0.05]), cell, None)
+    assert checks.reach[0, 0] == pytest.approx(0.5 - gripper.FLANGE_TO_BASE)
+    edge = PlannerOptions(shoulder_reach=0.5 - gripper.FLANGE_TO_BASE - 1e-3)
+    assert grasp_checks(T[None], np.array([0.05]), cell, None, edge).codes[0, 0] == RejectionCode.OUT_OF_REACH
+
+
+def test_vectorised_geometry_matches_the_gripper_model_one_grasp_at_a_time(cell, box_points):
+    rng = np.random.default_rng(3)
+    n = 40
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, :3, :3] = Rotation.random(n, random_state=3).as_matrix()
+    poses[:, :3, 3] = BOX_CENTER + rng.uniform(-0.3, 0.3, (n, 3))
+    widths = rng.uniform(0.0, gripper.MAX_OPENING, n)
+    signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+    for T, w, low in zip(poses, widths, lowest_corner_z(poses, widths)):
+        corners = [T @ box.T_grasp_box @ np.r_[s * box.half_extents, 1.0] for box in gripper.collision_boxes(w) for s in signs]
+        assert low == pytest.approx(min(c[2] for c in corners), abs=1e-9)
+    counts = points_between_fingers(poses, widths, box_points, margin=0.01)
+    for T, w, count in zip(poses, widths, counts):
+        region = gripper.closing_region(w)
+        local = (box_points - (T @ region.T_grasp_box)[:3, 3]) @ (T @ region.T_grasp_box)[:3, :3]
+        assert count == np.count_nonzero(np.all(np.abs(local) <= region.half_extents + 0.01, axis=1))
+    batched = grasp_checks(poses, widths, cell, box_points)
+    for k in (0, 7, 31):
+        one = grasp_checks(poses[k : k + 1], widths[k : k + 1], cell, box_points)
+        assert np.array_equal(one.codes[0], batched.codes[k])
+
+
+def test_rules_can_be_chosen_and_selection_keeps_order_and_origin(cell, box_points):
+    air, _ = HAND_MADE[RejectionCode.CLOSES_ON_AIR]
+    far, _ = HAND_MADE[RejectionCode.OUT_OF_REACH]
+    candidates = GraspCandidates.concatenate([GraspCandidates.from_pairs([GOOD]), air, far])  # origins 0, 0, 0
+    candidates = GraspCandidates(candidates.poses, candidates.widths, candidates.quality, "test", np.array([5, 6, 7]))
+    assert select_deployable(candidates, cell, box_points).origin.tolist() == [5]
+    reach_only = select_deployable(candidates, cell, box_points, rules={RejectionCode.OUT_OF_REACH})
+    assert reach_only.origin.tolist() == [5, 6]
+    assert len(select_deployable(candidates, cell, None)) == 2  # no cloud: the finger rule is off
+    assert len(select_deployable(GraspCandidates.empty(), cell, box_points)) == 0
