@@ -12,10 +12,13 @@ import pytest
 
 from cell.backends.sim import sim_bimanual_cell
 from cell.dry_run import EXPECTED_FAULT, SIM_FAULTS, fault_injector
+from cell.errors import RoutineError
 from cell.pick_lift import PickLiftOptions, PickLiftRoutine
+from cell.stages import Fault, Stage
+from planning import PlanStage, RejectionCode
 from robots import load_cell
 from sim_cell.sim_cell import SimCell
-from tests.cell.scripted_plan import LIFT, bar_candidates, bar_object, scripted_plan
+from tests.cell.scripted_plan import LIFT, bar_candidates, bar_object, bar_pair, scripted_plan
 
 
 @pytest.fixture(scope="module")
@@ -69,6 +72,7 @@ def test_each_injected_fault_is_caught(cell, fault):
     stage, kind = EXPECTED_FAULT[fault]
     assert not report.success and report.outcome == "failed"
     assert (report.failure_stage, report.fault) == (stage, kind), report.summary()
+    assert isinstance(report.fault, Fault) and isinstance(report.failure_stage, Stage)
     assert report.stages[-1].name == stage and not report.stages[-1].ok
     world.advance(0.5)
     q_a = hardware.joint_positions()
@@ -176,3 +180,27 @@ def test_a_grip_lost_high_in_the_set_down_is_a_drop(cell):
     report, world, hardware = _run_with_slip_in_set_down(cell, when_lift_below=0.09)
     assert (report.failure_stage, report.fault) == ("set_down", "object_slipped")
     assert "grippers open" in report.safe_state
+
+
+def test_the_planners_rejections_reach_the_report_counted_by_code(cell):
+    """A pair no arm reaches, through the real planner: the routine stops with a typed
+    fault, the report keeps the typed rejections and counts them by code."""
+    far = bar_candidates().transformed(np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 1.5], [0, 0, 0, 1.0]]))
+    world = SimCell(cell, bar_object(), np.eye(4))
+    hardware = sim_bimanual_cell(world, camera_noise=False)
+    hardware.connect()
+    report = PickLiftRoutine(hardware, cell, lambda points: far, options=PickLiftOptions(execute=False)).run()
+    assert (report.failure_stage, report.fault) == (Stage.PLAN, Fault.NO_FEASIBLE_PLAN)
+    assert {(r.stage, r.code) for r in report.rejections} == {(PlanStage.DEPLOYABILITY, RejectionCode.OUT_OF_REACH)}
+    assert report.to_dict()["rejections"] == {"out_of_reach": 2}  # both assignments
+    assert report.to_dict()["fault"] == "no_feasible_plan"
+
+
+def test_a_grasp_source_must_hand_over_grasp_candidates(cell):
+    world = SimCell(cell, bar_object(), np.eye(4))
+    hardware = sim_bimanual_cell(world, camera_noise=False)
+    hardware.connect()
+    routine = PickLiftRoutine(hardware, cell, lambda points: [bar_pair()], planner=scripted_plan,
+                              options=PickLiftOptions(execute=False))  # fmt: skip
+    with pytest.raises(RoutineError, match="GraspCandidates"):
+        routine.run()
