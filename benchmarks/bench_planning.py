@@ -175,8 +175,7 @@ def scene(index: int, cell, n_pairs: int = 50, pairs_from: str = "auto"):
     points = points[points[:, 2] > 0.005]  # the face on the table is not seen
     if pairs_from in ("auto", "network"):
         try:
-            p = _predictor().predict_arrays(points)
-            return obj.name, points, GraspCandidates(p.pair_poses, p.pair_widths, p.quality, "network").top(n_pairs), "network"
+            return obj.name, points, _predictor().predict_candidates(points, n_pairs), "network"
         except Exception:  # no checkpoint yet: the analytic pairs stand in
             if pairs_from == "network":
                 raise

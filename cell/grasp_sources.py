@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Collection
+from typing import TYPE_CHECKING, Any, Collection
 
 import numpy as np
 
@@ -18,10 +18,13 @@ import grasping
 from cell.errors import RoutineError
 from grasping.candidates import GraspCandidates
 from grasping.refinement import refine_pairs
-from planning.deployability import PAIR_RULES, grasp_checks, select_deployable
+from planning.deployability import GRASP_RULES, PAIR_RULES, grasp_checks, select_deployable
 from planning.planner_options import PlannerOptions
 from planning.rejection import RejectionCode
 from robots.cell_config import CellConfig
+
+if TYPE_CHECKING:  # a type only: the predictor module imports torch
+    from grasping.predictor import ArmFilter
 
 GRASP_SOURCES: tuple[str, ...] = ("model", "analytic")
 
@@ -50,10 +53,9 @@ class ModelGraspSource:
         self.predictor = grasping.load_model(self.checkpoint, self.device, views=self.views)
 
     def __call__(self, points: np.ndarray) -> GraspCandidates:
-        p = self.predictor.predict_arrays(points)
-        candidates = GraspCandidates(p.pair_poses, p.pair_widths, p.quality, "bigraspformer").top(self.top_k)
+        candidates = self.predictor.predict_candidates(points, self.top_k, self._arm_filter(points))
         if self.cell is not None:  # the snap moves a grasp a few cm at most: reach first, the rest after
-            candidates = self._deployable(candidates, points, {RejectionCode.OUT_OF_REACH})
+            candidates = self._deployable(candidates, points, self._single_rules())
         if not self.refine:
             return self._deployable(candidates, points)
         refined = refine_pairs(  # takes and gives BimanualGrasp lists (it does not keep `origin`)
@@ -63,6 +65,18 @@ class ModelGraspSource:
         )
         candidates = GraspCandidates.from_pairs(refined, "bigraspformer_refined")
         return self._deployable(candidates, points).top(self.max_refined_pairs)
+
+    def _single_rules(self) -> tuple[RejectionCode, ...]:
+        """The rules the raw proposals must pass: all of them, or with refinement only the
+        one a snap of a few centimetres cannot change (reach)."""
+        return (RejectionCode.OUT_OF_REACH,) if self.refine else GRASP_RULES
+
+    def _arm_filter(self, points: np.ndarray) -> ArmFilter | None:
+        """Which arm can take each single proposal (`grasping.predictor.ArmFilter`), by the planner's rules."""
+        if self.cell is None:
+            return None
+        cell, options, rules = self.cell, self.planner_options, self._single_rules()
+        return lambda poses, widths: grasp_checks(poses, widths, cell, points, options, rules).ok
 
     def _deployable(self, candidates: GraspCandidates, points: np.ndarray,
                     rules: Collection[RejectionCode] = PAIR_RULES) -> GraspCandidates:  # fmt: skip

@@ -7,9 +7,9 @@ import numpy as np
 from grasping.cloud import check_object_cloud
 from grasping.errors import InvalidCloudError
 from planning.errors import PlanningError
-from robots import ur5e
 from robots.cell_config import CellConfig
 from robots.cell_model import CellModel
+from robots.joint_limits import JointLimits
 
 
 def cell_config_of(cell: CellModel | CellConfig) -> CellConfig:
@@ -27,7 +27,8 @@ def check_start(q_start: np.ndarray) -> np.ndarray:
     q = np.asarray(q_start, dtype=np.float64)
     if q.shape != (12,) or not np.all(np.isfinite(q)):
         raise PlanningError(f"q_start must be a finite (12,) vector [rad] (left then right), got shape {q.shape}")
-    lo, hi = np.tile(ur5e.Q_MIN, 2), np.tile(ur5e.Q_MAX, 2)
+    limits = JointLimits.ur5e_pair()
+    lo, hi = limits.q_min, limits.q_max
     bad = np.flatnonzero((q < lo) | (q > hi))
     if len(bad):
         raise PlanningError(f"q_start joint {int(bad[0])} = {q[bad[0]]:.3f} rad is outside [{lo[bad[0]]:.3f}, {hi[bad[0]]:.3f}]")

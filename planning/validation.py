@@ -21,6 +21,7 @@ from planning.planner_options import PlannerOptions
 from robots import ur5e
 from robots.cell_config import CellConfig
 from robots.cell_model import CellModel
+from robots.joint_limits import JointLimits
 
 JOINT_NAMES_12 = tuple(f"{arm}_{name}" for arm in ("left", "right") for name in ur5e.JOINT_NAMES)
 TRANSIT_SEGMENTS = ("approach_transit", "home")
@@ -45,16 +46,15 @@ def check_limits(plan: PickLiftPlan, velocity_scale: float = 1.0) -> None:
             raise PlanValidationError(f"plan.{name} must be a finite ({T}, 12) array, got shape {arr.shape}")
     if T < 2 or np.any(np.diff(t) <= 0):
         raise PlanValidationError("plan.t must hold at least 2 strictly increasing times")
-    lo, hi = np.tile(ur5e.Q_MIN, 2), np.tile(ur5e.Q_MAX, 2)
+    limits = JointLimits.ur5e_pair(velocity_scale)
+    lo, hi = limits.q_min, limits.q_max
     bad = np.argwhere((q < lo - 1e-9) | (q > hi + 1e-9))
     if len(bad):
         k, j = bad[0]
         raise PlanValidationError(
             f"at t = {t[k]:.3f} s joint {JOINT_NAMES_12[j]} = {q[k, j]:.4f} rad is outside [{lo[j]:.4f}, {hi[j]:.4f}]"
         )
-    vmax = np.tile(ur5e.QD_MAX, 2) * velocity_scale
-    amax = np.tile(ur5e.QDD_MAX, 2) * velocity_scale
-    jmax = np.tile(ur5e.QDDD_MAX, 2) * velocity_scale
+    vmax, amax, jmax = limits.qd_max, limits.qdd_max, limits.qddd_max
     dt = np.diff(t)[:, None]
     checks = (
         ("velocity", qd, vmax, "rad/s"),

@@ -58,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "was when it was recorded)")
     parser.add_argument("--accept-drift", action="store_true",
                         help="go on from a capture whose calibration check reports calibration_drift (default: stop, move nothing)")
-    parser.add_argument("--trajectory", default=None, metavar="FILE",
+    parser.add_argument("--trajectory", default=None, type=arguments.existing_file, metavar="FILE",
                         help="run a plan saved by `cell plan --trajectory` (validated against this cell and the "
                              "object as seen now) instead of planning one")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")

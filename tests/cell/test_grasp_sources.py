@@ -10,10 +10,10 @@ import trimesh
 
 from cell.grasp_sources import AnalyticGraspSource, ModelGraspSource
 from grasping.candidates import GraspCandidates
-from grasping.predictor import Prediction
 from planning import NoFeasiblePairError, PlannerOptions, RejectionCode, plan_pick_lift
 from planning.example_scenes import BOX_CENTER, BOX_HALF, box_cloud, side_pair
 from robots import load_cell
+from tests.cell.fixed_predictor import FixedPredictor
 
 CHANGED = {  # a constant of the filter, and a value no grasp of the box scene passes
     "shoulder_reach": 0.3,
@@ -21,15 +21,6 @@ CHANGED = {  # a constant of the filter, and a value no grasp of the box scene p
     "table_clearance": 0.5,
     "min_points_between_fingers": 10**6,
 }
-
-
-class _FixedPredictor:
-    def __init__(self, candidates: GraspCandidates) -> None:
-        self.candidates = candidates
-
-    def predict_arrays(self, points: np.ndarray) -> Prediction:
-        c = self.candidates
-        return Prediction(c.poses, c.widths, c.quality, c.poses[:, 0], c.widths[:, 0])
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +35,7 @@ def scene():
 def _sources(cell, box, options: PlannerOptions, monkeypatch):
     import grasping
 
-    monkeypatch.setattr(grasping, "load_model", lambda *a, **k: _FixedPredictor(GraspCandidates.from_pairs([side_pair()])))
+    monkeypatch.setattr(grasping, "load_model", lambda *a, **k: FixedPredictor(GraspCandidates.from_pairs([side_pair()], "bigraspformer")))
     model = ModelGraspSource(refine=False, cell=cell.config, planner_options=options)
     analytic = AnalyticGraspSource(box, BOX_CENTER, n_grasps=64, n_pairs=64, cell=cell.config, planner_options=options)
     return {"model": model, "analytic": analytic}

@@ -18,17 +18,7 @@ from cell.cli import main
 from cell.dry_run import DryRunSetup, build_scene, dry_run
 from cell.grasp_sources import analytic_source_for
 from cell.pick_lift import PickLiftOptions
-from grasping.candidates import GraspCandidates
-from grasping.predictor import Prediction
-
-
-class _FixedPredictor:
-    def __init__(self, candidates: GraspCandidates) -> None:
-        self.candidates = candidates
-
-    def predict_arrays(self, points: np.ndarray) -> Prediction:
-        c = self.candidates
-        return Prediction(c.poses, c.widths, c.quality, c.poses[:, 0], c.widths[:, 0])
+from tests.cell.fixed_predictor import FixedPredictor
 
 
 def test_cell_plan_chooses_the_pair_the_dry_run_planned(tmp_path, monkeypatch, capsys):
@@ -40,7 +30,7 @@ def test_cell_plan_chooses_the_pair_the_dry_run_planned(tmp_path, monkeypatch, c
     surface = np.asarray(trimesh.sample.sample_surface(source.mesh_world, 2048, seed=seed)[0])
     pairs = source(surface[surface[:, 2] > 0.005])  # the bottom is not seen
     assert len(pairs) >= 8
-    monkeypatch.setattr(grasping, "load_model", lambda *a, **k: _FixedPredictor(pairs.top(8)))
+    monkeypatch.setattr(grasping, "load_model", lambda *a, **k: FixedPredictor(pairs.top(8)))
     setup = DryRunSetup("tote", seed, grasp_source="model", options=PickLiftOptions(execute=False, seed=seed))
     report, _ = dry_run(setup, scene)
     assert report.outcome == "planned", report.summary()

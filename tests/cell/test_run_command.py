@@ -55,7 +55,7 @@ def real_cell(tmp_path, monkeypatch):
     monkeypatch.setattr(ur_rtde_arm, "_rtde_control", lambda host, frequency, timeout: controls["left" if host.endswith(".101") else "right"])
     monkeypatch.setattr(grasp_sources, "ModelGraspSource", lambda checkpoint=None, **kw: bar_candidates)
     monkeypatch.setattr(pick_lift, "default_planner", lambda options=None: scripted_plan)
-    servers = [LoopbackRobotiq(object_count=int(round(255 * (1 - 0.06 / 0.14)))) for _ in range(2)]
+    servers = [LoopbackRobotiq(object_count=int(round(255 * (1 - 0.06 / 0.14))), lifetime=600.0) for _ in range(2)]
     for server in servers:
         server.__enter__()
     from importlib import resources
@@ -143,7 +143,9 @@ def test_a_saved_trajectory_replays_to_the_same_joint_samples(real_cell, tmp_pat
     path = write_trajectory(tmp_path / "plan.json", plan, cell)
     code = main(["run", "--config", str(config), "--trajectory", str(path), "--execute", "--yes", "--allow-recorded-camera",
                  "--preview", str(tmp_path / "q.html"), "--json"])  # fmt: skip
-    report = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    assert captured.out, captured.err
+    report = json.loads(captured.out)
     assert code == 0, report["failure_reason"]
     assert report["trajectory"] == {"file": str(path), "planned_for": cell.config.source, "same_cell": True}
     assert [s["name"] for s in report["stages"]][3:6] == ["predict", "plan", "validate"]

@@ -16,19 +16,7 @@ from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp
 from planning.example_scenes import side_pair
 from planning.trajectory_file import read_trajectory
-
-
-class _BoxPredictor:
-    """`GraspPredictor.predict_arrays` answering with fixed pairs."""
-
-    def __init__(self, pairs):
-        self.candidates = GraspCandidates.from_pairs(pairs)
-
-    def predict_arrays(self, points):
-        from grasping.predictor import Prediction
-
-        c = self.candidates
-        return Prediction(c.poses, c.widths, c.quality, c.poses[:, 0], c.widths[:, 0])
+from tests.cell.fixed_predictor import FixedPredictor
 
 
 @pytest.fixture()
@@ -43,7 +31,7 @@ def test_plan_json_names_the_chosen_pair_and_writes_the_trajectory(cloud_file, t
 
     good = side_pair()
     crossed = BimanualGrasp(good.first, good.first, 0.99)  # both hands on one spot: refinement drops it
-    monkeypatch.setattr(grasping, "load_model", lambda *a, **k: _BoxPredictor([crossed, good]))
+    monkeypatch.setattr(grasping, "load_model", lambda *a, **k: FixedPredictor(GraspCandidates.from_pairs([crossed, good])))
     trajectory = tmp_path / "plan.csv"
     assert main(["plan", "--cloud", str(cloud_file), "--json", "--no-home", "--trajectory", str(trajectory)]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -60,7 +48,7 @@ def test_plan_reports_when_nothing_is_feasible(cloud_file, monkeypatch, capsys):
     import grasping
 
     good = side_pair()
-    monkeypatch.setattr(grasping, "load_model", lambda *a, **k: _BoxPredictor([BimanualGrasp(good.first, good.first, 0.9)]))
+    monkeypatch.setattr(grasping, "load_model", lambda *a, **k: FixedPredictor(GraspCandidates.from_pairs([BimanualGrasp(good.first, good.first, 0.9)])))
     assert main(["plan", "--cloud", str(cloud_file)]) == 1
     assert "no feasible pair" in capsys.readouterr().out
 
