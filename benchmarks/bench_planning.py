@@ -11,6 +11,8 @@ Sections:
 - cartesian: the analytic per-knot solver against mink (both arms at once, daqp) on a
   0.15 m coordinated lift: time, tracking error, drift of the TCPs' relative pose.
 - planners: RRTConnect vs RRT vs BKPIECE1 on a 6-D transit around a wall.
+- filter: the vectorised deployability filter (`planning.deployability`) on 512 random
+  pairs around the box scene and its 2048-point cloud: per-grasp and per-pair times.
 - scenes: objects of every family (`sim_cell.objects.make_object`) at random table poses
   (`sim_cell.placement.random_table_pose`), ranked pairs from `grasping.load_model()`
   when its checkpoint exists, else H3's antipodal sampler + analytic DA2 pairing. For each
@@ -153,6 +155,41 @@ def bench_planners(seeds: int = 5) -> None:
               f"path {np.median(lengths) if lengths else float('nan'):5.2f} rad")
 
 
+# -- deployability filter -------------------------------------------------------------------
+def bench_filter(n_pairs: int = 512, repeats: int = 5) -> None:
+    from scipy.spatial.transform import Rotation
+
+    from planning.deployability import deployable_pairs, grasp_checks
+
+    cell = robots.load_cell()
+    rng = np.random.default_rng(0)
+    points = box_cloud(BOX_CENTER, BOX_HALF, 2600, rng)[:2048]
+    poses = np.tile(np.eye(4), (n_pairs, 2, 1, 1))
+    poses[..., :3, :3] = Rotation.random(2 * n_pairs, random_state=0).as_matrix().reshape(n_pairs, 2, 3, 3)
+    poses[..., :3, 3] = BOX_CENTER + rng.uniform(-0.3, 0.3, (n_pairs, 2, 3))
+    candidates = GraspCandidates(poses, rng.uniform(0.02, 0.14, (n_pairs, 2)), rng.uniform(0, 1, n_pairs))
+    flat_p, flat_w = candidates.poses.reshape(-1, 4, 4), candidates.widths.reshape(-1)
+    times = {"grasp_checks": [], "deployable_pairs": []}
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        grasp_checks(flat_p, flat_w, cell, points)
+        times["grasp_checks"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        checks = deployable_pairs(candidates, cell, points)
+        times["deployable_pairs"].append(time.perf_counter() - t0)
+    print(f"\n== Deployability filter, {n_pairs} pairs, {len(points)} cloud points ({_load()})")
+    print(f"grasp_checks     ({2 * n_pairs} grasps, both arms)  median {np.median(times['grasp_checks']) * 1000:6.1f} ms")
+    print(f"deployable_pairs ({n_pairs} pairs, both assignments) median {np.median(times['deployable_pairs']) * 1000:6.1f} ms"
+          f"  ({int(checks.ok.sum())} pass: {count_by_code(_rejections_of(checks))})")
+
+
+def _rejections_of(checks):
+    from planning.rejection import PlanStage, Rejection, RejectionCode
+
+    return [Rejection(m, int(checks.assignment[m]), PlanStage.DEPLOYABILITY, RejectionCode(int(c)))
+            for m, c in enumerate(checks.codes) if c != RejectionCode.OK]  # fmt: skip
+
+
 # -- scenes ----------------------------------------------------------------------------------
 def scene(index: int, cell, n_pairs: int = 50, pairs_from: str = "auto"):
     """(name, world cloud (N, 3), ranked `GraspCandidates` in the world frame, source of the pairs).
@@ -260,20 +297,22 @@ def bench_scenes(n_scenes: int = 50, exhaustive: bool = True, planner: str = "RR
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--only", nargs="+", choices=["ik", "cartesian", "planners", "scenes"], default=None)
+    parser.add_argument("--only", nargs="+", choices=["ik", "cartesian", "planners", "filter", "scenes"], default=None)
     parser.add_argument("--scenes", type=int, default=50)
     parser.add_argument("--no-exhaustive", action="store_true")
     parser.add_argument("--planner", default="RRTConnect", help="OMPL planner of the scenes' transits")
     parser.add_argument("--pairs", choices=["auto", "network", "analytic"], default="auto",
                         help="where the scenes' ranked pairs come from (auto: the network if its checkpoint loads)")
     args = parser.parse_args()
-    sections = args.only or ["ik", "cartesian", "planners", "scenes"]
+    sections = args.only or ["ik", "cartesian", "planners", "filter", "scenes"]
     if "ik" in sections:
         bench_ik()
     if "cartesian" in sections:
         bench_cartesian()
     if "planners" in sections:
         bench_planners()
+    if "filter" in sections:
+        bench_filter()
     if "scenes" in sections:
         bench_scenes(args.scenes, exhaustive=not args.no_exhaustive, planner=args.planner, pairs_from=args.pairs)
     sys.stdout.flush()

@@ -127,9 +127,10 @@ _DEVICE_ERRORS = (DeviceConnectionError, DeviceNotConnectedError, GripperFaultEr
 class _Abort(Exception):
     """Internal: a stage failed; carries the fault class and reason."""
 
-    def __init__(self, stage: Stage, fault: Fault, reason: str, t_plan: float | None = None) -> None:
+    def __init__(self, stage: Stage | str, fault: Fault | str, reason: str, t_plan: float | None = None) -> None:
         super().__init__(reason)
-        self.stage, self.fault, self.reason, self.t_plan = stage, fault, reason, t_plan
+        # A name that is no member raises here, at once: stages and faults stay typed.
+        self.stage, self.fault, self.reason, self.t_plan = Stage(stage), Fault(fault), reason, t_plan
 
 
 class PickLiftRoutine:

@@ -18,9 +18,11 @@ too few cloud points between the pads (`CLOSES_ON_AIR`), the two grippers overla
 
 from __future__ import annotations
 
+import itertools
 from typing import Collection, NamedTuple
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from grasping.candidates import GraspCandidates
 from grasping.gripper_collision import gripper_boxes, grippers_collide
@@ -43,7 +45,6 @@ GRASP_RULES: tuple[RejectionCode, ...] = (
 """The per-grasp rules, in the order they are reported."""
 PAIR_RULES: tuple[RejectionCode, ...] = GRASP_RULES + (RejectionCode.GRIPPERS_OVERLAP,)
 """Every rule; the pair rule last."""
-_CHUNK = 64  # grasps per block when counting cloud points (bounds the (chunk, N, 3) temporary)
 
 
 class GraspChecks(NamedTuple):
@@ -112,21 +113,24 @@ def points_between_fingers(poses: np.ndarray, widths: np.ndarray, cloud: np.ndar
     """(N,) how many cloud points (P, 3) lie in each grasp's closing region, grown by `margin` [m].
 
     The region is `robotiq_2f140.closing_region(width)`: the pads' extent in y and z,
-    the opening in x.
+    the opening in x. Only the points within a region's half diagonal of its centre (a
+    KD-tree query) are transformed into its frame, all grasps at once.
     """
     region = gripper.closing_region(gripper.MAX_OPENING)
-    half = np.empty((len(poses), 3))
+    n = len(poses)
+    half = np.empty((n, 3))
     half[:, 0] = np.clip(widths, gripper.MIN_OPENING, gripper.MAX_OPENING) / 2
     half[:, 1:] = region.half_extents[1:]
     half += margin
     R = poses[:, :3, :3]
     centres = R @ region.T_grasp_box[:3, 3] + poses[:, :3, 3]  # (N, 3) world
-    counts = np.zeros(len(poses), dtype=np.int64)
-    for lo in range(0, len(poses), _CHUNK):
-        sl = slice(lo, lo + _CHUNK)
-        local = np.einsum("npk,nkj->npj", cloud[None] - centres[sl, None], R[sl])  # (n, P, 3) region frame
-        counts[sl] = np.all(np.abs(local) <= half[sl, None], axis=2).sum(axis=1)
-    return counts
+    near = cKDTree(cloud).query_ball_point(centres, np.linalg.norm(half, axis=1))  # (N,) lists of point indices
+    lengths = np.fromiter(map(len, near), dtype=np.int64, count=n)
+    point = np.fromiter(itertools.chain.from_iterable(near), dtype=np.int64, count=int(lengths.sum()))
+    grasp = np.repeat(np.arange(n), lengths)  # (K,) which grasp each near point belongs to
+    local = ((cloud[point] - centres[grasp])[:, None, :] @ R[grasp])[:, 0]  # (K, 3) in the region's frame
+    inside = np.all(np.abs(local) <= half[grasp], axis=1)
+    return np.bincount(grasp[inside], minlength=n)
 
 
 def grasp_checks(
