@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from grasping.candidates import GraspCandidates
-from grasping.cloud import MIN_POINTS, check_object_cloud
+from grasping.cloud import check_object_cloud
 from grasping.errors import CheckpointError, GraspingError, InvalidCloudError
 from grasping.grasp import BimanualGrasp
 from grasping.model.anchored import PAIR_OUTPUTS
@@ -84,7 +84,7 @@ def canonical_yaw(points: np.ndarray) -> float:
 def check_cloud(points: np.ndarray) -> np.ndarray:
     """The cloud as float64 (N, 3), or `InvalidCloudError` saying what is wrong.
 
-    A bimanual object's cloud needs at least `MIN_POINTS` finite points and a largest
+    A bimanual object's cloud needs `grasping.cloud.MIN_POINTS` finite points and a largest
     bounding-box side within `EXTENT_RANGE` [m]: smaller is one hand's object (or
     noise), larger is a room, not an object on the table (or millimetres, not metres).
     """

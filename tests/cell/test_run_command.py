@@ -20,7 +20,6 @@ from robots import load_cell
 from robots.cell_config import DEFAULT_CELL_FILE
 from sim_cell.sim_cell import SimCell
 from tests.cell.robotiq_loopback import LoopbackRobotiq
-from grasping.candidates import GraspCandidates
 from planning.trajectory_file import write_trajectory
 from tests.cell.scripted_plan import bar_candidates, bar_object, scripted_plan
 from tests.cell.test_ur_rtde_arm import FakeControl, FakeReceive
