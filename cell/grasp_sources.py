@@ -3,7 +3,9 @@
 
 A grasp source is a callable `(points (N, 3) world [m]) -> GraspCandidates`, best first
 (`cell.pick_lift.GraspSource`); one with `uses_normals` also takes the registered cloud's
-outward normals as `normals=`.
+outward normals as `normals=`. Given the cell, every source drops what the cell cannot
+execute with the planner's own filter (`planning.deployability`, constants in
+`PlannerOptions`), so the source and the planner agree on it.
 
 - `model`: BiGraspFormer (`ModelGraspSource`).
 - `analytic`: antipodal grasps on the cloud, DA2 pairing from the cloud; no network, no
@@ -16,25 +18,32 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Collection
 
 import numpy as np
 
+import grasping
 from cell.errors import RoutineError
 from grasping.baselines import analytic_pairs
 from grasping.candidates import GraspCandidates
 from grasping.cloud_sampler import estimate_com, sample_cloud_antipodal
-from grasping.grasp import BimanualGrasp
-from grasping.gripper_collision import lowest_box_z
+from grasping.refinement import refine_pairs
 from grasping.sampler import AntipodalGrasps, sample_antipodal
-from robots import robotiq_2f140 as gripper
-from robots import ur5e
+from planning.deployability import GRASP_RULES, PAIR_RULES, grasp_checks, select_deployable
+from planning.planner_options import PlannerOptions
+from planning.rejection import RejectionCode
+from robots.cell_config import CellConfig
+
+if TYPE_CHECKING:  # a type only: the predictor module imports torch
+    from grasping.predictor import ArmFilter
 
 GRASP_SOURCES: tuple[str, ...] = ("model", "analytic", "oracle")
 REAL_CELL_SOURCES: tuple[str, ...] = ("model", "analytic")
 SIMULATION_ONLY_SOURCES: tuple[str, ...] = ("oracle",)
 SAMPLE_OVERSHOOT = 1.5  # single grasps sampled per one wanted: the deployability filter drops some
 PAIR_OVERSHOOT = 4  # pairs ranked per one wanted: the arms cannot share out all of them
+SINGLE_GRASP_RULES = (RejectionCode.APPROACH_FROM_BELOW, RejectionCode.BELOW_TABLE, RejectionCode.OUT_OF_REACH)
+"""What a sampled grasp must pass before pairing (the cloud rule comes with the pair filter)."""
 
 
 @dataclass
@@ -54,81 +63,44 @@ class ModelGraspSource:
     refine: bool = True  # snap the predicted grasps onto the cloud (grasping.refinement)
     max_refined_pairs: int | None = 48
     max_refine_tries: int = 256  # pairs tried at most: a cloud nothing snaps onto fails in seconds
-    shoulders: np.ndarray | None = None  # (2, 3) [m]; pairs beyond reach are dropped before refining
-    reach: float = 0.95  # [m] shoulder to tool flange (planning.PlannerOptions.shoulder_reach)
+    cell: CellConfig | None = None  # None: no deployability filter; else pairs beyond reach go before refining
+    planner_options: PlannerOptions = PlannerOptions()  # the filter's constants
 
     def __post_init__(self) -> None:
-        import grasping
-
         self.predictor = grasping.load_model(self.checkpoint, self.device, views=self.views)
 
     def __call__(self, points: np.ndarray) -> GraspCandidates:
-        pairs = self.predictor.predict(points, top_k=self.top_k)
-        if self.shoulders is not None:
-            pairs = [p for p in pairs if self._reachable(p)]
+        candidates = self.predictor.predict_candidates(points, self.top_k, self._arm_filter(points))
+        if self.cell is not None:  # the snap moves a grasp a few cm at most: reach first, the rest after
+            candidates = self._deployable(candidates, points, self._single_rules())
         if not self.refine:
-            return GraspCandidates.from_pairs(pairs, "model")
-        from grasping.refinement import refine_pairs
-
-        refined = refine_pairs(
-            pairs[: self.max_refine_tries],
+            return self._deployable(candidates, points)
+        refined = refine_pairs(  # takes and gives BimanualGrasp lists (it does not keep `origin`)
+            candidates.top(self.max_refine_tries).to_pairs(),
             points,
             max_pairs=None if self.max_refined_pairs is None else 2 * self.max_refined_pairs,
         )
-        if self.shoulders is not None:  # the snap may have moved a grasp out of reach
-            refined = [p for p in refined if self._reachable(p)]
-        return GraspCandidates.from_pairs(refined[: self.max_refined_pairs], "model")
+        candidates = GraspCandidates.from_pairs(refined, "bigraspformer_refined")
+        return self._deployable(candidates, points).top(self.max_refined_pairs)
 
-    def _reachable(self, pair: BimanualGrasp) -> bool:
-        """Whether one arm can reach each grasp, the two arms taking different grasps."""
-        # The planner's reach test is on the tool flange, FLANGE_TO_BASE behind the grasp.
-        positions = np.stack([g.position - gripper.FLANGE_TO_BASE * g.approach for g in (pair.first, pair.second)])
-        d = np.linalg.norm(positions[:, None] - np.asarray(self.shoulders)[None], axis=-1)  # (grasp, arm)
-        ok = d <= self.reach
-        return bool((ok[0, 0] and ok[1, 1]) or (ok[0, 1] and ok[1, 0]))
+    def _single_rules(self) -> tuple[RejectionCode, ...]:
+        """The rules the raw proposals must pass: all of them, or with refinement only the
+        one a snap of a few centimetres cannot change (reach)."""
+        return (RejectionCode.OUT_OF_REACH,) if self.refine else GRASP_RULES
 
+    def _arm_filter(self, points: np.ndarray) -> ArmFilter | None:
+        """Which arm can take each single proposal (`grasping.predictor.ArmFilter`), by the planner's rules."""
+        if self.cell is None:
+            return None
+        cell, options, rules = self.cell, self.planner_options, self._single_rules()
+        return lambda poses, widths: grasp_checks(poses, widths, cell, points, options, rules).ok
 
-def reachable_pairs(
-    candidates: GraspCandidates, shoulders: np.ndarray, reach: float = 0.95, min_outward: float = -0.2
-) -> np.ndarray:
-    """(M,) mask of pairs one arm can reach each grasp of, the two arms taking different grasps.
-
-    An arm can take a grasp when its tool flange (FLANGE_TO_BASE behind the grasp origin,
-    as `ModelGraspSource._reachable`) lies within `reach` [m] of its shoulder (2, 3), and
-    the approach does not point back at the shoulder (cosine between the approach and the
-    shoulder-to-grasp direction at least `min_outward`: a UR5e cannot fold its wrist round
-    to come at a grasp from the far side).
-    """
-    position = candidates.poses[:, :, :3, 3]  # (M, 2, 3)
-    approach = candidates.poses[:, :, :3, 2]
-    offset = position[:, :, None] - np.asarray(shoulders)[None, None]  # (M, grasp, arm, 3)
-    outward = np.einsum("mgi,mgai->mga", approach, offset) / np.maximum(np.linalg.norm(offset, axis=-1), 1e-9)
-    flange = position - gripper.FLANGE_TO_BASE * approach
-    near = np.linalg.norm(flange[:, :, None] - np.asarray(shoulders)[None, None], axis=-1) <= reach
-    ok = near & (outward >= min_outward)  # (M, grasp, arm)
-    return (ok[:, 0, 0] & ok[:, 1, 1]) | (ok[:, 0, 1] & ok[:, 1, 0])
-
-
-def deployable(
-    poses: np.ndarray,
-    widths: np.ndarray,
-    shoulders: np.ndarray | None = None,
-    reach: float = 0.9,
-    max_approach_z: float = 0.2,
-    table_clearance: float = 0.005,
-) -> np.ndarray:
-    """(N,) mask of single grasps (T_world_grasp (N, 4, 4), widths (N,) [m]) the cell can execute.
-
-    Dropped: grasps approaching from below (approach z component above `max_approach_z`),
-    grippers dipping into the table (lowest box corner under `table_clearance` [m]), and,
-    with `shoulders` (2, 3) [m], grasp origins beyond `reach` [m] of both shoulders.
-    """
-    keep = poses[:, 2, 2] <= max_approach_z
-    keep &= lowest_box_z(poses, widths) >= table_clearance
-    if shoulders is not None:
-        d = np.linalg.norm(poses[:, None, :3, 3] - np.asarray(shoulders)[None], axis=-1)  # (N, 2)
-        keep &= d.min(axis=1) <= reach
-    return keep
+    def _deployable(self, candidates: GraspCandidates, points: np.ndarray,
+                    rules: Collection[RejectionCode] = PAIR_RULES) -> GraspCandidates:  # fmt: skip
+        """The rows the cell can execute (`planning.deployability`); all of them without a cell."""
+        if self.cell is None:
+            return candidates
+        return select_deployable(candidates, self.cell, points, self.planner_options, rules)
 
 
 @dataclass
@@ -140,25 +112,22 @@ class AnalyticGraspSource:
     real cell: the contacts are the sampler's point pairs, the normals the registration's
     (`normals=`, facing the camera that saw each point; without them PCA normals turned
     away from the centroid), the centre of mass the cloud's estimate (`estimate_com`).
-    Single grasps the cell cannot use are dropped before pairing (`deployable`).
 
-    shoulders: (2, 3) [m] shoulder positions of the arms (None: no reach filter).
-    table_z: [m] the table top in the cloud's frame.
+    cell: the cell's layout (None: no deployability filter); the table top is z = 0.
     """
 
     n_grasps: int = 256
     n_pairs: int = 512
     seed: int = 0
-    shoulders: np.ndarray | None = None
-    table_z: float = 0.0
+    cell: CellConfig | None = None
+    planner_options: PlannerOptions = PlannerOptions()
     uses_normals = True  # the routine hands it the registered cloud's normals
 
     def __call__(self, points: np.ndarray, normals: np.ndarray | None = None) -> GraspCandidates:
         rng = np.random.default_rng(self.seed)
-        sampled = sample_cloud_antipodal(
-            points, int(np.ceil(SAMPLE_OVERSHOOT * self.n_grasps)), rng, normals=normals, table_z=self.table_z
-        )
-        return _pair_deployable(sampled, estimate_com(points), self.shoulders, self.n_grasps, self.n_pairs, rng, "analytic")
+        n_sampled = int(np.ceil(SAMPLE_OVERSHOOT * self.n_grasps))
+        sampled = sample_cloud_antipodal(points, n_sampled, rng, normals=normals, table_z=0.0)
+        return _pair_deployable(sampled, estimate_com(points), points, self, rng, "analytic")
 
 
 @dataclass
@@ -170,7 +139,7 @@ class OracleGraspSource:
     its table, so `cell run` refuses it.
 
     mesh_world: trimesh in the world frame; com_world (3,) [m].
-    shoulders: (2, 3) [m] shoulder positions of the arms (None: no reach filter).
+    cell: the cell's layout (None: no deployability filter).
     """
 
     mesh_world: Any
@@ -178,55 +147,59 @@ class OracleGraspSource:
     n_grasps: int = 256
     n_pairs: int = 512
     seed: int = 0
-    shoulders: np.ndarray | None = None
+    cell: CellConfig | None = None
+    planner_options: PlannerOptions = PlannerOptions()
 
     def __call__(self, points: np.ndarray) -> GraspCandidates:
         rng = np.random.default_rng(self.seed)
         sampled = sample_antipodal(self.mesh_world, int(np.ceil(SAMPLE_OVERSHOOT * self.n_grasps)), rng)
-        com = np.asarray(self.com_world, float)
-        return _pair_deployable(sampled, com, self.shoulders, self.n_grasps, self.n_pairs, rng, "oracle")
+        return _pair_deployable(sampled, np.asarray(self.com_world, float), points, self, rng, "oracle")
 
 
 def _pair_deployable(
     sampled: AntipodalGrasps,
     com: np.ndarray,
-    shoulders: np.ndarray | None,
-    n_grasps: int,
-    n_pairs: int,
+    points: np.ndarray,
+    source: AnalyticGraspSource | OracleGraspSource,
     rng: np.random.Generator,
-    source: str,
+    name: str,
 ) -> GraspCandidates:
-    """The deployable grasps of `sampled` (at most `n_grasps`) paired by DA2 quality about `com`;
-    with `shoulders`, only pairs the two arms can share out (`reachable_pairs`)."""
-    if len(sampled):
-        sampled = sampled.select(np.flatnonzero(deployable(sampled.grasps.poses, sampled.grasps.widths, shoulders)))
-    if len(sampled) > n_grasps:
-        sampled = sampled.select(np.sort(rng.choice(len(sampled), size=n_grasps, replace=False)))
+    """The grasps of `sampled` some arm can take (at most `source.n_grasps`), paired by DA2
+    quality about `com`; with a cell, only the pairs the planner's filter lets through."""
+    cell, options = source.cell, source.planner_options
+    if len(sampled) and cell is not None:
+        grasps = sampled.grasps
+        usable = grasp_checks(grasps.poses, grasps.widths, cell, None, options, SINGLE_GRASP_RULES).ok.any(axis=1)
+        sampled = sampled.select(np.flatnonzero(usable))
+    if len(sampled) > source.n_grasps:
+        sampled = sampled.select(np.sort(rng.choice(len(sampled), size=source.n_grasps, replace=False)))
     if len(sampled) < 2:
-        return GraspCandidates.empty(source)
-    wanted = n_pairs if shoulders is None else PAIR_OVERSHOOT * n_pairs
-    pairs = analytic_pairs(sampled.grasps, com, sampled.contacts, sampled.normals, wanted, source=source)
-    if shoulders is not None:
-        pairs = pairs[reachable_pairs(pairs, shoulders)]
-    return pairs.top(n_pairs)
+        return GraspCandidates.empty(name)
+    wanted = source.n_pairs if cell is None else PAIR_OVERSHOOT * source.n_pairs
+    pairs = analytic_pairs(sampled.grasps, com, sampled.contacts, sampled.normals, wanted, source=name)
+    if cell is not None and len(pairs):
+        pairs = select_deployable(pairs, cell, points, options)
+    return pairs.top(source.n_pairs)
 
 
-def shoulder_positions(cell_config: Any) -> np.ndarray:
-    """(2, 3) [m] the arms' shoulder joints (base + the first DH offset), left then right."""
-    return np.array([(arm.T_world_base @ np.array([0.0, 0.0, ur5e.DH_D[0], 1.0]))[:3] for arm in cell_config.arms])
+def analytic_source_for(
+    cell_config: CellConfig | None = None, seed: int = 0, planner_options: PlannerOptions = PlannerOptions()
+) -> AnalyticGraspSource:
+    """The cloud-only analytic source for the cell `cell_config`."""
+    return AnalyticGraspSource(seed=seed, cell=cell_config, planner_options=planner_options)
 
 
-def analytic_source_for(cell_config: Any = None, seed: int = 0) -> AnalyticGraspSource:
-    """The cloud-only analytic source for the cell `cell_config` (its arms' reach)."""
-    shoulders = None if cell_config is None else shoulder_positions(cell_config)
-    return AnalyticGraspSource(seed=seed, shoulders=shoulders)
-
-
-def oracle_source_for(obj: Any, T_world_object: np.ndarray, cell_config: Any = None, seed: int = 0) -> OracleGraspSource:
+def oracle_source_for(
+    obj: Any,
+    T_world_object: np.ndarray,
+    cell_config: CellConfig | None = None,
+    seed: int = 0,
+    planner_options: PlannerOptions = PlannerOptions(),
+) -> OracleGraspSource:
     """The simulation-only oracle source for a `SimObject` at `T_world_object` in the cell `cell_config`."""
     T = np.asarray(T_world_object, float)
-    shoulders = None if cell_config is None else shoulder_positions(cell_config)
-    return OracleGraspSource(obj.mesh_in_world(T), T[:3, :3] @ obj.com + T[:3, 3], seed=seed, shoulders=shoulders)
+    com_world = T[:3, :3] @ obj.com + T[:3, 3]
+    return OracleGraspSource(obj.mesh_in_world(T), com_world, seed=seed, cell=cell_config, planner_options=planner_options)
 
 
 def model_checkpoint_available(checkpoint: str | Path | None = None) -> bool:

@@ -1,32 +1,29 @@
-"""Two depth frames -> one registered object cloud in the cell frame.
+"""Two depth frames -> one registered object cloud in the cell frame, and a check of the calibration.
 
-Per camera (`_camera_cloud`): back-project every 2nd pixel into the cell frame and crop
-to the workspace box first, so everything after works on few points; fit the table plane
-(own vectorised RANSAC with a horizontal prior, least-squares refit; refuses a table
-tilted or shifted beyond the limits, i.e. a camera far off); keep what stands above it;
-keep the one object cluster (voxel connectivity; refuses no object or several); drop
-statistical outliers on the pixel grid; estimate normals facing the camera.
+Per camera (`_camera_cloud`): drop mixed ("flying") pixels at depth edges whatever the
+sensor did (`perception.mixed_pixels`); back-project every 2nd pixel into the cell frame
+and crop to the workspace box first, so everything after works on few points; fit the
+table plane (own vectorised RANSAC with a horizontal prior, least-squares refit; refuses
+a table tilted or shifted beyond the limits, i.e. a camera far off); keep what stands
+above it; keep the one object cluster (voxel connectivity; refuses no object or
+several); drop statistical outliers on the pixel grid; estimate normals facing the camera.
 
-Across cameras: the second camera is first aligned so its table plane matches the
-reference camera's (fixes tilt and height); then, given the table's size, each camera's
-view of the table edges fits the known rectangle (`perception.table_edges`), which fixes
-the second camera's in-plane slide and yaw and tells how far the reference camera is off;
-then projective point-to-plane ICP refines on the surfaces both cameras see
-(`perception.icp`: 5 -> 2 -> 1 cm, Tukey kernel; it moves only along motions those
-surfaces pin, the rest keep the table-based correction). A poor fit (rmse, size of the
-correction) or cameras that see through each other's points (`perception.consistency`)
-raise `IcpConvergenceError`; a scene whose views share almost no surface but agree on the
-footprint keeps the table alignment alone. The clouds are merged, the object checked
-against the workspace border, and the result farthest-point sampled to exactly
-`n_points` with unit normals.
+The calibration (`cell calibrate`: a board, both arms, both cameras) is trusted; the
+capture checks it (`perception.calibration_check`). Each camera against the table: its
+plane gives tilt and height, its view of the known rectangle's edges slide and yaw
+(`perception.table_edges`). The pair: projective point-to-plane ICP on the surfaces both
+cameras see (`perception.icp`: 5 -> 2 -> 1 cm, Tukey kernel; only along motions those
+surfaces pin), started from the table-based alignment. A correction of the second camera
+is applied only from what the shared surfaces say and only in components larger than
+their uncertainty; a camera or the pair off by more than 5 mm / 0.5 deg at the object is
+reported as `calibration_drift` (the cloud still comes back; `cell run` stops). A poor
+fit or cameras that see through each other's points (`perception.consistency`) still
+raise `IcpConvergenceError`. The clouds are merged, the object checked against the
+workspace border, and the result farthest-point sampled to exactly `n_points` with unit
+normals.
 
-Measured on the simulated Kinects (benchmarks/bench_perception.py, 36 scenes, 2 cm / 2 deg
-error in the second camera): tilt and height come back from the shared surfaces, slide
-and yaw from the table edges (see the benchmark's printout for the figures). Without the
-table size, slide and yaw between two facing cameras stay as calibrated (median 16 mm /
-1.1 deg left). What remains is mostly y: it is seen only at each camera's far table edge,
-2.1 m away at 26 deg, where the Kinect's systematic depth error (a few mm) slides the edge
-along the ray; where an object hides the far edge, y keeps the calibration ("partial").
+Measured in benchmarks/bench_perception.py (the simulated Kinects with named error
+settings, a simulated `cell calibrate` first): see the report of that script.
 """
 
 from __future__ import annotations
@@ -38,9 +35,11 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from perception.backproject import workspace_points
+from perception.calibration_check import CalibrationCheckOptions, check_calibration, shared_surface_part, significant_part
 from perception.consistency import free_space_violations
 from perception.errors import IcpConvergenceError, NoObjectError, RegistrationError
 from perception.frame import Frame
+from perception.mixed_pixels import drop_mixed_pixels
 from perception.icp import (
     DEFAULT_SCALES,
     IcpPrior,
@@ -59,12 +58,15 @@ from perception.segmentation import check_inside_workspace, select_object_cluste
 from perception.table_edges import TableEdgeFit, TableEdgeOptions, TableRectangle, fit_table_edges, no_table_fit
 from perception.table_plane import TablePlane, fit_table_plane
 
+TABLE_TOP = TablePlane(np.array([0.0, 0.0, 1.0]), 0.0, 0.0, 0, 0.0, 0.0)  # the cell's table: z = 0
+
 
 @dataclass(frozen=True)
 class RegistrationOptions:
     """Tuning of `register_object`; lengths in [m], angles in [deg]."""
 
     pixel_stride: int = 2  # back-project every 2nd pixel: ~6 mm spacing at 1.4 m, 4x fewer points
+    drop_mixed_pixels: bool = True  # drop flying pixels at depth edges, whatever the sensor did (`perception.mixed_pixels`)
     plane_threshold: float = 0.008  # RANSAC inlier distance to the table plane
     plane_iterations: int = 100
     plane_sample: int = 3000  # RANSAC scores candidate planes on this many points
@@ -90,11 +92,13 @@ class RegistrationOptions:
     max_icp_rmse: float = 0.006
     max_correction_translation: float = 0.10
     max_correction_rotation_deg: float = 10.0
+    check: CalibrationCheckOptions = CalibrationCheckOptions()  # what counts as drift, what is applied
 
 
 class CameraCloud(NamedTuple):
     """One camera's share of the scene, cell frame: object points (K, 3), their outward
-    normals (K, 3), their flat pixel indices (K,), the table plane, the frame."""
+    normals (K, 3), their flat pixel indices (K,), the table plane, the frame (mixed pixels
+    dropped) and the sensor's own depth image."""
 
     camera_name: str
     object_points: np.ndarray
@@ -103,6 +107,7 @@ class CameraCloud(NamedTuple):
     plane: TablePlane
     camera_position: np.ndarray
     frame: Frame
+    raw_depth: np.ndarray  # (H, W) the sensor's depth, before mixed pixels were dropped
 
 
 def _camera_cloud(
@@ -112,6 +117,9 @@ def _camera_cloud(
     options: RegistrationOptions,
     rng: np.random.Generator,
 ) -> CameraCloud:
+    raw_depth = frame.depth
+    if options.drop_mixed_pixels:
+        frame = drop_mixed_pixels(frame)
     points, pixels = workspace_points(frame, workspace_min, workspace_max, stride=options.pixel_stride)
     if len(points) < options.min_object_points:
         raise NoObjectError(
@@ -145,7 +153,7 @@ def _camera_cloud(
     object_points = above[index]
     camera_position = frame.T_world_camera[:3, 3].copy()
     normals = oriented_normals(object_points, camera_position, options.normal_neighbours)
-    return CameraCloud(frame.camera_name, object_points, normals, above_pixels[index], plane, camera_position, frame)
+    return CameraCloud(frame.camera_name, object_points, normals, above_pixels[index], plane, camera_position, frame, raw_depth)
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -183,7 +191,7 @@ def _table_edge_fits(
     """Each camera's in-plane fit of the known table rectangle, after its plane alignment."""
     if table is None:
         return tuple(no_table_fit("no_table_given") for _ in clouds)
-    return tuple(fit_table_edges(c.frame, c.plane, T, table, pivot, options) for c, T in zip(clouds, T_planes))
+    return tuple(fit_table_edges(c.frame, c.plane, T, table, pivot, options, c.raw_depth) for c, T in zip(clouds, T_planes))
 
 
 def _keep_edge_pinned(T_icp: np.ndarray, T_init: np.ndarray, edges: TableEdgeFit, pivot: np.ndarray) -> np.ndarray:
@@ -267,9 +275,11 @@ def register_object(
 
     t1 = time.perf_counter()
     pivot = reference.object_points.mean(axis=0)
-    T_init = table_alignment(second.plane, reference.plane, pivot) if options.table_alignment else np.eye(4)
-    edge_fits = _table_edge_fits(clouds, (np.eye(4), T_init), table, pivot, options.table_edges)
-    T_init = edge_fits[1].T_correction @ T_init  # the identity where the edges pin nothing
+    # each camera against the table: its plane (tilt, height), then its edges (slide, yaw)
+    T_planes = [table_alignment(c.plane, TABLE_TOP, pivot) if options.table_alignment else np.eye(4) for c in clouds]
+    edge_fits = _table_edge_fits(clouds, T_planes, table, pivot, options.table_edges)
+    T_table = [fit.T_correction @ T for fit, T in zip(edge_fits, T_planes)]
+    T_init = np.linalg.inv(T_table[0]) @ T_table[1]  # the second camera into the reference's view of the table
     target = ProjectiveTarget(
         reference.object_points, reference.object_normals, reference.object_pixels, reference.frame, options.pixel_stride
     )
@@ -321,9 +331,24 @@ def register_object(
             f"cameras {reference.camera_name!r} and {second.camera_name!r} disagree: {violations:.0%} of one camera's "
             f"object points lie where the other sees through to a farther surface, far from anything it saw (allowed: "
             f"{options.max_free_space_violations:.0%}){overlap}. ICP did not converge to a consistent alignment; "
-            "the calibrations are off by more than it can correct (e.g. several cm sideways): recalibrate."
+            "the calibrations are off by more than it can correct (e.g. several cm sideways): run `cell calibrate`."
         )
     mode = "icp" if shared_enough else "table_only"
+    T_estimate = shared_surface_part(T_correction, pivot, edge_fits[1].pinned)
+    # ICP steps only along motions pinned to `degenerate_std`, the rest come from the table
+    # edges (pinned to `max_std`): the fit's own uncertainty is at most the larger of them.
+    fit_std = max(options.icp_prior.degenerate_std or 0.0, options.table_edges.max_std)
+    T_correction = significant_part(T_estimate, pivot, fit_std, options.icp_prior.length, options.check)
+    second_points = _transform(second.object_points, T_correction)
+    unchecked = tuple(
+        f"{cloud.camera_name} {axis}"
+        for cloud, fit in zip(clouds, edge_fits)
+        for axis, pinned in zip(("x", "y", "yaw"), fit.pinned)
+        if not pinned
+    )
+    calibration = check_calibration(
+        (reference.camera_name, second.camera_name), (T_table[0], T_table[1]), T_estimate, T_correction, pivot, unchecked, options.check
+    )
     timings["icp"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
@@ -347,6 +372,7 @@ def register_object(
         plane_residuals=tuple(c.plane.residual for c in clouds),
         table_planes=tuple(c.plane for c in clouds),
         table_edges=edge_fits,
+        calibration_check=calibration,
         points_per_camera=tuple(len(c.object_points) for c in clouds),
         camera_names=tuple(c.camera_name for c in clouds),
         centre=(lo + hi) / 2.0,

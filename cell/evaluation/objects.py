@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Callable
 
@@ -12,7 +13,7 @@ from sim_cell import objects as sim_objects
 from sim_cell.objects import SimObject
 
 TEST_SEED_OFFSET = 1_000_000  # procedural test objects use seeds far from training seeds
-MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
+MESH_SUFFIXES = sim_objects.MESH_SUFFIXES
 
 ObjectFactory = Callable[[], SimObject]
 """Builds one object when called (lazily, one at a time); its `label` names it in records."""
@@ -37,6 +38,11 @@ def resolve_objects(spec: str, seed: int = 0, target_size: float = 0.8) -> list[
         files = sorted(p for p in path.iterdir() if p.suffix.lower() in MESH_SUFFIXES)
         if not files:
             raise EvaluationError(f"--objects {spec!r}: the folder holds no mesh files ({', '.join(MESH_SUFFIXES)})")
+        files, skipped = sim_objects.readable_mesh_files(path)  # a broken file is skipped, not fatal
+        for s in skipped:
+            print(f"--objects: skipping {s.path.name}: {s.reason}", file=sys.stderr)
+        if not files:
+            raise EvaluationError(f"--objects {spec!r}: none of the folder's mesh files can be imported")
         if not np.isfinite(target_size) or target_size <= 0:
             raise EvaluationError(f"--target-size {target_size!r} must be a positive size in [m]")
         return [_mesh_factory(p, target_size) for p in files]
