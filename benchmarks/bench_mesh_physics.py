@@ -52,16 +52,20 @@ def top_pairs(obj: object, n_trials: int, seed: int) -> list:
 
 def trial(obj: object, pairs: list, initpoints: int | None) -> dict:
     from cell.evaluation import EVAL_PARAMS
-    from sim_cell.grasp_trial import TrialSimulator, pair_arrays, trial_model_xml
+    from grasping.candidates import GraspCandidates
+    from sim_cell.grasp_trial import TrialSimulator, trial_model_xml
 
-    xml = trial_model_xml(obj, "normal", EVAL_PARAMS)
+    T_world_object = np.eye(4)
+    T_world_object[2, 3] = -obj.mesh.bounds[0, 2]  # its lowest point on the table top
+    xml = trial_model_xml(obj, T_world_object, "normal", EVAL_PARAMS)
     if initpoints is not None:
         xml = xml.replace("<option ", f'<option sdf_initpoints="{initpoints}" ', 1)
     t0 = time.perf_counter()
     simulator = TrialSimulator(xml, EVAL_PARAMS)
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    results = [simulator.run(*pair_arrays(pair)) for pair in pairs]
+    candidates = GraspCandidates.from_pairs(pairs).transformed(T_world_object)
+    results = [simulator.run(poses, widths) for poses, widths in zip(candidates.poses, candidates.widths)]
     per_trial = (time.perf_counter() - t0) / max(1, len(results))
     reasons = Counter(r.reason for r in results)
     n = max(1, len(results))

@@ -8,7 +8,8 @@ import trimesh
 
 from grasping.grasp import BimanualGrasp, Grasp
 from grasping.sampler import sample_antipodal
-from sim_cell.grasp_trial import PENETRATION_OBJECT, TrialParams, TrialSimulator, pair_arrays, trial_model_xml
+from grasping.candidates import GraspCandidates
+from sim_cell.grasp_trial import PENETRATION_OBJECT, TrialParams, TrialSimulator, trial_model_xml
 from sim_cell.objects.mesh_import import mesh_object
 from sim_cell.objects.user_meshes import bowl, pail_with_handle
 
@@ -28,8 +29,12 @@ def _pairs(found, index: np.ndarray, n: int) -> list[BimanualGrasp]:
 
 
 def _reasons(obj, pairs: list[BimanualGrasp]) -> list[str]:
-    simulator = TrialSimulator(trial_model_xml(obj, "normal", SHORT), SHORT)
-    return [simulator.run(*pair_arrays(pair)).reason for pair in pairs]
+    """Trial outcomes of object-frame `pairs` on `obj` standing on the table."""
+    T_world_object = np.eye(4)
+    T_world_object[2, 3] = -obj.mesh.bounds[0, 2]  # its lowest point on the table top
+    simulator = TrialSimulator(trial_model_xml(obj, T_world_object, "normal", SHORT), SHORT)
+    candidates = GraspCandidates.from_pairs(pairs).transformed(T_world_object)
+    return [simulator.run(poses, widths).reason for poses, widths in zip(candidates.poses, candidates.widths)]
 
 
 def test_grasps_on_a_bowl_do_not_start_inside_it() -> None:
