@@ -14,7 +14,8 @@ class CloudFileError(PerceptionError):
 
 
 class CameraError(PerceptionError):
-    """A depth camera cannot be opened, configured or read (e.g. pyk4a or the device is missing)."""
+    """A depth camera cannot be opened, configured or read (pyk4a or the device missing, a bad
+    setting, no frame in time, an empty frame). The one camera error: `cell` raises it too."""
 
 
 class RegistrationError(PerceptionError):
@@ -39,3 +40,7 @@ class ObjectOutsideWorkspaceError(RegistrationError):
 
 class IcpConvergenceError(RegistrationError):
     """ICP between the two cameras did not converge: calibration too far off, or too little overlap."""
+
+
+class CalibrationError(PerceptionError):
+    """Calibration input is unusable (too few views, a bad board) or its result is too poor to write."""

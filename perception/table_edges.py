@@ -9,7 +9,10 @@ and both side edges, which pin x, y and yaw of that camera's extrinsic.
 Boundary model. A time-of-flight camera invalidates mixed pixels at a depth jump (the
 Azure Kinect does; `sim_cell`'s noise model drops every pixel with a jump in its 3 x 3
 neighbourhood), so the last valid table pixel lies `invalid_radius` pixels plus a fraction
-of a pixel inside the true edge. For a pixel grid against a straight edge whose image
+of a pixel inside the true edge. Perception drops mixed pixels itself
+(`perception.mixed_pixels`), which makes that 2 pixels for a sensor that drops or mixes
+edge pixels (the Kinect, flying pixels) and 1 for one that does neither; which of the two
+the sensor is is read from its own image (`_sensor_loses_edge_pixels`), not assumed. For a pixel grid against a straight edge whose image
 normal is (n_u, n_v) that distance is uniform on (D0, D0 + max|n|], D0 = r (|n_u| + |n_v|),
 so each boundary pixel is expected D0 + max|n| / 2 pixels inside; the fit converts that to
 metres on the table through the camera's projection at the pixel. A boundary point is its
@@ -29,12 +32,14 @@ import numpy as np
 
 from perception.backproject import pixel_rays, project
 from perception.frame import Frame
+from perception.mixed_pixels import drop_mixed_pixels
 from perception.table_plane import TablePlane
 
 EDGE_NAMES = ("x_min", "x_max", "y_min", "y_max")
 _OUTWARD = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])  # (4, 2) edge normals, out of the table
 _NORMAL_AXIS = np.array([0, 0, 1, 1])  # which cell axis each edge's normal runs along
 _STEPS = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]])  # (row, col) 4-neighbour steps
+FLOOR_DEPTH = 0.1  # [m] below the table plane: the floor beyond an edge
 
 
 class TableRectangle(NamedTuple):
@@ -53,7 +58,9 @@ class TableEdgeOptions:
     """Tuning of `fit_table_edges`; lengths in [m], angles in [rad]."""
 
     table_threshold: float = 0.025  # a pixel within this of the table plane is table
-    invalid_radius: int = 1  # pixels the sensor invalidates around a depth jump (Kinect / sim_cell: 1)
+    invalid_radius: float | None = None  # pixels lost on the table's side of its edge; None: from the sensor's image
+    lossy_radius: float = 2.0  # a sensor that drops or mixes edge pixels (the Kinect), after `perception.mixed_pixels`
+    clean_radius: float = 1.0  # a sensor without mixed pixels, after `perception.mixed_pixels`
     bands: tuple[float, ...] = (0.10, 0.05, 0.03, 0.015, 0.01, 0.01)  # per iteration: max distance to an edge
     outward_steps: int = 4  # pixels beyond a boundary pixel that must not be table (holes) nor in front (occluders)
     min_points: int = 25  # boundary points in all, fewer: not visible
@@ -119,12 +126,15 @@ def _shifted(mask: np.ndarray, dr: int, dc: int, fill: bool) -> np.ndarray:
     return out
 
 
-def _boundary_pixels(frame: Frame, plane: TablePlane, threshold: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _boundary_pixels(
+    frame: Frame, plane: TablePlane, threshold: float, raw_depth: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Table pixels next to a non-table pixel, and the per-pixel classes.
 
     Returns flat indices (B,) of the boundary pixels, their camera-frame rays (B, 3) cut
-    with the plane, and the (H, W) masks `table` (valid, near the plane) and `front`
-    (valid, above the plane: an occluder).
+    with the plane, the (H, W) masks `table` (valid, near the plane) and `front` (valid,
+    above the plane: an occluder), and the (H, W) height above the plane [m] of the
+    sensor's own `raw_depth`.
     """
     h, w = frame.depth.shape
     R, t = frame.T_world_camera[:3, :3], frame.T_world_camera[:3, 3]
@@ -148,10 +158,40 @@ def _boundary_pixels(frame: Frame, plane: TablePlane, threshold: float) -> tuple
         inner &= _shifted(table, dr, dc, fill=True)  # the image border is no table edge
     pixels = np.flatnonzero(table & ~inner)
     scale = -d_camera / (rays[pixels] @ n_camera)  # ray length to the plane
-    return pixels, rays[pixels] * scale[:, None], table, front
+    return pixels, rays[pixels] * scale[:, None], table, front, raw_depth * along + np.float32(d_camera)
 
 
-def _pixel_offsets(points_believed: np.ndarray, frame: Frame, invalid_radius: int) -> tuple[np.ndarray, np.ndarray]:
+def _sensor_loses_edge_pixels(pixels: np.ndarray, raw_depth: np.ndarray, raw_height: np.ndarray, threshold: float, steps: int = 4) -> bool:
+    """Whether the sensor itself loses the pixels at the table's edge (drops them, as the
+    Kinect does, or reads them flying between table and floor), rather than showing the
+    floor right beyond the table's last pixel (a sensor or renderer without mixed pixels).
+
+    From each boundary pixel (`pixels`, flat) outward in the 4 image directions, in the
+    sensor's own (H, W) depth and height above the plane [m]: the first pixel that is not
+    the table's, if it is not in front of the table, is on a sensor without mixed pixels
+    the floor, steady with the pixel beyond it.
+    """
+    h, w = raw_depth.shape
+    rows, cols = pixels // w, pixels % w
+    clean = lost = 0
+    for dr, dc in _STEPS:
+        found = np.zeros(len(pixels), dtype=bool)
+        for k in range(1, steps + 1):
+            r, c = rows + k * dr, cols + k * dc
+            inside = (r >= 0) & (r < h) & (c >= 0) & (c < w) & (r + dr >= 0) & (r + dr < h) & (c + dc >= 0) & (c + dc < w)
+            r, c = np.where(inside, r, 0), np.where(inside, c, 0)
+            d, height = raw_depth[r, c], raw_height[r, c]
+            first = inside & ~found & ~((d > 0) & (np.abs(height) < threshold))  # left the table here
+            found |= first | ~inside
+            behind = first & ((d <= 0) | (height < -threshold))  # not an occluder in front of the table
+            d2, h2 = raw_depth[r + dr * inside, c + dc * inside], raw_height[r + dr * inside, c + dc * inside]
+            steady = behind & (d > 0) & (height < -FLOOR_DEPTH) & (h2 < -FLOOR_DEPTH) & (np.abs(d - d2) < 0.03 * d)
+            clean += int(np.sum(steady))
+            lost += int(np.sum(behind & ~steady))
+    return lost >= clean
+
+
+def _pixel_offsets(points_believed: np.ndarray, frame: Frame, invalid_radius: float) -> tuple[np.ndarray, np.ndarray]:
     """Expected inset [m] of a boundary pixel from an edge, and the edge's outward image step.
 
     points_believed: (B, 3) boundary points in the camera's calibrated cell frame. For
@@ -375,8 +415,13 @@ def fit_table_edges(
     rectangle: TableRectangle,
     pivot: np.ndarray,
     options: TableEdgeOptions = TableEdgeOptions(),
+    raw_depth: np.ndarray | None = None,
 ) -> TableEdgeFit:
     """Fit the known table rectangle to the table boundary `frame` sees.
+
+    raw_depth: the sensor's (H, W) depth when `frame` already had its mixed pixels dropped
+    (`perception.mixed_pixels`); None: `frame` is as the sensor gave it, and they are
+    dropped here.
 
     plane: the table plane fitted to this camera's points (cell frame, calibrated pose);
     T_plane: (4, 4) cell-frame correction already found for this camera (its plane
@@ -384,17 +429,25 @@ def fit_table_edges(
     `TableEdgeOptions.rotation_length` (the object centre). Returns the in-plane correction
     to apply after T_plane; motions the visible edges do not pin stay at identity.
     """
-    pixels, rays_on_plane, table, front = _boundary_pixels(frame, plane, options.table_threshold)
+    if raw_depth is None:  # a frame as the sensor gave it: drop its mixed pixels as registration does
+        raw_depth, frame = frame.depth, drop_mixed_pixels(frame)
+    raw = raw_depth
+    pixels, rays_on_plane, table, front, raw_height = _boundary_pixels(frame, plane, options.table_threshold, raw)
     if len(pixels) < options.min_points:
         return no_table_fit("not_visible")
     believed, q = _boundary_points_in_cell(rays_on_plane, frame.T_world_camera, T_plane)
     half = rectangle.half_sizes()
     near = _near_edge_lines(q, half, options.bands[0])
     pixels, believed, q = pixels[near], believed[near], q[near]
-    insets, steps = _pixel_offsets(believed, frame, options.invalid_radius)
+    insets0, steps = _pixel_offsets(believed, frame, 0.0)
+    insets1, _ = _pixel_offsets(believed, frame, 1.0)
     clear = _clear_beyond_each_edge(pixels, steps, table, front, options.outward_steps)
     pivot_xy = pivot[:2]
-    refined = _refine_correction(q, pivot_xy, half, insets, clear, options)
+    radius = options.invalid_radius
+    if radius is None:
+        lossy = _sensor_loses_edge_pixels(pixels, raw, raw_height, options.table_threshold)
+        radius = options.lossy_radius if lossy else options.clean_radius
+    refined = _refine_correction(q, pivot_xy, half, insets0 + radius * (insets1 - insets0), clear, options)
     if refined is None:
         return no_table_fit("not_visible")
     theta, shift, assignment, H = refined

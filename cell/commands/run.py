@@ -59,6 +59,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--allow-recorded-camera", action="store_true",
                         help="with --execute: accept a recorded camera with real arms (they move to where the object "
                              "was when it was recorded)")
+    parser.add_argument("--accept-drift", action="store_true",
+                        help="go on from a capture whose calibration check reports calibration_drift (default: stop, move nothing)")
+    parser.add_argument("--trajectory", default=None, type=arguments.existing_file, metavar="FILE",
+                        help="run a plan saved by `cell plan --trajectory` (validated against this cell and the "
+                             "object as seen now) instead of planning one")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
@@ -102,20 +107,59 @@ def operator_confirmation(args: argparse.Namespace, cell, bar):
     return confirm
 
 
+def drift_before_motion(hardware, cell) -> object | None:
+    """One capture, registered and checked before anything moves: its `CalibrationCheck` when it
+    reports drift, else None (a capture that does not register is left to the routine to report)."""
+    import numpy as np
+
+    from perception.errors import PerceptionError
+    from perception.registration import register_object
+    from perception.table_edges import TableRectangle
+
+    ws = cell.config.workspace
+    try:
+        cloud = register_object(hardware.capture(), ws.min, ws.max, rng=np.random.default_rng(0), table=TableRectangle(*cell.config.table.size))
+    except PerceptionError:
+        return None
+    return cloud.calibration_check if cloud.calibration_drift else None
+
+
+def _report_drift(check, args: argparse.Namespace) -> int:
+    import json
+
+    from cell.pick_lift import drift_reason
+
+    report = {
+        "success": False, "outcome": "failed", "failure_stage": "perceive", "fault": "calibration_drift",
+        "failure_reason": drift_reason(check), "safe_state": "nothing moved", "config": args.config, "executed": False,
+        "calibration_check": check.summary(),
+    }
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"failed at perceive: {report['failure_reason']}\nnothing moved")
+    return 1
+
+
 def run(args: argparse.Namespace) -> int:
     from cell.commands.dry_run import print_report, progress_bar
     from cell.errors import HardwareConfigError
-    from cell.grasp_sources import ModelGraspSource, analytic_source_for, check_real_cell_source, shoulder_positions
+    from cell.grasp_sources import ModelGraspSource, analytic_source_for, check_real_cell_source
     from cell.hardware.bimanual_cell import BimanualCell
     from cell.interrupt import stop_on_signals
     from cell.pick_lift import PickLiftOptions, PickLiftRoutine
     from cell.preview import content_from_report, write_preview
     from cell.report import STAGES
+    from cell.saved_plan import saved_plan_planner, saved_plan_source
+    from planning.planner_options import PlannerOptions
+    from planning.trajectory_file import read_trajectory
     from robots import load_cell
 
     # Every option first (the paths and numbers while parsing, `cell.arguments`): nothing
     # is connected, or run, on a command line that is wrong.
-    options = PickLiftOptions(execute=args.execute, grip_force=args.grip_force, attempts=args.attempts)
+    options = PickLiftOptions(
+        execute=args.execute, grip_force=args.grip_force, attempts=args.attempts, accept_drift=args.accept_drift
+    )
     check_real_cell_source(args.grasp_source)  # before anything connects
     cell = load_cell(args.config)
     if not cell.config.hardware:
@@ -124,22 +168,30 @@ def run(args: argparse.Namespace) -> int:
         )
     hardware = BimanualCell.from_hardware_table(cell.config.hardware, cell.config)
     check_cameras(hardware, args.execute, args.allow_recorded_camera)
-    if args.grasp_source == "analytic":
-        source = analytic_source_for(cell.config)
+    extra = {"config": args.config, "executed": args.execute}
+    planner = None  # planning.plan_pick_lift with PlannerOptions()
+    if args.trajectory:
+        saved = read_trajectory(args.trajectory)
+        source, planner = saved_plan_source(saved), saved_plan_planner(saved)
+        extra["trajectory"] = {"file": args.trajectory, "planned_for": saved.cell.path, "same_cell": saved.same_cell(cell)}
+    elif args.grasp_source == "analytic":
+        source = analytic_source_for(cell.config, planner_options=PlannerOptions())
     else:
-        source = ModelGraspSource(args.checkpoint, shoulders=shoulder_positions(cell.config))
+        source = ModelGraspSource(args.checkpoint, cell=cell.config, planner_options=PlannerOptions())
     routine_stages = STAGES if args.execute else STAGES[1:6]
     bar, on_stage = progress_bar(len(routine_stages))
     confirm = operator_confirmation(args, cell, bar) if args.execute else None
-    routine = PickLiftRoutine(hardware, cell, source, options, on_stage=on_stage, confirm=confirm)
+    routine = PickLiftRoutine(hardware, cell, source, options, planner=planner, on_stage=on_stage, confirm=confirm)
     with stop_on_signals(hardware.stop):
         try:
             hardware.connect(read_only=True)  # commands are enabled by the routine after the go-ahead
+            drift = None if args.accept_drift or not args.execute else drift_before_motion(hardware, cell)
+            if drift is not None:  # before homing: nothing moves on a drifted calibration
+                return _report_drift(drift, args)
             report = routine.run()
         finally:
             bar.close()
             hardware.disconnect()  # stops both arms first
-    extra = {"config": args.config, "executed": args.execute}
     if report.artifacts.plan is not None or report.artifacts.cloud is not None:
         write_preview(args.preview, content_from_report(cell, report))
         extra["preview"] = args.preview
