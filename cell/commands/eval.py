@@ -67,8 +67,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     where.add_argument("--workers", type=arguments.positive_int, default=None, help="trial processes (default 2)")
     where.add_argument(
         "--ray", nargs="?", const=arguments.RAY_THIS_MACHINE, default=None, type=arguments.ray_address, metavar="ADDRESS",
-        help="one Ray task per object, method and condition on the Ray cluster at ADDRESS (auto, HOST:PORT, "
-        "ray://HOST:PORT; none: ray.init() on this machine); needs the ray extra",
+        help="one Ray task per object (all its methods and conditions) on the Ray cluster at ADDRESS "
+        "(auto, HOST:PORT, ray://HOST:PORT; none: ray.init() on this machine); needs the ray extra",
     )  # fmt: skip
     parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of objects, sampling and poses (default 0)")
     parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, help="BiGraspFormer checkpoint (default: the shipped one)")

@@ -1,13 +1,14 @@
-"""`cell eval --ray`: one Ray task per (object, method, condition), on this machine or a cluster.
+"""`cell eval --ray`: one Ray task per object (all its methods and conditions), on this machine or a cluster.
 
 Each task runs the local run's unit function (`run.UnitRunner`, which travels to the
-workers once, with the method adapters and the loaded network) on a unit of one
-condition, its trials in the worker's own process, and returns the records; the driver
-appends them to the `--out` JSONL file as they arrive, so the records are the local
-run's (all but `seconds`, the measured proposal time) and the file resumes as a local
-one. A task whose worker or node dies is run again (`sim_cell.ray_runtime.map_unordered`);
-one given up leaves its records missing, and a rerun computes only those.
-"""
+workers once, with the method adapters and the loaded network) on one object: it
+builds and observes the object once, every method proposes from that cloud (sharing
+their sampling as locally) and the trials run in the worker's own process; the task
+returns the records, which the driver appends to the `--out` JSONL file as they arrive,
+so the records are the local run's (all but `seconds`, the measured proposal time) and
+the file resumes as a local one. A task whose worker or node dies is run again
+(`sim_cell.ray_runtime.map_unordered`); one given up leaves its object's records
+missing, and a rerun computes only those."""
 
 from __future__ import annotations
 

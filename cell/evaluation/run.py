@@ -88,20 +88,30 @@ def _check(methods: Sequence[str], conditions: Sequence[str], settings: EvalSett
         raise EvaluationError(f"cloud_points {settings.cloud_points} must be at least 16")
 
 
-class EvalUnit(NamedTuple):
-    """Records to compute: object `index` of the run (`factory`, `label`), one method, its conditions.
+class MethodWork(NamedTuple):
+    """One method's records to compute for an object: its pending conditions, the records' settings.
 
-    settings_key: the records' settings (`EvalSettings.key()`, + the weights' fingerprint
-    for the network). A local run makes one unit per (object, method) with every pending
-    condition (one proposal for all); `--ray` one per (object, method, condition).
+    settings_key: `EvalSettings.key()`, + the weights' fingerprint for the network.
+    """
+
+    method: str
+    conditions: tuple[str, ...]
+    settings_key: str
+
+
+class EvalUnit(NamedTuple):
+    """Records to compute: object `index` of the run (`factory`, `label`), for some of its methods.
+
+    A local run makes one unit per (object, method), its records written as each method
+    ends; a Ray run one per object with all its methods, so that each task builds and
+    observes its object once and the methods share their sampling (`MethodContext.shared`),
+    as they do in a local run.
     """
 
     index: int
     label: str
     factory: ObjectFactory
-    method: str
-    conditions: tuple[str, ...]
-    settings_key: str
+    work: tuple[MethodWork, ...]
 
 
 class UnitOutput(NamedTuple):
@@ -130,7 +140,8 @@ class UnitRunner:
     It keeps the last object's `_ObjectJob`, so a local run, going object by object, builds
     and observes each object once for all its methods. Sent to a Ray worker it travels with
     the method adapters (the loaded network too) but without the trial pool and the job:
-    there each unit observes its object afresh and runs its trials in the worker's process.
+    there a unit (one object, all its methods) observes its object and runs its trials in
+    the worker's process.
     """
 
     def __init__(
@@ -149,18 +160,19 @@ class UnitRunner:
 
     def __call__(self, unit: EvalUnit) -> UnitOutput:
         cpu0 = time.process_time()
+        records: list[EvalRecord] = []
         if unit.label not in self._skipped:
             if self._job is None or self._job.label != unit.label:
                 self._job = _ObjectJob(unit.label, unit.factory, self.settings, self.cell_config)
             if self.trials is None:
                 self.trials = TrialRunner(1)
-            method = self.methods[unit.method]
             try:
-                records = self._job.run(method, unit.conditions, self.trials, self.params, unit.settings_key)
+                for method, conditions, settings_key in unit.work:
+                    records += self._job.run(self.methods[method], conditions, self.trials, self.params, settings_key)
                 return UnitOutput(records, "", time.process_time() - cpu0)
             except SimCellError as error:  # an object the simulator cannot take: skipped, the run goes on
-                self._skipped[unit.label] = str(error)
-        return UnitOutput([], self._skipped[unit.label], time.process_time() - cpu0)
+                self._skipped[unit.label] = str(error)  # (the records of the methods before it are kept, as locally)
+        return UnitOutput(records, self._skipped[unit.label], time.process_time() - cpu0)
 
 
 def evaluate(
@@ -205,6 +217,7 @@ def evaluate(
         units: list[EvalUnit] = []
         for index, factory in enumerate(object_factories):
             label = getattr(factory, "label", str(index))
+            work: list[MethodWork] = []
             for method in adapters:
                 method_key = f"{key}:{method.fingerprint}" if method.fingerprint else key
                 slots += [(label, method.name, c, method_key) for c in conditions]
@@ -212,14 +225,18 @@ def evaluate(
                     if (label, method.name, c, method_key) in done and progress:
                         progress(f"{label} {method.name} {c} (resumed)")
                 pending = tuple(c for c in conditions if (label, method.name, c, method_key) not in done)
-                split = [(c,) for c in pending] if executor is not None else [pending] if pending else []
-                units += [EvalUnit(index, label, factory, method.name, cs, method_key) for cs in split]
+                if pending:
+                    work.append(MethodWork(method.name, pending, method_key))
+            if executor is None:
+                units += [EvalUnit(index, label, factory, (w,)) for w in work]
+            elif work:
+                units.append(EvalUnit(index, label, factory, tuple(work)))
         skipped: set[str] = set()
         lost: list[str] = []
         task_cpu_seconds = 0.0
         for unit, output, error in (executor or run_here)(units, UnitRunner(adapters, settings, cell_config, runner)):
             if error:
-                lost.append(f"{unit.label} {unit.method} {'/'.join(unit.conditions)}: {error}")
+                lost += [f"{unit.label} {w.method} {'/'.join(w.conditions)}: {error}" for w in unit.work]
                 continue
             task_cpu_seconds += output.cpu_seconds if executor is not None else 0.0
             if output.skipped and unit.label not in skipped:

@@ -8,6 +8,7 @@ import pytest
 
 from cell.evaluation import EvalSettings, evaluate, read_records, resolve_objects
 from cell.evaluation.ray_executor import RayEvalExecutor
+from cell.evaluation.run import MethodWork, run_here
 from tests.ray_local import RAY_MISSING, local_ray  # noqa: F401 (fixture)
 
 pytest.importorskip("ray", reason=RAY_MISSING)
@@ -50,3 +51,21 @@ def test_a_ray_run_resumes_from_partial_records(local_ray, local_run, tmp_path):
     assert lines[0] == kept[0] and len(read_records(out)) == len(local_records)  # the kept one not recomputed
     assert records[0] == local_records[0]  # resumed as it was, its time too
     assert _without_time(records) == _without_time(local_records)
+
+
+def test_an_executor_gets_one_unit_per_object_with_its_pending_work(local_run, tmp_path):
+    units = []
+
+    def recording(todo, run_unit):  # an executor as Ray's, run here
+        units.extend(todo)
+        return run_here(todo, run_unit)
+
+    out = tmp_path / "results.jsonl"
+    out.write_text(local_run[0].read_text().splitlines()[0] + "\n")  # distance, normal done
+    records = _run(out, recording)
+    assert [u.index for u in units] == [0]  # the one object, observed once for every method
+    assert [(w.method, w.conditions) for w in units[0].work] == [
+        ("distance", ("disturbance",)), ("oracle", ("normal", "disturbance"))
+    ]
+    assert all(isinstance(w, MethodWork) for w in units[0].work)
+    assert _without_time(records) == _without_time(local_run[1])
