@@ -3,23 +3,28 @@
 Each job runs in local processes (`--workers CORES`, as the commands do by default) and
 as Ray tasks on a local Ray instance of CORES CPUs (as `--ray` does on a cluster), in
 the order local, Ray, Ray, local, ... (`--repeats` pairs: a drift of the machine's load
-during the benchmark falls on both alike); rates are the means over the runs. Every
-run starts its worker processes from cold (the local pool spawns them; a new Ray
-instance is started for each Ray run), so both pay the imports; the Ray instance's own
-start-up (`ray.init`, and `--settle` seconds for its daemons to finish starting) is not
-counted: on a cluster it happens once, with `ray start`. For the
-same cores: every process gets one BLAS/OpenMP thread (Ray gives its 1-CPU tasks one;
-OMP_NUM_THREADS and friends are set to 1 before anything starts) and Ray's workers run
-at the driver's priority, as the local pool's do (Ray's default makes them 15 nicer,
-which only matters on a machine shared with other jobs). The runs' files and records
-are compared. Overhead = local rate / Ray rate - 1.
+during the benchmark falls on both alike); rates are the means over the runs.
 
-    .venv/bin/python benchmarks/bench_scale_out.py [--cores 2] [--objects 4] [--eval-objects 2] [--repeats 1]
+Like with like: a new Ray instance is started for each Ray run and is up before the
+clock starts (on a cluster that happens once, with `ray start`): `ray.init`, its CORES
+workers started and `--settle` seconds for its daemons to finish starting, not counted.
+Its workers then hold what the local pool's workers hold when they start: for the
+dataset nothing of the project (the pool spawns them: both import it in the timed run),
+for eval the modules of `cell.evaluation.run` (the trial workers fork from the driver
+inside `evaluate`); torch, which only the Ray workers need (the network travels with
+their tasks), is counted. Every process gets one BLAS/OpenMP thread (Ray gives its
+1-CPU tasks one; OMP_NUM_THREADS and friends are set to 1 before anything starts), and
+Ray's workers run at the driver's priority, as the local pool's do (Ray's default makes
+them 15 nicer, which only matters on a machine shared with other jobs). The runs' files
+and records are compared. Overhead = local rate / Ray rate - 1.
+
+    .venv/bin/python benchmarks/bench_scale_out.py [--cores 2] [--objects 6] [--eval-objects 4] [--repeats 2]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import tempfile
 import time
@@ -31,7 +36,8 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 
 def same_files(a: Path, b: Path) -> bool:
     names = sorted(p.name for p in a.iterdir())
-    return names == sorted(p.name for p in b.iterdir()) and all((a / n).read_bytes() == (b / n).read_bytes() for n in names)
+    same_names = names == sorted(p.name for p in b.iterdir())
+    return same_names and all((a / n).read_bytes() == (b / n).read_bytes() for n in names)
 
 
 def alternating(repeats: int) -> list[str]:
@@ -39,32 +45,42 @@ def alternating(repeats: int) -> list[str]:
     return [name for k in range(repeats) for name in (("local", "ray") if k % 2 == 0 else ("ray", "local"))]
 
 
-def _worker_pid() -> int:
+def _start_worker(preload: str, seconds: float) -> int:
+    """A Ray worker, held `seconds` so that every worker gets one, with `preload` imported."""
+    if preload:
+        importlib.import_module(preload)
+    time.sleep(seconds)
     return os.getpid()
 
 
-def start_ray(cores: int, settle: float) -> str:
-    """A new local Ray instance of `cores` CPUs, its workers up and its daemons given `settle`
-    seconds to finish starting (as on a cluster, where `ray start` ran long before); a note."""
+def start_ray(cores: int, settle: float, preload: str) -> str:
+    """A new local Ray instance of `cores` CPUs, its `cores` workers started (with the module
+    `preload` imported, what the local pool's workers start with) and its daemons given
+    `settle` seconds to finish starting (as on a cluster, where `ray start` ran long
+    before); a note saying so."""
     import ray
 
     t0 = time.perf_counter()
     ray.init(num_cpus=cores, include_dashboard=False, _system_config={"worker_niceness": 0})
-    ray.get([ray.remote(num_cpus=1)(_worker_pid).remote() for _ in range(cores)])
+    pids = ray.get([ray.remote(num_cpus=1)(_start_worker).remote(preload, 1.0) for _ in range(cores)])
     started = time.perf_counter() - t0
     time.sleep(settle)
-    return f" (Ray instance started in {started:.1f} s, then {settle:.0f} s to settle, not counted)"
+    what = f"{len(set(pids))} workers" + (f" with {preload} imported" if preload else "")
+    return f" (Ray instance and {what} started in {started:.1f} s, then {settle:.0f} s to settle, not counted)"
 
 
 def timed_runs(
-    job: str, unit: str, args: argparse.Namespace, run: Callable[[str, int], tuple[int, object]]
+    job: str, unit: str, args: argparse.Namespace, run: Callable[[str, int], tuple[int, object]], preload: str = ""
 ) -> tuple[dict, dict]:
-    """Mean rate [unit/s] per way of running, and each way's last output; prints every run."""
+    """Mean rate [unit/s] per way of running, and each way's last output; prints every run.
+
+    preload: the module the local pool's workers hold when they start (`start_ray`).
+    """
     seconds: dict[str, list[float]] = {"local": [], "ray": []}
     counts: dict[str, int] = {}
     outputs: dict[str, object] = {}
     for k, name in enumerate(alternating(args.repeats)):
-        started = start_ray(args.cores, args.settle) if name == "ray" else ""
+        started = start_ray(args.cores, args.settle, preload) if name == "ray" else ""
         t0 = time.perf_counter()
         try:
             counts[name], outputs[name] = run(name, k)
@@ -122,7 +138,8 @@ def bench_eval(args: argparse.Namespace) -> None:
         return sum(r.n_trials for r in records), records
 
     print(f"cell eval: {args.eval_objects} objects x {len(methods)} methods ({args.methods}), normal condition")
-    rates, records = timed_runs("cell eval", "trials", args, run)
+    # The local trial workers fork from this process inside `evaluate`: they start with its modules.
+    rates, records = timed_runs("cell eval", "trials", args, run, preload="cell.evaluation.run")
 
     def without_time(rs: list) -> list[dict]:
         return [{k: v for k, v in asdict(r).items() if k != "seconds"} for r in rs]
@@ -137,15 +154,19 @@ def bench_eval(args: argparse.Namespace) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cores", type=int, default=2, help="local processes = Ray CPUs (default 2)")
-    parser.add_argument("--repeats", type=int, default=1, help="pairs of runs per job (default 1)")
-    parser.add_argument("--settle", type=float, default=10.0, help="seconds a new Ray instance is left to settle (default 10)")
-    parser.add_argument("--objects", type=int, default=4, help="dataset objects (default 4)")
+    parser.add_argument("--repeats", type=int, default=2, help="pairs of runs per job (default 2)")
+    parser.add_argument(
+        "--settle", type=float, default=10.0, help="seconds a new Ray instance is left to settle (default 10)"
+    )
+    parser.add_argument("--objects", type=int, default=6, help="dataset objects (default 6)")
     parser.add_argument("--seed", type=int, default=5)
     parser.add_argument("--grasps", type=int, default=512, help="per object, as `cell dataset --grasps` (default 512)")
     parser.add_argument("--pairs", type=int, default=2001, help="as `cell dataset --pairs` (default 2001)")
     parser.add_argument("--points", type=int, default=4096, help="as `cell dataset --points` (default 4096)")
-    parser.add_argument("--dense-points", type=int, default=2048, help="as `cell dataset --dense-points` (default 2048)")
-    parser.add_argument("--eval-objects", type=int, default=2, help="`cell eval --objects` (default 2)")
+    parser.add_argument(
+        "--dense-points", type=int, default=2048, help="as `cell dataset --dense-points` (default 2048)"
+    )
+    parser.add_argument("--eval-objects", type=int, default=4, help="`cell eval --objects` (default 4)")
     parser.add_argument("--methods", default="bigraspformer,analytic,distance,oracle", help="`cell eval --methods`")
     parser.add_argument("--eval-pairs", type=int, default=512, help="`cell eval --pairs` (default 512)")
     parser.add_argument("--max-trials", type=int, default=64, help="`cell eval --max-trials` (default 64)")
