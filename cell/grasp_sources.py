@@ -29,7 +29,7 @@ from grasping.candidates import GraspCandidates
 from grasping.cloud_sampler import estimate_com, sample_cloud_antipodal
 from grasping.refinement import refine_pairs
 from grasping.sampler import AntipodalGrasps, sample_antipodal
-from planning.deployability import GRASP_RULES, PAIR_RULES, grasp_checks, select_deployable
+from planning.deployability import GRASP_RULES, PAIR_RULES, grasp_checks, ik_reachable, select_deployable
 from planning.planner_options import PlannerOptions
 from planning.rejection import RejectionCode
 from robots.cell_config import CellConfig
@@ -60,7 +60,7 @@ class ModelGraspSource:
     top_k: int | None = None  # the planner walks down the ranking itself
     device: str = "cpu"
     views: int = 4
-    refine: bool = True  # snap the predicted grasps onto the cloud (grasping.refinement)
+    refine: bool | None = None  # snap the grasps onto the cloud (grasping.refinement); None: only a DETR head's
     max_refined_pairs: int | None = 48
     max_refine_tries: int = 256  # pairs tried at most: a cloud nothing snaps onto fails in seconds
     cell: CellConfig | None = None  # None: no deployability filter; else pairs beyond reach go before refining
@@ -68,6 +68,8 @@ class ModelGraspSource:
 
     def __post_init__(self) -> None:
         self.predictor = grasping.load_model(self.checkpoint, self.device, views=self.views)
+        if self.refine is None:  # anchored grasps execute as predicted; a DETR head's (the paper's) need the snap
+            self.refine = not self.predictor.anchored
 
     def __call__(self, points: np.ndarray) -> GraspCandidates:
         candidates = self.predictor.predict_candidates(points, self.top_k, self._arm_filter(points))
@@ -89,11 +91,20 @@ class ModelGraspSource:
         return (RejectionCode.OUT_OF_REACH,) if self.refine else GRASP_RULES
 
     def _arm_filter(self, points: np.ndarray) -> ArmFilter | None:
-        """Which arm can take each single proposal (`grasping.predictor.ArmFilter`), by the planner's rules."""
+        """Which arm can take each single proposal (`grasping.predictor.ArmFilter`), by the planner's
+        rules and, without refinement, its IK test (`planning.deployability.ik_reachable`)."""
         if self.cell is None:
             return None
         cell, options, rules = self.cell, self.planner_options, self._single_rules()
-        return lambda poses, widths: grasp_checks(poses, widths, cell, points, options, rules).ok
+        if self.refine:  # the snap moves grasps a few cm: only reach is worth judging before it
+            return lambda poses, widths: grasp_checks(poses, widths, cell, points, options, rules).ok
+
+        def executable(poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
+            ok = grasp_checks(poses, widths, cell, points, options, rules).ok
+            ok[ok.any(axis=1)] &= ik_reachable(poses[ok.any(axis=1)], cell, options)  # IK only where the rest pass
+            return ok
+
+        return executable
 
     def _deployable(self, candidates: GraspCandidates, points: np.ndarray,
                     rules: Collection[RejectionCode] = PAIR_RULES) -> GraspCandidates:  # fmt: skip

@@ -22,6 +22,7 @@ normalised, yaw-turned frame the network sees.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 from typing import Callable, NamedTuple
@@ -47,6 +48,7 @@ ArmFilter = Callable[[np.ndarray, np.ndarray], np.ndarray]
 can take each grasp (the planner's cheap per-grasp checks: reach, approach, table)."""
 
 DEFAULT_CHECKPOINT = "bigraspformer_small.pt"
+ARM_FILTER_POOL = 2  # the arm filter judges this many times `max_grasps` best-scored proposals (it may be costly)
 EXTENT_RANGE = (0.1, 3.0)  # [m], largest side of the bounding box (see check_cloud)
 
 
@@ -173,6 +175,16 @@ class GraspPredictor:
         p = self.predict_arrays(points)
         return GraspCandidates(p.pair_poses, p.pair_widths, np.clip(p.quality, 0.0, 1.0), "bigraspformer").top(n_pairs)
 
+    def _arm_ok(self, arm_filter: ArmFilter, poses: np.ndarray, widths: np.ndarray, score: np.ndarray) -> np.ndarray:
+        """(A, 2) `arm_filter` on the proposals pairing could consider (the best-scored
+        `ARM_FILTER_POOL` x `max_grasps` above `min_score`); the others stay False unfiltered."""
+        pool_size = ARM_FILTER_POOL * self.selection.max_grasps
+        pool = candidate_grasps(score, np.ones(len(score), bool), replace(self.selection, max_grasps=pool_size))
+        arm_ok = np.zeros((len(score), 2), bool)
+        if len(pool):
+            arm_ok[pool] = np.asarray(arm_filter(poses[pool], widths[pool]), bool).reshape(len(pool), 2)
+        return arm_ok
+
     def _anchored_candidates(self, points: np.ndarray, n_pairs: int | None, arm_filter: ArmFilter | None) -> GraspCandidates:
         cloud, yaw = self._canonical(points)
         R = yaw_rotation(yaw)
@@ -184,7 +196,7 @@ class GraspPredictor:
         widths = np.minimum(self._widths(out["single_width"][0]) + 2 * self.width_margin, gripper.MAX_OPENING)
         centres = (out["single_centre"][0].double().cpu().numpy() * cloud.scale) @ R.T + cloud.centre
         score = torch.sigmoid(out["single_score"][0]).double().cpu().numpy()
-        arm_ok = None if arm_filter is None else np.asarray(arm_filter(poses, widths), bool).reshape(len(poses), 2)
+        arm_ok = None if arm_filter is None else self._arm_ok(arm_filter, poses, widths, score)
         usable = np.ones(len(poses), bool) if arm_ok is None else arm_ok.any(axis=1)
         chosen = candidate_grasps(score, usable, self.selection)
         ii, jj = np.triu_indices(len(chosen), k=1)

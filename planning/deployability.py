@@ -26,6 +26,7 @@ from scipy.spatial import cKDTree
 
 from grasping.candidates import GraspCandidates
 from grasping.gripper_collision import gripper_boxes, grippers_collide
+from planning import ik
 from planning.errors import PlanningError
 from planning.inputs import cell_config_of
 from planning.pick_lift_plan import ARMS
@@ -94,6 +95,34 @@ def shoulder_positions(cell: CellModel | CellConfig) -> np.ndarray:
     config = cell_config_of(cell)
     shoulder_in_base = np.array([0.0, 0.0, ur5e.DH_D[0], 1.0])
     return np.stack([(config.arm(a).T_world_base @ shoulder_in_base)[:3] for a in ARMS])
+
+
+FLIP_Z = np.diag([-1.0, -1.0, 1.0, 1.0])  # a half turn about the grasp's approach axis: the same 2F-140 grasp
+
+
+def ik_reachable(poses: np.ndarray, cell: CellModel | CellConfig, options: PlannerOptions = PlannerOptions()) -> np.ndarray:
+    """(N, 2) bool: whether each arm (left, right) has an IK branch within its joint limits
+    that reaches both grasp `poses` (N, 4, 4) T_world_grasp and its pre-grasp, for the grasp
+    as given or turned half a turn about its approach: the search's first IK test
+    (`planning.search`), for all grasps and both arms in one batch of closed-form solves
+    (unverified: exact away from wrist singularities, which the planner re-solves).
+    Collisions and the straight approach between the two are the planner's to check.
+    """
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+    n = len(poses)
+    if n == 0:
+        return np.zeros((0, 2), dtype=bool)
+    turns = np.stack([poses, poses @ FLIP_Z], axis=1)  # (N, 2, 4, 4)
+    pres = turns.copy()
+    pres[..., :3, 3] -= options.pregrasp_offset * turns[..., :3, 2]
+    targets = np.stack([turns, pres], axis=2).reshape(-1, 4, 4)  # (N * 2 turns * 2 [grasp, pre])
+    config = cell_config_of(cell)
+    reachable = np.zeros((n, 2), dtype=bool)
+    for a, name in enumerate(ARMS):
+        T_base_world = np.linalg.inv(config.arm(name).T_world_base)
+        valid = ik.solve_batch(T_base_world @ targets @ ik.T_GRASP_FLANGE, verify=False).valid.reshape(n, 2, 2, -1)
+        reachable[:, a] = np.any(valid[:, :, 0] & valid[:, :, 1], axis=(1, 2))  # one branch for grasp and pre-grasp
+    return reachable
 
 
 def opening(widths: np.ndarray, options: PlannerOptions) -> np.ndarray:

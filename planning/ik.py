@@ -129,7 +129,7 @@ def _closed_form(T: np.ndarray, q6_default: np.ndarray) -> tuple[np.ndarray, np.
 
 
 def solve_batch(
-    T_base_tool0: np.ndarray, q6_default: np.ndarray | None = None, tolerance: float = 1e-9
+    T_base_tool0: np.ndarray, q6_default: np.ndarray | None = None, tolerance: float = 1e-9, verify: bool = True
 ) -> IKSolutions:
     """All 8 closed-form branches for a batch of tool0 poses, refined and limit-checked.
 
@@ -137,6 +137,8 @@ def solve_batch(
         T_base_tool0: (B, 4, 4) or (4, 4) target flange poses in `base_link`.
         q6_default: (B,) wrist-3 angle [rad] used where the wrist is singular (else 0).
         tolerance: FK error (twist norm) a branch must reach to count as valid.
+        verify: False trusts the closed form (exact away from singularities) without the
+            forward-kinematics check and polish, for a quick feasibility screen (`error` NaN).
     """
     T = np.asarray(T_base_tool0, dtype=np.float64)
     if T.ndim == 2:
@@ -146,6 +148,10 @@ def solve_batch(
     B = T.shape[0]
     q6 = np.zeros(B) if q6_default is None else np.broadcast_to(np.asarray(q6_default, float), (B,))
     q, exists = _closed_form(T, q6)
+    if not verify:
+        q = _wrap(q)
+        within = np.all((q >= ur5e.Q_MIN) & (q <= ur5e.Q_MAX), axis=-1)
+        return IKSolutions(q=q, valid=exists & within, error=np.full(exists.shape, np.nan))
     T_target = np.broadcast_to(T[:, None], (B, 8, 4, 4))
     kinematics = ur5e_kinematics()
     error = np.linalg.norm(pose_error(T_target, kinematics.tool_poses_batch(q)), axis=-1)

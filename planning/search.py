@@ -38,7 +38,7 @@ from planning import ik
 from planning.cartesian import AnalyticCartesianSolver, CartesianError, MinkCartesianSolver, line_targets
 from planning.cartesian import grasp_poses as cartesian_grasp_poses
 from planning.collision_world import FINGERS_ON_OBJECT, NOTHING_ALLOWED, CollisionReport, CollisionWorld
-from planning.deployability import PairChecks, deployable_pairs, opening, rejection
+from planning.deployability import FLIP_Z, PairChecks, deployable_pairs, opening, rejection
 from planning.errors import NoFeasiblePairError, PlanningError
 from planning.inputs import cell_config_of, check_cloud, check_start
 from planning.motion_planner import JointSpacePlanner, MotionPlanningError, densify
@@ -53,7 +53,6 @@ from robots.cell_model import CellModel
 from robots.joint_limits import JointLimits
 
 GRASP_NAMES = ("first", "second")  # plan.assignment's names of a pair's grasps 0 and 1
-FLIP_Z = np.diag([-1.0, -1.0, 1.0, 1.0])  # a half turn about the grasp's approach axis
 
 
 class _Fail(NamedTuple):

@@ -12,6 +12,8 @@ class FixedPredictor:
     """`predict_candidates` answering with `candidates`; the arm filter is applied to the
     single grasps as the anchored heads apply it (a pair stays if some assignment passes)."""
 
+    anchored = True  # its grasps are used as given (no snap onto the cloud), as the anchored heads' are
+
     def __init__(self, candidates: GraspCandidates) -> None:
         self.candidates = candidates
 

@@ -143,3 +143,31 @@ def test_rules_can_be_chosen_and_selection_keeps_order_and_origin(cell, box_poin
     assert reach_only.origin.tolist() == [5, 6]
     assert len(select_deployable(candidates, cell, None)) == 2  # no cloud: the finger rule is off
     assert len(select_deployable(GraspCandidates.empty(), cell, box_points)) == 0
+
+
+def test_ik_reachable_is_the_search_s_ik_test_batched():
+    """Over random grasps round the table, the batched unverified screen says exactly what the
+    planner's own first IK test says (verified branches reaching grasp and pre-grasp on one
+    branch, for the grasp or its half turn), arm by arm."""
+    from planning import ik
+    from planning.deployability import FLIP_Z, ik_reachable
+    from robots import load_cell
+
+    cell, options = load_cell(), PlannerOptions()
+    rng = np.random.default_rng(4)
+    poses = np.tile(np.eye(4), (120, 1, 1))
+    poses[:, :3, :3] = Rotation.random(120, random_state=5).as_matrix()
+    poses[:, :3, 3] = rng.uniform([-0.8, -0.6, 0.05], [0.8, 0.6, 0.6], size=(120, 3))
+    batched = ik_reachable(poses, cell, options)
+    expected = np.zeros_like(batched)
+    for a, arm in enumerate(("left", "right")):
+        T_base_world = np.linalg.inv(cell.config.arm(arm).T_world_base)
+        for n, T in enumerate(poses):
+            turns = np.stack([T, T @ FLIP_Z])
+            pres = turns.copy()
+            pres[:, :3, 3] -= options.pregrasp_offset * turns[:, :3, 2]
+            valid = ik.solve_batch(T_base_world @ np.concatenate([turns, pres]) @ ik.T_GRASP_FLANGE).valid
+            expected[n, a] = bool(np.any(valid[:2] & valid[2:]))
+    assert 0.1 < expected.mean() < 0.9  # the set holds both kinds
+    np.testing.assert_array_equal(batched, expected)
+    assert ik_reachable(np.zeros((0, 4, 4)), cell).shape == (0, 2)

@@ -30,12 +30,13 @@ def test_plan_json_names_the_chosen_pair_and_writes_the_trajectory(cloud_file, t
     import grasping
 
     good = side_pair()
-    crossed = BimanualGrasp(good.first, good.first, 0.99)  # both hands on one spot: refinement drops it
-    monkeypatch.setattr(grasping, "load_model", lambda *a, **k: FixedPredictor(GraspCandidates.from_pairs([crossed, good])))
+    crossed = BimanualGrasp(good.first, good.first, 0.99)  # both hands on one spot: the filter drops it
+    proposed = GraspCandidates.from_pairs([crossed, good], "bigraspformer")
+    monkeypatch.setattr(grasping, "load_model", lambda *a, **k: FixedPredictor(proposed))
     trajectory = tmp_path / "plan.csv"
     assert main(["plan", "--cloud", str(cloud_file), "--json", "--no-home", "--rate", "250", "--trajectory", str(trajectory)]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["feasible"] and out["source"] == "bigraspformer_refined" and out["n_pairs"] == 1
+    assert out["feasible"] and out["source"] == "bigraspformer" and out["n_pairs"] == 1
     assert out["pair_index"] == 0 and out["assignment"] == {"left": "first", "right": "second"}
     assert out["segments"][-1]["name"] == "retreat"
     assert out["timings_s"]["total"] > 0 and out["rejections"] == {}
