@@ -22,12 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator, NamedTuple, Sequence
 
-from sim_cell.dataset_generation import (
-    GenerationTask,
-    ObjectResult,
-    object_file_name,
-    run_generation_task,
-)
+from sim_cell.dataset_generation import GenerationTask, ObjectResult, object_file_name, run_generation_task
 from sim_cell.ray_runtime import MAX_RETRIES, map_unordered, ray_session
 
 
