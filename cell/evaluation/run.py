@@ -115,8 +115,8 @@ class EvalUnit(NamedTuple):
 
 
 class UnitOutput(NamedTuple):
-    """A unit's records, or none and why the simulator cannot take its object; and the CPU
-    time [s] the unit took in the process that ran it."""
+    """A unit's records; if the simulator cannot take its object, why (`skipped`; the records
+    of the methods before are kept); and the CPU time [s] the unit took in its process."""
 
     records: list[EvalRecord]
     skipped: str
