@@ -32,6 +32,7 @@ import torch
 
 from grasping.candidates import GraspCandidates
 from grasping.cloud import check_object_cloud
+from grasping.cloud_sampler import points_in_gripper
 from grasping.errors import CheckpointError, GraspingError, InvalidCloudError
 from grasping.grasp import BimanualGrasp
 from grasping.model.anchored import PAIR_OUTPUTS
@@ -48,7 +49,7 @@ ArmFilter = Callable[[np.ndarray, np.ndarray], np.ndarray]
 can take each grasp (the planner's cheap per-grasp checks: reach, approach, table)."""
 
 DEFAULT_CHECKPOINT = "bigraspformer_small.pt"
-ARM_FILTER_POOL = 2  # the arm filter judges this many times `max_grasps` best-scored proposals (it may be costly)
+SCREEN_POOL = 2  # proposals screened before pairing: this many times `max_grasps`, best scores first
 EXTENT_RANGE = (0.1, 3.0)  # [m], largest side of the bounding box (see check_cloud)
 
 
@@ -175,15 +176,29 @@ class GraspPredictor:
         p = self.predict_arrays(points)
         return GraspCandidates(p.pair_poses, p.pair_widths, np.clip(p.quality, 0.0, 1.0), "bigraspformer").top(n_pairs)
 
-    def _arm_ok(self, arm_filter: ArmFilter, poses: np.ndarray, widths: np.ndarray, score: np.ndarray) -> np.ndarray:
-        """(A, 2) `arm_filter` on the proposals pairing could consider (the best-scored
-        `ARM_FILTER_POOL` x `max_grasps` above `min_score`); the others stay False unfiltered."""
-        pool_size = ARM_FILTER_POOL * self.selection.max_grasps
+    def _screen(
+        self, points: np.ndarray, poses: np.ndarray, widths: np.ndarray, score: np.ndarray, arm_filter: ArmFilter | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """(usable (A,), arm_ok (A, 2) or None) of the A proposals.
+
+        Only the proposals pairing could consider are judged (the best-scored
+        `SCREEN_POOL` x `max_grasps` above `min_score`; the rest are not usable): a gripper
+        whose boxes hold an observed point at the predicted width (`cloud_margin`) would
+        start inside the object; then `arm_filter`, which may be costly, on those left.
+        """
+        pool_size = SCREEN_POOL * self.selection.max_grasps
         pool = candidate_grasps(score, np.ones(len(score), bool), replace(self.selection, max_grasps=pool_size))
+        if self.selection.cloud_margin is not None and len(pool):
+            hit = points_in_gripper(points, poses[pool], widths[pool], self.selection.cloud_margin)
+            pool = pool[~hit]
+        usable = np.zeros(len(score), bool)
+        usable[pool] = True
+        if arm_filter is None:
+            return usable, None
         arm_ok = np.zeros((len(score), 2), bool)
         if len(pool):
             arm_ok[pool] = np.asarray(arm_filter(poses[pool], widths[pool]), bool).reshape(len(pool), 2)
-        return arm_ok
+        return arm_ok.any(axis=1), arm_ok
 
     def _anchored_candidates(self, points: np.ndarray, n_pairs: int | None, arm_filter: ArmFilter | None) -> GraspCandidates:
         cloud, yaw = self._canonical(points)
@@ -196,8 +211,7 @@ class GraspPredictor:
         widths = np.minimum(self._widths(out["single_width"][0]) + 2 * self.width_margin, gripper.MAX_OPENING)
         centres = (out["single_centre"][0].double().cpu().numpy() * cloud.scale) @ R.T + cloud.centre
         score = torch.sigmoid(out["single_score"][0]).double().cpu().numpy()
-        arm_ok = None if arm_filter is None else self._arm_ok(arm_filter, poses, widths, score)
-        usable = np.ones(len(poses), bool) if arm_ok is None else arm_ok.any(axis=1)
+        usable, arm_ok = self._screen(check_cloud(points), poses, widths, score, arm_filter)
         chosen = candidate_grasps(score, usable, self.selection)
         ii, jj = np.triu_indices(len(chosen), k=1)
         i, j = chosen[ii], chosen[jj]

@@ -106,18 +106,13 @@ def test_a_blocked_homing_move_moves_nothing(cell):
 
 
 def test_the_network_as_grasp_source_runs_the_routine(cell, tmp_path):
-    """An (untrained) BiGraspFormer checkpoint through `ModelGraspSource`: ranked pairs in the
-    world frame reach the planner; whatever it decides, the report is a clean outcome."""
-    import torch
+    """The shipped BiGraspFormer through `ModelGraspSource`: ranked pairs in the world frame
+    reach the planner; whatever it decides, the report is a clean outcome."""
+    from cell.grasp_sources import ModelGraspSource, model_checkpoint_available
 
-    from cell.grasp_sources import ModelGraspSource
-    from grasping.model.bigraspformer import build_model
-    from grasping.model.checkpoint import save_checkpoint
-
-    torch.manual_seed(0)
-    checkpoint = tmp_path / "untrained.pt"
-    save_checkpoint(checkpoint, build_model("small"), "small")
-    source = ModelGraspSource(checkpoint, refine=False)  # the raw network output (untrained: nothing survives refining)
+    if not model_checkpoint_available():
+        pytest.skip("no shipped checkpoint")
+    source = ModelGraspSource()  # the network's own grasps (an untrained one's all start inside the bar)
     seen = {}
 
     def planner(cell_model, candidates, points, q_start):

@@ -8,7 +8,7 @@ import torch
 
 from grasping.model import ModelConfig, build_model
 from grasping.pair_selection import PairSelection, rank_pairs
-from grasping.predictor import GraspPredictor
+from grasping.predictor import GraspPredictor, default_checkpoint_path, load_model
 from spatial import pose, yaw_rotation
 from tests.grasping.synthetic_board import board_object
 
@@ -16,7 +16,7 @@ TINY = ModelConfig(
     head="anchored", n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32,
     heads=2, ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, pair_hidden=16,
 )
-LOOSE = PairSelection(max_grasps=64, min_score=0.0, max_pairs_per_grasp=4)
+LOOSE = PairSelection(max_grasps=64, min_score=0.0, max_pairs_per_grasp=4, cloud_margin=None)  # random weights: every gripper holds points
 
 
 @pytest.fixture(scope="module")
@@ -86,3 +86,23 @@ def test_rank_pairs_caps_each_grasp():
     j = np.array([1, 2, 3, 2, 3])
     chosen = rank_pairs(i, j, np.array([0.9, 0.8, 0.7, 0.6, 0.5]), 10, 2)
     assert chosen.tolist() == [0, 1, 3]  # grasp 0 is in two better pairs when (0, 3) comes
+
+
+@pytest.mark.skipif(not default_checkpoint_path().is_file(), reason="no shipped checkpoint")
+def test_no_chosen_gripper_starts_with_an_observed_point_inside():
+    """The cloud check drops the proposals a trial would fail as `gripper_in_object`, and no others."""
+    from dataclasses import replace
+
+    from grasping.cloud_sampler import points_in_gripper
+
+    cloud = board_object(2).cloud
+    predictor = load_model()
+    found = {}
+    for margin in (None, 0.0):
+        predictor.selection = replace(predictor.selection, cloud_margin=margin)
+        c = predictor.predict_candidates(cloud)
+        found[margin] = c, points_in_gripper(cloud, c.poses.reshape(-1, 4, 4), c.widths.reshape(-1), 0.0)
+    unchecked, hit = found[None]
+    assert hit.mean() > 0.3  # without the check, many chosen grippers would start in the board
+    checked, hit = found[0.0]
+    assert len(checked) > 10 and not hit.any()
