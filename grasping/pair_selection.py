@@ -35,6 +35,10 @@ class PairSelection:
         at its predicted width is not considered: it would start inside the object (the
         commonest failure of raw proposals in physics: on 12 test objects, dropping them
         raised the top-16 pairs' success from 50 % to 62 %). None: no such check.
+    turns: a proposal that fails that check or the caller's arm filter is tried turned
+        about its closing axis in steps of a full turn / `turns` (1: never), as the dense
+        labels' 8 rotations about the contact normal: a rim grasp from above that no arm
+        reaches may be reachable from the side.
     """
 
     max_grasps: int = 128
@@ -42,6 +46,7 @@ class PairSelection:
     max_pairs_per_grasp: int = 8
     min_distance: float = DEFAULT_MIN_DISTANCE
     cloud_margin: float | None = 0.0
+    turns: int = 8
 
 
 class ChosenPairs(NamedTuple):

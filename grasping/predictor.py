@@ -50,6 +50,7 @@ can take each grasp (the planner's cheap per-grasp checks: reach, approach, tabl
 
 DEFAULT_CHECKPOINT = "bigraspformer_small.pt"
 SCREEN_POOL = 2  # proposals screened before pairing: this many times `max_grasps`, best scores first
+MAX_TURNED = 64  # of those failing the screen, the best-scored this many are tried turned about their closing axis
 EXTENT_RANGE = (0.1, 3.0)  # [m], largest side of the bounding box (see check_cloud)
 
 
@@ -99,6 +100,32 @@ def check_cloud(points: np.ndarray) -> np.ndarray:
             f"{EXTENT_RANGE[0]}-{EXTENT_RANGE[1]} m (are the units metres?)"
         )
     return points
+
+
+def turn_angles(turns: int) -> np.ndarray:
+    """The other turns of a grasp about its closing axis when `turns` divide the full turn,
+    nearest first: 45, -45, 90, -90, 135, -135, 180 deg for 8; none for 1."""
+    if turns < 1:
+        raise GraspingError(f"turns must be a positive number of rotations, got {turns}")
+    k = np.arange(1, turns)
+    angles = np.angle(np.exp(2j * np.pi * k / turns))  # wrapped into (-pi, pi]
+    return angles[np.lexsort((-angles, np.abs(angles)))]
+
+
+def turned_about_closing(poses: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """(N, K, 4, 4) grasps (N, 4, 4) T_frame_grasp turned by each of `angles` (K,) [rad]
+    about their closing axis (x) through the pad centre: the same contacts, another approach."""
+    c, s = np.cos(angles), np.sin(angles)
+    turn = np.zeros((len(angles), 3, 3))
+    turn[:, 0, 0] = 1.0
+    turn[:, 1, 1], turn[:, 1, 2], turn[:, 2, 1], turn[:, 2, 2] = c, -s, s, c
+    R = np.einsum("nij,kjl->nkil", poses[:, :3, :3], turn)
+    centre = poses[:, :3, 3] + gripper.GRASP_DEPTH * poses[:, :3, 2]
+    out = np.zeros((len(poses), len(angles), 4, 4))
+    out[..., :3, :3] = R
+    out[..., :3, 3] = centre[:, None] - gripper.GRASP_DEPTH * R[..., :, 2]
+    out[..., 3, 3] = 1.0
+    return out
 
 
 class GraspPredictor:
@@ -178,26 +205,55 @@ class GraspPredictor:
 
     def _screen(
         self, points: np.ndarray, poses: np.ndarray, widths: np.ndarray, score: np.ndarray, arm_filter: ArmFilter | None
-    ) -> tuple[np.ndarray, np.ndarray | None]:
-        """(usable (A,), arm_ok (A, 2) or None) of the A proposals.
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(poses (A, 4, 4), usable (A,), arm_ok (A, 2) or None) of the A proposals.
 
         Only the proposals pairing could consider are judged (the best-scored
-        `SCREEN_POOL` x `max_grasps` above `min_score`; the rest are not usable): a gripper
-        whose boxes hold an observed point at the predicted width (`cloud_margin`) would
-        start inside the object; then `arm_filter`, which may be costly, on those left.
+        `SCREEN_POOL` x `max_grasps` above `min_score`; the rest are not usable), by
+        `_judge`. The best-scored `MAX_TURNED` that fail are tried again turned about
+        their closing axis (`PairSelection.turns`: the same two contacts, the gripper
+        coming from another side, as the dense labels' rotations are): the nearest turn
+        that passes replaces the proposal's pose.
         """
         pool_size = SCREEN_POOL * self.selection.max_grasps
         pool = candidate_grasps(score, np.ones(len(score), bool), replace(self.selection, max_grasps=pool_size))
-        if self.selection.cloud_margin is not None and len(pool):
-            hit = points_in_gripper(points, poses[pool], widths[pool], self.selection.cloud_margin)
-            pool = pool[~hit]
+        poses = poses.copy()
         usable = np.zeros(len(score), bool)
-        usable[pool] = True
+        arm_ok = None if arm_filter is None else np.zeros((len(score), 2), bool)
+        passed, pool_arm_ok = self._judge(points, poses[pool], widths[pool], arm_filter)
+        usable[pool] = passed
+        if arm_ok is not None:
+            arm_ok[pool] = pool_arm_ok
+        retry = pool[~passed][:MAX_TURNED]
+        angles = turn_angles(self.selection.turns)
+        if len(retry) and len(angles):
+            turned = turned_about_closing(poses[retry], angles)  # (R, K, 4, 4), nearest turn first
+            ok, turned_arm_ok = self._judge(points, turned.reshape(-1, 4, 4), np.repeat(widths[retry], len(angles)), arm_filter)
+            ok = ok.reshape(len(retry), len(angles))
+            found = ok.any(axis=1)
+            first = ok.argmax(axis=1)[found]
+            rescued = retry[found]
+            poses[rescued] = turned[found, first]
+            usable[rescued] = True
+            if arm_ok is not None:
+                arm_ok[rescued] = turned_arm_ok.reshape(len(retry), len(angles), 2)[found, first]
+        return poses, usable, arm_ok
+
+    def _judge(
+        self, points: np.ndarray, poses: np.ndarray, widths: np.ndarray, arm_filter: ArmFilter | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """(passes (N,), arm_ok (N, 2) or None) of N grasps: no observed point inside the
+        gripper's boxes at its width (`cloud_margin`; such a gripper would start inside the
+        object), then `arm_filter`, which may be costly, on those left."""
+        passes = np.ones(len(poses), bool)
+        if self.selection.cloud_margin is not None and len(poses):
+            passes = ~points_in_gripper(points, poses, widths, self.selection.cloud_margin)
         if arm_filter is None:
-            return usable, None
-        arm_ok = np.zeros((len(score), 2), bool)
-        if len(pool):
-            arm_ok[pool] = np.asarray(arm_filter(poses[pool], widths[pool]), bool).reshape(len(pool), 2)
+            return passes, None
+        arm_ok = np.zeros((len(poses), 2), bool)
+        judged = np.flatnonzero(passes)
+        if len(judged):
+            arm_ok[judged] = np.asarray(arm_filter(poses[judged], widths[judged]), bool).reshape(len(judged), 2)
         return arm_ok.any(axis=1), arm_ok
 
     def _anchored_candidates(self, points: np.ndarray, n_pairs: int | None, arm_filter: ArmFilter | None) -> GraspCandidates:
@@ -211,7 +267,7 @@ class GraspPredictor:
         widths = np.minimum(self._widths(out["single_width"][0]) + 2 * self.width_margin, gripper.MAX_OPENING)
         centres = (out["single_centre"][0].double().cpu().numpy() * cloud.scale) @ R.T + cloud.centre
         score = torch.sigmoid(out["single_score"][0]).double().cpu().numpy()
-        usable, arm_ok = self._screen(check_cloud(points), poses, widths, score, arm_filter)
+        poses, usable, arm_ok = self._screen(check_cloud(points), poses, widths, score, arm_filter)
         chosen = candidate_grasps(score, usable, self.selection)
         ii, jj = np.triu_indices(len(chosen), k=1)
         i, j = chosen[ii], chosen[jj]

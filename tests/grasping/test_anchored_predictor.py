@@ -106,3 +106,36 @@ def test_no_chosen_gripper_starts_with_an_observed_point_inside():
     assert hit.mean() > 0.3  # without the check, many chosen grippers would start in the board
     checked, hit = found[0.0]
     assert len(checked) > 10 and not hit.any()
+
+
+def test_a_turn_about_the_closing_axis_keeps_the_contacts():
+    from grasping.predictor import turn_angles, turned_about_closing
+    from robots import robotiq_2f140 as gripper
+
+    T = pose(yaw_rotation(0.7), [0.1, -0.2, 0.3])
+    angles = turn_angles(8)
+    assert np.allclose(np.abs(np.rad2deg(angles)), [45, 45, 90, 90, 135, 135, 180])  # nearest first
+    turned = turned_about_closing(T[None], angles)[0]
+    centre = T[:3, 3] + gripper.GRASP_DEPTH * T[:3, 2]
+    np.testing.assert_allclose(turned[:, :3, 3] + gripper.GRASP_DEPTH * turned[:, :3, 2], np.tile(centre, (7, 1)), atol=1e-12)
+    np.testing.assert_allclose(turned[:, :3, 0], np.tile(T[:3, 0], (7, 1)), atol=1e-12)  # the same closing axis
+    np.testing.assert_allclose(turned[-1, :3, 2], -T[:3, 2], atol=1e-12)  # half a turn: from the other side
+    assert len(turn_angles(1)) == 0
+
+
+def test_proposals_an_arm_filter_refuses_are_tried_turned(cloud):
+    """An arm filter that takes only grasps from nearly straight above: turned proposals pass
+    it where the network's own do not, so more pairs are found, every grasp from above."""
+    from dataclasses import replace
+
+    def from_above(poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
+        return np.repeat((poses[:, 2, 2] < -0.9)[:, None], 2, axis=1)
+
+    torch.manual_seed(0)
+    model = build_model(TINY)
+    found = {}
+    for turns in (1, 8):
+        predictor = GraspPredictor(model, selection=replace(LOOSE, turns=turns), width_margin=0.0)
+        found[turns] = predictor.predict_candidates(cloud, arm_filter=from_above)
+    assert len(found[8]) > 2 * max(1, len(found[1]))
+    assert np.all(found[8].poses[:, :, 2, 2] < -0.9)
