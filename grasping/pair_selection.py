@@ -38,9 +38,9 @@ class PairSelection:
     turns: a proposal that fails that check or the caller's arm filter is tried turned
         about its closing axis in steps of a full turn / `turns` (1: never), as the dense
         labels' 8 rotations about the contact normal: a rim grasp from above that no arm
-        reaches may be reachable from the side. Off by default: with 8 it turned 3 of
-        the 72 dry runs of seeds 0-2 that had no pair into planning failures and lifted
-        no more (48 of 72 either way).
+        reaches may be reachable from the side. Off by default: with 8, 4 of the 7 dry
+        runs of seeds 0-2 that had no pair found one but failed later, and no more
+        objects were lifted (37 of 54 either way).
     """
 
     max_grasps: int = 128
