@@ -26,8 +26,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from planning import ik  # noqa: E402
-from robots.arm_kinematics import ur5e_kinematics  # noqa: E402
+from planning import ik
+from robots.arm_kinematics import ur5e_kinematics
 
 CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
 

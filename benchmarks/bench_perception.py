@@ -47,10 +47,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from perception.errors import PerceptionError  # noqa: E402
-from perception.icp import IcpScale  # noqa: E402
-from perception.registration import RegistrationOptions, register_object  # noqa: E402
-from perception.table_edges import TableRectangle  # noqa: E402
+from perception.errors import PerceptionError
+from perception.icp import IcpScale
+from perception.registration import RegistrationOptions, register_object
+from perception.table_edges import TableRectangle
 
 
 def _error_transform(shift: float, angle: float, pivot: np.ndarray, rng: np.random.Generator) -> np.ndarray:

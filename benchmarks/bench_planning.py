@@ -36,14 +36,18 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import robots  # noqa: E402
-from grasping.candidates import GraspCandidates  # noqa: E402
-from planning import NoFeasiblePairError, PlannerOptions, plan_pick_lift  # noqa: E402
-from planning import ik  # noqa: E402
-from robots.arm_kinematics import ur5e_kinematics  # noqa: E402
-from planning.example_scenes import BOX_CENTER, BOX_HALF, box_cloud, left_at, side_pair, wall_world  # noqa: E402
-from planning.rejection import count_by_code  # noqa: E402
-from robots import robotiq_2f140 as gripper  # noqa: E402
+import robots
+from grasping.candidates import GraspCandidates
+from planning import (
+    NoFeasiblePairError,
+    PlannerOptions,
+    ik,
+    plan_pick_lift,
+)
+from planning.example_scenes import BOX_CENTER, BOX_HALF, box_cloud, left_at, side_pair, wall_world
+from planning.rejection import count_by_code
+from robots import robotiq_2f140 as gripper
+from robots.arm_kinematics import ur5e_kinematics
 
 OPEN = np.full(2, gripper.MAX_OPENING)  # both grippers open [m]
 

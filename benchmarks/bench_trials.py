@@ -29,7 +29,13 @@ def main() -> None:
     args = parser.parse_args()
 
     from cell.evaluation import (
-        DEFAULT_MAX_TRIALS, EVAL_PARAMS, METHODS, NETWORK_METHODS, object_seed, resolve_objects, sample_ranks,
+        DEFAULT_MAX_TRIALS,
+        EVAL_PARAMS,
+        METHODS,
+        NETWORK_METHODS,
+        object_seed,
+        resolve_objects,
+        sample_ranks,
     )  # fmt: skip
     from grasping.baselines import distance_pairs
     from grasping.gripper_collision import lowest_box_z

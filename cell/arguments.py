@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 ArgumentType = Callable[[str], object]
 

@@ -32,7 +32,7 @@ class HardwareRig:
         self.hardware = BimanualCell.from_hardware_table(config.hardware, config)
         self.intrinsics: dict[str, CameraIntrinsics] = {}
 
-    def __enter__(self) -> "HardwareRig":
+    def __enter__(self) -> HardwareRig:
         self.hardware.connect()
         for camera in self.hardware.cameras:
             if not hasattr(camera, "capture_infrared"):

@@ -16,9 +16,10 @@ execute with the planner's own filter (`planning.deployability`, constants in
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Collection
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 

@@ -7,8 +7,9 @@ The library never asks anyone itself: `PickLiftRoutine(confirm=...)` takes a cal
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from cell.stages import Stage
 

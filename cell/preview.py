@@ -16,9 +16,10 @@ from __future__ import annotations
 import contextlib
 import io
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -47,7 +48,7 @@ class MotionTrack:
     T_world_object: np.ndarray | None = None
 
     @staticmethod
-    def from_samples(samples: list[Any]) -> "MotionTrack | None":
+    def from_samples(samples: list[Any]) -> MotionTrack | None:
         """From `sim_cell.sim_cell.TrackSample`s (None when there are none)."""
         if not samples:
             return None

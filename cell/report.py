@@ -163,7 +163,7 @@ class Report:
                 {"attempt": a.attempt, "failure_stage": a.failure_stage, "fault": a.fault,
                  "failure_reason": a.failure_reason, "safe_state": a.safe_state}
                 for a in self.earlier_attempts
-            ],  # fmt: skip
+            ],
             "rejections": count_by_code(self.rejections),
             "stage_timings": self.stage_timings,
             "robot_timings": self.robot_timings,

@@ -25,7 +25,6 @@ while walking down the ranking, as any usable pairing rule would.
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from grasping.candidates import GraspCandidates
@@ -143,7 +142,7 @@ def random_pairs(
     return take_ranked(grasps, i, j, rng.random(len(i)), n_pairs, collision_free, source="random")
 
 
-def grasp_contacts(mesh: "object", grasps: GraspSet) -> tuple[np.ndarray, np.ndarray]:
+def grasp_contacts(mesh: object, grasps: GraspSet) -> tuple[np.ndarray, np.ndarray]:
     """Where each grasp's pads meet the mesh when closing: contacts and outward normals.
 
     A ray from each pad's centre (at the grasp width, GRASP_DEPTH along z) along the

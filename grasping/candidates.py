@@ -61,11 +61,11 @@ class GraspCandidates:
     # -- making them ------------------------------------------------------------------
 
     @classmethod
-    def empty(cls, source: str = "") -> "GraspCandidates":
+    def empty(cls, source: str = "") -> GraspCandidates:
         return cls(np.zeros((0, 2, 4, 4)), np.zeros((0, 2)), np.zeros(0), source)
 
     @classmethod
-    def from_pairs(cls, pairs: list[BimanualGrasp], source: str = "") -> "GraspCandidates":
+    def from_pairs(cls, pairs: list[BimanualGrasp], source: str = "") -> GraspCandidates:
         """From `BimanualGrasp` objects, in their order."""
         if not pairs:
             return cls.empty(source)
@@ -74,7 +74,7 @@ class GraspCandidates:
         return cls(poses, widths, np.array([p.quality for p in pairs]), source)
 
     @classmethod
-    def concatenate(cls, parts: list["GraspCandidates"], source: str | None = None) -> "GraspCandidates":
+    def concatenate(cls, parts: list[GraspCandidates], source: str | None = None) -> GraspCandidates:
         """Rows of every part in turn; `origin` is kept as each part had it."""
         parts = [p for p in parts if len(p)]
         name = source if source is not None else (parts[0].source if parts else "")
@@ -93,7 +93,7 @@ class GraspCandidates:
     def __len__(self) -> int:
         return len(self.poses)
 
-    def __getitem__(self, index: int | slice | np.ndarray) -> "GraspCandidates":
+    def __getitem__(self, index: int | slice | np.ndarray) -> GraspCandidates:
         """Rows by int, slice, index array or boolean mask (an int gives one row)."""
         if isinstance(index, (int, np.integer)):
             index = np.array([int(index)])
@@ -101,17 +101,17 @@ class GraspCandidates:
             self.poses[index], self.widths[index], self.quality[index], self.source, self.origin[index]
         )
 
-    def ranked(self) -> "GraspCandidates":
+    def ranked(self) -> GraspCandidates:
         """The same pairs, best quality first (stable for ties)."""
         return self[np.argsort(-self.quality, kind="stable")]
 
-    def top(self, k: int | None) -> "GraspCandidates":
+    def top(self, k: int | None) -> GraspCandidates:
         """The first `k` rows (all of them for None)."""
         return self if k is None else self[: max(int(k), 0)]
 
     # -- using them -------------------------------------------------------------------
 
-    def transformed(self, T_new_frame: np.ndarray) -> "GraspCandidates":
+    def transformed(self, T_new_frame: np.ndarray) -> GraspCandidates:
         """The same pairs in another frame: T_new_frame @ T_frame_grasp."""
         T = np.asarray(T_new_frame, dtype=np.float64)
         return GraspCandidates(T @ self.poses, self.widths, self.quality, self.source, self.origin)
@@ -121,7 +121,7 @@ class GraspCandidates:
         M = len(self)
         return poses_to_control_points(self.poses.reshape(-1, 4, 4), self.widths.reshape(-1)).reshape(M, 2, 5, 3)
 
-    def pair_distance(self, other: "GraspCandidates") -> np.ndarray:
+    def pair_distance(self, other: GraspCandidates) -> np.ndarray:
         """(M, K) [m] how far each pair here is from each pair of `other` (same frame).
 
         The larger of the two grasps' symmetric control-point distances, in the better of

@@ -67,7 +67,7 @@ class Grasp:
         """The gripper's control points in the world frame, (5, 3)."""
         return transform_points(self.pose, gripper.control_points(self.width))
 
-    def transformed(self, T_new_world: np.ndarray) -> "Grasp":
+    def transformed(self, T_new_world: np.ndarray) -> Grasp:
         """This grasp expressed in another frame: pose T_new_world @ T_world_grasp."""
         return Grasp(np.asarray(T_new_world) @ self.pose, self.width)
 
@@ -80,7 +80,7 @@ class BimanualGrasp:
     second: Grasp
     quality: float
 
-    def transformed(self, T_new_world: np.ndarray) -> "BimanualGrasp":
+    def transformed(self, T_new_world: np.ndarray) -> BimanualGrasp:
         return BimanualGrasp(self.first.transformed(T_new_world), self.second.transformed(T_new_world), self.quality)
 
 

@@ -61,17 +61,17 @@ class GraspSet:
         object.__setattr__(self, "widths", np.clip(widths, 0.0, gripper.MAX_OPENING))
 
     @classmethod
-    def empty(cls) -> "GraspSet":
+    def empty(cls) -> GraspSet:
         return cls(np.zeros((0, 4, 4)), np.zeros(0))
 
     @classmethod
-    def from_grasps(cls, grasps: list[Grasp]) -> "GraspSet":
+    def from_grasps(cls, grasps: list[Grasp]) -> GraspSet:
         if not grasps:
             return cls.empty()
         return cls(np.stack([g.pose for g in grasps]), np.array([g.width for g in grasps]))
 
     @classmethod
-    def concatenate(cls, sets: list["GraspSet"]) -> "GraspSet":
+    def concatenate(cls, sets: list[GraspSet]) -> GraspSet:
         sets = [s for s in sets if len(s)]
         if not sets:
             return cls.empty()
@@ -80,7 +80,7 @@ class GraspSet:
     def __len__(self) -> int:
         return len(self.poses)
 
-    def __getitem__(self, index: int | slice | np.ndarray) -> "GraspSet":
+    def __getitem__(self, index: int | slice | np.ndarray) -> GraspSet:
         if isinstance(index, (int, np.integer)):
             index = [int(index)]
         return GraspSet(self.poses[index], self.widths[index])
@@ -109,7 +109,7 @@ class GraspSet:
         """Control points of every grasp in the poses' frame, (N, 5, 3)."""
         return poses_to_control_points(self.poses, self.widths)
 
-    def transformed(self, T_new_frame: np.ndarray) -> "GraspSet":
+    def transformed(self, T_new_frame: np.ndarray) -> GraspSet:
         """The same grasps expressed in another frame: T_new_frame @ T_frame_grasp."""
         return GraspSet(np.asarray(T_new_frame, dtype=np.float64) @ self.poses, self.widths)
 

@@ -48,7 +48,7 @@ class AntipodalGrasps(NamedTuple):
     def __len__(self) -> int:
         return len(self.grasps)
 
-    def select(self, index: np.ndarray) -> "AntipodalGrasps":
+    def select(self, index: np.ndarray) -> AntipodalGrasps:
         return AntipodalGrasps(self.grasps[index], self.contacts[index], self.normals[index])
 
 

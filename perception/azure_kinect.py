@@ -16,9 +16,10 @@ connects, so `perception` imports and tests without them.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
-from typing import Literal, Sequence
+from typing import Literal
 
 import numpy as np
 
@@ -136,7 +137,7 @@ class AzureKinect:
         except self._pyk4a.K4AException as error:
             raise CameraError(f"camera {self.config.name!r} did not stop cleanly: {error}") from None
 
-    def __enter__(self) -> "AzureKinect":
+    def __enter__(self) -> AzureKinect:
         self.connect()
         return self
 
@@ -230,7 +231,7 @@ class AzureKinectPair:
         finally:
             self.subordinate.disconnect()
 
-    def __enter__(self) -> "AzureKinectPair":
+    def __enter__(self) -> AzureKinectPair:
         self.connect()
         return self
 

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import io
 import struct
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -375,5 +376,5 @@ _READERS: dict[str, Callable[[bytes, str, str], np.ndarray]] = {
     ".npy": _read_npy,
     ".ply": _read_ply,
     ".pcd": _read_pcd,
-    **{suffix: _read_text for suffix in _TEXT_COLUMNS},
+    **dict.fromkeys(_TEXT_COLUMNS, _read_text),
 }

@@ -22,7 +22,8 @@ pairs pin to better than `IcpPrior.degenerate_std` (rotations scaled to motion a
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import open3d as o3d

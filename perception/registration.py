@@ -29,17 +29,22 @@ settings, a simulated `cell calibrate` first): see the report of that script.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
 from perception.backproject import workspace_points
-from perception.calibration_check import CalibrationCheckOptions, check_calibration, shared_surface_part, significant_part
+from perception.calibration_check import (
+    CalibrationCheckOptions,
+    check_calibration,
+    shared_surface_part,
+    significant_part,
+)
 from perception.consistency import free_space_violations
 from perception.errors import IcpConvergenceError, NoObjectError, RegistrationError
 from perception.frame import Frame
-from perception.mixed_pixels import drop_mixed_pixels
 from perception.icp import (
     DEFAULT_SCALES,
     IcpPrior,
@@ -51,6 +56,7 @@ from perception.icp import (
     rotation_from_vector,
     rotation_to_vector,
 )
+from perception.mixed_pixels import drop_mixed_pixels
 from perception.object_cloud import ObjectCloud
 from perception.organized import PixelGrid, grid_inliers
 from perception.sampling import farthest_point_sample, oriented_normals

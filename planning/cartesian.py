@@ -191,7 +191,7 @@ class MinkCartesianSolver:
         ]
         self.limits = [
             mink.ConfigurationLimit(self.model),
-            mink.VelocityLimit(self.model, {n: np.pi for n in self.joint_names}),
+            mink.VelocityLimit(self.model, dict.fromkeys(self.joint_names, np.pi)),
         ]
 
     def solve(self, targets: np.ndarray, q_start: np.ndarray) -> CartesianPath:

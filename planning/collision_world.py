@@ -30,9 +30,10 @@ configuration costs ~35 us in a batch, ~0.3 ms alone (unloaded machine, 2 cores)
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from functools import lru_cache
-from typing import Iterable, NamedTuple
+from functools import cache
+from typing import NamedTuple
 
 import fcl
 import numpy as np
@@ -120,7 +121,7 @@ def voxelize(points: np.ndarray, voxel_size: float) -> np.ndarray:
     return centres / counts[:, None]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _always_touching_pairs(n_samples: int = 300, seed: int = 0) -> frozenset[tuple[str, str]]:
     """Self pairs (link names) in contact in >= 90 % of random configurations.
 
@@ -227,7 +228,7 @@ class _Layout:
         self.rsum = self.radius[self.ii] + self.radius[self.jj]
 
     @staticmethod
-    def build(shapes: dict[str, list[_Shape]], self_skip: frozenset, allow: AllowedCollisions) -> "_Layout":
+    def build(shapes: dict[str, list[_Shape]], self_skip: frozenset, allow: AllowedCollisions) -> _Layout:
         flat = [(a, s) for a, arm in enumerate(ARMS) for s in shapes[arm]]
         S = len(flat)
         seg0, seg1, radius, box, corners = np.zeros((S, 3)), np.zeros((S, 3)), np.zeros(S), np.zeros(S, bool), np.zeros((S, 8, 3))
@@ -371,7 +372,7 @@ class CollisionWorld:
         return out
 
     # -- checks --------------------------------------------------------------------------
-    def _layout(self, widths: np.ndarray, allow: AllowedCollisions, arms: tuple[str, ...] = ARMS) -> "_Layout":
+    def _layout(self, widths: np.ndarray, allow: AllowedCollisions, arms: tuple[str, ...] = ARMS) -> _Layout:
         key = (int(round(widths[0] * 1e4)), int(round(widths[1] * 1e4)), allow, arms)
         layout = self._layouts.get(key)
         if layout is None:
@@ -484,7 +485,7 @@ class CollisionWorld:
                 break
         return reports
 
-    def _narrow(self, L: "_Layout", T: np.ndarray, p0: np.ndarray, p1: np.ndarray, table_cand: np.ndarray,
+    def _narrow(self, L: _Layout, T: np.ndarray, p0: np.ndarray, p1: np.ndarray, table_cand: np.ndarray,
                 pair_cand: np.ndarray, obj_cand: np.ndarray, offset: np.ndarray | None,
                 first_only: bool) -> list[tuple[str, str]]:
         """FCL narrow phase of one configuration on the broad phase's candidates."""

@@ -19,7 +19,8 @@ too few cloud points between the pads (`CLOSES_ON_AIR`), the two grippers overla
 from __future__ import annotations
 
 import itertools
-from typing import Collection, NamedTuple
+from collections.abc import Collection
+from typing import NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree

@@ -13,9 +13,9 @@ against the members (`codes == RejectionCode.OUT_OF_REACH`).
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
-from typing import Iterable
 
 
 class PlanStage(StrEnum):

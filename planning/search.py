@@ -27,8 +27,9 @@ rejection of each pair and assignment.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
-from typing import Iterator, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -63,7 +64,7 @@ class _Fail(NamedTuple):
     detail: str
 
     @staticmethod
-    def collision(stage: PlanStage, report: CollisionReport, where: str) -> "_Fail":
+    def collision(stage: PlanStage, report: CollisionReport, where: str) -> _Fail:
         return _Fail(stage, collision_code(report.pairs), f"{where}: {report.reason()}")
 
 
@@ -179,7 +180,7 @@ class PickLiftSearch:
             return _Fail.collision(PlanStage.PREGRASP, at_pre[0], f"{name} arm at the pre-grasp")
         return free[: o.ik_branches_per_arm]
 
-    def approach_knots(self, option: "_ArmOption") -> np.ndarray:
+    def approach_knots(self, option: _ArmOption) -> np.ndarray:
         """Joint knots (K, 6) of one arm's straight approach, pre-grasp to grasp (cached)."""
         if option.knots is None:
             o = self.options
@@ -227,7 +228,7 @@ class PickLiftSearch:
             first_fail = first_fail or outcome
         return first_fail
 
-    def _candidate_reason(self, left: "_ArmOption", right: "_ArmOption", open_w: np.ndarray,
+    def _candidate_reason(self, left: _ArmOption, right: _ArmOption, open_w: np.ndarray,
                           grasp_w: np.ndarray) -> _Fail | tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stages 4-5 for one IK option per arm, cheapest first.
 

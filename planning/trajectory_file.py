@@ -73,7 +73,7 @@ def layout_hash(cell: CellModel | CellConfig) -> str:
             {"name": a.name, "T_world_base": np.asarray(a.T_world_base).tolist(), "home": np.asarray(a.home).tolist(),
              "gripper": a.gripper}
             for a in config.arms
-        ],  # fmt: skip
+        ],
     }
     return hashlib.sha256(json.dumps(layout, sort_keys=True).encode()).hexdigest()
 
@@ -222,7 +222,7 @@ def read_trajectory(path: str | Path) -> SavedPlan:
             qdd=_array(doc, "qdd", (T, n), path),
             segments=tuple(Segment(s["name"], float(s["t0"]), float(s["t1"])) for s in doc["segments"]),
             gripper_commands=tuple(GripperCommand(float(c["t"]), c["arm"], c["action"], float(c["width"]), float(c["force"]))
-                                   for c in doc["gripper_commands"]),  # fmt: skip
+                                   for c in doc["gripper_commands"]),
             pair=pair,
             pair_index=int(doc["pair_index"]),
             assignment={str(k): str(v) for k, v in doc["assignment"].items()},

@@ -157,7 +157,7 @@ class CellModel:
         shapes: list[PlacedShape] = []
         for arm, width in zip(ARM_NAMES, widths):
             shapes += self.arm_shapes(arm, q[self.arm_slice(arm)], width)
-        half, T = collision_shapes.table_box(self.config)
+        _half, T = collision_shapes.table_box(self.config)
         shapes.append(PlacedShape("table", "table", None, T, self.table_object))
         return shapes
 

@@ -87,7 +87,7 @@ class SimulatedRig:
     def close(self) -> None:
         self.scene.close()
 
-    def __enter__(self) -> "SimulatedRig":
+    def __enter__(self) -> SimulatedRig:
         return self
 
     def __exit__(self, *exc) -> None:

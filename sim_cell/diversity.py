@@ -18,7 +18,7 @@ from sim_cell.errors import DiversityError
 DEFAULT_POINTS = 2048
 
 
-def surface_points(mesh: "object", n: int = DEFAULT_POINTS, seed: int = 0) -> np.ndarray:
+def surface_points(mesh: object, n: int = DEFAULT_POINTS, seed: int = 0) -> np.ndarray:
     """`n` points sampled uniformly (by area) on a trimesh's surface, (n, 3) [m], seeded."""
     import trimesh
 

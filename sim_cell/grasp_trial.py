@@ -39,8 +39,9 @@ import hashlib
 import multiprocessing
 import os
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
-from typing import Callable, Iterable, Literal, NamedTuple, Protocol, Sequence
+from typing import Literal, NamedTuple, Protocol
 
 import numpy as np
 
@@ -205,7 +206,7 @@ def _check_pose(T_world_object: np.ndarray) -> np.ndarray:
     return T
 
 
-def _object_mesh_world(obj: TrialObject, T_world_object: np.ndarray) -> "object":
+def _object_mesh_world(obj: TrialObject, T_world_object: np.ndarray) -> object:
     mesh = getattr(obj, "mesh", None)
     if mesh is None:
         raise TrialError(f"object {getattr(obj, 'name', obj)!r} has no mesh to aim the disturbance cube at")
@@ -654,7 +655,7 @@ class TrialRunner:
         self._pool = None
         self._worker_cpu: dict[int, float] = {}
 
-    def __enter__(self) -> "TrialRunner":
+    def __enter__(self) -> TrialRunner:
         if self.workers > 1:
             # fork: no re-import of the caller's main module (scripts need no __main__
             # guard); start the pool before loading torch models in this process.

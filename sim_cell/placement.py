@@ -50,7 +50,7 @@ def random_table_pose(
     """
     if not 0.0 <= tip_probability <= 1.0:
         raise ObjectError(f"tip_probability must be within [0, 1], got {tip_probability!r}")
-    if not 0.0 <= xy_offset:
+    if not xy_offset >= 0.0:
         raise ObjectError(f"xy_offset must be >= 0 [m], got {xy_offset!r}")
     config = cell_config if cell_config is not None else load_cell_config()
     R_base = np.eye(3)

@@ -25,8 +25,8 @@ simulated time.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -78,8 +78,8 @@ class _ArmMotion:
 
 @dataclass
 class _Trigger:
-    predicate: Callable[["SimCell"], bool]
-    action: Callable[["SimCell"], None]
+    predicate: Callable[[SimCell], bool]
+    action: Callable[[SimCell], None]
     once: bool = True
 
 
@@ -169,15 +169,15 @@ class SimCell:
             for f, geoms in enumerate(self.arms[side].finger_geoms):
                 self._geom_role[geoms] = 2 * k + f
         self._geom_role[self._object_geoms] = _OBJECT_ROLE
-        self._gripper_ramp: dict[str, tuple[float, float]] = {s: (robotiq_2f140.MAX_OPENING, 0.1) for s in SIDES}
-        self._motions: dict[str, _ArmMotion | None] = {s: None for s in SIDES}
-        self._protective: dict[str, bool] = {s: False for s in SIDES}
-        self._scheduled_stops: dict[str, float | None] = {s: None for s in SIDES}
+        self._gripper_ramp: dict[str, tuple[float, float]] = dict.fromkeys(SIDES, (robotiq_2f140.MAX_OPENING, 0.1))
+        self._motions: dict[str, _ArmMotion | None] = dict.fromkeys(SIDES)
+        self._protective: dict[str, bool] = dict.fromkeys(SIDES, False)
+        self._scheduled_stops: dict[str, float | None] = dict.fromkeys(SIDES)
         self._triggers: list[_Trigger] = []
         self.blank_cameras = False
         self.events: list[tuple[float, str]] = []  # (time [s], what happened) for reports
         self.track: list[TrackSample] = []
-        self._last_grip: dict[str, float] = {s: -np.inf for s in SIDES}
+        self._last_grip: dict[str, float] = dict.fromkeys(SIDES, -np.inf)
         self._next_record = 0.0
         self.reset(q_start)
 
@@ -374,7 +374,7 @@ class SimCell:
         """Trip a protective stop of arm `side` at simulation time `at_time` [s]."""
         self._scheduled_stops[side] = float(at_time)
 
-    def call_when(self, predicate: Callable[["SimCell"], bool], action: Callable[["SimCell"], None], once: bool = True) -> None:
+    def call_when(self, predicate: Callable[[SimCell], bool], action: Callable[[SimCell], None], once: bool = True) -> None:
         """Run `action(self)` at the first step where `predicate(self)` holds."""
         self._triggers.append(_Trigger(predicate, action, once))
 
@@ -466,7 +466,7 @@ class SimCell:
         """Advance by `duration` [s] of simulated time."""
         self.step(max(int(round(duration / self.options.timestep)), 0))
 
-    def run_until(self, done: Callable[["SimCell"], bool], timeout: float) -> bool:
+    def run_until(self, done: Callable[[SimCell], bool], timeout: float) -> bool:
         """Step until `done(self)` or `timeout` [s] of simulated time; returns whether it was done."""
         deadline = self.time + timeout
         while self.time < deadline:

@@ -27,7 +27,6 @@ import threading
 import time
 from dataclasses import dataclass
 
-
 from cell.errors import DeviceConnectionError, GripperFaultError, HardwareConfigError
 from cell.hardware.gripper import Gripper, GripperDeviceConfig, GripResult
 from cell.hardware.safety import GripCommand
@@ -137,10 +136,10 @@ class RobotiqSocketGripper(Gripper):
             left = deadline - time.monotonic()
             try:
                 if left <= 0:
-                    raise socket.timeout
+                    raise TimeoutError
                 self._socket.settimeout(left)
                 chunk = self._socket.recv(1024)
-            except socket.timeout:
+            except TimeoutError:
                 raise DeviceConnectionError(
                     f"{where} did not send a whole reply within {self.config.socket_timeout} s"
                     + (f" (got {self._buffer[:40]!r} without a line end)" if self._buffer else "")

@@ -60,13 +60,13 @@ def rtde_handshake(host: str, timeout: float, port: int = RTDE_PORT) -> None:
                     raise DeviceConnectionError(f"{where} sent {len(buffer)} bytes without answering the handshake: not RTDE")
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise socket.timeout
+                    raise TimeoutError
                 connection.settimeout(left)
                 chunk = connection.recv(1024)
                 if not chunk:
                     raise DeviceConnectionError(f"{where} closed the connection during the RTDE handshake")
                 buffer += chunk
-        except socket.timeout:
+        except TimeoutError:
             raise DeviceConnectionError(
                 f"{where} accepted the connection but did not answer the RTDE handshake within {timeout} s; "
                 "is the controller booted and RTDE enabled?"

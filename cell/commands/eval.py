@@ -89,7 +89,13 @@ def run(args: argparse.Namespace) -> int:
 
     from cell.errors import EvaluationError
     from cell.evaluation import (
-        EvalSettings, RunCost, cube_hit_rate, evaluate, markdown_table, resolve_objects, summarize,
+        EvalSettings,
+        RunCost,
+        cube_hit_rate,
+        evaluate,
+        markdown_table,
+        resolve_objects,
+        summarize,
     )  # fmt: skip
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]

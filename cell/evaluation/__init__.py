@@ -45,8 +45,8 @@ from cell.evaluation.summary import PRIVILEGED_MARK, MethodSummary, cube_hit_rat
 __all__ = [
     "DEFAULT_MAX_TRIALS",
     "EVAL_PARAMS",
-    "METHODS",
     "MESH_SUFFIXES",
+    "METHODS",
     "MISSING_RANK",
     "NETWORK_METHODS",
     "PRIVILEGED_MARK",

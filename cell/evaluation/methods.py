@@ -22,9 +22,10 @@ from __future__ import annotations
 
 import hashlib
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import trimesh
@@ -189,7 +190,7 @@ def load_predictor(checkpoint: str | None) -> tuple[Any, str]:
         from grasping import load_model
 
         predictor = load_model(checkpoint)
-    except Exception as error:  # noqa: BLE001 - a missing/broken checkpoint just drops the method
+    except Exception as error:
         raise MethodUnavailable(f"bigraspformer: cannot load the checkpoint ({error})") from error
     return predictor, checkpoint_fingerprint(checkpoint)
 

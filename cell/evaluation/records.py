@@ -48,7 +48,7 @@ class EvalRecord:
         return json.dumps(asdict(self), sort_keys=True)
 
     @classmethod
-    def from_json(cls, line: str) -> "EvalRecord":
+    def from_json(cls, line: str) -> EvalRecord:
         return cls(**json.loads(line))
 
     @property

@@ -7,8 +7,9 @@ model's order), and device names get their `left_`/`right_` prefix here.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -88,7 +89,7 @@ class BimanualCell:
         self.cameras = list(cameras)
 
     @classmethod
-    def from_hardware_table(cls, hardware: dict[str, Any], cell_config: CellConfig, **extra: Any) -> "BimanualCell":
+    def from_hardware_table(cls, hardware: dict[str, Any], cell_config: CellConfig, **extra: Any) -> BimanualCell:
         """Build the devices from a cell file's `[hardware]` table.
 
         Layout: `[hardware.arms.left]`, `[hardware.arms.right]`, `[hardware.grippers.left]`,
@@ -169,7 +170,7 @@ class BimanualCell:
         if first_error is not None:
             raise first_error
 
-    def __enter__(self) -> "BimanualCell":
+    def __enter__(self) -> BimanualCell:
         self.connect()
         return self
 
@@ -268,10 +269,10 @@ class BimanualCell:
         return {side: self.grippers[side].wait() for side in SIDES}
 
     def close_grippers(self, force: float | None = None, speed: float | None = None) -> dict[str, GripResult]:
-        return self.grip({s: 0.0 for s in SIDES}, force, speed)
+        return self.grip(dict.fromkeys(SIDES, 0.0), force, speed)
 
     def open_grippers(self, width: float = 0.14, speed: float | None = None) -> dict[str, GripResult]:
-        return self.grip({s: width for s in SIDES}, None, speed)
+        return self.grip(dict.fromkeys(SIDES, width), None, speed)
 
     def holding(self) -> dict[str, bool]:
         """Whether each gripper reports an object between its fingers now."""

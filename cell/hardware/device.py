@@ -62,7 +62,7 @@ class Device(abc.ABC):
                 self._read_only = True
                 raise
 
-    def _enable_commands(self) -> None:
+    def _enable_commands(self) -> None:  # noqa: B027 (an optional hook: most backends need none)
         """Backends whose read-only connection cannot command override this."""
 
     def disconnect(self) -> None:
@@ -95,7 +95,7 @@ class Device(abc.ABC):
     @abc.abstractmethod
     def _disconnect(self) -> None: ...
 
-    def __enter__(self) -> "Device":
+    def __enter__(self) -> Device:
         self.connect()
         return self
 

@@ -59,7 +59,7 @@ class JointTrajectory:
             out = np.stack([np.interp(times, self.t, self.q[:, j]) for j in range(self.n_joints)], axis=-1)
         return out[0] if scalar else out
 
-    def resampled(self, rate: float) -> "JointTrajectory":
+    def resampled(self, rate: float) -> JointTrajectory:
         """The same motion sampled every 1/`rate` [s] from 0 to the end (end included)."""
         if not rate > 0:
             raise TrajectoryError(f"resampling rate must be positive [Hz], got {rate}")
@@ -69,11 +69,11 @@ class JointTrajectory:
             times = np.append(times, self.duration)
         return JointTrajectory(times, self.sample(times))
 
-    def shifted(self) -> "JointTrajectory":
+    def shifted(self) -> JointTrajectory:
         """The same motion with its time axis starting at 0."""
         return JointTrajectory(self.t - self.t[0], self.q)
 
-    def slice(self, t0: float, t1: float) -> "JointTrajectory":
+    def slice(self, t0: float, t1: float) -> JointTrajectory:
         """The part between t0 and t1 [s], end points interpolated, re-based to start at 0."""
         if not t1 >= t0:
             raise TrajectoryError(f"slice needs t1 >= t0, got [{t0}, {t1}]")
@@ -81,12 +81,12 @@ class JointTrajectory:
         times = np.concatenate([[t0], inside, [t1]]) if t1 > t0 else np.array([t0])
         return JointTrajectory(times - t0, self.sample(times))
 
-    def reversed(self) -> "JointTrajectory":
+    def reversed(self) -> JointTrajectory:
         """The same path run backwards with the same timing."""
         return JointTrajectory(self.t[-1] - self.t[::-1], self.q[::-1])
 
     @staticmethod
-    def hold(q: np.ndarray, duration: float = 0.0) -> "JointTrajectory":
+    def hold(q: np.ndarray, duration: float = 0.0) -> JointTrajectory:
         """Stay at `q` [rad] for `duration` [s]."""
         q = np.asarray(q, dtype=np.float64)
         if duration <= 0:

@@ -19,6 +19,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from grasping.model.anchored import AnchoredBiGraspFormer
+from grasping.model.encoder import ObjectEncoder
 from grasping.model.heads import (
     BimanualGraspHead,
     ContactPointer,
@@ -27,8 +29,6 @@ from grasping.model.heads import (
     origin_behind_pads,
     proposal_parameters,
 )
-from grasping.model.anchored import AnchoredBiGraspFormer
-from grasping.model.encoder import ObjectEncoder
 from grasping.model.presets import ModelConfig, get_preset
 from grasping.model.transformer import BimanualDecoderBlock, DecoderBlock, SGBAttention
 

@@ -84,7 +84,7 @@ class ModelConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "ModelConfig":
+    def from_dict(cls, data: dict) -> ModelConfig:
         known = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
         known.setdefault("pointers", False)  # checkpoints from before the pointers
         known.setdefault("head", "detr")  # checkpoints from before the anchored heads
@@ -93,7 +93,7 @@ class ModelConfig:
                 known[key] = tuple(known[key])
         return cls(**known)
 
-    def with_changes(self, **changes) -> "ModelConfig":
+    def with_changes(self, **changes) -> ModelConfig:
         return replace(self, **changes)
 
 

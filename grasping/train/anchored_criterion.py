@@ -59,11 +59,11 @@ def grasp_distances(outputs: dict[str, torch.Tensor], batch: dict) -> torch.Tens
     return distance.min(dim=-1).values
 
 
-def loss_score(ctx: "_Context") -> torch.Tensor:
+def loss_score(ctx: _Context) -> torch.Tensor:
     return F.binary_cross_entropy_with_logits(ctx.outputs["single_score"], ctx.batch["graspable"].float())
 
 
-def loss_grasp(ctx: "_Context") -> torch.Tensor:
+def loss_grasp(ctx: _Context) -> torch.Tensor:
     distance = grasp_distances(ctx.metric, ctx.batch)
     graspable = ctx.batch["graspable"]
     return _masked_mean(torch.where(graspable, distance, torch.zeros_like(distance)), graspable)
@@ -78,40 +78,40 @@ def _label_frames(batch: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor
     return F.normalize(across, dim=-1, eps=1e-9), F.normalize(along, dim=-1, eps=1e-9), across.norm(dim=-1)
 
 
-def loss_closing(ctx: "_Context") -> torch.Tensor:
+def loss_closing(ctx: _Context) -> torch.Tensor:
     x, _, _ = _label_frames(ctx.batch)
     cosine = (ctx.outputs["single_closing"] * x[:, :, 0]).sum(-1)  # every rotation shares x
     return _masked_mean(1.0 - cosine, ctx.batch["graspable"])
 
 
-def loss_approach(ctx: "_Context") -> torch.Tensor:
+def loss_approach(ctx: _Context) -> torch.Tensor:
     _, z, _ = _label_frames(ctx.batch)
     error = 1.0 - (ctx.outputs["single_approach"].unsqueeze(2) * z).sum(-1)  # (B, A, R)
     error = error.masked_fill(~ctx.batch["grasp_valid"], 3.0).min(dim=-1).values
     return _masked_mean(error, ctx.batch["graspable"])
 
 
-def loss_width(ctx: "_Context") -> torch.Tensor:
+def loss_width(ctx: _Context) -> torch.Tensor:
     _, _, width = _label_frames(ctx.batch)
     return _masked_mean((ctx.outputs["single_width"] - width[:, :, 0]).abs(), ctx.batch["graspable"])
 
 
-def loss_contact(ctx: "_Context") -> torch.Tensor:
+def loss_contact(ctx: _Context) -> torch.Tensor:
     error = (ctx.metric["single_contact"] - ctx.batch["contact"]).abs().sum(-1)
     return _masked_mean(error, ctx.batch["on_surface"])
 
 
-def loss_quality(ctx: "_Context") -> torch.Tensor:
+def loss_quality(ctx: _Context) -> torch.Tensor:
     return _masked_mean((torch.sigmoid(ctx.pair_logits) - ctx.batch["partner_quality"]).abs(), ctx.batch["partner_mask"])
 
 
-def loss_lift(ctx: "_Context") -> torch.Tensor:
+def loss_lift(ctx: _Context) -> torch.Tensor:
     target = ctx.batch["outcome_success"]
     error = F.binary_cross_entropy_with_logits(ctx.lift_logits, target, reduction="none")
     return _masked_mean(error, ctx.batch["outcome_mask"])
 
 
-def loss_partner(ctx: "_Context") -> torch.Tensor:
+def loss_partner(ctx: _Context) -> torch.Tensor:
     mask = ctx.batch["partner_mask"]
     ranked = mask.sum(-1) >= 2  # (B, A) anchors with a choice to make
     logits = ctx.pair_logits.masked_fill(~mask, -1e4)

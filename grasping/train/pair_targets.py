@@ -9,7 +9,8 @@ where fewer than `min_pairs` pairs are valid, the dataset's annotated pairs stan
 
 from __future__ import annotations
 
-from typing import Any, Callable, NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch

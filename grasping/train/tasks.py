@@ -14,7 +14,8 @@ training loop (`grasping.train.trainer`) is the same for both.
 from __future__ import annotations
 
 import math
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 import torch

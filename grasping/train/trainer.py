@@ -31,7 +31,13 @@ from grasping.model import ModelConfig, Network, build_model, get_preset
 from grasping.model.checkpoint import load_checkpoint, save_checkpoint, warm_start
 from grasping.train.augmentation import AugmentationConfig
 from grasping.train.camera_errors import CameraErrorConfig
-from grasping.train.distributed import DistributedContext, any_rank, cleanup_distributed, mean_over_ranks, setup_distributed
+from grasping.train.distributed import (
+    DistributedContext,
+    any_rank,
+    cleanup_distributed,
+    mean_over_ranks,
+    setup_distributed,
+)
 from grasping.train.pair_targets import MatcherFactory
 from grasping.train.tasks import AnchoredTask, DetrTask, TrainingTask
 from grasping.train.training_object import TrainingObject
@@ -172,7 +178,7 @@ def _format(values: dict[str, float]) -> str:
 
 class _Log:
     def __init__(self, path: Path | None, enabled: bool):
-        self.file = open(path, "a") if (path is not None and enabled) else None
+        self.file = open(path, "a") if (path is not None and enabled) else None  # noqa: SIM115 (open for the whole run, closed by close())
 
     def __call__(self, line: str) -> None:
         if self.file is not None:

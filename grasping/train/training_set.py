@@ -49,7 +49,7 @@ def spread_subset(positions: np.ndarray, n: int, rng: np.random.Generator) -> np
     Stands in for the paper's grid-based selection of K = 128 well-spread targets.
     """
     G = len(positions)
-    if G <= n:
+    if n >= G:
         return np.arange(G)
     chosen = np.empty(n, dtype=np.int64)
     chosen[0] = rng.integers(G)

@@ -8,7 +8,8 @@ the face's pixels is fitted as scale * true + offset (robust: iterated, 3-sigma 
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 

@@ -19,8 +19,9 @@ is not measured: it is solved for, so the board may be bolted on anyhow).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import cv2
 import numpy as np

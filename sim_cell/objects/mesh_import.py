@@ -55,7 +55,7 @@ def read_mesh(path: str | Path) -> trimesh.Trimesh:
         raise ObjectError(f"mesh file {str(path)!r} has suffix {path.suffix!r}. Allowed suffixes: {list(MESH_SUFFIXES)}")
     try:
         loaded = trimesh.load(path, force="mesh", process=False)
-    except Exception as error:  # noqa: BLE001 - trimesh raises many types for bad files
+    except Exception as error:
         raise ObjectError(f"mesh file {str(path)!r} cannot be read: {error}") from None
     return _checked_triangles(loaded, f"mesh file {str(path)!r}")
 
@@ -150,7 +150,7 @@ def _snap_inside(piece: trimesh.Trimesh, mesh: trimesh.Trimesh) -> trimesh.Trime
         vertices[outside], _, _ = trimesh.proximity.closest_point(mesh, vertices[outside])
     try:
         return trimesh.Trimesh(vertices).convex_hull
-    except Exception:  # noqa: BLE001 - qhull rejects a piece flattened to a sheet: drop it
+    except Exception:
         return None
 
 

@@ -76,43 +76,43 @@ class Primitive:
 
     # ----------------------------------------------------------------- constructors
     @staticmethod
-    def box(extents: tuple[float, float, float], centre: tuple[float, float, float], R: np.ndarray | None = None) -> "Primitive":
+    def box(extents: tuple[float, float, float], centre: tuple[float, float, float], R: np.ndarray | None = None) -> Primitive:
         """A box of full `extents` [m] centred at `centre`, rotated by `R` (object frame)."""
         return Primitive("box", np.asarray(extents, float), pose(R, centre))
 
     @staticmethod
-    def box_between(lo: tuple[float, float, float], hi: tuple[float, float, float]) -> "Primitive":
+    def box_between(lo: tuple[float, float, float], hi: tuple[float, float, float]) -> Primitive:
         """An axis-aligned box spanning the corners `lo` and `hi` [m] (object frame)."""
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
         return Primitive("box", np.abs(hi - lo), pose(translation=(lo + hi) / 2))
 
     @staticmethod
-    def cylinder(radius: float, length: float, centre: tuple[float, float, float], axis: tuple[float, float, float] = (0, 0, 1)) -> "Primitive":
+    def cylinder(radius: float, length: float, centre: tuple[float, float, float], axis: tuple[float, float, float] = (0, 0, 1)) -> Primitive:
         """A cylinder of `radius` and `length` [m] centred at `centre`, its axis along `axis`."""
         return Primitive("cylinder", np.array([radius, length]), pose(_axis_rotation(np.asarray(axis, float)), centre))
 
     @staticmethod
-    def cylinder_between(p0: np.ndarray, p1: np.ndarray, radius: float) -> "Primitive":
+    def cylinder_between(p0: np.ndarray, p1: np.ndarray, radius: float) -> Primitive:
         """A cylinder of `radius` [m] whose axis runs from point `p0` to `p1` (object frame)."""
         p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
         return Primitive.cylinder(radius, float(np.linalg.norm(p1 - p0)), (p0 + p1) / 2, p1 - p0)
 
     @staticmethod
-    def convex(mesh: trimesh.Trimesh) -> "Primitive":
+    def convex(mesh: trimesh.Trimesh) -> Primitive:
         """A convex piece from the hull of `mesh` (object frame); its part frame is at its centroid."""
         hull = mesh.convex_hull
         centre = hull.vertices.mean(axis=0)
         return Primitive("convex", np.zeros(0), pose(translation=centre), vertices=hull.vertices - centre)
 
     @staticmethod
-    def sdf(mesh: trimesh.Trimesh) -> "Primitive":
+    def sdf(mesh: trimesh.Trimesh) -> Primitive:
         """A closed non-convex piece from `mesh` (object frame, watertight, outward); part frame at its centroid."""
         vertices = np.asarray(mesh.vertices, dtype=np.float64)
         centre = vertices.mean(axis=0)
         return Primitive("sdf", np.zeros(0), pose(translation=centre), vertices=vertices - centre, faces=np.asarray(mesh.faces))
 
     # ------------------------------------------------------------------- geometry
-    def moved(self, T_new_object: np.ndarray) -> "Primitive":
+    def moved(self, T_new_object: np.ndarray) -> Primitive:
         """The same part expressed in another frame: T_new_part = T_new_object @ T_object_part."""
         return Primitive(self.kind, self.size, T_new_object @ self.T_object_part, self.vertices, self.faces)
 

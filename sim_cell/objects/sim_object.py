@@ -117,7 +117,7 @@ def union_mesh(meshes: list[trimesh.Trimesh], what: str) -> trimesh.Trimesh:
     """Boolean union of watertight part meshes (manifold3d); raise `ObjectError` if not watertight."""
     try:
         mesh = trimesh.boolean.union(meshes, engine="manifold") if len(meshes) > 1 else meshes[0].copy()
-    except Exception:  # noqa: BLE001 - manifold3d failures come as various types; fall back below
+    except Exception:
         mesh = trimesh.util.concatenate(meshes)
         mesh.merge_vertices()
     if not mesh.is_watertight or not mesh.is_volume:

@@ -99,7 +99,7 @@ class LoopbackRobotiq:
         while not self._stop.is_set() and time.monotonic() < deadline:
             try:
                 conn, _ = self._server.accept()
-            except socket.timeout:
+            except TimeoutError:
                 continue
             conn.settimeout(0.1)
             buffer = b""
@@ -107,7 +107,7 @@ class LoopbackRobotiq:
                 while not self._stop.is_set() and time.monotonic() < deadline:
                     try:
                         chunk = conn.recv(1024)
-                    except socket.timeout:
+                    except TimeoutError:
                         continue
                     if not chunk:
                         break
@@ -117,7 +117,7 @@ class LoopbackRobotiq:
                         conn.sendall((self._handle(raw.decode().strip()) + "\n").encode())
         self._server.close()
 
-    def __enter__(self) -> "LoopbackRobotiq":
+    def __enter__(self) -> LoopbackRobotiq:
         self._thread.start()
         return self
 

@@ -9,8 +9,8 @@ import pytest
 
 from cell.backends.azure_kinect_camera import AzureKinectCamera
 from cell.errors import CameraError
-from perception.errors import CameraError as PerceptionCameraError
 from cell.hardware.factory import camera_config_from_table, make_camera
+from perception.errors import CameraError as PerceptionCameraError
 from robots.cell_config import load_cell_config
 from tests.perception.test_azure_kinect import _fake_pyk4a
 

@@ -9,8 +9,8 @@ import threading
 import numpy as np
 import pytest
 
-from cell.backends.sim import SimArm, SimCamera, SimGripper
 from cell.backends.recorded_camera import RecordedCamera
+from cell.backends.sim import SimArm, SimCamera, SimGripper
 from cell.backends.ur_rtde_arm import URRTDEArmConfig
 from cell.errors import HardwareConfigError
 from cell.hardware import BimanualCell, Gripper, GripperDeviceConfig, GripResult, make_arm, prefixed, split_joints
@@ -131,9 +131,8 @@ def test_ctrl_c_stops_both_arms():
         control.on_hold = ctrl_c_once_both_are_moving
     hardware.connect()
     handler_before = signal.getsignal(signal.SIGINT)  # SIG_IGN where the tests run in the background
-    with pytest.raises(KeyboardInterrupt):
-        with stop_on_interrupt(hardware):
-            hardware.execute(*_trajectory(5.0))
+    with pytest.raises(KeyboardInterrupt), stop_on_interrupt(hardware):
+        hardware.execute(*_trajectory(5.0))
     for side in ("left", "right"):
         assert any(call.startswith("servoStop") for call in controls[side].calls), side
         assert not hardware.arms[side]._thread.is_alive()  # stopping joined the streaming thread

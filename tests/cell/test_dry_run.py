@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import json
 
-import pytest
-
 from cell.cli import main
 
 
@@ -42,7 +40,7 @@ def test_dry_run_with_the_analytic_source_uses_the_cloud_alone(capsys, monkeypat
     monkeypatch.setattr(grasp_sources.AnalyticGraspSource, "__call__", spy)
     monkeypatch.setattr(grasp_sources, "sample_antipodal", _refuse("the mesh sampler"))
     monkeypatch.setattr(grasp_sources, "OracleGraspSource", _refuse("the oracle source"))
-    code, report = _run_cli(capsys, "--object", "stool", "--seed", "0", "--grasp-source", "analytic")
+    _code, report = _run_cli(capsys, "--object", "stool", "--seed", "0", "--grasp-source", "analytic")
     assert report["grasp_source"] == "analytic"
     assert calls and calls[0][0] == calls[0][1] and calls[0][0][1] == 3  # the cloud and one normal per point
     predict = next(s for s in report["stages"] if s["name"] == "predict")

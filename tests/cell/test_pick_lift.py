@@ -59,7 +59,7 @@ def test_full_pick_lift_succeeds_by_physics(cell):
 
 
 def test_plan_only_moves_nothing(cell):
-    report, world, hardware = _run(cell, options=PickLiftOptions(execute=False))
+    report, _world, hardware = _run(cell, options=PickLiftOptions(execute=False))
     assert report.outcome == "planned" and not report.success
     assert report.artifacts.plan is not None and report.artifacts.cloud is not None
     np.testing.assert_allclose(hardware.joint_positions(), cell.q_home, atol=1e-3)
@@ -136,7 +136,7 @@ def test_the_network_as_grasp_source_runs_the_routine(cell, tmp_path):
 
 
 def test_a_second_attempt_follows_a_grasp_on_nothing(cell):
-    report, world, hardware = _run(cell, "gripper_empty", PickLiftOptions(attempts=2))
+    report, _world, _hardware = _run(cell, "gripper_empty", PickLiftOptions(attempts=2))
     assert report.attempts == 2
     assert any(e.startswith("attempt 1: grasp_check / gripper_empty") for e in report.events)
     assert [s.name for s in report.stages].count("capture") == 2
@@ -165,14 +165,14 @@ def _run_with_slip_in_set_down(cell, when_lift_below: float):
 
 
 def test_a_grip_lost_just_above_the_table_is_the_table_taking_the_object(cell):
-    report, world, hardware = _run_with_slip_in_set_down(cell, when_lift_below=0.005)
+    report, _world, hardware = _run_with_slip_in_set_down(cell, when_lift_below=0.005)
     assert report.success, report.summary()
     assert any("the table holds it" in e for e in report.events)
     np.testing.assert_allclose(hardware.joint_positions(), cell.q_home, atol=5e-3)
 
 
 def test_a_grip_lost_high_in_the_set_down_is_a_drop(cell):
-    report, world, hardware = _run_with_slip_in_set_down(cell, when_lift_below=0.09)
+    report, _world, _hardware = _run_with_slip_in_set_down(cell, when_lift_below=0.09)
     assert (report.failure_stage, report.fault) == ("set_down", "object_slipped")
     assert "grippers open" in report.safe_state
 

@@ -16,11 +16,11 @@ import cell.pick_lift as pick_lift
 from cell.backends.sim import sim_bimanual_cell
 from cell.cli import main
 from perception.capture import write_capture
+from planning.trajectory_file import write_trajectory
 from robots import load_cell
 from robots.cell_config import DEFAULT_CELL_FILE
 from sim_cell.sim_cell import SimCell
 from tests.cell.robotiq_loopback import LoopbackRobotiq
-from planning.trajectory_file import write_trajectory
 from tests.cell.scripted_plan import bar_candidates, bar_object, scripted_plan
 from tests.cell.test_ur_rtde_arm import FakeControl, FakeReceive
 
@@ -152,7 +152,7 @@ def _streams(controls) -> dict[str, list[list[float]]]:
 
 
 def test_a_saved_trajectory_replays_to_the_same_joint_samples(real_cell, tmp_path, capsys):
-    config, controls, servers = real_cell
+    config, controls, _servers = real_cell
     assert main(["run", "--config", str(config), "--execute", "--yes", "--allow-recorded-camera",
                  "--preview", str(tmp_path / "p.html"), "--json"]) == 0  # fmt: skip
     planned = _streams(controls)  # the scripted planner's plan, streamed
@@ -175,7 +175,7 @@ def test_a_saved_trajectory_replays_to_the_same_joint_samples(real_cell, tmp_pat
 
 
 def test_a_saved_trajectory_is_validated_sample_by_sample_before_anything_moves(real_cell, tmp_path, capsys):
-    config, controls, servers = real_cell
+    config, controls, _servers = real_cell
     cell = load_cell()
     plan = scripted_plan(cell, bar_candidates(), None, cell.q_home)
     q = plan.q.copy()
@@ -225,7 +225,7 @@ def test_run_plans_nothing_on_a_drifted_calibration_without_execute(real_cell, t
 
 
 def test_accept_drift_goes_on(real_cell, tmp_path, capsys):
-    config, controls, _ = real_cell
+    config, _controls, _ = real_cell
     _drifted_capture(tmp_path, config)
     code = main(["run", "--config", str(config), "--accept-drift", "--preview", str(tmp_path / "p.html"), "--json"])
     report = json.loads(capsys.readouterr().out)

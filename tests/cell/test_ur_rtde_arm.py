@@ -5,7 +5,7 @@ from __future__ import annotations
 import datetime
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -21,7 +21,7 @@ HOME = np.array([0.0, -2.0, 1.9, -1.47, -1.5708, 0.0])
 class FakeReceive:
     """Reports the last servoJ target as the actual position; can trip a protective stop."""
 
-    def __init__(self, control: "FakeControl") -> None:
+    def __init__(self, control: FakeControl) -> None:
         self.control = control
         self.protective_after: int | None = None  # protective stop once this many servoJ were sent
         self.safety_mode = 1

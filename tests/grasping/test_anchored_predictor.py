@@ -34,8 +34,8 @@ def test_every_pair_is_exactly_two_of_the_proposals(predictor, cloud):
     p = predictor.predict_arrays(cloud)
     assert len(p.pair_poses) > 0
     for pair, widths in zip(p.pair_poses, p.pair_widths):
-        for pose, width in zip(pair, widths):
-            match = np.abs(p.single_poses - pose).max(axis=(1, 2)) < 1e-9
+        for T_single, width in zip(pair, widths):
+            match = np.abs(p.single_poses - T_single).max(axis=(1, 2)) < 1e-9
             assert match.any() and np.isclose(p.single_widths[match][0], width)
 
 
@@ -44,7 +44,7 @@ def test_pairs_are_ranked_far_apart_and_capped_per_grasp(predictor, cloud):
     assert np.all(np.diff(candidates.quality) <= 0)
     centres = candidates.poses[:, :, :3, 3] + 0.04 * candidates.poses[:, :, :3, 2]
     assert np.all(np.linalg.norm(centres[:, 0] - centres[:, 1], axis=1) >= LOOSE.min_distance - 0.01)
-    grasps, counts = np.unique(np.round(candidates.poses[:, :, :3, 3].reshape(-1, 3), 9), axis=0, return_counts=True)
+    _grasps, counts = np.unique(np.round(candidates.poses[:, :, :3, 3].reshape(-1, 3), 9), axis=0, return_counts=True)
     assert counts.max() <= LOOSE.max_pairs_per_grasp
     assert len(predictor.predict_candidates(cloud, n_pairs=3)) == 3
 

@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 import torch
 
-from grasping.model import ModelConfig
+from grasping.model import ModelConfig, build_model, to_metric
 from grasping.model.checkpoint import load_checkpoint
 from grasping.train import TrainConfig, train
 from grasping.train.anchored_criterion import AnchoredCriterion, forward_batch, grasp_distances
 from grasping.train.anchored_set import partner_table
 from grasping.train.camera_errors import OFF_SURFACE, CameraErrorConfig, apply_camera_errors
 from grasping.train.trainer import best_checkpoint_path, make_task
-from grasping.model import build_model, to_metric
 from tests.grasping.synthetic_board import dense_board_object
 
 TINY = ModelConfig(
@@ -33,7 +32,7 @@ def _batch(objects, config=TrainConfig()):
 
 
 def test_anchor_targets_are_the_labels_of_the_anchor_points(boards):
-    task, batch = _batch(boards[:1])
+    task, _ = _batch(boards[:1])
     sample = task.train_set[0]
     points = sample.points.numpy().astype(np.float64) * float(sample.scale)
     anchors = points[sample.order.numpy()]
@@ -58,7 +57,7 @@ def test_partner_table_keeps_pairs_between_anchors_both_ways():
 
 
 def test_grasp_loss_is_zero_on_a_label_and_invariant_to_the_half_turn(boards):
-    task, batch = _batch(boards[:1])
+    _task, batch = _batch(boards[:1])
     model = build_model(TINY)
     with torch.no_grad():
         metric = to_metric(forward_batch(model, batch), batch["scale"])
@@ -83,7 +82,7 @@ def test_grasp_loss_is_zero_on_a_label_and_invariant_to_the_half_turn(boards):
 
 
 def test_partner_loss_prefers_the_matcher_s_ranking(boards):
-    task, batch = _batch(boards[:1])
+    _task, batch = _batch(boards[:1])
     model = build_model(TINY)
     outputs = forward_batch(model, batch)
     criterion = AnchoredCriterion({"partner": 1.0})
@@ -156,7 +155,7 @@ def test_simulated_outcomes_reach_the_samples_and_train_the_lift_logit(boards):
     model = build_model(TINY)
     outputs = forward_batch(model, batch)
     criterion = AnchoredCriterion({"lift": 1.0})
-    B, A, K = batch["partner"].shape
+    _B, A, K = batch["partner"].shape
     right = outputs["pair_logits"].detach().clone()
     right[:, A * K :, 1] = (batch["outcome_success"] * 2 - 1) * 10
     wrong = right.clone()

@@ -60,7 +60,7 @@ def test_cloud_grasps_pinch_the_slab_across_its_thickness_free_of_cloud_and_tabl
 
 def test_the_table_takes_away_grasps_that_reach_below_its_top() -> None:
     points, normals = slab_cloud()
-    points, normals = points - [0.0, 0.0, 0.15], normals  # the slab sunk 15 cm: only its top stands out
+    points = points - [0.0, 0.0, 0.15]  # the slab sunk 15 cm: only its top stands out
     kept = sample_cloud_antipodal(points, 64, np.random.default_rng(0), normals=normals, table_z=0.0)
     free = sample_cloud_antipodal(points, 64, np.random.default_rng(0), normals=normals, table_z=None)
     assert np.all(lowest_box_z(kept.grasps.poses, kept.grasps.widths) >= 0.005)

@@ -105,7 +105,7 @@ def test_missing_keys_and_missing_files_raise(tmp_path):
 def test_splits_are_by_object_seeded_and_complete(tmp_path):
     names = [f"object_{i:05d}.h5" for i in range(20)]
     splits = split_objects(names, seed=3)
-    assert sorted(sum(splits.values(), [])) == names
+    assert sorted(name for split in splits.values() for name in split) == names
     assert len(splits["train"]) == 16 and len(splits["val"]) == 2 and len(splits["test"]) == 2
     assert split_objects(names, seed=3) == splits and split_objects(names, seed=4) != splits
     record = _record(np.random.default_rng(1))

@@ -5,13 +5,11 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
-import pytest
 import torch
 
 from grasping.grasp import poses_to_control_points
 from grasping.hungarian_matcher import HungarianMatcher, optimal_assignment, pair_cost_and_order, single_cost
 from robots import robotiq_2f140 as gripper
-
 
 
 def _random_cp(n: int, rng: np.random.Generator) -> torch.Tensor:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from grasping.grasp import poses_to_control_points
+from grasping.grasp import control_point_distance, poses_to_control_points
 from grasping.model import PRESETS, ModelConfig, build_model, count_parameters, to_metric
 from grasping.model.grasp_geometry import (
     control_points,
@@ -16,9 +16,7 @@ from grasping.model.grasp_geometry import (
 )
 from grasping.model.heads import GRASP_PARAMETERS
 from grasping.model.pointnet2 import ball_query, farthest_point_sample
-from grasping.grasp import control_point_distance
 from robots import robotiq_2f140 as gripper
-
 
 TINY = ModelConfig(
     n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32, heads=2,

@@ -6,17 +6,16 @@ import numpy as np
 import pytest
 import torch
 
+from grasping.errors import CheckpointError
+from grasping.grasp import poses_to_control_points
 from grasping.grasp_set import GraspSet
 from grasping.model import ModelConfig, build_model
 from grasping.model.checkpoint import load_checkpoint, save_checkpoint
-from grasping.errors import CheckpointError
 from grasping.train import TrainConfig, train
 from grasping.train.augmentation import NO_AUGMENTATION, AugmentationConfig
 from grasping.train.pair_targets import PairTargetSource
 from grasping.train.training_set import GraspTrainingSet, collate
-from grasping.grasp import poses_to_control_points
 from tests.grasping.synthetic_board import board_object
-
 
 TINY = ModelConfig(
     n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32, heads=2,

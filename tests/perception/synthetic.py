@@ -6,8 +6,8 @@ camera frame returns its hit distance as depth along the optical axis, as a Kine
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
-from typing import Sequence
 
 import numpy as np
 import open3d as o3d

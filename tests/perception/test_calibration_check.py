@@ -62,7 +62,7 @@ def test_a_good_calibration_is_left_alone(errors, family, seed) -> None:
 @pytest.mark.parametrize("errors,seed", [("kinect", 5), ("kinect_b", 6)])
 @pytest.mark.parametrize("camera", [0, 1])
 def test_a_drifted_camera_is_flagged(errors, seed, camera) -> None:
-    frames, pivot = _scene(errors, "toy_box", seed)
+    frames, _pivot = _scene(errors, "toy_box", seed)
     T_error = perturbation(0.02, np.deg2rad(2.0), np.random.default_rng(seed))
     frames[camera] = with_pose_error(frames[camera], T_error)
     cloud = _register(frames)

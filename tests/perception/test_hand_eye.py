@@ -72,7 +72,7 @@ def _error(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
 
 def test_hand_eye_recovers_a_known_cell_from_synthetic_detections() -> None:
     views, T_left_right, cameras, mounts = _views(np.random.default_rng(0), noise_px=0.2)
-    solution = solve_hand_eye(views, {name: INTRINSICS for name in views}, SPEC)
+    solution = solve_hand_eye(views, dict.fromkeys(views, INTRINSICS), SPEC)
     for name, T in cameras.items():
         mm, deg = _error(T, solution.T_ref_camera[name])
         assert mm < 1e-3 and deg < 0.05, (name, mm, deg)
@@ -86,8 +86,8 @@ def test_hand_eye_recovers_a_known_cell_from_synthetic_detections() -> None:
 
 
 def test_exact_detections_give_an_exact_solution() -> None:
-    views, T_left_right, cameras, _ = _views(np.random.default_rng(1), noise_px=0.0)
-    solution = solve_hand_eye(views, {name: INTRINSICS for name in views}, SPEC)
+    views, T_left_right, _cameras, _ = _views(np.random.default_rng(1), noise_px=0.0)
+    solution = solve_hand_eye(views, dict.fromkeys(views, INTRINSICS), SPEC)
     mm, deg = _error(T_left_right, solution.T_ref_base["right"])
     assert mm < 1e-6 and deg < 1e-5
     assert max(r.rms_px for r in solution.camera_residuals.values()) < 1e-4
@@ -97,4 +97,4 @@ def test_too_few_views_are_refused() -> None:
     views, *_ = _views(np.random.default_rng(2), noise_px=0.2)
     few = {name: [v for v in vs if v.arm == "right"] + [v for v in vs if v.arm == "left"][:2] for name, vs in views.items()}
     with pytest.raises(CalibrationError, match="needs 4"):
-        solve_hand_eye(few, {name: INTRINSICS for name in views}, SPEC)
+        solve_hand_eye(few, dict.fromkeys(views, INTRINSICS), SPEC)

@@ -16,7 +16,7 @@ from perception.errors import (
 from perception.icp import rotation_to_vector
 from perception.registration import RegistrationOptions, register_object
 from tests.perception.conftest import BOX_POSE, BOX_SIZE
-from tests.perception.synthetic import perturbation, render_scene, residual_error, with_pose_error, yaw_pose
+from tests.perception.synthetic import perturbation, render_scene, with_pose_error, yaw_pose
 
 
 def _register(frames, cell, **kwargs):

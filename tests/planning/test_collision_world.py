@@ -5,10 +5,9 @@ import pytest
 
 from planning import PlanningError
 from planning.collision_world import FINGERS_ON_OBJECT, NOTHING_ALLOWED, CollisionWorld, voxelize
+from planning.example_scenes import grasp_pose
 from planning.ik import solve_grasp
 from robots import robotiq_2f140 as gripper
-
-from planning.example_scenes import grasp_pose
 
 OPEN = np.array([gripper.MAX_OPENING, gripper.MAX_OPENING])
 

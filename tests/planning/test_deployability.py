@@ -55,7 +55,7 @@ HAND_MADE = {
     RejectionCode.GRIPPERS_OVERLAP: (  # both top-down, 4 cm apart
         GraspCandidates.from_pairs([BimanualGrasp(Grasp(grasp_pose(TOP + [0, 0.02, 0], [0, 0, -1], [1, 0, 0]), 0.13),
                                                   Grasp(grasp_pose(TOP - [0, 0.02, 0], [0, 0, -1], [1, 0, 0]), 0.13),
-                                                  0.9)]),  # fmt: skip
+                                                  0.9)]),
         None,
     ),
 }

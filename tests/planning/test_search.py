@@ -6,10 +6,9 @@ import pytest
 from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp, Grasp
 from planning import NoFeasiblePairError, PlannerOptions, PlanStage, RejectionCode, plan_pick_lift, validate_plan
+from planning.example_scenes import BOX_CENTER, BOX_HALF, grasp_pose, side_pair
 from planning.pick_lift_plan import SEGMENT_NAMES
 from robots import ur5e
-
-from planning.example_scenes import BOX_CENTER, BOX_HALF, grasp_pose, side_pair
 
 
 def test_box_plan_is_complete_validated_and_within_limits(cell, box_plan, box_points, q_home):

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from planning import PlanValidationError, validate_plan
-from planning.motion_planner import JointSpacePlanner
 from planning.collision_world import CollisionWorld
 from planning.example_scenes import grasp_pose
 from planning.ik import solve_grasp
+from planning.motion_planner import JointSpacePlanner
 from robots import robotiq_2f140 as gripper
 
 

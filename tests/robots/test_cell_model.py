@@ -24,7 +24,7 @@ def test_tool_poses_agree_with_pinocchio(cell):
     left, right = cell.tool_poses(q)
     np.testing.assert_allclose(left, cell.frame_pose("left_tool0", q), atol=1e-9)
     np.testing.assert_allclose(right, cell.frame_pose("right_tool0", q), atol=1e-9)
-    gl, gr = cell.grasp_poses(q)
+    _gl, gr = cell.grasp_poses(q)
     np.testing.assert_allclose(gr, cell.frame_pose("right_grasp", q), atol=1e-9)
 
 

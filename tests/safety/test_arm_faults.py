@@ -60,7 +60,9 @@ class _Gripper(Gripper):
 
     def _connect(self): pass
     def _disconnect(self): pass
-    def _command(self, command): self.commands.append(command.width); self.last = command
+    def _command(self, command):
+        self.commands.append(command.width)
+        self.last = command
     def _wait(self, timeout): return GripResult(True, 0.06, self.last)
     def _read_width(self): return 0.14
     def _read_object_detected(self): return True

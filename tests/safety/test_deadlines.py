@@ -51,7 +51,7 @@ class SilentServer:
         while not self._stop.is_set():
             try:
                 connection, _ = self._server.accept()
-            except socket.timeout:
+            except TimeoutError:
                 continue
             except OSError:
                 return
@@ -64,7 +64,7 @@ class SilentServer:
         while not self._stop.is_set():
             try:
                 chunk = connection.recv(1024)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             except OSError:
                 return
@@ -75,7 +75,7 @@ class SilentServer:
             except OSError:
                 return
 
-    def __enter__(self) -> "SilentServer":
+    def __enter__(self) -> SilentServer:
         self._thread.start()
         return self
 
@@ -113,7 +113,7 @@ def test_an_rtde_controller_that_accepts_and_says_nothing_is_a_clear_error_not_a
     host = _loopback_address()
     with SilentServer(host, RTDE_PORT):
         try:
-            done = subprocess.run([sys.executable, "-c", CHILD_CONNECT, host, mode], cwd=REPO, capture_output=True,
+            done = subprocess.run([sys.executable, "-c", CHILD_CONNECT, host, mode], cwd=REPO, capture_output=True, check=False,
                                   text=True, timeout=HANG_GUARD, env={"PYTHONPATH": str(REPO), "PATH": ""})  # fmt: skip
         except subprocess.TimeoutExpired:
             pytest.fail(f"connecting to a silent RTDE controller hung for {HANG_GUARD} s")
@@ -150,7 +150,7 @@ def _connect_in_thread(device) -> tuple[threading.Thread, dict]:
         try:
             device.connect()
             outcome["connected"] = True
-        except Exception as error:  # noqa: BLE001 - the test inspects it
+        except Exception as error:
             outcome["error"] = error
 
     thread = threading.Thread(target=connect, daemon=True)

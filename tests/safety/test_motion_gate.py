@@ -114,7 +114,7 @@ def test_the_homing_move_is_planned_around_what_the_straight_line_would_hit(cell
     q_start[:6] = Q_AWAY_LEFT
     line = [(1 - a) * q_start + a * cell.q_home for a in np.linspace(0.0, 1.0, 25)]
     assert any(cell.collisions(q) for q in line) and not cell.collisions(q_start)  # the situation of the test
-    world, hardware = _sim(cell, q_start)
+    _world, hardware = _sim(cell, q_start)
     checked, at_capture = [], {}
 
     def validate(cell_model, plan, points):

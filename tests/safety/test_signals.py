@@ -18,7 +18,6 @@ from pathlib import Path
 
 import pytest
 
-
 REPO = Path(__file__).resolve().parents[2]
 HANG_GUARD = 240.0  # [s] the child normally streams within ~20 s; past this it is stuck
 
@@ -74,11 +73,10 @@ def test_stop_on_signals_stops_first_then_raises_once(signum):
     assert {s: signal.getsignal(s) for s in before} == before  # the handlers found on entry are back
 
     calls.clear()
-    with pytest.raises(StopSignal):
-        with stop_on_signals(lambda: calls.append("stop")):
-            try:
-                signal.raise_signal(signum)
-            finally:  # a second signal during the clean-up stops again but does not cut it short
-                signal.raise_signal(signal.SIGTERM)
-                calls.append("clean-up finished")
+    with pytest.raises(StopSignal), stop_on_signals(lambda: calls.append("stop")):
+        try:
+            signal.raise_signal(signum)
+        finally:  # a second signal during the clean-up stops again but does not cut it short
+            signal.raise_signal(signal.SIGTERM)
+            calls.append("clean-up finished")
     assert calls == ["stop", "stop", "clean-up finished"]

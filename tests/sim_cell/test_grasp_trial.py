@@ -55,7 +55,7 @@ def grasp_at(centre: tuple[float, float, float], approach, closing, width: float
     return Grasp(T, width)
 
 
-def top_grasp(x: float, box: "BoxObject", depth: float = 0.03, y: float = 0.0) -> Grasp:
+def top_grasp(x: float, box: BoxObject, depth: float = 0.03, y: float = 0.0) -> Grasp:
     """From above at `x` along the box, closing across its width, pads `depth` [m] below its top."""
     return grasp_at((x, y, box.size[2] - depth), (0, 0, -1), (0, 1, 0), box.size[1] + 0.02)
 

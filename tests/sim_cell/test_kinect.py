@@ -12,7 +12,14 @@ import trimesh
 from perception.frame import Frame
 from robots.cell_config import load_cell_config
 from sim_cell.errors import SceneError
-from sim_cell.kinect import SimulatedKinect, build_scene, camera_intrinsics, frame_points, render_object_views, table_mesh
+from sim_cell.kinect import (
+    SimulatedKinect,
+    build_scene,
+    camera_intrinsics,
+    frame_points,
+    render_object_views,
+    table_mesh,
+)
 from sim_cell.kinect_noise import KINECT_ERRORS, KinectNoiseModel
 from sim_cell.objects import make_object
 from sim_cell.placement import random_table_pose
@@ -40,7 +47,7 @@ def scene_views() -> tuple:
 
 
 def test_frames_carry_the_camera_model(scene_views: tuple) -> None:
-    _, _, ideal, noisy = scene_views
+    _, _, _ideal, noisy = scene_views
     assert [f.camera_name for f in noisy] == [c.name for c in CONFIG.cameras]
     for frame, camera in zip(noisy, CONFIG.cameras):
         assert isinstance(frame, Frame) and frame.depth.shape == (camera.height, camera.width)

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import trimesh
 
+from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp, Grasp
 from grasping.sampler import sample_antipodal
-from grasping.candidates import GraspCandidates
 from sim_cell.grasp_trial import PENETRATION_OBJECT, TrialParams, TrialSimulator, trial_model_xml
 from sim_cell.objects.mesh_import import mesh_object
 from sim_cell.objects.user_meshes import bowl, pail_with_handle

@@ -9,7 +9,7 @@ import pytest
 import trimesh
 
 from sim_cell.objects import load_mesh_object, readable_mesh_files
-from sim_cell.objects.user_meshes import USER_MESHES, UNIT_PER_METRE, write_user_meshes
+from sim_cell.objects.user_meshes import UNIT_PER_METRE, USER_MESHES, write_user_meshes
 
 
 def test_the_set_covers_every_format_and_unit_and_the_broken_files_are_skipped(tmp_path: Path) -> None:
