@@ -60,7 +60,7 @@ def positive_float(text: str) -> float:
     return value
 
 
-def float_in(low: float, high: float, unit: str = "") -> ArgumentType:
+def float_in(low: float, high: float, unit: str = "") -> Callable[[str], float]:
     """A finite number in [low, high]."""
 
     def parse(text: str) -> float:

@@ -35,7 +35,7 @@ import functools
 import time
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Protocol, TypeVar
+from typing import Protocol, TypeVar, cast
 
 import numpy as np
 
@@ -95,6 +95,14 @@ class GraspSource(Protocol):
     outward normals (N, 3) as `normals=`."""
 
     def __call__(self, points: np.ndarray) -> GraspCandidates: ...
+
+
+class NormalsGraspSource(Protocol):
+    """A `GraspSource` whose `uses_normals` is True: it takes the cloud's normals (N, 3) too."""
+
+    uses_normals: bool
+
+    def __call__(self, points: np.ndarray, normals: np.ndarray | None = None) -> GraspCandidates: ...
 
 
 class Planner(Protocol):
@@ -325,7 +333,7 @@ class PickLiftRoutine:
         a source that `uses_normals` is handed the registered cloud's outward normals."""
         try:
             if normals is not None and getattr(self.grasp_source, "uses_normals", False):
-                candidates = self.grasp_source(points, normals=normals)
+                candidates = cast(NormalsGraspSource, self.grasp_source)(points, normals=normals)
             else:
                 candidates = self.grasp_source(points)
         except GraspingError as error:

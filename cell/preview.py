@@ -211,7 +211,7 @@ def build_scene(vis: Any, content: PreviewContent) -> dict[str, int]:
     vis["cell"]["table"].set_transform(T_table)
     plan = content.plan
     if content.track is not None:
-        q0, w0 = content.track.q[0], tuple(float(w) for w in content.track.widths[0])
+        q0, w0 = content.track.q[0], (float(content.track.widths[0, 0]), float(content.track.widths[0, 1]))
     elif plan is not None:
         q0, w0 = plan.q[0], (float(plan.widths[0, 0]), float(plan.widths[0, 1]))
     else:

@@ -56,16 +56,19 @@ def start_server(host: str = LOOPBACK, timeout: float = START_TIMEOUT) -> Previe
 
 def _read_addresses(process: subprocess.Popen, timeout: float) -> dict[str, str]:
     deadline = time.monotonic() + timeout
+    stdout = process.stdout
+    if stdout is None:
+        raise CellError("the meshcat preview server was started without a pipe on its stdout")
     found: dict[str, str] = {}
     buffer = b""
     while len(found) < 2:
         left = deadline - time.monotonic()
         if left <= 0:
             raise CellError(f"the meshcat preview server did not start within {timeout} s")
-        ready, _, _ = select.select([process.stdout], [], [], left)
+        ready, _, _ = select.select([stdout], [], [], left)
         if not ready:
             continue
-        chunk = os.read(process.stdout.fileno(), 4096)
+        chunk = os.read(stdout.fileno(), 4096)
         if not chunk:
             raise CellError(f"the meshcat preview server exited at start (exit code {process.wait()})")
         buffer += chunk

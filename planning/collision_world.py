@@ -31,7 +31,7 @@ configuration costs ~35 us in a batch, ~0.3 ms alone (unloaded machine, 2 cores)
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from typing import NamedTuple
 
@@ -220,8 +220,8 @@ class _Layout:
     jj: np.ndarray
     table_check: np.ndarray  # (S,) bool
     object_check: np.ndarray  # (S,) bool
-    bound2: np.ndarray = None  # (P,) squared sum of the pair's bounding-sphere radii
-    rsum: np.ndarray = None  # (P,) sum of the pair's capsule radii
+    bound2: np.ndarray = field(init=False)  # (P,) squared sum of the pair's bounding-sphere radii
+    rsum: np.ndarray = field(init=False)  # (P,) sum of the pair's capsule radii
 
     def __post_init__(self) -> None:
         self.bound2 = (self.bound[self.ii] + self.bound[self.jj]) ** 2

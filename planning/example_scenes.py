@@ -9,6 +9,7 @@ planner on a scene a person can picture.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from grasping.grasp import BimanualGrasp, Grasp
 from planning.collision_world import CollisionWorld
@@ -29,7 +30,7 @@ def box_cloud(center: np.ndarray, half: np.ndarray, n: int, rng: np.random.Gener
     return pts[pts[:, 2] > 0.003]
 
 
-def grasp_pose(position: np.ndarray, approach: np.ndarray, closing: np.ndarray) -> np.ndarray:
+def grasp_pose(position: ArrayLike, approach: ArrayLike, closing: ArrayLike) -> np.ndarray:
     """T_world_grasp (4, 4) with z = approach and x = closing, at `position` [m]."""
     z = np.asarray(approach, float) / np.linalg.norm(approach)
     x = np.asarray(closing, float) / np.linalg.norm(closing)

@@ -29,7 +29,7 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -121,7 +121,7 @@ class PickLiftSearch:
         self.T_world_base = np.stack([self.config.arm(a).T_world_base for a in ARMS])
         self.T_base_world = np.linalg.inv(self.T_world_base)
         self.cartesian = AnalyticCartesianSolver(self.T_world_base)
-        self.lift_solver = self.cartesian
+        self.lift_solver: AnalyticCartesianSolver | MinkCartesianSolver = self.cartesian
         if options.cartesian_solver == "mink":
             if not isinstance(cell, CellModel):
                 raise PlanningError("cartesian_solver='mink' needs the CellModel (its MJCF), not only a CellConfig")
@@ -226,7 +226,7 @@ class PickLiftSearch:
                 q_pre, approach, lift = outcome
                 return _Candidate(index, pair, assignment, grasps, q_pre, approach, lift, open_w, grasp_w)
             first_fail = first_fail or outcome
-        return first_fail
+        return cast(_Fail, first_fail)  # arm_options returned at least one option per arm
 
     def _candidate_reason(self, left: _ArmOption, right: _ArmOption, open_w: np.ndarray,
                           grasp_w: np.ndarray) -> _Fail | tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -456,7 +456,7 @@ def plan_pick_lift(
             validate_plan(cell, plan, object_points, options, world=search.world)
             timings["validation"] = time.perf_counter() - t0
             timings["total"] = time.perf_counter() - t_begin
-            return replace(plan, rejected=tuple(rejections), timings=timings, origin=int(candidates.origin[index]))
+            return replace(plan, rejected=tuple(rejections), timings=timings, origin=int(cast(np.ndarray, candidates.origin)[index]))  # set by __post_init__
         timings["screen"] = timings.get("screen", 0.0) + time.perf_counter() - t_pair
     raise NoFeasiblePairError(
         f"none of the {len(candidates)} bimanual pairs can be executed; first reasons: "

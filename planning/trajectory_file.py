@@ -213,8 +213,8 @@ def read_trajectory(path: str | Path) -> SavedPlan:
     t = _array(doc, "t", (len(doc.get("t", [])),), path)
     T, n = len(t), len(JOINT_NAMES_12)
     try:
-        pair = BimanualGrasp(*(Grasp(np.asarray(doc["pair"][k]["pose"]), doc["pair"][k]["width"]) for k in ("first", "second")),
-                             float(doc["pair"]["quality"]))  # fmt: skip
+        first, second = (Grasp(np.asarray(doc["pair"][k]["pose"]), doc["pair"][k]["width"]) for k in ("first", "second"))
+        pair = BimanualGrasp(first, second, float(doc["pair"]["quality"]))
         plan = PickLiftPlan(
             t=t,
             q=_array(doc, "q", (T, n), path),

@@ -89,8 +89,12 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
     else:
         s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
         q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
-    q = np.array(q)
-    return q / np.linalg.norm(q)
+    return np.array(q) / np.linalg.norm(q)
+
+
+def _element(parent: ET.Element, tag: str, **attrs: str) -> ET.Element:
+    """`ET.SubElement` with the attributes in the order given (`class` is a keyword: pass `**{"class": ...}`)."""
+    return ET.SubElement(parent, tag, attrs)
 
 
 def _pose_attrs(T: np.ndarray) -> dict[str, str]:
@@ -99,7 +103,7 @@ def _pose_attrs(T: np.ndarray) -> dict[str, str]:
 
 def _inertial(body: ET.Element, mass: float, com: np.ndarray, inertia: np.ndarray) -> None:
     I = inertia
-    ET.SubElement(
+    _element(
         body,
         "inertial",
         pos=_fmt(com),
@@ -118,7 +122,7 @@ def _capsule_geoms(body: ET.Element, prefix: str, link_name: str) -> None:
         if np.linalg.norm(p1 - p0) < 1e-9:
             raise RobotsError(f"capsule {spec.name!r} has zero length; MuJoCo needs a segment")
         short = np.linalg.norm(p1 - p0) < 0.2
-        ET.SubElement(
+        _element(
             body,
             "geom",
             name=f"{prefix}{spec.name}",
@@ -131,23 +135,23 @@ def _capsule_geoms(body: ET.Element, prefix: str, link_name: str) -> None:
 
 
 def _box_geom(body: ET.Element, name: str, T: np.ndarray, half: np.ndarray, rgba: str, cls: str) -> None:
-    ET.SubElement(body, "geom", name=name, type="box", size=_fmt(half), rgba=rgba, **_pose_attrs(T), **{"class": cls})
+    _element(body, "geom", name=name, type="box", size=_fmt(half), rgba=rgba, **_pose_attrs(T), **{"class": cls})
 
 
 def _finger(parent: ET.Element, p: str, side: str) -> None:
     """One finger in the grasp frame; its slide moves it away from the grasp axis."""
     sign = -1.0 if side == "l" else 1.0
-    finger = ET.SubElement(parent, "body", name=f"{p}finger_{side}", gravcomp="1")
+    finger = _element(parent, "body", name=f"{p}finger_{side}", gravcomp="1")
     half_back = (gripper.FINGER_THICKNESS - PAD_THICKNESS) / 2
     back_x = sign * (PAD_THICKNESS + half_back)
-    ET.SubElement(
+    _element(
         finger,
         "inertial",
         pos=_fmt([back_x, 0.0, gripper.FINGER_LENGTH / 2]),
         mass=repr(FINGER_MASS),
         diaginertia=_fmt([4e-5, 4e-5, 1e-5]),
     )
-    ET.SubElement(
+    _element(
         finger,
         "joint",
         name=f"{p}finger_{side}",
@@ -167,7 +171,7 @@ def _finger(parent: ET.Element, p: str, side: str) -> None:
 
 
 def _gripper(parent: ET.Element, p: str) -> None:
-    hand = ET.SubElement(parent, "body", name=f"{p}{GRIPPER_LINK}", gravcomp="1")
+    hand = _element(parent, "body", name=f"{p}{GRIPPER_LINK}", gravcomp="1")
     mass, com, inertia = gripper_inertia()
     _inertial(hand, mass - 2 * FINGER_MASS, com, inertia * (mass - 2 * FINGER_MASS) / mass)
     # The linkages (knuckles) are fixed to the palm at full opening: their motion is not
@@ -177,23 +181,23 @@ def _gripper(parent: ET.Element, p: str) -> None:
         T = gripper.T_FLANGE_GRASP @ box.T_grasp_box
         _box_geom(hand, f"{p}{box.name}", T, box.half_extents, GRIPPER_RGBA, "arm")
     for frame, T in (("grasp", gripper.T_FLANGE_GRASP), ("tcp", gripper.T_FLANGE_TCP)):
-        ET.SubElement(hand, "site", name=f"{p}{frame}", size="0.01", rgba="1 0.2 0.2 0.6", **_pose_attrs(T))
-    base = ET.SubElement(hand, "body", name=f"{p}gripper_base", **_pose_attrs(gripper.T_FLANGE_GRASP))
+        _element(hand, "site", name=f"{p}{frame}", size="0.01", rgba="1 0.2 0.2 0.6", **_pose_attrs(T))
+    base = _element(hand, "body", name=f"{p}gripper_base", **_pose_attrs(gripper.T_FLANGE_GRASP))
     _finger(base, p, "l")
     _finger(base, p, "r")
 
 
 def _arm(worldbody: ET.Element, prefix: str, T_world_base: np.ndarray) -> None:
     p = prefix
-    body = ET.SubElement(worldbody, "body", name=f"{p}base_link", **_pose_attrs(np.asarray(T_world_base, float)))
-    ET.SubElement(body, "inertial", pos="0 0 0.05", mass="4.0", diaginertia="0.0089 0.0089 0.0113")
+    body = _element(worldbody, "body", name=f"{p}base_link", **_pose_attrs(np.asarray(T_world_base, float)))
+    _element(body, "inertial", pos="0 0 0.05", mass="4.0", diaginertia="0.0089 0.0089 0.0113")
     _capsule_geoms(body, p, "base_link")
     for i in range(ur5e.N_JOINTS):
         link_name = ur5e.LINK_NAMES[i]
         T_joint = np.eye(4) if i == 0 else ur5e.DH.offset(i - 1)
-        body = ET.SubElement(body, "body", name=f"{p}{link_name}", gravcomp="1", **_pose_attrs(T_joint))
+        body = _element(body, "body", name=f"{p}{link_name}", gravcomp="1", **_pose_attrs(T_joint))
         _inertial(body, *link_inertia(i + 1))
-        ET.SubElement(
+        _element(
             body,
             "joint",
             name=f"{p}{ur5e.JOINT_NAMES[i]}",
@@ -204,20 +208,20 @@ def _arm(worldbody: ET.Element, prefix: str, T_world_base: np.ndarray) -> None:
         )
         _capsule_geoms(body, p, link_name)
     T_link_tool0 = ur5e.DH.offset(ur5e.N_JOINTS - 1)
-    ET.SubElement(body, "site", name=f"{p}tool0", size="0.005", **_pose_attrs(T_link_tool0))
-    flange = ET.SubElement(body, "body", name=f"{p}tool0", **_pose_attrs(T_link_tool0))
+    _element(body, "site", name=f"{p}tool0", size="0.005", **_pose_attrs(T_link_tool0))
+    flange = _element(body, "body", name=f"{p}tool0", **_pose_attrs(T_link_tool0))
     _gripper(flange, p)
 
 
 def _defaults(root: ET.Element) -> None:
-    default = ET.SubElement(root, "default")
-    arm = ET.SubElement(default, "default", **{"class": "arm"})
-    ET.SubElement(arm, "joint", armature=repr(JOINT_ARMATURE), damping=repr(JOINT_DAMPING))
-    ET.SubElement(arm, "geom", contype="2", conaffinity="1", condim="3", group="0")
-    finger = ET.SubElement(default, "default", **{"class": "finger"})
-    ET.SubElement(finger, "geom", contype="1", conaffinity="1", condim="3")
-    pad = ET.SubElement(default, "default", **{"class": "pad"})
-    ET.SubElement(
+    default = _element(root, "default")
+    arm = _element(default, "default", **{"class": "arm"})
+    _element(arm, "joint", armature=repr(JOINT_ARMATURE), damping=repr(JOINT_DAMPING))
+    _element(arm, "geom", contype="2", conaffinity="1", condim="3", group="0")
+    finger = _element(default, "default", **{"class": "finger"})
+    _element(finger, "geom", contype="1", conaffinity="1", condim="3")
+    pad = _element(default, "default", **{"class": "pad"})
+    _element(
         pad, "geom", contype="1", conaffinity="1", condim="4", friction=_fmt(PAD_FRICTION), priority="1",
         solref=PAD_SOLREF, solimp=PAD_SOLIMP,
     )  # fmt: skip
@@ -225,17 +229,17 @@ def _defaults(root: ET.Element) -> None:
 
 def _world(worldbody: ET.Element, config: CellConfig) -> None:
     table = config.table
-    ET.SubElement(worldbody, "light", name="top", pos="0 0 3", dir="0 0 -1", directional="true", diffuse="0.7 0.7 0.7")
-    ET.SubElement(worldbody, "light", name="side", pos="1.5 1.5 2", dir="-1 -1 -1", diffuse="0.3 0.3 0.3")
+    _element(worldbody, "light", name="top", pos="0 0 3", dir="0 0 -1", directional="true", diffuse="0.7 0.7 0.7")
+    _element(worldbody, "light", name="side", pos="1.5 1.5 2", dir="-1 -1 -1", diffuse="0.3 0.3 0.3")
     floor_pos = _fmt([0, 0, -table.height])
-    ET.SubElement(worldbody, "geom", name="floor", type="plane", pos=floor_pos, size="4 4 0.1", material="floor")
+    _element(worldbody, "geom", name="floor", type="plane", pos=floor_pos, size="4 4 0.1", material="floor")
     half, T_world_table = collision_shapes.table_box(config)
     table_pose = _pose_attrs(T_world_table)
-    ET.SubElement(worldbody, "geom", name="table", type="box", size=_fmt(half), rgba=TABLE_RGBA, **table_pose)
+    _element(worldbody, "geom", name="table", type="box", size=_fmt(half), rgba=TABLE_RGBA, **table_pose)
     leg_height = table.height - table.thickness
     for k, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
         pos = [sx * (half[0] - TABLE_LEG_SIZE), sy * (half[1] - TABLE_LEG_SIZE), -table.thickness - leg_height / 2]
-        ET.SubElement(
+        _element(
             worldbody,
             "geom",
             name=f"table_leg_{k}",
@@ -248,19 +252,19 @@ def _world(worldbody: ET.Element, config: CellConfig) -> None:
 
 def _contact_excludes(root: ET.Element, prefixes: list[str]) -> None:
     """The fingers slide along the palm's linkages; keep those grazing contacts out."""
-    contact = ET.SubElement(root, "contact")
+    contact = _element(root, "contact")
     for p in prefixes:
         for side in ("l", "r"):
-            ET.SubElement(contact, "exclude", body1=f"{p}{GRIPPER_LINK}", body2=f"{p}finger_{side}")
+            _element(contact, "exclude", body1=f"{p}{GRIPPER_LINK}", body2=f"{p}finger_{side}")
 
 
 def _actuators(root: ET.Element, prefixes: list[str]) -> None:
-    tendon = ET.SubElement(root, "tendon")
-    equality = ET.SubElement(root, "equality")
-    actuator = ET.SubElement(root, "actuator")
+    tendon = _element(root, "tendon")
+    equality = _element(root, "equality")
+    actuator = _element(root, "actuator")
     for p in prefixes:
         for i, joint in enumerate(ur5e.JOINT_NAMES):
-            ET.SubElement(
+            _element(
                 actuator,
                 "position",
                 name=f"{p}{joint}",
@@ -270,14 +274,14 @@ def _actuators(root: ET.Element, prefixes: list[str]) -> None:
                 ctrlrange=_fmt([ur5e.Q_MIN[i], ur5e.Q_MAX[i]]),
                 forcerange=_fmt([-ur5e.TAU_MAX[i], ur5e.TAU_MAX[i]]),
             )
-        width = ET.SubElement(tendon, "fixed", name=f"{p}gripper_width")
-        ET.SubElement(width, "joint", joint=f"{p}finger_l", coef="1")
-        ET.SubElement(width, "joint", joint=f"{p}finger_r", coef="1")
-        ET.SubElement(
+        width = _element(tendon, "fixed", name=f"{p}gripper_width")
+        _element(width, "joint", joint=f"{p}finger_l", coef="1")
+        _element(width, "joint", joint=f"{p}finger_r", coef="1")
+        _element(
             equality, "joint", name=f"{p}fingers_equal", joint1=f"{p}finger_l", joint2=f"{p}finger_r", polycoef="0 1 0 0 0"
         )
         force = gripper.GRIP_FORCE_RANGE[1]
-        ET.SubElement(
+        _element(
             actuator,
             "position",
             name=f"{p}gripper",
@@ -293,18 +297,18 @@ def cell_mjcf(config: CellConfig, extra_worldbody_xml: str = "") -> str:
     """MuJoCo XML (text) of the cell `config`; `extra_worldbody_xml` (e.g. object bodies)
     is inserted at the end of `<worldbody>`."""
     root = ET.Element("mujoco", model="bigrasp_cell")
-    ET.SubElement(root, "compiler", angle="radian", autolimits="true")
-    ET.SubElement(root, "option", timestep=repr(TIMESTEP), integrator="implicitfast", cone="elliptic", impratio="10")
-    visual = ET.SubElement(root, "visual")
-    ET.SubElement(visual, "global", offwidth="1280", offheight="1024")
-    asset = ET.SubElement(root, "asset")
-    ET.SubElement(
+    _element(root, "compiler", angle="radian", autolimits="true")
+    _element(root, "option", timestep=repr(TIMESTEP), integrator="implicitfast", cone="elliptic", impratio="10")
+    visual = _element(root, "visual")
+    _element(visual, "global", offwidth="1280", offheight="1024")
+    asset = _element(root, "asset")
+    _element(
         asset, "texture", name="floor", type="2d", builtin="checker",
         rgb1="0.3 0.32 0.35", rgb2="0.22 0.24 0.27", width="256", height="256",
     )  # fmt: skip
-    ET.SubElement(asset, "material", name="floor", texture="floor", texrepeat="8 8")
+    _element(asset, "material", name="floor", texture="floor", texrepeat="8 8")
     _defaults(root)
-    worldbody = ET.SubElement(root, "worldbody")
+    worldbody = _element(root, "worldbody")
     _world(worldbody, config)
     prefixes = []
     for arm in config.arms:

@@ -115,7 +115,7 @@ def _geometry(parent: ET.Element, tag: str, name: str, T: np.ndarray, kind: str,
     element = ET.SubElement(parent, tag, name=name)
     _origin(element, T)
     geometry = ET.SubElement(element, "geometry")
-    ET.SubElement(geometry, kind, **attrs)
+    ET.SubElement(geometry, kind, attrs)
 
 
 def _add_capsule(link: ET.Element, prefix: str, spec: collision_shapes.CapsuleSpec, T_link_frame: np.ndarray) -> None:

@@ -5,6 +5,17 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from cell.errors import CellError
+
+if TYPE_CHECKING:
+    from cell.calibration import CalibrationOptions, CalibrationResult
+    from cell.calibration_hardware import HardwareRig
+    from robots.cell_config import CellConfig
+    from sim_cell.calibration_rig import SimulatedRig
 
 HELP = "Calibrate both cameras (pose, depth bias) and the right arm's base with a ChArUco board on the flanges; writes a cell file."
 
@@ -36,11 +47,10 @@ def _pair(text: str, name: str) -> tuple[float, float]:
     return mm / 1000.0, float(np.deg2rad(deg))
 
 
-def _simulated(args: argparse.Namespace, nominal, options):
-    import numpy as np
-
+def _simulated(
+    args: argparse.Namespace, nominal: CellConfig, options: CalibrationOptions
+) -> tuple[SimulatedRig, CellConfig]:
     from cell.calibration import nominal_mount
-    from cell.errors import CellError
     from sim_cell.calibration_rig import SimulatedRig, perturbed_cell, random_rigid
     from sim_cell.kinect_noise import KINECT_ERRORS
 
@@ -52,11 +62,10 @@ def _simulated(args: argparse.Namespace, nominal, options):
     return SimulatedRig(truth, mounts, rng, options.board, KINECT_ERRORS[args.errors]), truth
 
 
-def _truth_errors(result, truth) -> dict:
-    import numpy as np
+def _truth_errors(result: CalibrationResult, truth: CellConfig) -> dict[str, dict[str, float]]:
     from scipy.spatial.transform import Rotation
 
-    def error(T_true, T) -> dict:
+    def error(T_true: np.ndarray, T: np.ndarray) -> dict[str, float]:
         D = np.linalg.inv(T_true) @ T
         return {"mm": float(np.linalg.norm(D[:3, 3]) * 1000), "deg": float(np.rad2deg(Rotation.from_matrix(D[:3, :3]).magnitude()))}
 
@@ -94,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
     nominal = load_cell_config(args.config)
     options = CalibrationOptions(views_per_camera=args.views, seed=args.seed)
     truth = None
+    rig: SimulatedRig | HardwareRig
     if args.sim:
         rig, truth = _simulated(args, nominal, options)
     else:

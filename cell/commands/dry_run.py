@@ -5,8 +5,15 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from cell import arguments
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
+
+    from cell.report import Report
 
 HELP = "Run the pick-lift routine in the simulated cell (MuJoCo); physics decides whether the object is lifted."
 
@@ -30,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
-def progress_bar(total_stages: int):
+def progress_bar(total_stages: int) -> tuple[tqdm, Callable[[str], None]]:
     """A tqdm bar over the routine's stages (stderr) and the `on_stage` callback that advances it."""
     from tqdm import tqdm
 
@@ -43,7 +50,7 @@ def progress_bar(total_stages: int):
     return bar, on_stage
 
 
-def print_report(report, as_json: bool, extra: dict | None = None) -> None:
+def print_report(report: Report, as_json: bool, extra: dict[str, Any] | None = None) -> None:
     if as_json:
         print(json.dumps({**(extra or {}), **report.to_dict()}, indent=2))
         return

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import TYPE_CHECKING, Any
 
 from cell import arguments
+
+if TYPE_CHECKING:
+    from grasping.grasp import Grasp
 
 HELP = "Predict ranked bimanual grasps for a point cloud (.ply/.pcd/.xyz/.npy, metres, any frame)."
 
@@ -20,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the pairs as JSON")
 
 
-def _grasp_json(grasp) -> dict:
+def _grasp_json(grasp: Grasp) -> dict[str, Any]:
     return {"pose": grasp.pose.round(6).tolist(), "width": round(grasp.width, 6)}
 
 

@@ -5,9 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cell import arguments
+
+if TYPE_CHECKING:
+    from robots.cell_config import CellConfig
 
 HELP = "Print the cell: arms (base poses, home, limits), gripper, cameras, table, workspace."
 
@@ -23,7 +26,7 @@ def _round(values: Any, digits: int = 6) -> Any:
     return np.round(np.asarray(values, dtype=np.float64), digits).tolist()
 
 
-def describe_cell(config) -> dict[str, Any]:
+def describe_cell(config: CellConfig) -> dict[str, Any]:
     """The cell `config` (a `robots.CellConfig`) as plain JSON-ready data."""
     from robots import robotiq_2f140 as gripper
     from robots import ur5e

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
+
+import numpy as np
 
 from cell import arguments
+from cell.errors import CellError
 
 HELP = "Register a capture folder (two depth frames) into one object cloud; print what was found."
 
@@ -19,19 +23,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
-def _write_ply(path: str, points, normals) -> None:
-    from pathlib import Path
-
+def _write_ply(path: str, points: np.ndarray, normals: np.ndarray) -> None:
     import open3d as o3d
-
-    from cell.errors import CellError
 
     if Path(path).suffix.lower() != ".ply":
         raise CellError(f"--out must name a .ply file, got {path!r}")
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     cloud.normals = o3d.utility.Vector3dVector(normals)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    if not o3d.io.write_point_cloud(str(path), cloud):
+    if not o3d.io.write_point_cloud(Path(path), cloud):
         raise CellError(f"could not write the point cloud to {path!r}")
 
 

@@ -5,8 +5,12 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import TYPE_CHECKING, Any
 
 from cell import arguments
+
+if TYPE_CHECKING:
+    from grasping.grasp import Grasp
 
 HELP = ("Plan a pick-lift for an object cloud (cell frame) exactly as `cell run` would: the network, "
         "its filters, the planner; optionally write the timed plan to a trajectory file.")  # fmt: skip
@@ -34,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
-def _grasp_json(grasp) -> dict:
+def _grasp_json(grasp: Grasp) -> dict[str, Any]:
     return {"pose": grasp.pose.round(6).tolist(), "width": round(float(grasp.width), 6)}
 
 

@@ -5,8 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import TYPE_CHECKING
 
 from cell import arguments
+
+if TYPE_CHECKING:
+    from cell.preview import PreviewContent
 
 HELP = "Plan a pick-lift in the simulated cell and write (or --serve) the meshcat preview: cell, cloud, pairs, motion."
 
@@ -29,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print what was drawn as JSON")
 
 
-def serve(content, host: str = "127.0.0.1") -> None:
+def serve(content: PreviewContent, host: str = "127.0.0.1") -> None:
     """Show `content` on a live meshcat server, its page on `host`, until Ctrl-C, SIGTERM or SIGHUP;
     the server is stopped on every way out."""
     import threading

@@ -12,8 +12,18 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from cell import arguments
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
+
+    from cell.hardware.bimanual_cell import BimanualCell
+    from cell.motion_request import MotionRequest
+    from perception.calibration_check import CalibrationCheck
+    from robots.cell_model import CellModel
 
 HELP = "Run the pick-lift routine on the real cell from a cell TOML with a [hardware] table; moves only with --execute."
 
@@ -67,7 +77,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
-def check_cameras(hardware, execute: bool, allow_recorded: bool) -> None:
+def check_cameras(hardware: BimanualCell, execute: bool, allow_recorded: bool) -> None:
     """Refuse to move real arms on a recorded capture unless explicitly allowed."""
     from cell.errors import HardwareConfigError
 
@@ -81,11 +91,11 @@ def check_cameras(hardware, execute: bool, allow_recorded: bool) -> None:
         )
 
 
-def operator_confirmation(args: argparse.Namespace, cell, bar):
+def operator_confirmation(args: argparse.Namespace, cell: CellModel, bar: tqdm) -> Callable[[MotionRequest], bool]:
     """The routine's confirm callback: show what will move (and write its preview), then ask."""
     from cell.preview import content_from_artifacts, write_preview
 
-    def confirm(request) -> bool:
+    def confirm(request: MotionRequest) -> bool:
         bar.clear()
         print(f"\nabout to command: {request.describe()}", file=sys.stderr)
         if request.artifacts is not None:
@@ -107,7 +117,7 @@ def operator_confirmation(args: argparse.Namespace, cell, bar):
     return confirm
 
 
-def drift_before_motion(hardware, cell) -> object | None:
+def drift_before_motion(hardware: BimanualCell, cell: CellModel) -> CalibrationCheck | None:
     """One capture, registered and checked before anything moves: its `CalibrationCheck` when it
     reports drift, else None (a capture that does not register is left to the routine to report)."""
     import numpy as np
@@ -124,7 +134,7 @@ def drift_before_motion(hardware, cell) -> object | None:
     return cloud.calibration_check if cloud.calibration_drift else None
 
 
-def _report_drift(check, args: argparse.Namespace) -> int:
+def _report_drift(check: CalibrationCheck, args: argparse.Namespace) -> int:
     import json
 
     from cell.pick_lift import drift_reason

@@ -64,13 +64,12 @@ def observe(obj: SimObject, seed: int, cell_config: CellConfig, n_points: int) -
         return ObservedCloud(np.asarray(cloud.points), np.asarray(cloud.normals), viewpoints, T_world_object, "kinect")
     except PerceptionError:
         pass
-    points, cameras = [], []
-    for k, frame in enumerate(frames):
+    per_camera = []
+    for frame in frames:
         p = world_points(frame)
-        p = p[workspace.contains(p) & (p[:, 2] > TABLE_CROP_HEIGHT)]
-        points.append(p)
-        cameras.append(np.full(len(p), k))
-    points, cameras = np.concatenate(points), np.concatenate(cameras)
+        per_camera.append(p[workspace.contains(p) & (p[:, 2] > TABLE_CROP_HEIGHT)])
+    points = np.concatenate(per_camera)  # (N, 3)
+    cameras = np.concatenate([np.full(len(p), k) for k, p in enumerate(per_camera)])  # (N,) which camera saw each
     if len(points) > n_points:
         pick = np.sort(rng.choice(len(points), n_points, replace=False))
         points, cameras = points[pick], cameras[pick]

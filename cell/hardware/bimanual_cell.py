@@ -40,6 +40,14 @@ def prefixed(side: str, name: str) -> str:
     return f"{side}_{name}"
 
 
+def _side_table(hardware: dict[str, Any], key: str, side: str) -> tuple[str, dict[str, Any]]:
+    """Where `[hardware.<key>.<side>]` is (for messages) and its table, named after the side's device."""
+    raw = hardware[key].get(side)
+    if raw is None:
+        raise HardwareConfigError(f"[hardware.{key}.{side}] is missing")
+    return f"[hardware.{key}.{side}]", {"name": prefixed(side, key[:-1]), **raw}
+
+
 def split_joints(q: np.ndarray) -> dict[str, np.ndarray]:
     """(..., 12) cell joints -> {"left": (..., 6), "right": (..., 6)}."""
     q = np.asarray(q, dtype=np.float64)
@@ -106,17 +114,11 @@ class BimanualCell:
         unknown = set(hardware) - {"arms", "grippers", "cameras"}
         if unknown:
             raise HardwareConfigError(f"unknown key(s) {sorted(unknown)} in [hardware]. Allowed: arms, grippers, cameras")
-        arms, grippers = {}, {}
+        arms: dict[str, Arm] = {}
+        grippers: dict[str, Gripper] = {}
         for side in SIDES:
-            for key, target, parse, make in (
-                ("arms", arms, arm_config_from_table, make_arm),
-                ("grippers", grippers, gripper_config_from_table, make_gripper),
-            ):
-                raw = hardware[key].get(side)
-                if raw is None:
-                    raise HardwareConfigError(f"[hardware.{key}.{side}] is missing")
-                raw = {"name": prefixed(side, key[:-1]), **raw}
-                target[side] = make(parse(f"[hardware.{key}.{side}]", raw, **extra))
+            arms[side] = make_arm(arm_config_from_table(*_side_table(hardware, "arms", side), **extra))
+            grippers[side] = make_gripper(gripper_config_from_table(*_side_table(hardware, "grippers", side), **extra))
         names = [c.name for c in cell_config.cameras]
         missing = set(names) - set(hardware["cameras"])
         if missing:

@@ -19,7 +19,7 @@ is not measured: it is solved for, so the board may be bolted on anyhow).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -180,7 +180,7 @@ def _pose_std(covariance: np.ndarray, start: int) -> PoseStd:
 
 
 def solve_hand_eye(
-    views: dict[str, Sequence[BoardView]],
+    views: Mapping[str, Sequence[BoardView]],
     intrinsics: dict[str, CameraIntrinsics],
     spec: CharucoBoardSpec,
     reference_arm: str = "left",
