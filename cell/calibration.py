@@ -15,8 +15,9 @@ simulated cell (`sim_cell.calibration_rig.SimulatedRig`, MuJoCo-rendered infrare
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -28,6 +29,7 @@ from perception.frame import CameraIntrinsics, Frame
 from perception.infrared_image import InfraredImage
 from robots.arm_kinematics import ur5e_kinematics
 from robots.cell_config import CellConfig
+from robots.cell_model import CellModel, build_cell_model
 
 ARMS = ("left", "right")
 
@@ -130,13 +132,11 @@ def plan_views(config: CellConfig, arm: str, options: CalibrationOptions, q_othe
     return targets
 
 
-_CELLS: dict[str, Any] = {}
+_CELLS: dict[str, CellModel] = {}
 
 
-def _cell_model(config: CellConfig) -> Any:
+def _cell_model(config: CellConfig) -> CellModel:
     """The nominal cell's collision model, built once per cell file."""
-    from robots.cell_model import build_cell_model
-
     key = config.source
     if key not in _CELLS:
         _CELLS[key] = build_cell_model(config)
@@ -213,7 +213,7 @@ def calibrated_config(nominal: CellConfig, solution: HandEyeSolution, depth: dic
 
 
 def collect_views(
-    rig: CalibrationRig, config: CellConfig, options: CalibrationOptions, on_view: Any = None
+    rig: CalibrationRig, config: CellConfig, options: CalibrationOptions, on_view: Callable[[], None] | None = None
 ) -> tuple[dict[str, list[BoardView]], dict[str, list[tuple[BoardView, Frame]]]]:
     """Move each arm through its planned views; the board detections per camera, and the depth
     frame that goes with each detection."""
@@ -241,7 +241,7 @@ def collect_views(
     return views, depth
 
 
-def run_calibration(rig: CalibrationRig, nominal: CellConfig, options: CalibrationOptions = CalibrationOptions(), on_view: Any = None) -> CalibrationResult:
+def run_calibration(rig: CalibrationRig, nominal: CellConfig, options: CalibrationOptions = CalibrationOptions(), on_view: Callable[[], None] | None = None) -> CalibrationResult:
     """The whole procedure on `rig`, planned on the `nominal` cell file."""
     views, depth_views = collect_views(rig, nominal, options, on_view)
     solution = solve_hand_eye(views, rig.intrinsics, options.board, reference_arm="left", min_views=options.limits.min_views)

@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,6 +25,9 @@ if TYPE_CHECKING:  # the planner, perception and physics load in the functions: 
     from cell.pick_lift import GraspSource
     from cell.report import Report
     from planning.planner_options import PlannerOptions
+    from robots.cell_model import CellModel
+    from sim_cell.objects.sim_object import SimObject
+    from sim_cell.sim_cell import SimCell
 
 DEFAULT_OBJECT = "tote"
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
@@ -58,7 +61,7 @@ class DryRunSetup:
 
     object: str = DEFAULT_OBJECT
     seed: int = 0
-    grasp_source: Any = "auto"
+    grasp_source: str | GraspSource = "auto"
     checkpoint: str | None = None
     fault: str | None = None
     camera_noise: bool = True
@@ -76,13 +79,13 @@ class DryRunSetup:
 class SimScene:
     """The simulated world of a dry run and what it was built from."""
 
-    world: Any  # sim_cell.sim_cell.SimCell
-    obj: Any  # sim_cell.objects.SimObject
+    world: SimCell
+    obj: SimObject
     T_world_object: np.ndarray
-    cell: Any  # robots.CellModel
+    cell: CellModel
 
 
-def load_object(spec: str, seed: int) -> Any:
+def load_object(spec: str, seed: int) -> SimObject:
     """A `SimObject` from a family name or a mesh file path."""
     from sim_cell.objects import FAMILIES, load_mesh_object, make_object
 
@@ -96,7 +99,7 @@ def load_object(spec: str, seed: int) -> Any:
     return make_object(spec, seed)
 
 
-def build_scene(spec: str, seed: int, cell: Any = None) -> SimScene:
+def build_scene(spec: str, seed: int, cell: CellModel | None = None) -> SimScene:
     """The MuJoCo cell with object `spec` (family or mesh) number `seed` at a seeded table pose."""
     from robots import load_cell
     from sim_cell.placement import random_table_pose
@@ -110,7 +113,7 @@ def build_scene(spec: str, seed: int, cell: Any = None) -> SimScene:
     return SimScene(world, obj, T, cell)
 
 
-def fault_injector(world: Any, fault: str | None) -> Callable[[str], None]:
+def fault_injector(world: SimCell, fault: str | None) -> Callable[[str], None]:
     """An `on_stage` callback that injects `fault` into `world` at the right moment."""
     if fault is not None and fault not in SIM_FAULTS:
         raise RoutineError(f"fault {fault!r} does not exist. Available faults: {list(SIM_FAULTS)}")

@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,8 +35,11 @@ from planning.planner_options import PlannerOptions
 from planning.rejection import RejectionCode
 from robots.cell_config import CellConfig
 
-if TYPE_CHECKING:  # a type only: the predictor module imports torch
+if TYPE_CHECKING:  # types only: the predictor module imports torch, sim_cell MuJoCo
+    import trimesh
+
     from grasping.predictor import ArmFilter
+    from sim_cell.objects.sim_object import SimObject
 
 GRASP_SOURCES: tuple[str, ...] = ("model", "analytic", "oracle")
 REAL_CELL_SOURCES: tuple[str, ...] = ("model", "analytic")
@@ -154,7 +157,7 @@ class OracleGraspSource:
     cell: the cell's layout (None: no deployability filter).
     """
 
-    mesh_world: Any
+    mesh_world: trimesh.Trimesh
     com_world: np.ndarray
     n_grasps: int = 256
     n_pairs: int = 512
@@ -202,7 +205,7 @@ def analytic_source_for(
 
 
 def oracle_source_for(
-    obj: Any,
+    obj: SimObject,
     T_world_object: np.ndarray,
     cell_config: CellConfig | None = None,
     seed: int = 0,

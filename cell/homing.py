@@ -11,16 +11,21 @@ arms, grippers fully open (their largest outline).
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from robots import robotiq_2f140 as gripper
 
+if TYPE_CHECKING:
+    from planning.pick_lift_plan import PickLiftPlan
+    from planning.planner_options import PlannerOptions
+    from robots.cell_model import CellModel
+
 HOME_TOLERANCE = 1e-3  # [rad] arms this close to home on every joint need no homing move
 
 
-def at_home(cell: Any, q: np.ndarray) -> bool:
+def at_home(cell: CellModel, q: np.ndarray) -> bool:
     """Whether the (12,) joint state [rad] is home on every joint (within `HOME_TOLERANCE`)."""
     return bool(np.max(np.abs(np.asarray(q, float) - cell.q_home)) <= HOME_TOLERANCE)
 
@@ -30,11 +35,13 @@ class HomingMove(NamedTuple):
     None, `pair_index` -1); method: how its path was found ("direct", "via",
     "decoupled", "sequential" or the OMPL planner's name)."""
 
-    plan: Any
+    plan: PickLiftPlan
     method: str
 
 
-def plan_homing(cell: Any, q_start: np.ndarray, speed_scale: float = 0.5, planner_options: Any = None) -> HomingMove:
+def plan_homing(
+    cell: CellModel, q_start: np.ndarray, speed_scale: float = 0.5, planner_options: PlannerOptions | None = None
+) -> HomingMove:
     """The homing move from `q_start` (12,) [rad] to `cell.q_home`.
 
     speed_scale: share (0, 1] of the joint velocity, acceleration and jerk limits.

@@ -14,7 +14,11 @@ import contextlib
 import signal
 import threading
 from collections.abc import Callable, Iterator
-from typing import Any
+from types import FrameType
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cell.hardware.bimanual_cell import BimanualCell
 
 STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -41,7 +45,7 @@ def stop_on_signals(stop: Callable[[], None] | None = None) -> Iterator[None]:
         return
     raised = False
 
-    def handler(signum: int, frame: Any) -> None:
+    def handler(signum: int, frame: FrameType | None) -> None:
         nonlocal raised
         if stop is not None:
             stop()
@@ -57,6 +61,6 @@ def stop_on_signals(stop: Callable[[], None] | None = None) -> Iterator[None]:
             signal.signal(signum, old)
 
 
-def stop_on_interrupt(hardware: Any) -> contextlib.AbstractContextManager[None]:
+def stop_on_interrupt(hardware: BimanualCell) -> contextlib.AbstractContextManager[None]:
     """`stop_on_signals(hardware.stop)`: any stop signal stops both arms first."""
     return stop_on_signals(hardware.stop)

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 from cell.stages import Stage
+
+if TYPE_CHECKING:
+    from cell.report import Artifacts
 
 
 @dataclass(frozen=True)
@@ -30,7 +33,7 @@ class MotionRequest:
     summary: str
     details: tuple[str, ...] = ()
     duration: float = 0.0
-    artifacts: Any = field(default=None, repr=False, compare=False)
+    artifacts: Artifacts | None = field(default=None, repr=False, compare=False)
 
     def describe(self) -> str:
         """The request as text: the summary, then the details indented."""

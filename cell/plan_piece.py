@@ -12,22 +12,22 @@ validates it like a plan before it is sent.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
 import numpy as np
 
+from planning.pick_lift_plan import PickLiftPlan
 from robots.joint_limits import JointLimits
 
 _LIMIT_MARGIN = 1e-4  # relative headroom left under each limit by the stretch
 
 
-def _at(plan: Any, values: np.ndarray, t0: float, inside: np.ndarray) -> np.ndarray:
+def _at(plan: PickLiftPlan, values: np.ndarray, t0: float, inside: np.ndarray) -> np.ndarray:
     """`values` (T, n) of `plan` at t0 (interpolated) followed by the samples `inside`."""
     first = np.array([np.interp(t0, plan.t, values[:, j]) for j in range(values.shape[1])])
     return np.concatenate([first[None], values[inside]])
 
 
-def plan_piece(plan: Any, names: tuple[str, ...], t_from: float | None = None) -> Any:
+def plan_piece(plan: PickLiftPlan, names: tuple[str, ...], t_from: float | None = None) -> PickLiftPlan:
     """The consecutive segments `names` of `plan` from plan time `t_from` (default: their start),
     as a `PickLiftPlan` starting at t = 0 (its gripper commands dropped)."""
     segments = [plan.segment(n) for n in names]
@@ -54,7 +54,7 @@ def plan_piece(plan: Any, names: tuple[str, ...], t_from: float | None = None) -
     )
 
 
-def blend_into(piece: Any, offset: np.ndarray, settle_time: float) -> Any:
+def blend_into(piece: PickLiftPlan, offset: np.ndarray, settle_time: float) -> PickLiftPlan:
     """`piece` starting `offset` (12,) [rad] off its first point, the offset faded out over
     `settle_time` [s] (minimum jerk), time-stretched to keep within the UR5e limits (`JointLimits.ur5e_pair`)."""
     offset = np.asarray(offset, dtype=np.float64)

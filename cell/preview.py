@@ -19,15 +19,24 @@ import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cell.errors import CellError
 from grasping.grasp import BimanualGrasp
 from robots import robotiq_2f140 as gripper
-from robots.collision_shapes import table_box
+from robots.collision_shapes import ArmShape, table_box
 from robots.placed_shapes import arm_shape_poses
+
+if TYPE_CHECKING:  # types only: meshcat and trimesh load where a preview is drawn
+    import trimesh
+    from meshcat import Visualizer
+
+    from cell.report import Artifacts, Report
+    from planning.pick_lift_plan import PickLiftPlan
+    from robots.cell_model import CellModel
+    from sim_cell.sim_cell import TrackSample
 
 ARM_COLOR = 0xB4B8C0
 GRIPPER_COLOR = 0x303030
@@ -48,11 +57,12 @@ class MotionTrack:
     T_world_object: np.ndarray | None = None
 
     @staticmethod
-    def from_samples(samples: list[Any]) -> MotionTrack | None:
+    def from_samples(samples: list[TrackSample]) -> MotionTrack | None:
         """From `sim_cell.sim_cell.TrackSample`s (None when there are none)."""
         if not samples:
             return None
-        poses = None if samples[0].T_world_object is None else np.stack([s.T_world_object for s in samples])
+        object_poses = [s.T_world_object for s in samples if s.T_world_object is not None]
+        poses = None if samples[0].T_world_object is None else np.stack(object_poses)
         return MotionTrack(
             np.array([s.t for s in samples]), np.stack([s.q for s in samples]), np.stack([s.widths for s in samples]), poses
         )
@@ -69,13 +79,13 @@ class PreviewContent:
     object_mesh: trimesh in the world frame, or in the object frame when `track` moves it.
     """
 
-    cell: Any
+    cell: CellModel
     q: np.ndarray | None = None
     points: np.ndarray | None = None
     pairs: tuple[BimanualGrasp, ...] = ()
     chosen: BimanualGrasp | None = None
-    plan: Any = None
-    object_mesh: Any = None
+    plan: PickLiftPlan | None = None
+    object_mesh: trimesh.Trimesh | None = None
     track: MotionTrack | None = None
     top_n: int = 10
     fps: float = 10.0
@@ -113,14 +123,14 @@ def gripper_segments(T_world_grasp: np.ndarray, width: float) -> np.ndarray:
     return local @ T_world_grasp[:3, :3].T + T_world_grasp[:3, 3]
 
 
-def _arm_poses(content: PreviewContent, q: np.ndarray, widths: tuple[float, float]) -> dict[str, list[tuple[Any, np.ndarray]]]:
+def _arm_poses(content: PreviewContent, q: np.ndarray, widths: tuple[float, float]) -> dict[str, list[tuple[ArmShape, np.ndarray]]]:
     out = {}
     for k, arm in enumerate(content.cell.config.arms):
         out[arm.name] = arm_shape_poses(arm.T_world_base, q[6 * k : 6 * k + 6], widths[k])
     return out
 
 
-def _shape_transforms(shape: Any, T: np.ndarray) -> list[tuple[str, np.ndarray]]:
+def _shape_transforms(shape: ArmShape, T: np.ndarray) -> list[tuple[str, np.ndarray]]:
     if shape.kind == "capsule":
         half = shape.size[1] / 2
         ends = [np.eye(4), np.eye(4)]
@@ -129,7 +139,7 @@ def _shape_transforms(shape: Any, T: np.ndarray) -> list[tuple[str, np.ndarray]]
     return [("body", T)]
 
 
-def _add_arms(vis: Any, content: PreviewContent, q: np.ndarray, widths: tuple[float, float]) -> None:
+def _add_arms(vis: Visualizer, content: PreviewContent, q: np.ndarray, widths: tuple[float, float]) -> None:
     import meshcat.geometry as g
 
     for arm, shapes in _arm_poses(content, q, widths).items():
@@ -148,7 +158,7 @@ def _add_arms(vis: Any, content: PreviewContent, q: np.ndarray, widths: tuple[fl
                 node[part].set_transform(T_part)
 
 
-def _animate(vis: Any, content: PreviewContent) -> int:
+def _animate(vis: Visualizer, content: PreviewContent) -> int:
     """The plan's motion, or the recorded track (arms, grippers, object), as a meshcat animation."""
     from meshcat.animation import Animation
 
@@ -159,6 +169,8 @@ def _animate(vis: Any, content: PreviewContent) -> int:
                    for k in range(len(track.t))]  # fmt: skip
     else:
         plan, fps = content.plan, content.fps
+        if plan is None:
+            raise CellError("a preview animation needs a plan or a track")
         times = np.arange(0.0, plan.duration + 1e-9, 1.0 / fps)
         samples = [
             (plan.sample(float(t)), tuple(float(np.interp(t, plan.t, plan.widths[:, k])) for k in range(2)), None)
@@ -177,7 +189,7 @@ def _animate(vis: Any, content: PreviewContent) -> int:
     return len(samples)
 
 
-def _add_pairs(vis: Any, content: PreviewContent) -> None:
+def _add_pairs(vis: Visualizer, content: PreviewContent) -> None:
     import meshcat.geometry as g
 
     pairs = list(content.pairs)[: content.top_n]
@@ -197,7 +209,7 @@ def _add_pairs(vis: Any, content: PreviewContent) -> None:
                 node.set_transform(grasp.pose @ box.T_grasp_box)
 
 
-def build_scene(vis: Any, content: PreviewContent) -> dict[str, int]:
+def build_scene(vis: Visualizer, content: PreviewContent) -> dict[str, int]:
     """Fill a meshcat `Visualizer` with `content`; returns counts of what was drawn."""
     import meshcat.geometry as g
 
@@ -239,7 +251,7 @@ def build_scene(vis: Any, content: PreviewContent) -> dict[str, int]:
 
 
 @contextlib.contextmanager
-def meshcat_visualizer(host: str = "127.0.0.1") -> Iterator[Any]:
+def meshcat_visualizer(host: str = "127.0.0.1") -> Iterator[Visualizer]:
     """A meshcat `Visualizer` on its own server, its page served on `host` (loopback by
     default), the server stopped on exit (`vis.window.server_proc` is that process)."""
     from cell.preview_server import start_server, stop_server
@@ -284,7 +296,11 @@ def write_preview(path: str | Path, content: PreviewContent) -> dict[str, int]:
 
 
 def content_from_report(
-    cell: Any, report: Any, object_mesh: Any = None, top_n: int = 10, track: MotionTrack | None = None
+    cell: CellModel,
+    report: Report,
+    object_mesh: trimesh.Trimesh | None = None,
+    top_n: int = 10,
+    track: MotionTrack | None = None,
 ) -> PreviewContent:
     """The preview of what a routine `Report` computed (cloud, pairs, plan) and, with
     `track`, of what the simulated run did (`object_mesh` then in the object frame)."""
@@ -292,7 +308,11 @@ def content_from_report(
 
 
 def content_from_artifacts(
-    cell: Any, artifacts: Any, object_mesh: Any = None, top_n: int = 10, track: MotionTrack | None = None
+    cell: CellModel,
+    artifacts: Artifacts,
+    object_mesh: trimesh.Trimesh | None = None,
+    top_n: int = 10,
+    track: MotionTrack | None = None,
 ) -> PreviewContent:
     """The preview of a routine's `cell.report.Artifacts` (cloud, pairs, plan)."""
     points = None if artifacts.cloud is None else np.asarray(artifacts.cloud.points)

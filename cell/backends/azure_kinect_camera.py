@@ -11,8 +11,9 @@ since the master's sync pulse starts both.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from cell.errors import DeviceConnectionError, HardwareConfigError
 from cell.hardware.camera import Camera, CameraDeviceConfig
@@ -50,6 +51,7 @@ class AzureKinectCamera(Camera):
                 f"azure_kinect camera {config.name!r} needs the cell file's calibration (T_world_camera); "
                 "build it through BimanualCell.from_hardware_table"
             )
+        self.calibration = config.calibration
         self._kinect: Any = None
 
     @property
@@ -59,7 +61,7 @@ class AzureKinectCamera(Camera):
     def _connect(self) -> None:
         c = self.config
         try:
-            kinect = AzureKinect(dataclasses.replace(c, T_world_camera=c.calibration.T_world_camera))
+            kinect = AzureKinect(dataclasses.replace(c, T_world_camera=self.calibration.T_world_camera))
             kinect.connect()
         except PerceptionError as error:
             raise DeviceConnectionError(f"Azure Kinect {c.name!r} (device {c.device_id}): {error}") from None
@@ -85,7 +87,10 @@ class AzureKinectCamera(Camera):
         return _as_camera_error(self._kinect.capture_infrared)
 
 
-def _as_camera_error(read: Any) -> Any:
+T = TypeVar("T")
+
+
+def _as_camera_error(read: Callable[[], T]) -> T:
     """`read()`, with any perception fault of the read reported as the camera's."""
     try:
         return read()

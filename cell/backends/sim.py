@@ -9,7 +9,7 @@ finger contacts with the object, depth rendered from the object where it lies no
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,6 +21,9 @@ from cell.hardware.factory import make_arm, make_camera, make_gripper
 from cell.hardware.gripper import Gripper, GripperDeviceConfig, GripResult
 from cell.hardware.safety import ClampedTrajectory, GripCommand
 from perception.frame import CameraIntrinsics, Frame
+
+if TYPE_CHECKING:  # a type only: sim_cell.sim_cell imports MuJoCo
+    from sim_cell.sim_cell import SimCell
 
 
 def _check_world(config: Any) -> Any:
@@ -35,7 +38,7 @@ def _check_world(config: Any) -> Any:
 class SimArmConfig(ArmDeviceConfig):
     kind: str = "sim"
     side: str = "left"
-    world: Any = field(default=None, repr=False, compare=False)
+    world: Any = field(default=None, repr=False, compare=False)  # a SimCell; Any: the factory reads hints at run time
 
 
 class SimArm(Arm):
@@ -89,7 +92,7 @@ class SimArm(Arm):
 class SimGripperConfig(GripperDeviceConfig):
     kind: str = "sim"
     side: str = "left"
-    world: Any = field(default=None, repr=False, compare=False)
+    world: Any = field(default=None, repr=False, compare=False)  # a SimCell; Any: the factory reads hints at run time
     settle_speed: float = 0.002  # [m/s] the fingers count as stopped below this
 
 
@@ -145,7 +148,7 @@ class SimGripper(Gripper):
 class SimCameraConfig(CameraDeviceConfig):
     kind: str = "sim"
     side: str = "left"  # unused; keeps `_check_world` uniform
-    world: Any = field(default=None, repr=False, compare=False)
+    world: Any = field(default=None, repr=False, compare=False)  # a SimCell; Any: the factory reads hints at run time
     noise: bool = True
     seed: int = 0
 
@@ -160,19 +163,20 @@ class SimCamera(Camera):
         self.world = _check_world(config)
         if config.calibration is None:
             raise HardwareConfigError(f"sim camera {config.name!r} needs its calibration (the cell's CameraConfig)")
+        self.calibration = config.calibration
         self._rng = np.random.default_rng(config.seed)
         self._kinect: Any = None
 
     def _connect(self) -> None:
         from sim_cell.kinect import SimulatedKinect
 
-        self._kinect = SimulatedKinect(self.config.calibration, noise=self.config.noise)
+        self._kinect = SimulatedKinect(self.calibration, noise=self.config.noise)
 
     def _disconnect(self) -> None:
         self._kinect = None
 
     def _capture(self) -> Frame:
-        c = self.config.calibration
+        c = self.calibration
         if self.world.blank_cameras:
             intrinsics = CameraIntrinsics(c.width, c.height, c.fx, c.fy, c.cx, c.cy)
             depth = np.zeros((c.height, c.width), dtype=np.float32)
@@ -180,7 +184,7 @@ class SimCamera(Camera):
         return self._kinect.capture(self.world.scene_meshes(), self._rng)
 
 
-def sim_bimanual_cell(world: Any, camera_noise: bool = True, seed: int = 0) -> BimanualCell:
+def sim_bimanual_cell(world: SimCell, camera_noise: bool = True, seed: int = 0) -> BimanualCell:
     """The simulated cell's devices, made through the same factories as the real ones."""
     arms = {s: make_arm(SimArmConfig(name=prefixed(s, "arm"), side=s, world=world)) for s in SIDES}
     grippers = {s: make_gripper(SimGripperConfig(name=prefixed(s, "gripper"), side=s, world=world)) for s in SIDES}

@@ -25,7 +25,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Protocol, TypeVar, cast
 
 import numpy as np
 import trimesh
@@ -36,6 +36,11 @@ from grasping.candidates import GraspCandidates
 from grasping.cloud_sampler import TABLE_CLEARANCE, sample_cloud_antipodal
 from grasping.gripper_collision import lowest_box_z
 from grasping.sampler import sample_antipodal
+
+if TYPE_CHECKING:  # a type only: the predictor module imports torch
+    from grasping.predictor import GraspPredictor
+
+T = TypeVar("T")
 
 NETWORK_METHODS: tuple[str, ...] = ("bigraspformer", "bigraspformer_refined")
 CLOUD_METHODS: tuple[str, ...] = ("analytic", "distance", "approach", "random")
@@ -76,14 +81,14 @@ class MethodContext:
     table_z: float = 0.0
     truth: GroundTruth | None = field(default=None, repr=False)
     reused_seconds: float = 0.0
-    _shared: dict[str, tuple[Any, float]] = field(default_factory=dict, repr=False)
+    _shared: dict[str, tuple[object, float]] = field(default_factory=dict, repr=False)
 
-    def shared(self, key: str, compute: Callable[[], Any]) -> Any:
+    def shared(self, key: str, compute: Callable[[], T]) -> T:
         """`compute()`'s value, computed the first time it is asked for under `key`."""
         if key in self._shared:
             value, seconds = self._shared[key]
             self.reused_seconds += seconds
-            return value
+            return cast(T, value)
         t0 = time.perf_counter()
         value = compute()
         self._shared[key] = (value, time.perf_counter() - t0)
@@ -157,7 +162,7 @@ class NetworkMethod:
 
     privileged = False
 
-    def __init__(self, name: str, predictor: Any, fingerprint: str) -> None:
+    def __init__(self, name: str, predictor: GraspPredictor, fingerprint: str) -> None:
         if name not in NETWORK_METHODS:
             raise EvaluationError(f"network method {name!r} is unknown. Available: {list(NETWORK_METHODS)}")
         self.name = name
@@ -184,7 +189,7 @@ def checkpoint_fingerprint(checkpoint: str | None) -> str:
     return hashlib.sha1(path.read_bytes()).hexdigest()[:10]
 
 
-def load_predictor(checkpoint: str | None) -> tuple[Any, str]:
+def load_predictor(checkpoint: str | None) -> tuple[GraspPredictor, str]:
     """(the network's predictor, its weights' fingerprint), or `MethodUnavailable`."""
     try:
         from grasping import load_model
@@ -198,7 +203,7 @@ def load_predictor(checkpoint: str | None) -> tuple[Any, str]:
 def build_methods(
     names: list[str],
     checkpoint: str | None = None,
-    predictor: Any = None,
+    predictor: GraspPredictor | None = None,
     warn: Callable[[str], None] = lambda message: None,
 ) -> list[Method]:
     """The adapters for `names` (subset of `METHODS`), in order; network methods whose weights
@@ -206,7 +211,7 @@ def build_methods(
     unknown = [m for m in names if m not in METHODS]
     if unknown or not names:
         raise EvaluationError(f"unknown methods {unknown}. Available methods: {list(METHODS)}")
-    network: tuple[Any, str] | None = None
+    network: tuple[GraspPredictor, str] | None = None
     if any(m in NETWORK_METHODS for m in names):
         try:
             network = (predictor, "injected") if predictor is not None else load_predictor(checkpoint)

@@ -33,7 +33,7 @@ from cell.evaluation.records import EvalRecord, append_record, read_records
 from cell.evaluation.scoring import score
 from grasping.candidates import GraspCandidates
 from grasping.errors import GraspingError
-from robots.cell_config import load_cell_config
+from robots.cell_config import CellConfig, load_cell_config
 from sim_cell.diversity import surface_points
 from sim_cell.errors import SimCellError
 from sim_cell.grasp_trial import CONDITIONS, LABEL_PARAMS, TrialParams, TrialRunner
@@ -262,7 +262,7 @@ def evaluate(
 class _ObjectJob:
     """One object of a run: built, observed and given its context once, on first use."""
 
-    def __init__(self, label: str, factory: ObjectFactory, settings: EvalSettings, cell_config: Any) -> None:
+    def __init__(self, label: str, factory: ObjectFactory, settings: EvalSettings, cell_config: CellConfig) -> None:
         self.label = label
         self.factory = factory
         self.settings = settings

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass, field
-from typing import Any
 
 from cell.errors import CameraError
 from cell.hardware.device import Device
+from perception.depth_correction import DepthCorrection
 from perception.frame import Frame
+from robots.cell_config import CameraConfig
 
 
 @dataclass(frozen=True)
@@ -24,17 +25,15 @@ class CameraDeviceConfig:
     name: str = "camera"
     kind: str = ""
     min_valid_fraction: float = 0.01
-    calibration: Any = field(default=None, repr=False, compare=False)
+    calibration: CameraConfig | None = field(default=None, repr=False, compare=False)
 
 
-def calibrated_depth(frame: Frame, calibration: Any) -> Frame:
+def calibrated_depth(frame: Frame, calibration: CameraConfig | None) -> Frame:
     """`frame` with the depth correction `cell calibrate` measured for its camera removed
     (`calibration`: the camera's `robots.cell_config.CameraConfig`, or None: as it is)."""
     correction = getattr(calibration, "depth_correction", (1.0, 0.0))
     if tuple(correction) == (1.0, 0.0):
         return frame
-    from perception.depth_correction import DepthCorrection
-
     return DepthCorrection(*correction).apply(frame)
 
 

@@ -90,7 +90,6 @@ def main(workdir: Path, log_path: Path) -> int:
     ur_rtde_arm._rtde_control = lambda host, frequency, *deadline: controls[side_of(host)]
     grasp_sources.ModelGraspSource = lambda checkpoint=None, **kw: bar_candidates
     pick_lift.default_planner = lambda options=None: scripted_plan
-    pick_lift.validate_plan = lambda *args, **kw: None  # the routine's default validator
     servers = [LoggingGripper(object_count=int(round(255 * (1 - 0.06 / 0.14))), lifetime=120.0) for _ in range(2)]
     for server in servers:
         server.__enter__()
