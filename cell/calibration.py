@@ -27,6 +27,8 @@ from perception.calibration.depth_bias import DepthBiasFit, board_face_samples, 
 from perception.calibration.hand_eye import BoardView, HandEyeSolution, solve_hand_eye
 from perception.frame import CameraIntrinsics, Frame
 from perception.infrared_image import InfraredImage
+from planning.errors import PlanningError
+from planning.ik import solve
 from robots.arm_kinematics import ur5e_kinematics
 from robots.cell_config import CellConfig
 from robots.cell_model import CellModel, build_cell_model
@@ -100,9 +102,6 @@ def _board_pose_facing(camera_position: np.ndarray, centre: np.ndarray, spec: Ch
 def plan_views(config: CellConfig, arm: str, options: CalibrationOptions, q_other: np.ndarray) -> list[np.ndarray]:
     """Joint targets (6,) of `arm` that show the board to each camera in turn, reachable and
     collision-free with the other arm at `q_other` (planned on the nominal `config`)."""
-    from planning.errors import PlanningError
-    from planning.ik import solve
-
     cell = _cell_model(config)
     rng = np.random.default_rng([options.seed, ARMS.index(arm)])
     T_base_world = np.linalg.inv(config.arm(arm).T_world_base)

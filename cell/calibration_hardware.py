@@ -17,6 +17,7 @@ from cell.hardware.bimanual_cell import SIDES, BimanualCell
 from perception.frame import CameraIntrinsics, Frame
 from perception.infrared_image import InfraredImage
 from robots.cell_config import CellConfig
+from robots.cell_model import build_cell_model
 
 SPEED_SCALE = 0.2
 
@@ -38,8 +39,6 @@ class HardwareRig:
     """`cell.calibration.CalibrationRig` on the devices of `config`'s [hardware] table."""
 
     def __init__(self, config: CellConfig) -> None:
-        from robots.cell_model import build_cell_model
-
         if not config.hardware:
             raise HardwareConfigError(f"{config.source} has no [hardware] table: `cell calibrate` on the real cell needs its devices")
         self.config = config

@@ -49,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _error_roots() -> tuple[type[BaseException], ...]:
+    # Imported when a command has run: each error module loads its package (planning: OMPL,
+    # Open3D), and `cell --help` must stay fast.
     from cell.errors import CellError
     from grasping.errors import GraspingError
     from perception.errors import PerceptionError

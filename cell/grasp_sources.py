@@ -222,7 +222,7 @@ def model_checkpoint_available(checkpoint: str | Path | None = None) -> bool:
     if checkpoint is not None:
         return Path(checkpoint).is_file()
     try:
-        from grasping.predictor import default_checkpoint_path
+        from grasping.predictor import default_checkpoint_path  # only when asked: it imports torch
     except ImportError:
         return False
     return default_checkpoint_path().is_file()

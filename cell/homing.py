@@ -15,11 +15,16 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from planning.collision_world import NOTHING_ALLOWED, CollisionWorld
+from planning.motion_planner import JointSpacePlanner
+from planning.pick_lift_plan import PickLiftPlan, Segment
+from planning.planner_options import PlannerOptions
+from planning.search import cell_config_of, check_start
+from planning.timing import time_linear_path
 from robots import robotiq_2f140 as gripper
+from robots.joint_limits import JointLimits
 
 if TYPE_CHECKING:
-    from planning.pick_lift_plan import PickLiftPlan
-    from planning.planner_options import PlannerOptions
     from robots.cell_model import CellModel
 
 HOME_TOLERANCE = 1e-3  # [rad] arms this close to home on every joint need no homing move
@@ -49,14 +54,6 @@ def plan_homing(
     Raises:
         planning.PlanningError: the start is in collision or no free path was found.
     """
-    from planning.collision_world import NOTHING_ALLOWED, CollisionWorld
-    from planning.motion_planner import JointSpacePlanner
-    from planning.pick_lift_plan import PickLiftPlan, Segment
-    from planning.planner_options import PlannerOptions
-    from planning.search import cell_config_of, check_start
-    from planning.timing import time_linear_path
-    from robots.joint_limits import JointLimits
-
     options = PlannerOptions() if planner_options is None else planner_options
     q_start = check_start(q_start)
     widths = np.full(2, gripper.MAX_OPENING)

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cell.errors import CellError
+from cell.preview_server import start_server, stop_server
 from grasping.grasp import BimanualGrasp
 from robots import robotiq_2f140 as gripper
 from robots.collision_shapes import ArmShape, table_box
@@ -140,7 +141,7 @@ def _shape_transforms(shape: ArmShape, T: np.ndarray) -> list[tuple[str, np.ndar
 
 
 def _add_arms(vis: Visualizer, content: PreviewContent, q: np.ndarray, widths: tuple[float, float]) -> None:
-    import meshcat.geometry as g
+    import meshcat.geometry as g  # meshcat loads only when a preview is drawn
 
     for arm, shapes in _arm_poses(content, q, widths).items():
         for shape, T in shapes:
@@ -254,8 +255,6 @@ def build_scene(vis: Visualizer, content: PreviewContent) -> dict[str, int]:
 def meshcat_visualizer(host: str = "127.0.0.1") -> Iterator[Visualizer]:
     """A meshcat `Visualizer` on its own server, its page served on `host` (loopback by
     default), the server stopped on exit (`vis.window.server_proc` is that process)."""
-    from cell.preview_server import start_server, stop_server
-
     with warnings.catch_warnings():  # meshcat imports a deprecated pyzmq module
         warnings.simplefilter("ignore", DeprecationWarning)
         import meshcat

@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     with warnings.catch_warnings():  # meshcat's server module imports a deprecated pyzmq module
         warnings.simplefilter("ignore", DeprecationWarning)
-        import tornado.ioloop
+        import tornado.ioloop  # the server process alone needs tornado and meshcat
         from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
     class BoundBridge(ZMQWebSocketBridge):

@@ -7,7 +7,7 @@ from cell.errors import RoutineError
 
 def available_devices() -> list[str]:
     """The torch devices this machine can run on: "cpu", then "cuda" and "cuda:<i>" per GPU."""
-    import torch
+    import torch  # torch loads only when a device is asked for: `cell --help` stays fast
 
     devices = ["cpu"]
     if torch.cuda.is_available():

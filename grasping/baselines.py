@@ -29,8 +29,11 @@ import numpy as np
 
 from grasping.candidates import GraspCandidates
 from grasping.cloud import check_object_cloud
+from grasping.cloud_sampler import estimate_com
 from grasping.errors import BaselineError
 from grasping.grasp_set import GraspSet
+from grasping.gripper_collision import ObjectCollisionModel, grippers_collide
+from grasping.quality import DEFAULT_FRICTION, bimanual_quality
 
 N_SINGLE_GRASPS = 256  # single grasp candidates per object, as in the paper
 N_PAIRS = 512  # ranked pairs per object, as in the paper
@@ -79,8 +82,6 @@ def take_ranked(
     keys = (-scores,) if tiebreak is None else (-np.asarray(tiebreak, dtype=np.float64), -scores)
     order = np.lexsort(keys)  # last key is primary
     if collision_free:
-        from grasping.gripper_collision import grippers_collide
-
         chosen: list[np.ndarray] = []
         found = 0
         step = max(2 * n_pairs, 256)
@@ -153,8 +154,6 @@ def grasp_contacts(mesh: object, grasps: GraspSet) -> tuple[np.ndarray, np.ndarr
     Returns:
         contacts (N, 2, 3) [m] and normals (N, 2, 3), left (-x) pad first, mesh frame.
     """
-    from grasping.gripper_collision import ObjectCollisionModel
-
     model = mesh if isinstance(mesh, ObjectCollisionModel) else ObjectCollisionModel(mesh)
     n = len(grasps)
     closing = grasps.closings  # (N, 3)
@@ -192,7 +191,6 @@ def analytic_pairs(
     All in one frame.
     """
     _check_grasps(grasps)
-    from grasping.quality import DEFAULT_FRICTION, bimanual_quality
 
     contacts = np.asarray(contacts, dtype=np.float64)
     normals = np.asarray(normals, dtype=np.float64)
@@ -249,7 +247,5 @@ def baseline_pairs(
     if contacts is None or normals is None:
         raise BaselineError("the 'analytic' baseline needs the grasps' contacts and normals (from the sampler)")
     if com is None:
-        from grasping.cloud_sampler import estimate_com
-
         com = estimate_com(points)
     return analytic_pairs(grasps, com, contacts, normals, n_pairs, collision_free)

@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from grasping.baselines import check_cloud
+from grasping.cloud import check_object_cloud
 from grasping.errors import GraspingError
 from grasping.grasp_set import GraspSet
 from grasping.gripper_collision import gripper_boxes, lowest_box_z
@@ -65,7 +65,7 @@ def estimate_normals(
     turned towards its camera (a surface a camera sees faces it); None: away from the
     cloud's centroid (wrong on the inside of concave parts).
     """
-    points = check_cloud(points)
+    points = check_object_cloud(points)
     k = int(min(max(k, 3), len(points)))
     _, neighbours = cKDTree(points).query(points, k=k)
     local = points[neighbours] - points[neighbours].mean(axis=1, keepdims=True)  # (N, k, 3)
@@ -92,7 +92,7 @@ def estimate_com(points: np.ndarray) -> np.ndarray:
     7.6 % for the solid convex hull of the cloud and its shadow on the table (which takes a
     stool or a bench for a solid block).
     """
-    return check_cloud(points).mean(axis=0)
+    return check_object_cloud(points).mean(axis=0)
 
 
 def contact_pairs(
@@ -184,7 +184,7 @@ def sample_cloud_antipodal(
         table_z: [m] height of the table top under the object; None: no table.
         normals: (N, 3) outward normals when already known (e.g. from registration).
     """
-    points = check_cloud(points)
+    points = check_object_cloud(points)
     if n < 0 or rotations < 1 or not (np.isfinite(friction) and friction > 0):
         raise GraspingError(
             f"cloud sampler needs n >= 0, rotations >= 1 and friction > 0; got n={n}, rotations={rotations}, "

@@ -30,6 +30,7 @@ import numpy as np
 import open3d as o3d
 
 from grasping.gripper_collision import ObjectCollisionModel
+from grasping.quality import bimanual_quality
 from grasping.sampler import DEFAULT_CLEARANCE, DEFAULT_FRICTION, MIN_CONTACT_DISTANCE, grasp_poses_from_contacts
 from robots import robotiq_2f140 as gripper
 
@@ -212,8 +213,6 @@ def sample_label_pairs(
     least `min_distance` [m] from the anchor's, as the Bimanual Pair Matcher requires;
     each unordered pair appears at most once.
     """
-    from grasping.quality import bimanual_quality
-
     anchors = np.flatnonzero(labels.graspable)
     empty = np.zeros(0)
     if len(anchors) < 2 or n_partners < 1:

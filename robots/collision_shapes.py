@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import fcl
 import numpy as np
 
 from robots import robotiq_2f140 as gripper
@@ -151,8 +152,6 @@ def gripper_collision_shapes(width: float) -> list[ArmShape]:
 
 def to_fcl_geometry(shape: ArmShape):
     """The `fcl.CollisionGeometry` of a shape (centred on the shape's own frame)."""
-    import fcl
-
     if shape.kind == "capsule":
         return fcl.Capsule(float(shape.size[0]), float(shape.size[1]))
     if shape.kind == "box":
@@ -163,8 +162,6 @@ def to_fcl_geometry(shape: ArmShape):
 
 def to_fcl_object(shape: ArmShape, T_world_shape: np.ndarray):
     """An `fcl.CollisionObject` of `shape` placed at T_world_shape (4, 4)."""
-    import fcl
-
     T = np.asarray(T_world_shape, dtype=np.float64)
     return fcl.CollisionObject(to_fcl_geometry(shape), fcl.Transform(T[:3, :3], T[:3, 3]))
 

@@ -334,7 +334,7 @@ def set_grip_force(model, arm: str, force: float) -> None:
     lo, hi = gripper.GRIP_FORCE_RANGE
     if not np.isfinite(force) or not lo <= force <= hi:
         raise GripperForceError(f"2F-140 grip force {force!r} N is outside its range [{lo}, {hi}] N")
-    import mujoco
+    import mujoco  # MuJoCo loads on first use: importing this module stays cheap, MUJOCO_GL can be set first
 
     actuator_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{arm}_gripper")
     if actuator_id < 0:

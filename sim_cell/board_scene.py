@@ -116,7 +116,7 @@ class BoardScene:
         noise_model: KinectNoiseModel | None = None,
         infrared: InfraredModel = InfraredModel(),
     ) -> None:
-        import mujoco
+        import mujoco  # MuJoCo loads on first use: importing this module stays cheap, MUJOCO_GL can be set first
 
         self.cell, self.spec, self.infrared = cell, spec, infrared
         buffer = io.BytesIO()

@@ -41,11 +41,12 @@ import multiprocessing
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Iterator, NamedTuple, Sequence
 
 import numpy as np
+from tqdm import tqdm
 
 from grasping.dataset import (
     DenseRecord,
@@ -61,8 +62,13 @@ from grasping.gripper_collision import ObjectCollisionModel, gripper_boxes
 from grasping.pair_matcher import DEFAULT_MIN_DISTANCE, BimanualPairMatcher, GraspContacts, PairScores
 from grasping.quality import DEFAULT_FRICTION
 from grasping.sampler import AntipodalGrasps, sample_antipodal
+from robots.cell_config import load_cell_config
 from sim_cell.dataset_settings import check_resume, dataset_settings, write_settings
 from sim_cell.errors import ObjectError, SimCellError
+from sim_cell.kinect import frame_points, render_object_views
+from sim_cell.objects import FAMILIES, load_mesh_object, make_object, readable_mesh_files
+from sim_cell.physics_labels import physics_labels
+from sim_cell.placement import random_table_pose
 
 if TYPE_CHECKING:
     import trimesh
@@ -131,8 +137,6 @@ def object_file_name(index: int) -> str:
 
 def find_meshes(mesh_dir: str | Path) -> list[Path]:
     """Mesh files (OBJ, STL, PLY, GLB, GLTF, OFF) in `mesh_dir` that can be imported, sorted by name."""
-    from sim_cell.objects import readable_mesh_files
-
     folder = Path(mesh_dir)
     if not folder.is_dir():
         raise DatasetGenerationError(f"mesh folder {str(folder)!r} does not exist")
@@ -171,8 +175,6 @@ def object_cloud(
     obj: SimObject, T_world_object: np.ndarray, cell_config: CellConfig, rng: np.random.Generator, config: GenerationConfig
 ) -> tuple[np.ndarray, np.ndarray]:
     """Two-view world-frame cloud of the object, (N, 3) [m], and each point's camera index (N,)."""
-    from sim_cell.kinect import frame_points, render_object_views
-
     frames = render_object_views(obj, T_world_object, cell_config, rng, noise=config.noise)
     world_vertices = obj.mesh.vertices @ T_world_object[:3, :3].T + T_world_object[:3, 3]
     lo = world_vertices.min(axis=0) - CLOUD_BOX_MARGIN
@@ -250,9 +252,6 @@ def with_outcomes(
     """The dense record with simulated lifts of `n_pairs` of its pairs (module doc, step 7)."""
     if dense is None or n_pairs <= 0:
         return dense
-    from dataclasses import replace
-
-    from sim_cell.physics_labels import physics_labels
 
     rng = np.random.default_rng([int(seed), int(index), OUTCOME_STREAM])
     return replace(dense, outcomes=physics_labels(obj, T_world_object, dense, n_pairs, rng))
@@ -260,8 +259,6 @@ def with_outcomes(
 
 def make_dataset_object(index: int, seed: int, mesh_paths: list[Path] | None) -> SimObject:
     """Object number `index` of a dataset with `seed` (procedural family or imported mesh)."""
-    from sim_cell.objects import FAMILIES, load_mesh_object, make_object
-
     object_seed = (int(seed) * 1_000_003 + int(index)) % (2**31)
     if mesh_paths:
         size_rng = np.random.default_rng([int(seed), int(index), 7])
@@ -273,9 +270,6 @@ def generate_object(
     index: int, seed: int, out: Path, mesh_paths: list[Path] | None = None, config: GenerationConfig = GenerationConfig()
 ) -> ObjectResult:
     """Build, render, annotate and write object `index` (see module doc)."""
-    from robots.cell_config import load_cell_config
-    from sim_cell.placement import random_table_pose
-
     start = time.perf_counter()
     name = object_file_name(index)
     rng = np.random.default_rng([int(seed), int(index)])
@@ -376,8 +370,6 @@ def generate_dataset(
         progress: show a tqdm bar on stderr.
         executor: what runs the objects (default: `LocalPoolExecutor(workers)`).
     """
-    from tqdm import tqdm
-
     if isinstance(n_objects, bool) or int(n_objects) != n_objects or n_objects < 1:
         raise DatasetGenerationError(f"number of objects must be a positive integer, got {n_objects!r}")
     if isinstance(seed, bool) or int(seed) != seed or seed < 0:
@@ -433,8 +425,6 @@ def generate_dataset(
 
 def _damaged_files(out: Path, names: list[str], seed: int, progress: bool) -> dict[str, str]:
     """{file name: what is wrong} for each existing object file that is not whole (`check_object_file`)."""
-    from tqdm import tqdm
-
     existing = [name for name in names if (out / name).is_file()]
     damaged = {}
     for name in tqdm(existing, desc="checking", unit="obj", file=sys.stderr, disable=not progress or not existing):

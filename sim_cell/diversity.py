@@ -9,6 +9,7 @@ covered by several grippers counts once. Both grasps of every successful pair co
 from __future__ import annotations
 
 import numpy as np
+import trimesh
 
 from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp
@@ -20,8 +21,6 @@ DEFAULT_POINTS = 2048
 
 def surface_points(mesh: object, n: int = DEFAULT_POINTS, seed: int = 0) -> np.ndarray:
     """`n` points sampled uniformly (by area) on a trimesh's surface, (n, 3) [m], seeded."""
-    import trimesh
-
     if n < 1:
         raise DiversityError(f"need at least 1 surface point, got n = {n}")
     points, _ = trimesh.sample.sample_surface(mesh, int(n), seed=int(seed))

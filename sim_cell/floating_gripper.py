@@ -121,7 +121,7 @@ def floating_gripper_xml(
     Returns:
         (worldbody_xml, equality_xml).
     """
-    import mujoco
+    import mujoco  # MuJoCo loads on first use: importing this module stays cheap, MUJOCO_GL can be set first
 
     if condim not in (3, 4, 6):
         raise TrialError(f"pad condim {condim!r} is not one of MuJoCo's contact dimensions [3, 4, 6]")

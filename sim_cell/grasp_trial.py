@@ -303,7 +303,7 @@ def trial_model_xml(
 
 
 def _pose_to_pos_quat(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    import mujoco
+    import mujoco  # MuJoCo loads on first use: importing this module stays cheap, MUJOCO_GL can be set first
 
     quat = np.zeros(4)
     mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T[:3, :3]).reshape(-1))

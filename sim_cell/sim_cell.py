@@ -29,6 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from robots import robotiq_2f140, ur5e
 from robots.mjcf import servo_ctrl
@@ -134,7 +135,7 @@ class SimCell:
         options: SimCellOptions = SimCellOptions(),
         q_start: np.ndarray | None = None,
     ) -> None:
-        import mujoco
+        import mujoco  # MuJoCo loads on first use: importing this module stays cheap, MUJOCO_GL can be set first
 
         self.cell = cell
         self.obj = obj
@@ -311,7 +312,7 @@ class SimCell:
 
     def scene_meshes(self) -> list:
         """World-frame meshes the cameras see: the table, the floor and the object where it is now."""
-        from sim_cell.kinect import table_mesh
+        from sim_cell.kinect import table_mesh  # open3d loads with the first camera view
 
         meshes = table_mesh(self.cell.config)
         if self.obj is not None:
@@ -381,7 +382,6 @@ class SimCell:
     def move_object(self, T_world_object: np.ndarray) -> None:
         """Teleport the object (at rest) to a new pose, e.g. away from the grippers."""
         T = np.asarray(T_world_object, dtype=np.float64)
-        from scipy.spatial.transform import Rotation
 
         x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
         self.data.qpos[self._object_qpos : self._object_qpos + 7] = [*T[:3, 3], w, x, y, z]

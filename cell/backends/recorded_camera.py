@@ -8,6 +8,7 @@ from pathlib import Path
 
 from cell.errors import CameraError, HardwareConfigError
 from cell.hardware.camera import Camera, CameraDeviceConfig
+from perception.capture import read_capture
 from perception.frame import Frame
 
 
@@ -40,8 +41,6 @@ class RecordedCamera(Camera):
         self.captures = 0
 
     def _connect(self) -> None:
-        from perception.capture import read_capture
-
         folder = Path(self.config.folder)
         frames = read_capture(folder)
         wanted = self.config.camera_name or self.config.name

@@ -168,7 +168,7 @@ class SimCamera(Camera):
         self._kinect: Any = None
 
     def _connect(self) -> None:
-        from sim_cell.kinect import SimulatedKinect
+        from sim_cell.kinect import SimulatedKinect  # open3d loads with the first simulated camera, not the arms
 
         self._kinect = SimulatedKinect(self.calibration, noise=self.config.noise)
 

@@ -58,7 +58,7 @@ _PROTECTIVE_STOP = 3
 def _rtde_control(host: str, frequency: float, timeout: float) -> Any:
     """ur_rtde's control interface, once the controller has answered the handshake within `timeout` [s]."""
     rtde_handshake(host, timeout)
-    import rtde_control
+    import rtde_control  # ur_rtde loads only when a real arm answers: sim runs never load it
 
     return rtde_control.RTDEControlInterface(host, frequency)
 

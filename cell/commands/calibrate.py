@@ -4,18 +4,24 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
+from cell.calibration_hardware import HardwareRig
 from cell.errors import CellError
+from robots import load_cell_config
+from robots.cell_config import CellConfig
+from robots.cell_config_writer import write_cell_config
+from sim_cell.kinect_noise import KINECT_ERRORS
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # types only: these modules load OMPL, torch or MuJoCo, which run() imports when it needs them
     from cell.calibration import CalibrationOptions, CalibrationResult
-    from cell.calibration_hardware import HardwareRig
-    from robots.cell_config import CellConfig
     from sim_cell.calibration_rig import SimulatedRig
+
 
 HELP = "Calibrate both cameras (pose, depth bias) and the right arm's base with a ChArUco board on the flanges; writes a cell file."
 
@@ -36,10 +42,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _pair(text: str, name: str) -> tuple[float, float]:
-    import numpy as np
-
-    from cell.errors import CellError
-
     try:
         mm, deg = (float(v) for v in text.split(","))
     except ValueError:
@@ -50,9 +52,9 @@ def _pair(text: str, name: str) -> tuple[float, float]:
 def _simulated(
     args: argparse.Namespace, nominal: CellConfig, options: CalibrationOptions
 ) -> tuple[SimulatedRig, CellConfig]:
+    # Imported here, not at the top: `cell --help` imports every command module, and these load OMPL and MuJoCo.
     from cell.calibration import nominal_mount
     from sim_cell.calibration_rig import SimulatedRig, perturbed_cell, random_rigid
-    from sim_cell.kinect_noise import KINECT_ERRORS
 
     if args.errors not in KINECT_ERRORS:
         raise CellError(f"--errors {args.errors!r} is unknown. Available: {sorted(KINECT_ERRORS)}")
@@ -63,8 +65,6 @@ def _simulated(
 
 
 def _truth_errors(result: CalibrationResult, truth: CellConfig) -> dict[str, dict[str, float]]:
-    from scipy.spatial.transform import Rotation
-
     def error(T_true: np.ndarray, T: np.ndarray) -> dict[str, float]:
         D = np.linalg.inv(T_true) @ T
         return {"mm": float(np.linalg.norm(D[:3, 3]) * 1000), "deg": float(np.rad2deg(Rotation.from_matrix(D[:3, :3]).magnitude()))}
@@ -90,13 +90,8 @@ def _print_text(summary: dict, written: str | None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import os
-
     os.environ.setdefault("MUJOCO_GL", "egl")
     from cell.calibration import CalibrationOptions, run_calibration
-    from cell.errors import CellError
-    from robots import load_cell_config
-    from robots.cell_config_writer import write_cell_config
 
     if args.views < 3:
         raise CellError(f"--views must be at least 3, got {args.views}")
@@ -107,8 +102,6 @@ def run(args: argparse.Namespace) -> int:
     if args.sim:
         rig, truth = _simulated(args, nominal, options)
     else:
-        from cell.calibration_hardware import HardwareRig
-
         if not args.execute:
             raise CellError("calibrating the real cell moves both arms through the board poses: run again with --execute")
         rig = HardwareRig(nominal)

@@ -8,19 +8,20 @@ import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+from tqdm import tqdm
+
 from cell import arguments
+from cell.dry_run import DEFAULT_OBJECT, SIM_FAULTS, DryRunSetup, dry_run, resolved_source_name
+from cell.preview import MotionTrack, content_from_report, write_preview
 
-if TYPE_CHECKING:
-    from tqdm import tqdm
-
+if TYPE_CHECKING:  # types only: these modules load OMPL, torch or MuJoCo, which run() imports when it needs them
     from cell.report import Report
+
 
 HELP = "Run the pick-lift routine in the simulated cell (MuJoCo); physics decides whether the object is lifted."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from cell.dry_run import DEFAULT_OBJECT, SIM_FAULTS
-
     parser.add_argument("--object", default=DEFAULT_OBJECT, metavar="FAMILY|MESH",
                         help=f"object family or a mesh file (default: {DEFAULT_OBJECT})")
     parser.add_argument("--seed", type=arguments.seed, default=0, help="object instance, pose, sensor noise (default: 0)")
@@ -39,8 +40,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def progress_bar(total_stages: int) -> tuple[tqdm, Callable[[str], None]]:
     """A tqdm bar over the routine's stages (stderr) and the `on_stage` callback that advances it."""
-    from tqdm import tqdm
-
     bar = tqdm(total=total_stages, desc="pick-lift", unit="stage", file=sys.stderr, leave=False)
 
     def on_stage(stage: str) -> None:
@@ -66,7 +65,7 @@ def print_report(report: Report, as_json: bool, extra: dict[str, Any] | None = N
 
 
 def run(args: argparse.Namespace) -> int:
-    from cell.dry_run import DryRunSetup, dry_run, resolved_source_name
+    # Imported here, not at the top: `cell --help` imports every command module, and these load OMPL.
     from cell.pick_lift import PickLiftOptions
     from cell.report import STAGES
 
@@ -86,8 +85,6 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
     extra = {"object": scene.obj.name, "seed": args.seed, "grasp_source": resolved_source_name(setup)}
     if args.preview:
-        from cell.preview import MotionTrack, content_from_report, write_preview
-
         track = MotionTrack.from_samples(scene.world.track)  # what physics did, object included
         write_preview(args.preview, content_from_report(scene.cell, report, scene.obj.mesh, track=track))
         extra["preview"] = args.preview

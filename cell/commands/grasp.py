@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import TYPE_CHECKING, Any
+import time
+from typing import Any
 
+import grasping
 from cell import arguments
-
-if TYPE_CHECKING:
-    from grasping.grasp import Grasp
+from cell.torch_device import check_device
+from grasping.grasp import Grasp
+from perception.cloud_file import read_cloud_file
 
 HELP = "Predict ranked bimanual grasps for a point cloud (.ply/.pcd/.xyz/.npy, metres, any frame)."
 
@@ -29,13 +31,8 @@ def _grasp_json(grasp: Grasp) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import time
-
+    # Imported here, not at the top: `cell --help` imports every command module, and these load torch.
     import torch
-
-    import grasping
-    from cell.torch_device import check_device
-    from perception.cloud_file import read_cloud_file
 
     check_device(args.device)  # an unknown device is named as such, not as an unreadable checkpoint
     if args.threads:

@@ -5,12 +5,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
+
+import numpy as np
 
 from cell import arguments
-
-if TYPE_CHECKING:
-    from robots.cell_config import CellConfig
+from robots import robotiq_2f140 as gripper
+from robots import ur5e
+from robots.arm_kinematics import ur5e_kinematics
+from robots.cell_config import CellConfig, load_cell_config
+from robots.urdf import matrix_to_rpy
 
 HELP = "Print the cell: arms (base poses, home, limits), gripper, cameras, table, workspace."
 
@@ -21,18 +25,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _round(values: Any, digits: int = 6) -> Any:
-    import numpy as np
-
     return np.round(np.asarray(values, dtype=np.float64), digits).tolist()
 
 
 def describe_cell(config: CellConfig) -> dict[str, Any]:
     """The cell `config` (a `robots.CellConfig`) as plain JSON-ready data."""
-    from robots import robotiq_2f140 as gripper
-    from robots import ur5e
-    from robots.arm_kinematics import ur5e_kinematics
-    from robots.urdf import matrix_to_rpy
-
     arms = []
     for arm in config.arms:
         T_world_tcp = arm.T_world_base @ ur5e_kinematics().tool_pose(arm.home) @ gripper.T_FLANGE_TCP
@@ -129,8 +126,6 @@ def _print_text(info: dict[str, Any]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from robots.cell_config import load_cell_config
-
     info = describe_cell(load_cell_config(args.config))
     if args.json:
         print(json.dumps(info, indent=2))

@@ -7,9 +7,15 @@ import json
 from pathlib import Path
 
 import numpy as np
+import open3d as o3d
 
 from cell import arguments
 from cell.errors import CellError
+from cell.hardware.camera import calibrated_depth
+from perception.capture import read_capture
+from perception.registration import register_object
+from perception.table_edges import TableRectangle
+from robots import load_cell_config
 
 HELP = "Register a capture folder (two depth frames) into one object cloud; print what was found."
 
@@ -24,8 +30,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _write_ply(path: str, points: np.ndarray, normals: np.ndarray) -> None:
-    import open3d as o3d
-
     if Path(path).suffix.lower() != ".ply":
         raise CellError(f"--out must name a .ply file, got {path!r}")
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
@@ -80,16 +84,9 @@ def _print_text(summary: dict, out: str | None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cell.errors import CellError
-    from perception.capture import read_capture
-    from perception.registration import register_object
-    from perception.table_edges import TableRectangle
-    from robots import load_cell_config
-
     if args.points <= 0:
         raise CellError(f"--points must be a positive integer, got {args.points}")
     config = load_cell_config(args.config)
-    from cell.hardware.camera import calibrated_depth
 
     cameras = {c.name: c for c in config.cameras}
     frames = [calibrated_depth(f, cameras.get(f.camera_name)) for f in read_capture(args.frames)]

@@ -4,21 +4,22 @@ planner), the chosen pair, why others were rejected, and the timed plan to a fil
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
-from typing import TYPE_CHECKING, Any
+import time
+from typing import Any
 
 from cell import arguments
-
-if TYPE_CHECKING:
-    from grasping.grasp import Grasp
+from cell.pick_lift_options import PickLiftOptions
+from grasping.grasp import Grasp
+from perception.cloud_file import read_cloud_file
+from robots import load_cell
 
 HELP = ("Plan a pick-lift for an object cloud (cell frame) exactly as `cell run` would: the network, "
         "its filters, the planner; optionally write the timed plan to a trajectory file.")  # fmt: skip
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from cell.pick_lift_options import PickLiftOptions
-
     top_k = PickLiftOptions().top_k
     parser.add_argument("--cloud", required=True, type=arguments.existing_file, metavar="FILE",
                         help="object cloud in the cell frame [m] (.ply, .pcd, .xyz, .npy)")
@@ -43,15 +44,11 @@ def _grasp_json(grasp: Grasp) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
-    import time
-
+    # Imported here, not at the top: `cell --help` imports every command module, and these load OMPL.
     from cell.grasp_sources import ModelGraspSource
     from cell.pick_lift import default_planner
-    from perception.cloud_file import read_cloud_file
     from planning import NoFeasiblePairError, PlannerOptions, count_by_code
     from planning.trajectory_file import write_trajectory
-    from robots import load_cell
 
     points = read_cloud_file(args.cloud)
     cell = load_cell(args.cell)

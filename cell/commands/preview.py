@@ -5,19 +5,18 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import TYPE_CHECKING
+import threading
 
 from cell import arguments
-
-if TYPE_CHECKING:
-    from cell.preview import PreviewContent
+from cell.commands.dry_run import progress_bar
+from cell.dry_run import DEFAULT_OBJECT, DryRunSetup, dry_run
+from cell.interrupt import stop_on_signals
+from cell.preview import PreviewContent, build_scene, content_from_report, meshcat_visualizer, write_preview
 
 HELP = "Plan a pick-lift in the simulated cell and write (or --serve) the meshcat preview: cell, cloud, pairs, motion."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from cell.dry_run import DEFAULT_OBJECT
-
     parser.add_argument("--object", default=DEFAULT_OBJECT, metavar="FAMILY|MESH",
                         help=f"object family or a mesh file (default: {DEFAULT_OBJECT})")
     parser.add_argument("--seed", type=arguments.seed, default=0, help="object instance and pose (default: 0)")
@@ -36,10 +35,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def serve(content: PreviewContent, host: str = "127.0.0.1") -> None:
     """Show `content` on a live meshcat server, its page on `host`, until Ctrl-C, SIGTERM or SIGHUP;
     the server is stopped on every way out."""
-    import threading
-
-    from cell.interrupt import stop_on_signals
-    from cell.preview import build_scene, meshcat_visualizer
 
     try:
         with stop_on_signals(), meshcat_visualizer(host) as vis:
@@ -51,10 +46,8 @@ def serve(content: PreviewContent, host: str = "127.0.0.1") -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cell.commands.dry_run import progress_bar
-    from cell.dry_run import DryRunSetup, dry_run
+    # Imported here, not at the top: `cell --help` imports every command module, and these load OMPL.
     from cell.pick_lift import PickLiftOptions
-    from cell.preview import content_from_report, write_preview
     from cell.report import STAGES
 
     setup = DryRunSetup(

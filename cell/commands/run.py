@@ -11,19 +11,26 @@ and SIGHUP stop both arms on every way out of the process.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+
+import numpy as np
+from tqdm import tqdm
 
 from cell import arguments
-
-if TYPE_CHECKING:
-    from tqdm import tqdm
-
-    from cell.hardware.bimanual_cell import BimanualCell
-    from cell.motion_request import MotionRequest
-    from perception.calibration_check import CalibrationCheck
-    from robots.cell_model import CellModel
+from cell.commands.dry_run import print_report, progress_bar
+from cell.errors import HardwareConfigError
+from cell.hardware.bimanual_cell import BimanualCell
+from cell.interrupt import stop_on_signals
+from cell.motion_request import MotionRequest
+from cell.preview import content_from_artifacts, content_from_report, write_preview
+from perception.calibration_check import CalibrationCheck
+from perception.errors import PerceptionError
+from perception.registration import register_object
+from perception.table_edges import TableRectangle
+from robots import load_cell
+from robots.cell_model import CellModel
 
 HELP = "Run the pick-lift routine on the real cell from a cell TOML with a [hardware] table; moves only with --execute."
 
@@ -79,8 +86,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def check_cameras(hardware: BimanualCell, execute: bool, allow_recorded: bool) -> None:
     """Refuse to move real arms on a recorded capture unless explicitly allowed."""
-    from cell.errors import HardwareConfigError
-
     real_arms = sorted(side for side, arm in hardware.arms.items() if arm.config.kind != "sim")
     recorded = sorted(camera.name for camera in hardware.cameras if camera.config.kind == "recorded")
     if execute and real_arms and recorded and not allow_recorded:
@@ -93,8 +98,6 @@ def check_cameras(hardware: BimanualCell, execute: bool, allow_recorded: bool) -
 
 def operator_confirmation(args: argparse.Namespace, cell: CellModel, bar: tqdm) -> Callable[[MotionRequest], bool]:
     """The routine's confirm callback: show what will move (and write its preview), then ask."""
-    from cell.preview import content_from_artifacts, write_preview
-
     def confirm(request: MotionRequest) -> bool:
         bar.clear()
         print(f"\nabout to command: {request.describe()}", file=sys.stderr)
@@ -120,11 +123,6 @@ def operator_confirmation(args: argparse.Namespace, cell: CellModel, bar: tqdm) 
 def drift_before_motion(hardware: BimanualCell, cell: CellModel) -> CalibrationCheck | None:
     """One capture, registered and checked before anything moves: its `CalibrationCheck` when it
     reports drift, else None (a capture that does not register is left to the routine to report)."""
-    import numpy as np
-
-    from perception.errors import PerceptionError
-    from perception.registration import register_object
-    from perception.table_edges import TableRectangle
 
     ws = cell.config.workspace
     try:
@@ -135,8 +133,7 @@ def drift_before_motion(hardware: BimanualCell, cell: CellModel) -> CalibrationC
 
 
 def _report_drift(check: CalibrationCheck, args: argparse.Namespace) -> int:
-    import json
-
+    # Imported here, not at the top: `cell --help` imports every command module, and these load OMPL.
     from cell.pick_lift import drift_reason
 
     report = {
@@ -152,18 +149,12 @@ def _report_drift(check: CalibrationCheck, args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cell.commands.dry_run import print_report, progress_bar
-    from cell.errors import HardwareConfigError
     from cell.grasp_sources import ModelGraspSource, analytic_source_for, check_real_cell_source
-    from cell.hardware.bimanual_cell import BimanualCell
-    from cell.interrupt import stop_on_signals
     from cell.pick_lift import PickLiftOptions, PickLiftRoutine
-    from cell.preview import content_from_report, write_preview
     from cell.report import STAGES
     from cell.saved_plan import saved_plan_planner, saved_plan_source
     from planning.planner_options import PlannerOptions
     from planning.trajectory_file import read_trajectory
-    from robots import load_cell
 
     # Every option first (the paths and numbers while parsing, `cell.arguments`): nothing
     # is connected, or run, on a command line that is wrong.

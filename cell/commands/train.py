@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from cell import arguments
+from grasping.errors import DatasetError
 
 HELP = "Train BiGraspFormer on `cell dataset` folders (anchored heads: dense targets; paper heads: Hungarian matching)."
 
@@ -39,12 +41,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
+    # Imported here, not at the top: `cell --help` imports every command module, and these load torch.
     import torch
 
     from grasping.dataset import DatasetIndex
-    from grasping.errors import DatasetError
     from grasping.model import get_preset
     from grasping.train import TrainConfig, train
     from grasping.train.dataset_objects import load_training_objects

@@ -30,11 +30,13 @@ from typing import TYPE_CHECKING, Protocol, TypeVar, cast
 import numpy as np
 import trimesh
 
+import grasping
 from cell.errors import EvaluationError
 from grasping.baselines import analytic_pairs, baseline_pairs
 from grasping.candidates import GraspCandidates
 from grasping.cloud_sampler import TABLE_CLEARANCE, sample_cloud_antipodal
 from grasping.gripper_collision import lowest_box_z
+from grasping.refinement import refine_pairs
 from grasping.sampler import sample_antipodal
 
 if TYPE_CHECKING:  # a type only: the predictor module imports torch
@@ -172,8 +174,6 @@ class NetworkMethod:
     def propose(self, cloud_world: np.ndarray, context: MethodContext) -> GraspCandidates:
         pairs = self.predictor.predict(cloud_world, top_k=context.n_pairs)
         if self.name == "bigraspformer_refined":
-            from grasping.refinement import refine_pairs  # imports torch
-
             pairs = refine_pairs(pairs, cloud_world)
         return GraspCandidates.from_pairs(list(pairs)[: context.n_pairs], self.name)
 
@@ -181,7 +181,7 @@ class NetworkMethod:
 def checkpoint_fingerprint(checkpoint: str | None) -> str:
     """A short hash of the checkpoint file's bytes, so records of other weights are not resumed."""
     if checkpoint is None:
-        from grasping.predictor import default_checkpoint_path
+        from grasping.predictor import default_checkpoint_path  # only for the network: it imports torch
 
         path = default_checkpoint_path()
     else:
@@ -192,9 +192,7 @@ def checkpoint_fingerprint(checkpoint: str | None) -> str:
 def load_predictor(checkpoint: str | None) -> tuple[GraspPredictor, str]:
     """(the network's predictor, its weights' fingerprint), or `MethodUnavailable`."""
     try:
-        from grasping import load_model
-
-        predictor = load_model(checkpoint)
+        predictor = grasping.load_model(checkpoint)
     except Exception as error:
         raise MethodUnavailable(f"bigraspformer: cannot load the checkpoint ({error})") from error
     return predictor, checkpoint_fingerprint(checkpoint)

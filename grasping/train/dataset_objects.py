@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from grasping.dataset import DatasetIndex, ObjectRecord, read_object_file
 from grasping.errors import DatasetError
@@ -59,8 +61,6 @@ def record_to_training_object(record: ObjectRecord, name: str) -> TrainingObject
 def compact_for_dense_training(obj: TrainingObject) -> TrainingObject:
     """The object without what the anchored heads never read (the sparse grasp and pair
     labels) and with its pair table in compact types: thousands of objects fit in memory."""
-    from dataclasses import replace
-
     pairs = obj.dense_pairs
     compact_pairs = pairs._replace(
         i=pairs.i.astype(np.int32), j=pairs.j.astype(np.int32),
@@ -83,8 +83,6 @@ def load_training_objects(
 
     Objects are named `<folder name>/<file stem>`, so folders may share file names.
     """
-    from tqdm import tqdm
-
     roots = [roots] if isinstance(roots, (str, Path)) else list(roots)
     files = [path for root in roots for path in DatasetIndex(root).files(split)]
     objects = []

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from grasping.grasp_set import GraspSet
+from grasping.predictor import load_model
 from grasping.train.dataset_objects import load_training_objects
 from grasping.train.pair_targets import default_matcher_factory
 from robots import robotiq_2f140 as gripper
@@ -94,7 +95,6 @@ def main() -> None:
     parser.add_argument("--top", type=int, default=10)
     parser.add_argument("--open", action="store_true", help="score at full opening, not the predicted width")
     args = parser.parse_args()
-    from grasping.predictor import load_model
 
     predictor = load_model(Path(args.checkpoint) if args.checkpoint else None)
     result = evaluate_pairs(predictor, load_training_objects(args.data, args.split), args.top, args.open)

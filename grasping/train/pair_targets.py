@@ -14,8 +14,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import torch
+import trimesh
 
+from grasping.grasp_set import GraspSet
 from grasping.model.grasp_geometry import control_points, orthonormalize
+from grasping.pair_matcher import BimanualPairMatcher
 from grasping.train.training_object import TrainingObject
 from robots import robotiq_2f140 as gripper
 
@@ -24,10 +27,6 @@ MatcherFactory = Callable[[TrainingObject], Any]
 
 
 def default_matcher_factory(obj: TrainingObject) -> Any:
-    import trimesh
-
-    from grasping.pair_matcher import BimanualPairMatcher
-
     mesh = trimesh.Trimesh(obj.mesh_vertices, obj.mesh_faces, process=False)
     gravity_object = obj.T_world_object[:3, :3].T @ np.array([0.0, 0.0, -1.0])  # torque balance needs it
     return BimanualPairMatcher(mesh, obj.com, gravity=gravity_object)
@@ -72,7 +71,6 @@ class PairTargetSource:
         pair_cp, pair_quality = list(batch["pair_cp"]), list(batch["pair_quality"])
         if not self.use_matcher or step < self.warmup_steps:
             return PairTargets(pair_cp, pair_quality, 0, float("nan"))
-        from grasping.grasp_set import GraspSet
 
         rotation = outputs["single_rotation"].detach()
         translation = outputs["single_translation"].detach()

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from grasping.errors import DatasetError
 from grasping.losses import GraspCriterion, GraspTargets
 from grasping.model import ModelConfig, to_metric
 from grasping.train.anchored_criterion import AnchoredCriterion, forward_batch, grasp_distances
@@ -109,8 +110,6 @@ class AnchoredTask:
     ):
         missing = [o.name for o in train_objects + val_objects if not o.has_dense_labels]
         if missing:
-            from grasping.errors import DatasetError
-
             raise DatasetError(
                 f"{len(missing)} objects have no dense labels (e.g. {missing[0]!r}); the anchored heads train on "
                 "data made by this version of `cell dataset` (dense labels on by default)"

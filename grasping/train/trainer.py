@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
+from tqdm import tqdm
 
 from grasping.model import ModelConfig, Network, build_model, get_preset
 from grasping.model.checkpoint import load_checkpoint, save_checkpoint, warm_start
@@ -41,6 +42,7 @@ from grasping.train.distributed import (
 from grasping.train.pair_targets import MatcherFactory
 from grasping.train.tasks import AnchoredTask, DetrTask, TrainingTask
 from grasping.train.training_object import TrainingObject
+from robots.cell_config import load_cell_config
 
 
 @dataclass(frozen=True)
@@ -129,8 +131,6 @@ def _seconds_left(start: float, minutes: float | None) -> float:
 
 def default_camera_positions() -> np.ndarray:
     """(C, 3) [m] the default cell's cameras (where the dataset's clouds were seen from)."""
-    from robots.cell_config import load_cell_config
-
     return np.array([camera.T_world_camera[:3, 3] for camera in load_cell_config().cameras])
 
 
@@ -277,7 +277,6 @@ def _loop(
     run: _Run, task: TrainingTask, config: TrainConfig, out: Path, log: _Log, progress: bool, ctx: DistributedContext,
     n_train: int, n_val: int,
 ) -> TrainResult:  # fmt: skip
-    from tqdm import tqdm
 
     model, schedule, step, epoch, history = run.model, run.schedule, run.step, run.epoch, run.history
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)

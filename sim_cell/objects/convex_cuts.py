@@ -14,8 +14,11 @@ few hundred pieces, a few seconds to cut.
 
 from __future__ import annotations
 
+import manifold3d
 import numpy as np
 import trimesh
+
+from sim_cell.objects.mesh_repair import _from_manifold, _to_manifold
 
 MAX_CELL = 0.25  # [m] largest cell (the gap test bounds the bridging of curvature)
 MIN_CELL = 0.01  # [m] cells are not split below this
@@ -26,9 +29,6 @@ MIN_VOLUME = 1e-9  # [m^3] slivers left by a cut are dropped (MuJoCo refuses a f
 def convex_cuts(solid_mesh: trimesh.Trimesh, max_cell: float = MAX_CELL, min_cell: float = MIN_CELL,
                 max_gap: float = MAX_GAP) -> list[trimesh.Trimesh]:  # fmt: skip
     """Convex hulls of the pieces of the watertight `solid_mesh` [m] cut on an adaptive grid (see module doc)."""
-    import manifold3d
-
-    from sim_cell.objects.mesh_repair import _from_manifold, _to_manifold
 
     root = _to_manifold(solid_mesh)
     if root is None:

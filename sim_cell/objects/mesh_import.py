@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import coacd
 import numpy as np
 import trimesh
 
@@ -120,7 +121,6 @@ def convex_pieces(mesh: trimesh.Trimesh, max_pieces: int = 16, threshold: float 
     hull = mesh.convex_hull
     if hull.volume <= mesh.volume * (1 + 0.01):
         return [hull]
-    import coacd
 
     coacd.set_log_level("error")
     pieces = coacd.run_coacd(

@@ -23,8 +23,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import manifold3d
 import numpy as np
 import trimesh
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from sim_cell.errors import ObjectError
 from sim_cell.objects.mesh_holes import boundary_loops, fill_loops, loop_diameter
@@ -84,8 +87,6 @@ def _close_holes(shell: trimesh.Trimesh, size: float, z_min: float, height: floa
 
 
 def _to_manifold(mesh: trimesh.Trimesh):
-    import manifold3d
-
     solid = manifold3d.Manifold(
         manifold3d.Mesh64(
             vert_properties=np.array(mesh.vertices, dtype=np.float64, order="C"),  # a writable copy
@@ -134,9 +135,6 @@ def _thicken_sheets(sheets: list[trimesh.Trimesh], notes: list[str]):
 
 def _authored_parts(mesh: trimesh.Trimesh) -> list[trimesh.Trimesh]:
     """The mesh's parts as its file connects them (faces sharing vertex indices), unwelded."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     faces = np.asarray(mesh.faces, dtype=np.int64)
     n = len(mesh.vertices)
     rows = np.repeat(faces[:, 0], 2)
@@ -172,8 +170,6 @@ def repair_mesh(mesh: trimesh.Trimesh) -> RepairedMesh:
     non-manifold tangle; what stays open (seams, triangle soups) is welded together and
     split into shells again. Raises `ObjectError` only when no solid can be made.
     """
-    import manifold3d
-
     notes: list[str] = []
     mesh = trimesh.Trimesh(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64), process=False)
     mesh.update_faces(mesh.nondegenerate_faces(height=1e-9))

@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
+from skimage.measure import marching_cubes
 
 COARSE = 4  # coarse grid pitch / fine pitch
 
 
 def _distance_scene(mesh: trimesh.Trimesh):
-    import open3d as o3d
+    import open3d as o3d  # open3d loads only for the meshes that need thickening
 
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
@@ -77,8 +78,6 @@ def thicken(mesh: trimesh.Trimesh, half_thickness: float, pitch: float) -> trime
     surface lies within about pitch^2 / (8 half_thickness) of the exact offset where the
     sheet is smooth.
     """
-    from skimage.measure import marching_cubes
-
     field, lo = thickness_field(mesh, half_thickness, pitch)
     vertices, faces, _, _ = marching_cubes(field, level=0.0, spacing=(pitch, pitch, pitch))
     # process=False: welding float-close vertices or dropping zero-area slivers would open it
