@@ -86,7 +86,7 @@ def test_voxelize_and_bad_input():
 
 
 def test_segment_distance_matches_brute_force_including_degenerate_segments():
-    from planning.collision_world import _segment_distance
+    from planning.segment_geometry import segment_distances
 
     rng = np.random.default_rng(0)
     a0, a1, b0, b1 = (rng.normal(size=(300, 3)) for _ in range(4))
@@ -97,6 +97,6 @@ def test_segment_distance_matches_brute_force_including_degenerate_segments():
     A = a0[:, None] + s[None, :, None] * (a1 - a0)[:, None]
     B = b0[:, None] + s[None, :, None] * (b1 - b0)[:, None]
     brute = np.linalg.norm(A[:, :, None] - B[:, None], axis=-1).min(axis=(1, 2))
-    d = _segment_distance(a0, a1, b0, b1)
+    d = segment_distances(a0, a1, b0, b1)
     assert np.all(d <= brute + 1e-12)  # never more than the true distance
     assert np.all(brute - d < 5e-3)  # and as close as the sampling resolves
