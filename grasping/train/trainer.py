@@ -267,81 +267,123 @@ def train(
     try:
         run = _start(config, resume, model_config, ctx, init)
         task = make_task(run.model.config, train_objects, val_objects, config, matcher_factory)
-        return _loop(run, task, config, Path(out), log, progress, ctx, len(train_objects), len(val_objects))
+        return _Loop(run, task, config, Path(out), log, progress, ctx, len(train_objects), len(val_objects))()
     finally:
         log.close()
         cleanup_distributed(ctx)
 
 
-def _loop(
-    run: _Run, task: TrainingTask, config: TrainConfig, out: Path, log: _Log, progress: bool, ctx: DistributedContext,
-    n_train: int, n_val: int,
-) -> TrainResult:  # fmt: skip
+@dataclass
+class _Progress:
+    """Where a run is: its step and epoch, the running sums since the last log line (`_n`:
+    how many steps), the last logged training losses and the last validation."""
 
-    model, schedule, step, epoch, history = run.model, run.schedule, run.step, run.epoch, run.history
-    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    if run.optimizer_state is not None:
-        optimizer.load_state_dict(run.optimizer_state)
-    net = DistributedDataParallel(model) if ctx.enabled else model
-    meta = {"train_config": _config_dict(config), "n_train": n_train, "n_val": n_val}
-    params = sum(p.numel() for p in model.parameters())
-    log(
-        f"# start {time.strftime('%Y-%m-%dT%H:%M:%S')} preset={run.preset} head={model.config.head} step={step} "
-        f"world_size={ctx.world_size} device={ctx.device} train={n_train} val={n_val} params={params} "
-        f"config={json.dumps(meta['train_config'])}"
-    )
-    start, start_step = time.monotonic(), step
-    bar = tqdm(
-        total=(config.max_steps - step) if config.max_steps is not None else int(config.minutes * 60) if config.minutes else None,
-        unit="step" if config.max_steps is not None else "s", disable=not (progress and ctx.is_main),
-        file=sys.stderr, dynamic_ncols=True,
-    )  # fmt: skip
-    running: dict[str, float] = {}
-    last_train: dict[str, float] = {}
-    val: dict[str, float] = {}
-    done = False
-    model.train()
-    while not done:
-        loader, sampler = _loader(task, config, epoch, ctx)
+    step: int
+    epoch: int
+    running: dict[str, float] = field(default_factory=dict)
+    last_train: dict[str, float] = field(default_factory=dict)
+    val: dict[str, float] = field(default_factory=dict)
+
+    def add(self, values: dict[str, float]) -> None:
+        for k, v in values.items():
+            self.running[k] = self.running.get(k, 0.0) + v
+        self.running["_n"] = self.running.get("_n", 0.0) + 1
+
+    def flush(self, ctx: DistributedContext) -> None:
+        """The running sums become `last_train` (means over the steps, and over the ranks)."""
+        self.last_train, self.running = _flush(self.running, ctx), {}
+
+
+class _Loop:
+    """One run's loop over epochs and batches (`train`): steps, log lines, validations."""
+
+    def __init__(
+        self, run: _Run, task: TrainingTask, config: TrainConfig, out: Path, log: _Log, progress: bool,
+        ctx: DistributedContext, n_train: int, n_val: int,
+    ) -> None:  # fmt: skip
+        self.run, self.task, self.config, self.out, self.log, self.ctx = run, task, config, out, log, ctx
+        self.model, self.schedule = run.model, run.schedule
+        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+        if run.optimizer_state is not None:
+            self.optimizer.load_state_dict(run.optimizer_state)
+        self.net = DistributedDataParallel(self.model) if ctx.enabled else self.model
+        self.meta = {"train_config": _config_dict(config), "n_train": n_train, "n_val": n_val}
+        self.progress = progress
+        self.p = _Progress(run.step, run.epoch)
+
+    def __call__(self) -> TrainResult:
+        run, config, ctx, model = self.run, self.config, self.ctx, self.model
+        params = sum(p.numel() for p in model.parameters())
+        self.log(
+            f"# start {time.strftime('%Y-%m-%dT%H:%M:%S')} preset={run.preset} head={model.config.head} step={run.step} "
+            f"world_size={ctx.world_size} device={ctx.device} train={self.meta['n_train']} val={self.meta['n_val']} "
+            f"params={params} config={json.dumps(self.meta['train_config'])}"
+        )
+        self.start = time.monotonic()
+        self.bar = tqdm(
+            total=(config.max_steps - run.step) if config.max_steps is not None else int(config.minutes * 60) if config.minutes else None,
+            unit="step" if config.max_steps is not None else "s", disable=not (self.progress and ctx.is_main),
+            file=sys.stderr, dynamic_ncols=True,
+        )  # fmt: skip
+        model.train()
+        done = False
+        while not done:
+            done = self._epoch()
+            self.p.epoch += 1
+        self.bar.close()
+        seconds = time.monotonic() - self.start
+        if ctx.is_main:
+            ended = "validation stopped improving" if self.schedule.plateaued else "budget"
+            self.log(f"# end step={self.p.step} steps_this_run={self.p.step - run.step} seconds={seconds:.0f} ({ended}) "
+                     f"val {_format(self.p.val)}")  # fmt: skip
+        return TrainResult(self.p.step, seconds, self.p.last_train, self.p.val, run.history, str(self.out))
+
+    def _epoch(self) -> bool:
+        """One pass over the training objects; True when the run is over."""
+        p, config, ctx = self.p, self.config, self.ctx
+        loader, sampler = _loader(self.task, config, p.epoch, ctx)
         if ctx.enabled:
-            sampler.set_epoch(epoch)
-        task.train_set.set_epoch(epoch)
+            sampler.set_epoch(p.epoch)
+        self.task.train_set.set_epoch(p.epoch)
         for batch in loader:
-            for group in optimizer.param_groups:
-                group["lr"] = schedule.learning_rate(step, config)
-            losses, stats = task.step(net, batch, step, ctx.device)
-            optimizer.zero_grad(set_to_none=True)
-            losses["total"].backward()
-            if config.grad_clip:
-                torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
-            optimizer.step()
-            step += 1
-            for k, v in {**{k: float(v.detach()) for k, v in losses.items()}, **stats}.items():
-                running[k] = running.get(k, 0.0) + v
-            running["_n"] = running.get("_n", 0.0) + 1
-            if step % config.log_every == 0:
-                last_train, running = _flush(running, ctx), {}
-                if ctx.is_main:
-                    log(f"step {step} t={time.monotonic() - start:.0f}s lr={optimizer.param_groups[0]['lr']:.2e} train {_format(last_train)}")
-                    bar.set_postfix(loss=f"{last_train['total']:.4f}", step=step)
-            _advance(bar, config, start)
-            out_of_budget = (config.max_steps is not None and step >= config.max_steps) or _seconds_left(start, config.minutes) <= 0
-            done = any_rank(out_of_budget, ctx) or schedule.plateaued
-            if done and running:
-                last_train, running = _flush(running, ctx), {}
-            if step % config.val_every == 0 or done:
-                val = _validate_and_save(model, task, optimizer, schedule, config, out, log, ctx, step, epoch, history,
-                                         last_train, start, run.preset, meta)  # fmt: skip
-                done = done or schedule.plateaued
+            p.add(self._step(batch))
+            p.step += 1
+            if p.step % config.log_every == 0:
+                p.flush(ctx)
+                self._log_step()
+            _advance(self.bar, config, self.start)
+            out_of_budget = (config.max_steps is not None and p.step >= config.max_steps) or _seconds_left(self.start, config.minutes) <= 0
+            done = any_rank(out_of_budget, ctx) or self.schedule.plateaued
+            if done and p.running:
+                p.flush(ctx)
+            if p.step % config.val_every == 0 or done:
+                p.val = _validate_and_save(self.model, self.task, self.optimizer, self.schedule, config, self.out, self.log,
+                                           ctx, p.step, p.epoch, self.run.history, p.last_train, self.start,
+                                           self.run.preset, self.meta)  # fmt: skip
+                done = done or self.schedule.plateaued
             if done:
-                break
-        epoch += 1
-    bar.close()
-    seconds = time.monotonic() - start
-    if ctx.is_main:
-        ended = "validation stopped improving" if schedule.plateaued else "budget"
-        log(f"# end step={step} steps_this_run={step - start_step} seconds={seconds:.0f} ({ended}) val {_format(val)}")
-    return TrainResult(step, seconds, last_train, val, history, str(out))
+                return True
+        return False
+
+    def _step(self, batch: dict) -> dict[str, float]:
+        """One optimiser step on `batch`; its losses and statistics."""
+        config = self.config
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.schedule.learning_rate(self.p.step, config)
+        losses, stats = self.task.step(self.net, batch, self.p.step, self.ctx.device)
+        self.optimizer.zero_grad(set_to_none=True)
+        losses["total"].backward()
+        if config.grad_clip:
+            torch.nn.utils.clip_grad_norm_(self.model.parameters(), config.grad_clip)
+        self.optimizer.step()
+        return {**{k: float(v.detach()) for k, v in losses.items()}, **stats}
+
+    def _log_step(self) -> None:
+        if self.ctx.is_main:
+            p = self.p
+            lr = self.optimizer.param_groups[0]["lr"]
+            self.log(f"step {p.step} t={time.monotonic() - self.start:.0f}s lr={lr:.2e} train {_format(p.last_train)}")
+            self.bar.set_postfix(loss=f"{p.last_train['total']:.4f}", step=p.step)
 
 
 def _flush(running: dict[str, float], ctx: DistributedContext) -> dict[str, float]:
