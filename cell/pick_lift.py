@@ -34,7 +34,7 @@ from __future__ import annotations
 import functools
 import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from typing import Protocol, TypeVar, cast
 
 import numpy as np
@@ -50,14 +50,20 @@ from cell.errors import (
     RoutineError,
     TrajectoryError,
 )
-from cell.hardware.bimanual_cell import SIDES, BimanualCell, BimanualExecution
+from cell.gripper_steps import check_held, close_both, hold_monitor, open_both, pre_open
+from cell.hardware.bimanual_cell import BimanualCell, BimanualExecution
 from cell.hardware.gripper import GripResult
-from cell.homing import HomingMove, at_home, plan_homing
+from cell.homing import at_home, plan_homing
 from cell.motion_request import Confirm, MotionRequest
+from cell.operator_requests import homing_request, plan_request
 from cell.pick_lift_options import PickLiftOptions
+from cell.plan_heights import planned_lift, tool_height
 from cell.plan_piece import blend_into, plan_piece
+from cell.recovery import recover
 from cell.report import Artifacts, AttemptRecord, Report, StageRecord
-from cell.stages import BEFORE_MOTION, Fault, Stage
+from cell.retry_exclusion import exclude_near
+from cell.stage_abort import StageAbort
+from cell.stages import Fault, Stage
 from grasping.candidates import GraspCandidates
 from grasping.errors import GraspingError
 from grasping.grasp import BimanualGrasp
@@ -73,7 +79,6 @@ from planning.planner_options import PlannerOptions
 from planning.rejection import Rejection
 from planning.search import plan_pick_lift
 from planning.validation import validate_plan
-from robots import robotiq_2f140
 from robots.cell_model import CellModel
 
 T = TypeVar("T")
@@ -133,15 +138,6 @@ def default_planner(options: PlannerOptions | None = None) -> Planner:
 
 
 _DEVICE_ERRORS = (DeviceConnectionError, DeviceNotConnectedError, GripperFaultError, ReadOnlyDeviceError)
-
-
-class _Abort(Exception):
-    """Internal: a stage failed; carries the fault class and reason."""
-
-    def __init__(self, stage: Stage | str, fault: Fault | str, reason: str, t_plan: float | None = None) -> None:
-        super().__init__(reason)
-        # A name that is no member raises here, at once: stages and faults stay typed.
-        self.stage, self.fault, self.reason, self.t_plan = Stage(stage), Fault(fault), reason, t_plan
 
 
 class PickLiftRoutine:
@@ -207,8 +203,8 @@ class PickLiftRoutine:
             try:
                 out = fn()
             except _DEVICE_ERRORS as error:  # a device that failed or stopped answering: a fault, reported
-                raise _Abort(name, Fault.DEVICE_ERROR, f"{type(error).__name__}: {error}") from None
-        except _Abort as abort:
+                raise StageAbort(name, Fault.DEVICE_ERROR, f"{type(error).__name__}: {error}") from None
+        except StageAbort as abort:
             self._stages.append(StageRecord(name, False, time.perf_counter() - t0, abort.reason, self.clock() - r0))
             raise
         self._stages.append(StageRecord(name, True, time.perf_counter() - t0, self._detail, self.clock() - r0))
@@ -226,12 +222,12 @@ class PickLiftRoutine:
             try:
                 move = plan_homing(self.cell, q_now, self.options.home_speed_scale)
             except PlanningError as error:
-                raise _Abort(
+                raise StageAbort(
                     Stage.HOME, Fault.HOME_BLOCKED, f"no collision-free move home: {error}; jog the arms clear first"
                 ) from None
             self._check_sent(Stage.HOME, move.plan, None, Fault.HOME_BLOCKED)
         if move is not None or not self._go_ahead:
-            self._ask(self._homing_request(q_now, move))
+            self._ask(homing_request(self.cell, q_now, move))
             self._enable(Stage.HOME)
         if move is not None:
             self._execute(Stage.HOME, move.plan.t, move.plan.q)
@@ -239,48 +235,10 @@ class PickLiftRoutine:
         self._commanded = True
         self.hardware.open_grippers()
 
-    def _homing_request(self, q_now: np.ndarray, move: HomingMove | None) -> MotionRequest:
-        grippers = "both grippers are activated if they are not (their fingers travel) and open fully"
-        if move is None:
-            return MotionRequest(Stage.HOME, f"the arms are home and stay there; {grippers}")
-        travel = np.abs(self.cell.q_home - q_now).reshape(2, 6)
-        details = tuple(
-            f"{side} arm: largest joint move {np.degrees(travel[k].max()):.0f} deg (joint {int(travel[k].argmax())})"
-            for k, side in enumerate(SIDES)
-        )
-        return MotionRequest(
-            Stage.HOME,
-            f"both arms move home along a planned, collision-checked path ({move.method}, {move.plan.duration:.1f} s); "
-            f"then {grippers}",
-            details,
-            move.plan.duration,
-        )
-
-    def _plan_request(self, plan: PickLiftPlan, artifacts: Artifacts) -> MotionRequest:
-        lift = self._planned_lift(plan)
-        forces = {c.arm: c.force for c in plan.gripper_commands if c.action == "close"}
-        force = {s: self.options.grip_force if self.options.grip_force is not None else forces.get(s, 60.0) for s in SIDES}
-        details = []
-        for side in SIDES:
-            grasp = plan.grasp_for(side)
-            x, y, z = grasp.position
-            details.append(
-                f"{side} arm takes the {plan.assignment[side]} grasp at ({x:.3f}, {y:.3f}, {z:.3f}) m, "
-                f"closes with {force[side]:.0f} N"
-            )
-        return MotionRequest(
-            Stage.APPROACH,
-            f"pick-lift with pair #{plan.pair_index} (quality {plan.pair.quality:.2f}): both arms approach, both grippers "
-            f"close, lift {100 * lift:.0f} cm, hold, set down, open, retreat and go home ({plan.duration:.1f} s)",
-            tuple(details),
-            plan.duration,
-            artifacts,
-        )
-
     def _ask(self, request: MotionRequest) -> None:
         """The operator's go-ahead for `request`, or an abort with nothing sent."""
         if self.confirm is not None and not self.confirm(request):
-            raise _Abort(request.stage, Fault.NOT_CONFIRMED, f"the operator did not confirm: {request.summary}")
+            raise StageAbort(request.stage, Fault.NOT_CONFIRMED, f"the operator did not confirm: {request.summary}")
         self._go_ahead = True
 
     def _enable(self, stage: Stage) -> None:
@@ -290,7 +248,7 @@ class PickLiftRoutine:
         try:
             self.hardware.enable_commands()
         except CellError as error:
-            raise _Abort(stage, Fault.DEVICE_ERROR, f"readying the arms and grippers for motion failed: {error}") from None
+            raise StageAbort(stage, Fault.DEVICE_ERROR, f"readying the arms and grippers for motion failed: {error}") from None
 
     def _check_sent(
         self, stage: Stage, piece: PickLiftPlan, points: np.ndarray | None, fault: Fault = Fault.TRAJECTORY_REJECTED
@@ -299,13 +257,13 @@ class PickLiftRoutine:
         try:
             self.validate(self.cell, piece, points)
         except PlanningError as error:
-            raise _Abort(stage, fault, f"the motion about to be sent failed validation: {error}") from None
+            raise StageAbort(stage, fault, f"the motion about to be sent failed validation: {error}") from None
 
     def _capture(self) -> list[Frame]:
         try:
             return self.hardware.capture()
         except CameraError as error:
-            raise _Abort(Stage.CAPTURE, Fault.CAMERA_EMPTY, str(error)) from None
+            raise StageAbort(Stage.CAPTURE, Fault.CAMERA_EMPTY, str(error)) from None
 
     def _perceive(self, frames: list[Frame]) -> ObjectCloud:
         ws = self.cell.config.workspace
@@ -319,11 +277,11 @@ class PickLiftRoutine:
                 table=TableRectangle(*self.cell.config.table.size),
             )
         except PerceptionError as error:
-            raise _Abort(Stage.PERCEIVE, Fault.PERCEPTION_FAILED, str(error)) from None
+            raise StageAbort(Stage.PERCEIVE, Fault.PERCEPTION_FAILED, str(error)) from None
         check = getattr(cloud, "calibration_check", None)
         if check is not None and check.drift:
             if not self.options.accept_drift:
-                raise _Abort(Stage.PERCEIVE, Fault.CALIBRATION_DRIFT, drift_reason(check))
+                raise StageAbort(Stage.PERCEIVE, Fault.CALIBRATION_DRIFT, drift_reason(check))
             self._event(f"calibration drift accepted: {'; '.join(check.reasons)}")
         self._detail = f"{len(cloud.points)} points"
         return cloud
@@ -337,14 +295,14 @@ class PickLiftRoutine:
             else:
                 candidates = self.grasp_source(points)
         except GraspingError as error:
-            raise _Abort(Stage.PREDICT, Fault.NO_GRASPS, str(error)) from None
+            raise StageAbort(Stage.PREDICT, Fault.NO_GRASPS, str(error)) from None
         if not isinstance(candidates, GraspCandidates):
             raise RoutineError(f"a grasp source returns grasping.GraspCandidates, got {type(candidates).__name__}")
         proposed = len(candidates)
-        candidates = self._exclude_failed(candidates)
+        candidates = exclude_near(candidates, self._failed_pairs, self.options.retry_exclusion)
         if len(candidates) == 0:
             what = "proposed no pair for this cloud" if proposed == 0 else f"proposed only the {proposed} pairs that failed"
-            raise _Abort(Stage.PREDICT, Fault.NO_GRASPS, f"the grasp source ({candidates.source or 'unnamed'}) {what}")
+            raise StageAbort(Stage.PREDICT, Fault.NO_GRASPS, f"the grasp source ({candidates.source or 'unnamed'}) {what}")
         self._detail = f"{len(candidates)} pairs from {candidates.source or 'the source'}, best quality {candidates.quality.max():.3f}"
         return candidates
 
@@ -353,9 +311,9 @@ class PickLiftRoutine:
             plan = self.planner(self.cell, candidates.top(self.options.top_k), points, self.hardware.joint_positions())
         except NoFeasiblePairError as error:
             self._rejections = tuple(error.rejections)
-            raise _Abort(Stage.PLAN, Fault.NO_FEASIBLE_PLAN, f"{error} ({len(error.rejections)} rejections in all)") from None
+            raise StageAbort(Stage.PLAN, Fault.NO_FEASIBLE_PLAN, f"{error} ({len(error.rejections)} rejections in all)") from None
         except PlanningError as error:
-            raise _Abort(Stage.PLAN, Fault.NO_FEASIBLE_PLAN, str(error)) from None
+            raise StageAbort(Stage.PLAN, Fault.NO_FEASIBLE_PLAN, str(error)) from None
         self._rejections = tuple(plan.rejected)
         self._detail = f"pair #{plan.pair_index}, {plan.duration:.1f} s, {len(plan.rejected)} rejected"
         return plan
@@ -364,7 +322,7 @@ class PickLiftRoutine:
         try:
             self.validate(self.cell, plan, points)
         except PlanningError as error:
-            raise _Abort(Stage.VALIDATE, Fault.PLAN_INVALID, str(error)) from None
+            raise StageAbort(Stage.VALIDATE, Fault.PLAN_INVALID, str(error)) from None
 
     def _move(
         self,
@@ -389,7 +347,7 @@ class PickLiftRoutine:
         if settle:
             offset = self.hardware.joint_positions() - piece.q[0]
             if float(np.max(np.abs(offset))) > self.options.max_settle:
-                raise _Abort(
+                raise StageAbort(
                     stage, Fault.TRAJECTORY_REJECTED, f"the arms are {np.max(np.abs(offset)):.3f} rad away from where {stage} starts"
                 )
             if np.any(offset != 0.0):
@@ -399,7 +357,7 @@ class PickLiftRoutine:
         if result.aborted is not None:
             t0 = plan.segment(names[0]).t0 if t_from is None else t_from
             t_abort = t0 + max(r.t_end for r in result.results.values())
-            raise _Abort(stage, Fault.OBJECT_SLIPPED, result.aborted, t_abort)
+            raise StageAbort(stage, Fault.OBJECT_SLIPPED, result.aborted, t_abort)
 
     def _execute(
         self, stage: Stage, t: np.ndarray, q: np.ndarray, monitor: Callable[[], str | None] | None = None
@@ -409,137 +367,47 @@ class PickLiftRoutine:
         try:
             result = self.hardware.execute(t, q, monitor=monitor)
         except ArmFaultError as error:
-            raise _Abort(stage, Fault.ARM_STOPPED, str(error)) from None
+            raise StageAbort(stage, Fault.ARM_STOPPED, str(error)) from None
         except TrajectoryError as error:  # e.g. the arm is not where the plan starts
-            raise _Abort(stage, Fault.TRAJECTORY_REJECTED, str(error)) from None
+            raise StageAbort(stage, Fault.TRAJECTORY_REJECTED, str(error)) from None
         except CellError as error:  # a lost connection, a read-only arm: both arms are stopped already
-            raise _Abort(stage, Fault.ARM_STOPPED, f"{type(error).__name__}: {error}") from None
+            raise StageAbort(stage, Fault.ARM_STOPPED, f"{type(error).__name__}: {error}") from None
         if result.aborted is None and not result.completed:
-            raise _Abort(stage, Fault.ARM_STOPPED, result.describe())
+            raise StageAbort(stage, Fault.ARM_STOPPED, result.describe())
         return result
 
     def _set_down(self, plan: PickLiftPlan) -> None:
         """Lower the object; a gripper letting go in the last `set_down_release_height` is the table taking it."""
         try:
-            self._move(Stage.SET_DOWN, plan, ("set_down",), self._hold_monitor(Stage.SET_DOWN))
-        except _Abort as abort:
+            self._move(Stage.SET_DOWN, plan, ("set_down",), hold_monitor(self.hardware, Stage.SET_DOWN))
+        except StageAbort as abort:
             if abort.fault is not Fault.OBJECT_SLIPPED or abort.t_plan is None:
                 raise
             seg = plan.segment("set_down")
-            above = float(np.mean([T[2, 3] for T in self.cell.tool_poses(plan.sample(abort.t_plan))]))
-            final = float(np.mean([T[2, 3] for T in self.cell.tool_poses(plan.sample(seg.t1))]))
+            above = tool_height(self.cell, plan, abort.t_plan)
+            final = tool_height(self.cell, plan, seg.t1)
             if above - final > self.options.set_down_release_height:
                 raise  # it fell from a height: a drop
             self._event(f"{abort.reason} {100 * (above - final):.1f} cm above the set-down pose: the table holds it")
             self._move(Stage.SET_DOWN, plan, ("set_down",), t_from=abort.t_plan)
 
-    def _pre_open(self, plan: PickLiftPlan) -> None:
-        """Open each gripper to the width the planner checked the approach with (fully without one)."""
-        t_close = plan.segment("close").t0
-        widths = {c.arm: c.width for c in plan.gripper_commands if c.action == "open" and c.t < t_close}
-        opening = {s: widths.get(s, robotiq_2f140.MAX_OPENING) for s in SIDES}
-        self.hardware.grip(opening, None, self.options.grip_speed)
-
     def _close(self, plan: PickLiftPlan) -> dict[str, GripResult]:
-        forces = {c.arm: c.force for c in plan.gripper_commands if c.action == "close"}
-        results: dict[str, GripResult] = {}
-        for side in SIDES:
-            force = self.options.grip_force if self.options.grip_force is not None else forces.get(side, 60.0)
-            self.hardware.grippers[side].command(robotiq_2f140.MIN_OPENING, force, self.options.grip_speed)
-        for side in SIDES:
-            results[side] = self.hardware.grippers[side].wait()
-        faults = {s: r.fault for s, r in results.items() if r.fault}
-        if faults:
-            raise _Abort(Stage.CLOSE, Fault.GRIPPER_FAULT, "; ".join(f"{s} gripper: {f}" for s, f in faults.items()))
+        results = close_both(self.hardware, plan, self.options)
         self._grip_widths = {s: float(r.width) for s, r in results.items()}
         self._detail = ", ".join(f"{s} {1000 * r.width:.0f} mm" for s, r in results.items())
         return results
-
-    def _check_held(self, stage: Stage, fault: Fault, results: dict[str, GripResult] | None = None) -> None:
-        held = {s: r.object_detected for s, r in results.items()} if results else self.hardware.holding()
-        empty = [s for s in SIDES if not held[s]]
-        if empty:
-            what = "closed on nothing" if fault is Fault.GRIPPER_EMPTY else "no longer holds the object"
-            raise _Abort(stage, fault, " and ".join(f"{s} gripper" for s in empty) + f" {what}")
-
-    def _hold_monitor(self, stage: Stage) -> Callable[[], str | None]:
-        """Polled while the arms move with the object: a gripper that lets go stops both."""
-
-        def monitor() -> str | None:
-            held = self.hardware.holding()
-            lost = [s for s in SIDES if not held[s]]
-            if lost:
-                return " and ".join(f"{s} gripper" for s in lost) + f" lost the object during {stage.replace('_', ' ')}"
-            return None
-
-        return monitor
-
-    def _open(self, plan: PickLiftPlan) -> None:
-        widths = {c.arm: c.width for c in plan.gripper_commands if c.action == "open"}
-        opening = {s: max(widths.get(s, robotiq_2f140.MAX_OPENING), 0.0) for s in SIDES}
-        results = self.hardware.grip(opening, None, self.options.grip_speed)
-        faults = {s: r.fault for s, r in results.items() if r.fault}
-        if faults:
-            raise _Abort(Stage.OPEN, Fault.GRIPPER_FAULT, "; ".join(f"{s} gripper: {f}" for s, f in faults.items()))
-
-    def _planned_lift(self, plan: PickLiftPlan) -> float:
-        seg = plan.segment("lift")
-        before = np.mean([T[2, 3] for T in self.cell.tool_poses(plan.sample(seg.t0))])
-        after = np.mean([T[2, 3] for T in self.cell.tool_poses(plan.sample(seg.t1))])
-        return float(after - before)
 
     def _check_rise(self, planned: float, lift: float | None) -> None:
         if lift is None:
             return
         needed = self.options.min_lift_fraction * planned
         if lift < needed:
-            raise _Abort(
+            raise StageAbort(
                 Stage.HOLD_CHECK,
                 Fault.OBJECT_SLIPPED,
                 f"the object rose {100 * lift:.1f} cm, less than {100 * needed:.1f} cm "
                 f"({self.options.min_lift_fraction:.0%} of the planned {100 * planned:.1f} cm lift)",
             )
-
-    # ------------------------------------------------------------------ recovery
-    def _recover(self, abort: _Abort, plan: PickLiftPlan | None) -> str:
-        """Bring the cell to a safe state after `abort`; returns a description of it."""
-        hw = self.hardware
-        hw.stop()
-        if not self._commanded:
-            return "nothing moved"
-        if abort.fault in (Fault.ARM_STOPPED, Fault.DEVICE_ERROR):
-            try:
-                faults = hw.faults()
-            except Exception as error:  # the arm that failed may not answer any more
-                faults = {"state": f"unreadable ({error})"}
-            self._event(f"arms stopped; faults: {faults or 'none'}")
-            state = "arms stopped (" + (", ".join(f"{s}: {f}" for s, f in faults.items()) or "no fault") + ")"
-            return state + ("; grippers as they are" if abort.fault is Fault.DEVICE_ERROR else "")
-        if abort.fault is Fault.GRIPPER_EMPTY and plan is not None:
-            try:
-                self._pre_open(plan)  # back to the opening the approach was checked with
-            except Exception as error:
-                return f"arms stopped; opening the grippers failed: {error}"
-            try:
-                for names in (("approach",), ("approach_transit",)):
-                    seg = plan.segment(names[0])
-                    inside = (plan.t >= seg.t0 - 1e-9) & (plan.t <= seg.t1 + 1e-9)
-                    t, q = plan.t[inside], plan.q[inside][::-1]
-                    result = hw.execute(t - t[0], q)
-                    if not result.completed:
-                        return f"released; retreat stopped: {result.describe()}"
-            except Exception as error:  # a failing retreat must still report
-                return f"released; retreat failed: {error}"
-            return "released and home"
-        if abort.fault in (Fault.OBJECT_SLIPPED, Fault.GRIPPER_FAULT):
-            try:
-                hw.open_grippers()
-            except Exception as error:
-                return f"arms stopped; opening the grippers failed: {error}"
-            return "arms stopped, grippers open"
-        if abort.stage in BEFORE_MOTION or (abort.stage is Stage.APPROACH and abort.fault is Fault.NOT_CONFIRMED):
-            return "arms at home, grippers open"
-        return "arms stopped"
 
     # ------------------------------------------------------------------ the routine
     def run(self) -> Report:
@@ -571,98 +439,102 @@ class PickLiftRoutine:
                 self._failed_pairs.append(report.pair)
             attempt += 1
 
-    def _exclude_failed(self, candidates: GraspCandidates) -> GraspCandidates:
-        """`candidates` without those within `retry_exclusion` [m] (control points) of a failed pair."""
-        if not self._failed_pairs or len(candidates) == 0:
-            return candidates
-        failed = GraspCandidates.from_pairs(self._failed_pairs)
-        return candidates[candidates.pair_distance(failed).min(axis=1) > self.options.retry_exclusion]
-
     def _attempt(self) -> Report:
         """One attempt from homing to home."""
         self._detail, self._grip_widths, self._rejections = "", {}, ()
-        opts = self.options
-        frames: list[Frame] = []
-        cloud: ObjectCloud | None = None
-        candidates = GraspCandidates.empty()
-        plan: PickLiftPlan | None = None
-        planned_lift: float | None = None
-        object_lift: float | None = None
         self._points = None
-
-        def partial(
-            success: bool,
-            outcome: str,
-            safe_state: str,
-            abort: _Abort | None = None,
-        ) -> Report:
-            return Report(
-                success=success,
-                outcome=outcome,
-                failure_stage=None if abort is None else abort.stage,
-                fault=None if abort is None else abort.fault,
-                failure_reason=None if abort is None else abort.reason,
-                safe_state=safe_state,
-                pair=None if plan is None else plan.pair,
-                pair_index=None if plan is None else plan.pair_index,
-                assignment=None if plan is None else dict(plan.assignment),
-                planned_lift=planned_lift,
-                object_lift=object_lift,
-                grip_widths=self._grip_widths,
-                n_points=0 if cloud is None else len(cloud.points),
-                n_pairs=len(candidates),
-                stages=tuple(self._stages),
-                events=tuple(self._events),
-                rejections=self._rejections,
-                artifacts=Artifacts(frames, cloud, candidates, plan),
-            )
-
+        a = _Attempt()
         try:
-            if opts.execute:
-                self._stage(Stage.HOME, self._home)
-            frames = self._stage(Stage.CAPTURE, self._capture)
-            cloud = self._stage(Stage.PERCEIVE, lambda: self._perceive(frames))
-            points = self._points = np.asarray(cloud.points)
-            normals = getattr(cloud, "normals", None)
-            candidates = self._stage(Stage.PREDICT, lambda: self._predict(points, normals))
-            plan = self._stage(Stage.PLAN, lambda: self._plan(candidates, points))
-            self._stage(Stage.VALIDATE, lambda: self._validate(plan, points))
-            planned_lift = self._planned_lift(plan)
-            if not opts.execute:
-                return partial(success=False, outcome="planned", safe_state="nothing moved")
-
-            def approach() -> None:
-                self._ask(self._plan_request(plan, Artifacts(frames, cloud, candidates, plan)))
-                self._enable(Stage.APPROACH)
-                self._commanded = True
-                self._pre_open(plan)
-                self._move(Stage.APPROACH, plan, ("approach_transit", "approach"))
-
-            self._stage(Stage.APPROACH, approach)
-            grip = self._stage(Stage.CLOSE, lambda: self._close(plan))
-            self._stage(Stage.GRASP_CHECK, lambda: self._check_held(Stage.GRASP_CHECK, Fault.GRIPPER_EMPTY, grip))
-            # The grip can push the arms a little off the plan: the lift starts where they are.
-            self._stage(Stage.LIFT, lambda: self._move(Stage.LIFT, plan, ("lift",), self._hold_monitor(Stage.LIFT),
-                                                       settle=True))  # fmt: skip
-            self._stage(Stage.HOLD, lambda: self._move(Stage.HOLD, plan, ("hold",), self._hold_monitor(Stage.HOLD)))
-
-            def hold_check() -> None:
-                nonlocal object_lift
-                if self.lift_probe is not None:
-                    object_lift = float(self.lift_probe())
-                self._check_held(Stage.HOLD_CHECK, Fault.OBJECT_SLIPPED)
-                self._check_rise(planned_lift, object_lift)
-
-            self._stage(Stage.HOLD_CHECK, hold_check)
-            self._stage(Stage.SET_DOWN, lambda: self._set_down(plan))
-            self._stage(Stage.OPEN, lambda: self._open(plan))
-            self._stage(Stage.RETREAT, lambda: self._move(Stage.RETREAT, plan, ("retreat",), settle=True))
-            self._stage(Stage.HOME_RETURN, lambda: self._move(Stage.HOME_RETURN, plan, ("home",), settle=True))
-        except _Abort as abort:
-            safe = self._recover(abort, plan) if opts.execute else "nothing moved"
-            return partial(success=False, outcome="failed", safe_state=safe, abort=abort)
+            plan = self._plan_stages(a)
+            if not self.options.execute:
+                return self._report(a, success=False, outcome="planned", safe_state="nothing moved")
+            self._motion_stages(a, plan)
+        except StageAbort as abort:
+            safe = recover(self.hardware, abort, a.plan, self.options, self._commanded, self._event) if self.options.execute else "nothing moved"
+            return self._report(a, success=False, outcome="failed", safe_state=safe, abort=abort)
         except BaseException:  # Ctrl-C, a lost connection, a bug: stop both arms before anything else
             self.hardware.stop()
             raise
-        return partial(success=True, outcome="lifted", safe_state="home")
+        return self._report(a, success=True, outcome="lifted", safe_state="home")
 
+    def _plan_stages(self, a: _Attempt) -> PickLiftPlan:
+        """Home (when executing), capture, perceive, predict, plan, validate: what `a` holds then."""
+        if self.options.execute:
+            self._stage(Stage.HOME, self._home)
+        frames = a.frames = self._stage(Stage.CAPTURE, self._capture)
+        cloud = a.cloud = self._stage(Stage.PERCEIVE, lambda: self._perceive(frames))
+        points = self._points = np.asarray(cloud.points)
+        normals = getattr(cloud, "normals", None)
+        candidates = a.candidates = self._stage(Stage.PREDICT, lambda: self._predict(points, normals))
+        plan = a.plan = self._stage(Stage.PLAN, lambda: self._plan(candidates, points))
+        self._stage(Stage.VALIDATE, lambda: self._validate(plan, points))
+        a.planned_lift = planned_lift(self.cell, plan)
+        return plan
+
+    def _motion_stages(self, a: _Attempt, plan: PickLiftPlan) -> None:
+        """Approach, close, check, lift, hold, check, set down, open, retreat, home."""
+
+        def approach() -> None:
+            self._ask(plan_request(self.cell, plan, Artifacts(a.frames, a.cloud, a.candidates, plan), self.options))
+            self._enable(Stage.APPROACH)
+            self._commanded = True
+            pre_open(self.hardware, plan, self.options)
+            self._move(Stage.APPROACH, plan, ("approach_transit", "approach"))
+
+        self._stage(Stage.APPROACH, approach)
+        grip = self._stage(Stage.CLOSE, lambda: self._close(plan))
+        self._stage(Stage.GRASP_CHECK, lambda: check_held(self.hardware, Stage.GRASP_CHECK, Fault.GRIPPER_EMPTY, grip))
+        # The grip can push the arms a little off the plan: the lift starts where they are.
+        self._stage(Stage.LIFT, lambda: self._move(Stage.LIFT, plan, ("lift",), hold_monitor(self.hardware, Stage.LIFT),
+                                                   settle=True))  # fmt: skip
+        self._stage(Stage.HOLD, lambda: self._move(Stage.HOLD, plan, ("hold",), hold_monitor(self.hardware, Stage.HOLD)))
+
+        def hold_check() -> None:
+            if self.lift_probe is not None:
+                a.object_lift = float(self.lift_probe())
+            check_held(self.hardware, Stage.HOLD_CHECK, Fault.OBJECT_SLIPPED)
+            self._check_rise(cast(float, a.planned_lift), a.object_lift)
+
+        self._stage(Stage.HOLD_CHECK, hold_check)
+        self._stage(Stage.SET_DOWN, lambda: self._set_down(plan))
+        self._stage(Stage.OPEN, lambda: open_both(self.hardware, plan, self.options))
+        self._stage(Stage.RETREAT, lambda: self._move(Stage.RETREAT, plan, ("retreat",), settle=True))
+        self._stage(Stage.HOME_RETURN, lambda: self._move(Stage.HOME_RETURN, plan, ("home",), settle=True))
+
+    def _report(
+        self, a: _Attempt, success: bool, outcome: str, safe_state: str, abort: StageAbort | None = None
+    ) -> Report:
+        """The report of attempt `a` as far as it went."""
+        plan = a.plan
+        return Report(
+            success=success,
+            outcome=outcome,
+            failure_stage=None if abort is None else abort.stage,
+            fault=None if abort is None else abort.fault,
+            failure_reason=None if abort is None else abort.reason,
+            safe_state=safe_state,
+            pair=None if plan is None else plan.pair,
+            pair_index=None if plan is None else plan.pair_index,
+            assignment=None if plan is None else dict(plan.assignment),
+            planned_lift=a.planned_lift,
+            object_lift=a.object_lift,
+            grip_widths=self._grip_widths,
+            n_points=0 if a.cloud is None else len(a.cloud.points),
+            n_pairs=len(a.candidates),
+            stages=tuple(self._stages),
+            events=tuple(self._events),
+            rejections=self._rejections,
+            artifacts=Artifacts(a.frames, a.cloud, a.candidates, plan),
+        )
+
+
+@dataclass
+class _Attempt:
+    """What one attempt has found so far (for its report, whatever stage it ends in)."""
+
+    frames: list[Frame] = field(default_factory=list)
+    cloud: ObjectCloud | None = None
+    candidates: GraspCandidates = field(default_factory=GraspCandidates.empty)
+    plan: PickLiftPlan | None = None
+    planned_lift: float | None = None  # [m]
+    object_lift: float | None = None  # [m], where the lift probe measures it

@@ -1,0 +1,77 @@
+"""The grippers' part of a pick-lift: open to the width the approach was checked with, close
+with the planned force, check that both hold, watch them while the arms carry the object,
+open at the end. A fault is a `StageAbort` of the stage that asked."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from cell.hardware.bimanual_cell import SIDES, BimanualCell
+from cell.hardware.gripper import GripResult
+from cell.pick_lift_options import PickLiftOptions
+from cell.stage_abort import StageAbort
+from cell.stages import Fault, Stage
+from planning.pick_lift_plan import PickLiftPlan
+from robots import robotiq_2f140
+
+DEFAULT_FORCE = 60.0  # [N] a close without a force in the plan
+
+
+def close_forces(plan: PickLiftPlan, options: PickLiftOptions) -> dict[str, float]:
+    """Each gripper's closing force [N]: `options.grip_force`, else the plan's, else `DEFAULT_FORCE`."""
+    forces = {c.arm: c.force for c in plan.gripper_commands if c.action == "close"}
+    return {s: options.grip_force if options.grip_force is not None else forces.get(s, DEFAULT_FORCE) for s in SIDES}
+
+
+def pre_open(hardware: BimanualCell, plan: PickLiftPlan, options: PickLiftOptions) -> None:
+    """Open each gripper to the width the planner checked the approach with (fully without one)."""
+    t_close = plan.segment("close").t0
+    widths = {c.arm: c.width for c in plan.gripper_commands if c.action == "open" and c.t < t_close}
+    opening = {s: widths.get(s, robotiq_2f140.MAX_OPENING) for s in SIDES}
+    hardware.grip(opening, None, options.grip_speed)
+
+
+def close_both(hardware: BimanualCell, plan: PickLiftPlan, options: PickLiftOptions) -> dict[str, GripResult]:
+    """Close both grippers at once, each with its force; a gripper fault aborts `close`."""
+    force = close_forces(plan, options)
+    for side in SIDES:
+        hardware.grippers[side].command(robotiq_2f140.MIN_OPENING, force[side], options.grip_speed)
+    results = {side: hardware.grippers[side].wait() for side in SIDES}
+    faults = {s: r.fault for s, r in results.items() if r.fault}
+    if faults:
+        raise StageAbort(Stage.CLOSE, Fault.GRIPPER_FAULT, "; ".join(f"{s} gripper: {f}" for s, f in faults.items()))
+    return results
+
+
+def check_held(
+    hardware: BimanualCell, stage: Stage, fault: Fault, results: dict[str, GripResult] | None = None
+) -> None:
+    """Both grippers hold the object (by `results` of a close, else as they report now), or `fault`."""
+    held = {s: r.object_detected for s, r in results.items()} if results else hardware.holding()
+    empty = [s for s in SIDES if not held[s]]
+    if empty:
+        what = "closed on nothing" if fault is Fault.GRIPPER_EMPTY else "no longer holds the object"
+        raise StageAbort(stage, fault, " and ".join(f"{s} gripper" for s in empty) + f" {what}")
+
+
+def hold_monitor(hardware: BimanualCell, stage: Stage) -> Callable[[], str | None]:
+    """Polled while the arms move with the object: a gripper that lets go stops both."""
+
+    def monitor() -> str | None:
+        held = hardware.holding()
+        lost = [s for s in SIDES if not held[s]]
+        if lost:
+            return " and ".join(f"{s} gripper" for s in lost) + f" lost the object during {stage.replace('_', ' ')}"
+        return None
+
+    return monitor
+
+
+def open_both(hardware: BimanualCell, plan: PickLiftPlan, options: PickLiftOptions) -> None:
+    """Open both grippers to the plan's release widths; a gripper fault aborts `open`."""
+    widths = {c.arm: c.width for c in plan.gripper_commands if c.action == "open"}
+    opening = {s: max(widths.get(s, robotiq_2f140.MAX_OPENING), 0.0) for s in SIDES}
+    results = hardware.grip(opening, None, options.grip_speed)
+    faults = {s: r.fault for s, r in results.items() if r.fault}
+    if faults:
+        raise StageAbort(Stage.OPEN, Fault.GRIPPER_FAULT, "; ".join(f"{s} gripper: {f}" for s, f in faults.items()))
