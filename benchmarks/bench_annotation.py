@@ -30,7 +30,7 @@ def main() -> None:
     args = parser.parse_args()
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(args.threads)
-
+    # Imported after the thread variables are set: BLAS and OpenMP read them when they load.
     import numpy as np
     import torch
 

@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 import torch
+import trimesh
 
 from grasping.model import PRESETS, build_model, count_parameters
 from grasping.predictor import GraspPredictor
@@ -26,8 +27,6 @@ from grasping.predictor import GraspPredictor
 
 def board_cloud(n: int, rng: np.random.Generator) -> np.ndarray:
     """A 0.6 x 0.4 x 0.5 m box's visible surface, n points [m] (stands in for a Kinect cloud)."""
-    import trimesh
-
     mesh = trimesh.creation.box([0.6, 0.4, 0.5])
     points, faces = trimesh.sample.sample_surface(mesh, 2 * n, seed=int(rng.integers(1 << 31)))
     points = points[mesh.face_normals[faces][:, 2] > -0.5][:n]

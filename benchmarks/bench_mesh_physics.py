@@ -29,6 +29,13 @@ from collections import Counter
 
 import numpy as np
 
+from cell.evaluation import EVAL_PARAMS, resolve_objects
+from grasping.baselines import analytic_pairs
+from grasping.candidates import GraspCandidates
+from grasping.sampler import sample_antipodal
+from sim_cell.grasp_trial import TrialSimulator, trial_model_xml
+from sim_cell.objects import load_mesh_object, readable_mesh_files
+
 MODELS = {
     "cut": dict(collision="cut"),
     "sdf": dict(collision="sdf"),
@@ -40,9 +47,6 @@ MODELS = {
 
 def top_pairs(obj: object, n_trials: int, seed: int) -> list:
     """`n_trials` pairs drawn (seeded) from the top 30% of the mesh oracle's 512 ranked pairs."""
-    from grasping.baselines import analytic_pairs
-    from grasping.sampler import sample_antipodal
-
     found = sample_antipodal(obj.mesh, 256, np.random.default_rng(seed))
     pairs = analytic_pairs(found.grasps, obj.com, found.contacts, found.normals, 512)
     top = pairs[: max(1, round(0.3 * len(pairs)))]
@@ -51,10 +55,6 @@ def top_pairs(obj: object, n_trials: int, seed: int) -> list:
 
 
 def trial(obj: object, pairs: list, initpoints: int | None) -> dict:
-    from cell.evaluation import EVAL_PARAMS
-    from grasping.candidates import GraspCandidates
-    from sim_cell.grasp_trial import TrialSimulator, trial_model_xml
-
     T_world_object = np.eye(4)
     T_world_object[2, 3] = -obj.mesh.bounds[0, 2]  # its lowest point on the table top
     xml = trial_model_xml(obj, T_world_object, "normal", EVAL_PARAMS)
@@ -100,9 +100,6 @@ def main() -> None:
     parser.add_argument("--procedural", type=int, default=8, help="seeded procedural test objects")
     parser.add_argument("--size", type=float, default=0.7, help="imported meshes' largest extent [m]")
     args = parser.parse_args()
-
-    from cell.evaluation import resolve_objects
-    from sim_cell.objects import load_mesh_object, readable_mesh_files
 
     files, skipped = readable_mesh_files(args.meshes)
     for s in skipped:

@@ -47,10 +47,23 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import functools
+
+import trimesh
+
+import sim_cell.kinect
+from cell.calibration import CalibrationOptions, nominal_mount, run_calibration
+from cell.hardware.camera import calibrated_depth
 from perception.errors import PerceptionError
 from perception.icp import IcpScale
 from perception.registration import RegistrationOptions, register_object
 from perception.table_edges import TableRectangle
+from robots import load_cell_config
+from sim_cell.calibration_rig import SimulatedRig, random_rigid
+from sim_cell.kinect import render_object_views
+from sim_cell.kinect_noise import KINECT_ERRORS, KinectNoiseModel
+from sim_cell.objects import FAMILIES, make_object
+from sim_cell.placement import random_table_pose
 
 
 def _error_transform(shift: float, angle: float, pivot: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -89,9 +102,6 @@ def _components(T: np.ndarray, pivot: np.ndarray) -> dict[str, float]:
 
 def _calibrated(truth, noise_model, views: int):
     """The cell as `cell calibrate` measures it in the simulated cell whose truth is `truth`."""
-    from cell.calibration import CalibrationOptions, nominal_mount, run_calibration
-    from sim_cell.calibration_rig import SimulatedRig, random_rigid
-
     rng = np.random.default_rng(123)
     options = CalibrationOptions(views_per_camera=views)
     mounts = {arm: nominal_mount(options.board) @ random_rigid(0.005, np.deg2rad(2.0), rng) for arm in ("left", "right")}
@@ -103,8 +113,6 @@ def _calibrated(truth, noise_model, views: int):
 
 def _as_calibrated(frames, cell):
     """Frames as the calibrated cell reads them: its extrinsics, its depth corrections."""
-    from cell.hardware.camera import calibrated_depth
-
     out = []
     for frame in frames:
         camera = cell.camera(frame.camera_name)
@@ -133,18 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
 
-    import trimesh
-
-    from robots import load_cell_config
-    from sim_cell.kinect import render_object_views
-    from sim_cell.objects import FAMILIES, make_object
-    from sim_cell.placement import random_table_pose
-
     if args.noise:
-        import functools
-
-        import sim_cell.kinect
-        from sim_cell.kinect_noise import KinectNoiseModel
 
         overrides = {k: float(v) for k, v in (item.split("=") for item in args.noise.split(","))}
         sim_cell.kinect.KinectNoiseModel = functools.partial(KinectNoiseModel, **overrides)
@@ -153,8 +150,6 @@ def main(argv: list[str] | None = None) -> int:
     truth = load_cell_config()
     noise_model = None
     if args.errors:
-        from sim_cell.kinect_noise import KINECT_ERRORS
-
         noise_model = KINECT_ERRORS[args.errors]
     cell = _calibrated(truth, noise_model, args.calibrate) if args.calibrate else truth
     families = args.families.split(",") if args.families else list(FAMILIES)

@@ -36,18 +36,31 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import trimesh
+from scipy.spatial.transform import Rotation
+from tqdm import tqdm
+
+import grasping
 import robots
+from grasping.baselines import analytic_pairs
 from grasping.candidates import GraspCandidates
+from grasping.sampler import sample_antipodal
 from planning import (
     NoFeasiblePairError,
     PlannerOptions,
     ik,
     plan_pick_lift,
 )
+from planning.cartesian import AnalyticCartesianSolver, MinkCartesianSolver, grasp_poses, line_targets
+from planning.deployability import deployable_pairs, grasp_checks
 from planning.example_scenes import BOX_CENTER, BOX_HALF, box_cloud, left_at, side_pair, wall_world
-from planning.rejection import count_by_code
+from planning.motion_planner import JointSpacePlanner, MotionPlanningError
+from planning.rejection import PlanStage, Rejection, RejectionCode, count_by_code
+from planning.search import PickLiftSearch
 from robots import robotiq_2f140 as gripper
 from robots.arm_kinematics import ur5e_kinematics
+from sim_cell.objects import FAMILIES, make_object
+from sim_cell.placement import random_table_pose
 
 OPEN = np.full(2, gripper.MAX_OPENING)  # both grippers open [m]
 
@@ -102,10 +115,6 @@ def box_scene():
 
 
 def bench_cartesian(repeats: int = 5) -> None:
-    from planning.cartesian import AnalyticCartesianSolver, MinkCartesianSolver, grasp_poses, line_targets
-    from planning.rejection import Rejection
-    from planning.search import PickLiftSearch
-
     cell = robots.load_cell()
     q0 = np.concatenate([cell.config.arm("left").home, cell.config.arm("right").home])
     points, pair = box_scene()
@@ -134,8 +143,6 @@ def bench_cartesian(repeats: int = 5) -> None:
 
 # -- planners --------------------------------------------------------------------------------
 def bench_planners(seeds: int = 5) -> None:
-    from planning.motion_planner import JointSpacePlanner, MotionPlanningError
-
     cell = robots.load_cell()
     q0 = np.concatenate([cell.config.arm("left").home, cell.config.arm("right").home])
     a = left_at(cell, q0, [0.0, 0.40, 0.30])
@@ -161,10 +168,6 @@ def bench_planners(seeds: int = 5) -> None:
 
 # -- deployability filter -------------------------------------------------------------------
 def bench_filter(n_pairs: int = 512, repeats: int = 5) -> None:
-    from scipy.spatial.transform import Rotation
-
-    from planning.deployability import deployable_pairs, grasp_checks
-
     cell = robots.load_cell()
     rng = np.random.default_rng(0)
     points = box_cloud(BOX_CENTER, BOX_HALF, 2600, rng)[:2048]
@@ -188,8 +191,6 @@ def bench_filter(n_pairs: int = 512, repeats: int = 5) -> None:
 
 
 def _rejections_of(checks):
-    from planning.rejection import PlanStage, Rejection, RejectionCode
-
     return [Rejection(m, int(checks.assignment[m]), PlanStage.DEPLOYABILITY, RejectionCode(int(c)))
             for m, c in enumerate(checks.codes) if c != RejectionCode.OK]  # fmt: skip
 
@@ -201,10 +202,6 @@ def scene(index: int, cell, n_pairs: int = 50, pairs_from: str = "auto"):
     pairs_from: "network" (`grasping.load_model()`), "analytic" (antipodal sampler + DA2
     pairing on the mesh) or "auto" (the network when its checkpoint loads).
     """
-    import trimesh
-
-    from sim_cell.objects import FAMILIES, make_object
-    from sim_cell.placement import random_table_pose
 
     rng = np.random.default_rng(1000 + index)
     family = FAMILIES[index % len(FAMILIES)]
@@ -220,9 +217,6 @@ def scene(index: int, cell, n_pairs: int = 50, pairs_from: str = "auto"):
         except Exception:  # no checkpoint yet: the analytic pairs stand in
             if pairs_from == "network":
                 raise
-    from grasping.baselines import analytic_pairs
-    from grasping.sampler import sample_antipodal
-
     sampled = sample_antipodal(obj.mesh, 64, rng)
     pairs = analytic_pairs(sampled.grasps, obj.com, sampled.contacts, sampled.normals, n_pairs=n_pairs)
     return obj.name, points, GraspCandidates.from_pairs(pairs, "analytic").transformed(T_world_object), "analytic"
@@ -233,15 +227,11 @@ _PREDICTOR = []
 
 def _predictor():
     if not _PREDICTOR:
-        import grasping
-
         _PREDICTOR.append(grasping.load_model())
     return _PREDICTOR[0]
 
 
 def bench_scenes(n_scenes: int = 50, exhaustive: bool = True, planner: str = "RRTConnect", pairs_from: str = "auto") -> None:
-    from tqdm import tqdm
-
     cell = robots.load_cell()
     q0 = np.concatenate([cell.config.arm("left").home, cell.config.arm("right").home])
     fast = PlannerOptions(planner=planner)

@@ -19,6 +19,22 @@ from collections import Counter
 
 import numpy as np
 
+from cell.evaluation import (
+    DEFAULT_MAX_TRIALS,
+    EVAL_PARAMS,
+    METHODS,
+    NETWORK_METHODS,
+    object_seed,
+    resolve_objects,
+    sample_ranks,
+)
+from grasping.baselines import distance_pairs
+from grasping.gripper_collision import lowest_box_z
+from grasping.sampler import sample_antipodal
+from robots.cell_config import load_cell_config
+from sim_cell.grasp_trial import TrialParams, TrialRunner
+from sim_cell.placement import random_table_pose
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -27,22 +43,6 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--condition", default="normal", choices=("normal", "disturbance"))
     args = parser.parse_args()
-
-    from cell.evaluation import (
-        DEFAULT_MAX_TRIALS,
-        EVAL_PARAMS,
-        METHODS,
-        NETWORK_METHODS,
-        object_seed,
-        resolve_objects,
-        sample_ranks,
-    )  # fmt: skip
-    from grasping.baselines import distance_pairs
-    from grasping.gripper_collision import lowest_box_z
-    from grasping.sampler import sample_antipodal
-    from robots.cell_config import load_cell_config
-    from sim_cell.grasp_trial import TrialParams, TrialRunner
-    from sim_cell.placement import random_table_pose
 
     profiles = {"full (TrialParams())": TrialParams(), "eval (EVAL_PARAMS)": EVAL_PARAMS}
     config = load_cell_config()

@@ -18,6 +18,10 @@ import json
 import sys
 import time
 
+from cell.dry_run import DryRunSetup, dry_run, resolved_source_name
+from cell.pick_lift import PickLiftOptions
+from sim_cell.objects import FAMILIES
+
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -29,10 +33,6 @@ def main() -> int:
     parser.add_argument("--attempts", type=int, default=2, help="grasps tried when one closes on nothing (as cell dry-run)")
     parser.add_argument("--json", default=None, metavar="OUT", help="write the per-object results here")
     args = parser.parse_args()
-
-    from cell.dry_run import DryRunSetup, dry_run, resolved_source_name
-    from cell.pick_lift import PickLiftOptions
-    from sim_cell.objects import FAMILIES
 
     families = args.families.split(",") if args.families else list(FAMILIES)
     rows = []

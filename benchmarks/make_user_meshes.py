@@ -11,6 +11,9 @@ from __future__ import annotations
 import argparse
 import time
 
+from sim_cell.objects import load_mesh_folder
+from sim_cell.objects.user_meshes import USER_MESHES, write_user_meshes
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -19,15 +22,11 @@ def main() -> None:
     parser.add_argument("--import", dest="check", action="store_true", help="import every file and print its repairs")
     args = parser.parse_args()
 
-    from sim_cell.objects.user_meshes import USER_MESHES, write_user_meshes
-
     paths = write_user_meshes(args.out, broken=not args.no_broken)
     for entry in USER_MESHES:
         print(f"{entry.name}.{entry.fmt:4s} [{entry.unit:4s}] {entry.what}")
     print(f"{len(paths)} files in {args.out}")
     if args.check:
-        from sim_cell.objects import load_mesh_folder
-
         t0 = time.perf_counter()
         objects, skipped = load_mesh_folder(args.out, 0.8)
         print(f"imported {len(objects)} of {len(objects) + len(skipped)} in {time.perf_counter() - t0:.1f} s")
