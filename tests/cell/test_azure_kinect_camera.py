@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cell.backends.azure_kinect_camera import AzureKinectCamera
-from cell.errors import CameraError
+from cell.errors import CameraError, DeviceConnectionError
 from cell.hardware.factory import camera_config_from_table, make_camera
 from perception.errors import CameraError as PerceptionCameraError
 from robots.cell_config import load_cell_config
@@ -39,7 +39,6 @@ def test_frames_carry_the_cell_extrinsic_and_the_device_intrinsics(monkeypatch):
 def test_missing_sdk_and_bad_config(monkeypatch):
     monkeypatch.setitem(sys.modules, "pyk4a", None)  # import fails, as on a machine without the SDK
     camera, _ = _camera("kinect_left")
-    from cell.errors import DeviceConnectionError
 
     with pytest.raises(DeviceConnectionError, match="pyk4a"):
         camera.connect()

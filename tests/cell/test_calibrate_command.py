@@ -10,6 +10,7 @@ import pytest
 
 from cell.calibration import CalibrationLimits, _check
 from cell.cli import main
+from perception.calibration.hand_eye import HandEyeSolution, PoseStd, ResidualStats
 from robots.cell_config import load_cell_config
 
 
@@ -44,8 +45,6 @@ def test_targets_in_the_json_report(tmp_path, capsys) -> None:
 
 
 def test_poor_residuals_are_refused() -> None:
-    from perception.calibration.hand_eye import HandEyeSolution, PoseStd, ResidualStats
-
     r = ResidualStats(12, 200, 1.5, 4.0)
     solution = HandEyeSolution(
         "left", {"k": np.eye(4)}, {"left": np.eye(4), "right": np.eye(4)}, {}, {"k": r}, {"left": r, "right": r},

@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
+from cell import grasp_sources
 from cell.cli import main
 
 
@@ -26,9 +29,6 @@ def test_dry_run_lifts_a_tote(capsys):
 
 def test_dry_run_with_the_analytic_source_uses_the_cloud_alone(capsys, monkeypatch):
     """`--grasp-source analytic` runs the cloud-only source on the registered cloud and its normals."""
-    import numpy as np
-
-    from cell import grasp_sources
 
     calls = []
     original = grasp_sources.AnalyticGraspSource.__call__

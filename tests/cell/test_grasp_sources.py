@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
+import grasping
 from cell.grasp_sources import AnalyticGraspSource, ModelGraspSource, OracleGraspSource
 from grasping.candidates import GraspCandidates
 from planning import NoFeasiblePairError, PlannerOptions, RejectionCode, plan_pick_lift
@@ -33,8 +34,6 @@ def scene():
 
 
 def _sources(cell, box, options: PlannerOptions, monkeypatch):
-    import grasping
-
     monkeypatch.setattr(grasping, "load_model", lambda *a, **k: FixedPredictor(GraspCandidates.from_pairs([side_pair()], "bigraspformer")))
     model = ModelGraspSource(refine=False, cell=cell.config, planner_options=options)
     analytic = AnalyticGraspSource(n_grasps=64, n_pairs=64, cell=cell.config, planner_options=options)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from cell.backends.sim import SimArmConfig
 from cell.errors import DeviceNotConnectedError, HardwareConfigError, TrajectoryError
 from cell.hardware import (
     Device,
@@ -101,7 +102,6 @@ def test_lifecycle_and_factory_errors():
         probe.require_connected()
     with pytest.raises(HardwareConfigError, match="Available kinds"):
         make_arm(ArmDeviceConfig(kind="abb"))
-    from cell.backends.sim import SimArmConfig
 
     with pytest.raises(HardwareConfigError, match="world"):
         make_arm(SimArmConfig())

@@ -13,6 +13,7 @@ import pytest
 from cell.backends.sim import sim_bimanual_cell
 from cell.dry_run import EXPECTED_FAULT, SIM_FAULTS, fault_injector
 from cell.errors import RoutineError
+from cell.grasp_sources import ModelGraspSource, model_checkpoint_available
 from cell.pick_lift import PickLiftOptions, PickLiftRoutine
 from cell.stages import Fault, Stage
 from planning import PlanStage, RejectionCode
@@ -108,8 +109,6 @@ def test_a_blocked_homing_move_moves_nothing(cell):
 def test_the_network_as_grasp_source_runs_the_routine(cell, tmp_path):
     """The shipped BiGraspFormer through `ModelGraspSource`: ranked pairs in the world frame
     reach the planner; whatever it decides, the report is a clean outcome."""
-    from cell.grasp_sources import ModelGraspSource, model_checkpoint_available
-
     if not model_checkpoint_available():
         pytest.skip("no shipped checkpoint")
     source = ModelGraspSource()  # the network's own grasps (an untrained one's all start inside the bar)

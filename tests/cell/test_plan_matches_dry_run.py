@@ -14,6 +14,7 @@ import json
 import numpy as np
 import trimesh
 
+import grasping
 from cell.cli import main
 from cell.dry_run import DryRunSetup, build_scene, dry_run
 from cell.grasp_sources import oracle_source_for
@@ -22,8 +23,6 @@ from tests.cell.fixed_predictor import FixedPredictor
 
 
 def test_cell_plan_chooses_the_pair_the_dry_run_planned(tmp_path, monkeypatch, capsys):
-    import grasping
-
     seed = 0
     scene = build_scene("tote", seed)
     source = oracle_source_for(scene.obj, scene.world.object_pose(), scene.cell.config, seed)

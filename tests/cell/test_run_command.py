@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from dataclasses import replace
+from importlib import resources
 
 import numpy as np
 import pytest
@@ -15,7 +17,8 @@ import cell.grasp_sources as grasp_sources
 import cell.pick_lift as pick_lift
 from cell.backends.sim import sim_bimanual_cell
 from cell.cli import main
-from perception.capture import write_capture
+from cell.grasp_sources import AnalyticGraspSource, analytic_source_for, check_real_cell_source
+from perception.capture import read_capture, write_capture
 from planning.trajectory_file import write_trajectory
 from robots import load_cell
 from robots.cell_config import DEFAULT_CELL_FILE
@@ -23,6 +26,7 @@ from sim_cell.sim_cell import SimCell
 from tests.cell.robotiq_loopback import LoopbackRobotiq
 from tests.cell.scripted_plan import bar_candidates, bar_object, scripted_plan
 from tests.cell.test_ur_rtde_arm import FakeControl, FakeReceive
+from tests.perception.synthetic import perturbation
 
 
 @pytest.fixture()
@@ -57,7 +61,6 @@ def real_cell(tmp_path, monkeypatch):
     servers = [LoopbackRobotiq(object_count=int(round(255 * (1 - 0.06 / 0.14))), lifetime=600.0) for _ in range(2)]
     for server in servers:
         server.__enter__()
-    from importlib import resources
 
     text = resources.files("robots.data").joinpath(DEFAULT_CELL_FILE).read_text()
     text += f"""
@@ -119,8 +122,6 @@ def test_run_with_execute_streams_to_both_arms_and_grips(real_cell, tmp_path, ca
 
 
 def test_run_needs_a_hardware_table(tmp_path, capsys):
-    from importlib import resources
-
     config = tmp_path / "bare.toml"
     config.write_text(resources.files("robots.data").joinpath(DEFAULT_CELL_FILE).read_text())
     assert main(["run", "--config", str(config)]) == 2
@@ -128,8 +129,6 @@ def test_run_needs_a_hardware_table(tmp_path, capsys):
 
 
 def test_run_refuses_the_simulation_only_oracle_before_connecting(tmp_path, capsys):
-    from importlib import resources
-
     config = tmp_path / "bare.toml"
     config.write_text(resources.files("robots.data").joinpath(DEFAULT_CELL_FILE).read_text())
     assert main(["run", "--config", str(config), "--grasp-source", "oracle"]) == 2
@@ -138,9 +137,6 @@ def test_run_refuses_the_simulation_only_oracle_before_connecting(tmp_path, caps
 
 
 def test_run_with_the_analytic_source_builds_the_cloud_only_source(monkeypatch):
-    from cell.grasp_sources import AnalyticGraspSource, analytic_source_for, check_real_cell_source
-    from robots import load_cell
-
     assert check_real_cell_source("analytic") == "analytic"
     source = analytic_source_for(load_cell().config)
     assert isinstance(source, AnalyticGraspSource) and source.uses_normals
@@ -192,10 +188,6 @@ def test_a_saved_trajectory_is_validated_sample_by_sample_before_anything_moves(
 
 def _drifted_capture(tmp_path, config) -> None:
     """Rewrite the recorded capture with kinect_right's extrinsic 2 cm / 2 deg off its truth."""
-    from dataclasses import replace
-
-    from perception.capture import read_capture
-    from tests.perception.synthetic import perturbation
 
     frames = read_capture(tmp_path / "capture")
     T_error = perturbation(0.02, np.deg2rad(2.0), np.random.default_rng(3))

@@ -7,9 +7,13 @@ sampler so the model tests do not depend on it.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import trimesh
 
+from grasping.dense_labels import label_points, sample_label_pairs
+from grasping.gripper_collision import ObjectCollisionModel
 from grasping.train.training_object import TrainingObject
 from robots import robotiq_2f140 as gripper
 from spatial import pose, yaw_rotation
@@ -62,10 +66,6 @@ def board_object(seed: int = 0, n_grasps: int = 24, yaw: float | None = None) ->
 def dense_board_object(seed: int = 0, n_labelled: int = 600, yaw: float | None = None) -> TrainingObject:
     """The board with dense labels (`grasping.dense_labels`) on `n_labelled` of its cloud
     points and DA2-scored pairs of them, as `cell dataset` writes them."""
-    from dataclasses import replace
-
-    from grasping.dense_labels import label_points, sample_label_pairs
-    from grasping.gripper_collision import ObjectCollisionModel
 
     obj = board_object(seed, yaw=yaw)
     rng = np.random.default_rng(seed + 100)

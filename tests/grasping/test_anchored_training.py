@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
+from grasping.dense_labels import PairOutcomes
 from grasping.model import ModelConfig, build_model, to_metric
-from grasping.model.checkpoint import load_checkpoint
+from grasping.model.checkpoint import load_checkpoint, save_checkpoint, warm_start
 from grasping.train import TrainConfig, train
 from grasping.train.anchored_criterion import AnchoredCriterion, forward_batch, grasp_distances
 from grasping.train.anchored_set import partner_table
@@ -138,10 +141,6 @@ def test_the_learning_rate_halves_on_a_plateau_and_the_run_stops(boards, tmp_pat
 
 
 def test_simulated_outcomes_reach_the_samples_and_train_the_lift_logit(boards):
-    from dataclasses import replace
-
-    from grasping.dense_labels import PairOutcomes
-
     board = boards[0]
     chosen = np.arange(0, len(board.dense_pairs.i), 7)
     success = board.dense_pairs.quality[chosen] > np.median(board.dense_pairs.quality[chosen])
@@ -166,8 +165,6 @@ def test_simulated_outcomes_reach_the_samples_and_train_the_lift_logit(boards):
 
 
 def test_warm_start_fills_a_grown_layer_with_the_old_outputs(tmp_path):
-    from grasping.model.checkpoint import save_checkpoint, warm_start
-
     torch.manual_seed(1)
     old = build_model(TINY)
     with torch.no_grad():  # an older pair head with one output: drop the second row

@@ -4,11 +4,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
 
-from grasping.baselines import approach_pairs, baseline_pairs, distance_pairs, random_pairs
+from grasping.baselines import (
+    all_pairs,
+    analytic_pairs,
+    approach_pairs,
+    baseline_pairs,
+    distance_pairs,
+    grasp_contacts,
+    random_pairs,
+)
 from grasping.candidates import GraspCandidates
 from grasping.errors import BaselineError, InvalidCloudError
 from grasping.grasp_set import GraspSet
+from robots import robotiq_2f140 as gripper
 
 
 def _pose(position: tuple[float, float, float], approach: tuple[float, float, float]) -> np.ndarray:
@@ -83,8 +93,6 @@ def test_bad_requests_raise() -> None:
 
 def _board_end(x: float, y: float, inward: float) -> np.ndarray:
     """Pinching a 4 cm board (centred at the origin) at its x end, approaching along x."""
-    from robots import robotiq_2f140 as gripper
-
     approach = np.array([inward, 0.0, 0.0])
     closing = np.array([0.0, 0.0, 1.0])
     T = np.eye(4)
@@ -94,10 +102,6 @@ def _board_end(x: float, y: float, inward: float) -> np.ndarray:
 
 
 def test_analytic_pairs_prefer_the_pair_around_the_com() -> None:
-    import trimesh
-
-    from grasping.baselines import analytic_pairs, grasp_contacts
-
     board = trimesh.creation.box((0.6, 0.3, 0.04))
     grasps = GraspSet(
         np.stack([_board_end(-0.3, -0.08, 1), _board_end(-0.3, 0.08, 1), _board_end(0.3, 0.0, -1)]),
@@ -117,8 +121,6 @@ def test_analytic_pairs_prefer_the_pair_around_the_com() -> None:
 
 
 def test_take_ranked_keeps_where_each_pair_came_from() -> None:
-    from grasping.baselines import all_pairs
-
     i, j = all_pairs(len(LINE))
     pairs = distance_pairs(LINE, n_pairs=6)
     for row, k in enumerate(pairs.origin):

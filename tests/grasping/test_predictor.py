@@ -5,10 +5,13 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import open3d as o3d
 import pytest
 import torch
 from torch import nn
 
+import grasping
+from cell.cli import main
 from grasping.errors import CheckpointError, GraspingError, InvalidCloudError
 from grasping.model import ModelConfig, build_model
 from grasping.model.checkpoint import save_checkpoint
@@ -207,18 +210,12 @@ def test_load_model_by_path_and_default(tmp_path, cloud):
     with pytest.raises(CheckpointError, match="does not exist"):
         load_model(tmp_path / "missing.pt")
     if default_checkpoint_path().is_file():
-        import grasping
-
         shipped = grasping.load_model()
         assert shipped.checkpoint["preset"] == "small"
         assert default_checkpoint_path().stat().st_size <= 20 * 2**20
 
 
 def test_cell_grasp_prints_json(tmp_path, cloud, capsys):
-    import open3d as o3d
-
-    from cell.cli import main
-
     save_checkpoint(tmp_path / "tiny.pt", build_model(TINY), "tiny")
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud))
     o3d.io.write_point_cloud(str(tmp_path / "board.ply"), pcd)

@@ -5,10 +5,14 @@ import pytest
 
 from grasping.errors import GraspingError
 from grasping.quality import (
+    _dexterity_raw,
+    _reference,
+    _spread,
     antipodal,
     bimanual_quality,
     dexterity,
     force_closure,
+    grasp_matrix,
     torque_balance,
 )
 
@@ -99,8 +103,6 @@ def test_bad_shapes_raise():
 
 
 def test_dexterity_is_the_grasp_matrix_isotropy_relative_to_the_reference_pair():
-    from grasping.quality import _dexterity_raw, _reference, _spread, grasp_matrix
-
     rng = np.random.default_rng(4)
     contacts = rng.uniform(-0.3, 0.3, (10, 4, 3))
     contacts[:, 1] = contacts[:, 0] + rng.uniform(-0.05, 0.05, (10, 3))  # gripper-like pairs

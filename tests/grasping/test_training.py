@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 import torch
@@ -13,6 +15,7 @@ from grasping.model import ModelConfig, build_model
 from grasping.model.checkpoint import load_checkpoint, save_checkpoint
 from grasping.train import TrainConfig, train
 from grasping.train.augmentation import NO_AUGMENTATION, AugmentationConfig
+from grasping.train.pair_evaluation import distance_to_labels, pad_centres
 from grasping.train.pair_targets import PairTargetSource
 from grasping.train.training_set import GraspTrainingSet, collate
 from tests.grasping.synthetic_board import board_object
@@ -58,8 +61,6 @@ class _RecordingMatcher:
         self.seen: list[GraspSet] = []
 
     def match(self, grasps: GraspSet):
-        from types import SimpleNamespace
-
         self.seen.append(grasps)
         K = len(grasps)
         return SimpleNamespace(partner=np.arange(K)[::-1].copy(), quality=np.full(K, 0.7), valid=np.arange(K) % 2 == 0)
@@ -158,8 +159,6 @@ def test_bad_checkpoints_raise(tmp_path):
 
 
 def test_precision_is_the_pad_distance_to_the_nearest_label():
-    from grasping.train.pair_evaluation import distance_to_labels, pad_centres
-
     obj = board_object(0)
     labels = obj.single_poses
     assert distance_to_labels(labels, labels) == pytest.approx(0.0, abs=1e-12)

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import open3d as o3d
 import pytest
+from PIL import Image
 
 from perception import CaptureError
 from perception.capture import read_capture, write_capture
@@ -96,8 +97,6 @@ def test_unreadable_files_are_named(tmp_path: Path) -> None:
 
 
 def test_eight_bit_depth_is_refused(tmp_path: Path) -> None:
-    from PIL import Image
-
     write_capture(tmp_path, [_frame()])
     Image.fromarray(np.full((48, 64), 7, dtype=np.uint8)).save(tmp_path / "cam_a_depth.png")
     with pytest.raises(CaptureError, match="16-bit"):

@@ -7,6 +7,7 @@ import pytest
 
 import robots
 from grasping.candidates import GraspCandidates
+from planning import plan_pick_lift
 from planning.example_scenes import BOX_CENTER, BOX_HALF, box_cloud, side_pair
 
 
@@ -27,6 +28,4 @@ def box_points() -> np.ndarray:
 
 @pytest.fixture(scope="session")
 def box_plan(cell, box_points, q_home):
-    from planning import plan_pick_lift
-
     return plan_pick_lift(cell, GraspCandidates.from_pairs([side_pair()]), box_points, q_home)

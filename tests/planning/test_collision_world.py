@@ -7,6 +7,7 @@ from planning import PlanningError
 from planning.collision_world import FINGERS_ON_OBJECT, NOTHING_ALLOWED, CollisionWorld, voxelize
 from planning.example_scenes import grasp_pose
 from planning.ik import solve_grasp
+from planning.segment_geometry import segment_distances
 from robots import robotiq_2f140 as gripper
 
 OPEN = np.array([gripper.MAX_OPENING, gripper.MAX_OPENING])
@@ -86,8 +87,6 @@ def test_voxelize_and_bad_input():
 
 
 def test_segment_distance_matches_brute_force_including_degenerate_segments():
-    from planning.segment_geometry import segment_distances
-
     rng = np.random.default_rng(0)
     a0, a1, b0, b1 = (rng.normal(size=(300, 3)) for _ in range(4))
     b1[:40] = b0[:40]  # second segment a point

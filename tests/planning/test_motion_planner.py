@@ -5,7 +5,7 @@ import pytest
 
 from planning.collision_world import CollisionWorld
 from planning.example_scenes import left_at, wall_world
-from planning.motion_planner import JOINT_LEVER, JointSpacePlanner, MotionPlanningError, densify
+from planning.motion_planner import JOINT_LEVER, JointSpacePlanner, MotionPlanningError, densify, resample
 from robots import robotiq_2f140 as gripper
 
 OPEN = np.full(2, gripper.MAX_OPENING)
@@ -47,8 +47,6 @@ def test_densify_bounds_the_gripper_step():
 
 
 def test_resample_spaces_by_motion_not_by_samples():
-    from planning.motion_planner import resample
-
     still = np.zeros((50, 12))
     moving = np.linspace(np.zeros(12), np.r_[np.full(6, 0.3), np.zeros(6)], 5)
     Q, where = resample(np.concatenate([still, moving]), 0.01)

@@ -11,6 +11,7 @@ import json
 import numpy as np
 import pytest
 
+import grasping
 from cell.cli import main
 from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp
@@ -27,8 +28,6 @@ def cloud_file(tmp_path, box_points):
 
 
 def test_plan_json_names_the_chosen_pair_and_writes_the_trajectory(cloud_file, tmp_path, monkeypatch, capsys, cell):
-    import grasping
-
     good = side_pair()
     crossed = BimanualGrasp(good.first, good.first, 0.99)  # both hands on one spot: the filter drops it
     proposed = GraspCandidates.from_pairs([crossed, good], "bigraspformer")
@@ -46,8 +45,6 @@ def test_plan_json_names_the_chosen_pair_and_writes_the_trajectory(cloud_file, t
 
 
 def test_plan_reports_when_nothing_is_feasible(cloud_file, monkeypatch, capsys):
-    import grasping
-
     good = side_pair()
     monkeypatch.setattr(grasping, "load_model", lambda *a, **k: FixedPredictor(GraspCandidates.from_pairs([BimanualGrasp(good.first, good.first, 0.9)])))
     assert main(["plan", "--cloud", str(cloud_file)]) == 1

@@ -5,7 +5,15 @@ import pytest
 
 from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp, Grasp
-from planning import NoFeasiblePairError, PlannerOptions, PlanStage, RejectionCode, plan_pick_lift, validate_plan
+from planning import (
+    NoFeasiblePairError,
+    PlannerOptions,
+    PlanningError,
+    PlanStage,
+    RejectionCode,
+    plan_pick_lift,
+    validate_plan,
+)
 from planning.example_scenes import BOX_CENTER, BOX_HALF, grasp_pose, side_pair
 from planning.pick_lift_plan import SEGMENT_NAMES
 from robots import ur5e
@@ -84,8 +92,6 @@ def test_cheap_rejections_and_the_first_feasible_pair_wins(cell, box_points, q_h
 
 
 def test_bad_input_raises_planning_errors(cell, box_points, q_home):
-    from planning import PlanningError
-
     pair = GraspCandidates.from_pairs([side_pair()])
     with pytest.raises(PlanningError, match="empty"):
         plan_pick_lift(cell, GraspCandidates.empty(), box_points, q_home)

@@ -1,5 +1,6 @@
 """Shared fixtures: the default cell, built once per test session."""
 
+import mujoco
 import pytest
 
 import robots
@@ -12,6 +13,4 @@ def cell() -> robots.CellModel:
 
 @pytest.fixture(scope="session")
 def mj_model(cell):
-    import mujoco
-
     return mujoco.MjModel.from_xml_string(cell.mjcf())

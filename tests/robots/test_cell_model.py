@@ -1,3 +1,6 @@
+import itertools
+from importlib import resources
+
 import fcl
 import numpy as np
 import pytest
@@ -51,8 +54,6 @@ def test_home_is_collision_free_and_above_the_table(cell):
 
 
 def test_home_grippers_stay_out_of_the_workspace(cell):
-    import itertools
-
     for arm in ("left", "right"):
         for shape in cell.arm_shapes(arm, cell.config.arm(arm).home, gripper.MAX_OPENING):
             if shape.shape.frame != "grasp":
@@ -84,8 +85,6 @@ def test_collision_objects_cover_every_shape(cell):
 
 
 def test_load_cell_path(tmp_path):
-    from importlib import resources
-
     text = resources.files("robots.data").joinpath("default_cell.toml").read_text()
     path = tmp_path / "cell.toml"
     path.write_text(text.replace("base_xyz = [-0.55, 0.40, 0.0]", "base_xyz = [-0.60, 0.45, 0.0]"))

@@ -1,9 +1,11 @@
+import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from robots import collision_shapes, ur5e, urdf
 from robots import robotiq_2f140 as gripper
+from robots.cell_config import rpy_to_matrix
 from tests.robots.published_dh import dh_fk
 
 
@@ -59,8 +61,6 @@ def test_limits_and_masses_in_the_model(cell):
 
 
 def test_urdf_collision_geometry_loads_in_pinocchio_and_mujoco(cell):
-    import mujoco
-
     geom = cell.geometry_model()
     names = [g.name.rsplit("_", 1)[0] for g in geom.geometryObjects]
     # Each capsule is a cylinder and two spheres; the gripper is its boxes; the table one box.
@@ -74,8 +74,6 @@ def test_urdf_collision_geometry_loads_in_pinocchio_and_mujoco(cell):
 
 
 def test_rpy_round_trip():
-    from robots.cell_config import rpy_to_matrix
-
     rng = np.random.default_rng(4)
     for rpy in rng.uniform([-3, -1.5, -3], [3, 1.5, 3], size=(50, 3)):
         np.testing.assert_allclose(rpy_to_matrix(urdf.matrix_to_rpy(rpy_to_matrix(rpy))), rpy_to_matrix(rpy), atol=1e-12)

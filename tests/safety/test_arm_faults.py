@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 
 from cell.backends.ur_rtde_arm import URRTDEArmConfig
-from cell.hardware import BimanualCell, Gripper, GripperDeviceConfig, GripResult, make_arm, prefixed
+from cell.hardware import BimanualCell, Gripper, GripperDeviceConfig, GripResult, JointTrajectory, make_arm, prefixed
+from cell.pick_lift import PickLiftOptions, PickLiftRoutine
+from robots import load_cell
+from tests.cell.scripted_plan import bar_candidates, scripted_plan
 from tests.cell.test_ur_rtde_arm import HOME, FakeControl, FakeReceive
 
 N_POINTS = 1001  # 2 s at 500 Hz
@@ -93,7 +96,6 @@ def test_a_servoj_that_raises_is_a_fault_with_servostop_not_completed():
     arm = hardware.arms["left"]
     with arm:
         t, q = _trajectory()
-        from cell.hardware import JointTrajectory
 
         result = arm.execute(JointTrajectory(t, q[:, :6]))
     assert result.reason == "fault" and not result.completed
@@ -125,10 +127,6 @@ def test_a_receive_interface_that_dies_mid_motion_is_a_fault_of_that_arm():
 
 
 def test_the_routine_reports_the_fault_and_does_not_close_the_grippers():
-    from cell.pick_lift import PickLiftOptions, PickLiftRoutine
-    from robots import load_cell
-    from tests.cell.scripted_plan import bar_candidates, scripted_plan
-
     cell = load_cell()
     left = FailingControl(cell.q_home[:6], fail_after=100)
     hardware, controls = _cell(left, period_sleep=0.0)

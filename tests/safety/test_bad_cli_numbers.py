@@ -15,6 +15,8 @@ import pytest
 
 import cell.backends.ur_rtde_arm as ur_rtde_arm
 from cell.cli import main
+from cell.errors import HardwareConfigError
+from cell.hardware.factory import gripper_config_from_table
 from robots.cell_config import DEFAULT_CELL_FILE
 
 
@@ -119,9 +121,6 @@ def test_an_int_gripper_host_is_refused_before_connecting(files, monkeypatch, ca
 
 
 def test_a_port_of_the_wrong_type_is_named(files, capsys):
-    from cell.errors import HardwareConfigError
-    from cell.hardware.factory import gripper_config_from_table
-
     with pytest.raises(HardwareConfigError, match=r"grippers.left\].port must be an integer"):
         gripper_config_from_table("[hardware.grippers.left]", {"kind": "robotiq_socket", "host": "h", "port": "63352"})
     config = gripper_config_from_table("[g]", {"kind": "robotiq_socket", "host": "h", "socket_timeout": 2})

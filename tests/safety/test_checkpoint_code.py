@@ -6,6 +6,7 @@ calls `exec` to write a marker file: loaded the unsafe way, the marker appears.
 
 from __future__ import annotations
 
+import datetime
 from importlib import resources
 from pathlib import Path
 
@@ -102,8 +103,6 @@ def test_cell_run_refuses_a_hostile_checkpoint_before_connecting(hostile_checkpo
 
 def test_metadata_that_is_not_plain_is_refused_at_save(tmp_path):
     with pytest.raises(CheckpointError, match=r"history\[0\]\.when is a datetime"):
-        import datetime
-
         save_checkpoint(tmp_path / "x.pt", build_model(TINY), "tiny", history=[{"when": datetime.datetime.now()}])
     assert not (tmp_path / "x.pt").exists()
 

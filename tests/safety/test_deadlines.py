@@ -21,9 +21,12 @@ import numpy as np
 import pytest
 
 from cell.backends.robotiq_socket import RobotiqSocketGripperConfig
+from cell.backends.rtde_handshake import rtde_handshake
 from cell.backends.ur_rtde_arm import URRTDEArmConfig
-from cell.errors import DeviceConnectionError
+from cell.errors import DeviceConnectionError, HardwareConfigError
 from cell.hardware import BimanualCell, make_arm, make_gripper, prefixed
+from cell.hardware.factory import camera_config_from_table, make_camera
+from robots.cell_config import load_cell_config
 from tests.cell.test_ur_rtde_arm import HOME, FakeControl, FakeReceive
 from tests.safety.test_arm_faults import _Gripper, _trajectory
 
@@ -122,8 +125,6 @@ def test_an_rtde_controller_that_accepts_and_says_nothing_is_a_clear_error_not_a
 
 
 def test_the_handshake_refuses_what_is_not_rtde():
-    from cell.backends.rtde_handshake import rtde_handshake
-
     def flood(connection, chunk, stop):
         connection.sendall(b"x" * 8192)
 
@@ -229,10 +230,6 @@ def test_a_controller_that_stops_answering_mid_motion_is_a_fault_and_stops_the_o
 
 @pytest.mark.parametrize("timeout_ms", [-1, 0, 10**9])
 def test_a_camera_frame_wait_without_a_deadline_is_refused(timeout_ms):
-    from cell.errors import HardwareConfigError
-    from cell.hardware.factory import camera_config_from_table, make_camera
-    from robots.cell_config import load_cell_config
-
     calibration = load_cell_config().camera("kinect_left")
     config = camera_config_from_table("[hardware.cameras.kinect_left]", {"name": "kinect_left", "kind": "azure_kinect",
                                       "timeout_ms": timeout_ms}, calibration=calibration)  # fmt: skip

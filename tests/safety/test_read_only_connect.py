@@ -15,6 +15,7 @@ import cell.backends.ur_rtde_arm as ur_rtde_arm
 from cell.backends.robotiq_socket import RobotiqSocketGripperConfig
 from cell.backends.ur_rtde_arm import URRTDEArmConfig
 from cell.cli import main
+from cell.errors import ReadOnlyDeviceError
 from cell.hardware import JointTrajectory, make_arm, make_gripper
 from tests.cell.robotiq_loopback import LoopbackRobotiq
 from tests.cell.test_run_command import real_cell  # noqa: F401  (the fixture)
@@ -36,8 +37,6 @@ def test_cell_run_without_execute_sends_nothing_to_grippers_and_opens_no_control
 
 
 def test_a_read_only_gripper_only_reads_and_refuses_commands_until_enabled():
-    from cell.errors import ReadOnlyDeviceError
-
     with LoopbackRobotiq() as server:
         gripper = make_gripper(RobotiqSocketGripperConfig(name="left_gripper", host="127.0.0.1", port=server.port,
                                                           poll_period=0.002))  # fmt: skip
@@ -58,8 +57,6 @@ def test_a_read_only_gripper_only_reads_and_refuses_commands_until_enabled():
 
 
 def test_a_read_only_arm_opens_no_control_interface_and_refuses_motion():
-    from cell.errors import ReadOnlyDeviceError
-
     control = FakeControl(HOME)
     opened = []
 

@@ -14,7 +14,9 @@ import pytest
 from cell.backends.sim import sim_bimanual_cell
 from cell.cli import main
 from cell.dry_run import fault_injector
+from cell.errors import RoutineError
 from cell.pick_lift import PickLiftOptions, PickLiftRoutine
+from cell.torch_device import available_devices, check_device
 from grasping.candidates import GraspCandidates
 from robots import load_cell
 from sim_cell.sim_cell import SimCell
@@ -65,9 +67,6 @@ def test_an_unknown_device_is_named_as_such(tmp_path, capsys):
 
 @pytest.mark.parametrize("device", ["cuda:7", "cuda:99"])
 def test_a_missing_gpu_is_named_as_such(device):
-    from cell.errors import RoutineError
-    from cell.torch_device import available_devices, check_device
-
     if device in available_devices():
         pytest.skip(f"{device} exists here")
     with pytest.raises(RoutineError, match="not available on this machine"):

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 
+from cell.interrupt import StopSignal, stop_on_signals
+
 REPO = Path(__file__).resolve().parents[2]
 HANG_GUARD = 240.0  # [s] the child normally streams within ~20 s; past this it is stuck
 
@@ -62,8 +64,6 @@ def test_a_stop_signal_stops_both_arms_and_leaves_the_grippers(signum, tmp_path)
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
 def test_stop_on_signals_stops_first_then_raises_once(signum):
-    from cell.interrupt import StopSignal, stop_on_signals
-
     calls = []
     before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT)}
     with pytest.raises(StopSignal, match=signal.Signals(signum).name):

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from perception.calibration.charuco import CharucoBoardSpec, detect_board, detector_offset_px, project_points
+from perception.frame import CameraIntrinsics
 from robots.cell_config import load_cell_config
 from sim_cell.board_scene import BoardScene
 from sim_cell.kinect_noise import KINECT_ERRORS
@@ -60,8 +61,6 @@ def test_the_other_camera_sees_the_back_of_the_board(scene) -> None:
 def test_detected_corners_are_in_the_centre_convention_whatever_the_opencv_release() -> None:
     """The board's own printed image, at another scale than the offset is measured at: every
     corner is found on the boundary between its pixels, at most 0.05 px off."""
-    from perception.frame import CameraIntrinsics
-
     image = np.pad(SPEC.image(pixels_per_metre=1400.0), 30, constant_values=255)
     intrinsics = CameraIntrinsics(image.shape[1], image.shape[0], 1400.0, 1400.0, 0.0, 0.0)
     detection = detect_board(image, SPEC, intrinsics)

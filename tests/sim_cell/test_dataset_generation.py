@@ -7,7 +7,8 @@ import pytest
 
 from grasping.dataset import DatasetIndex, read_object_file
 from grasping.gripper_collision import ObjectCollisionModel
-from sim_cell.dataset_generation import DatasetGenerationError, GenerationConfig, generate_dataset
+from grasping.pair_matcher import PairScores
+from sim_cell.dataset_generation import DatasetGenerationError, GenerationConfig, generate_dataset, select_pairs
 
 CONFIG = GenerationConfig(n_grasps=24, n_pairs=40, n_cloud_points=300)
 
@@ -72,9 +73,6 @@ def test_bad_arguments_raise(tmp_path):
 
 
 def test_pair_selection_keeps_the_best_half_and_spreads_the_rest():
-    from grasping.pair_matcher import PairScores
-    from sim_cell.dataset_generation import select_pairs
-
     quality = np.random.default_rng(0).random(1000)
     zeros = np.zeros(1000)
     scores = PairScores(np.arange(1000), np.arange(1000) + 1, zeros, zeros, zeros, quality)

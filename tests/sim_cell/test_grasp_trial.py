@@ -10,11 +10,15 @@ import trimesh
 
 from grasping.candidates import GraspCandidates
 from grasping.grasp import BimanualGrasp, Grasp
+from grasping.gripper_collision import ObjectCollisionModel
 from robots import robotiq_2f140 as gripper
 from sim_cell import grasp_trial
+from sim_cell.disturbance import clear_of_grippers, cube_aim_points
 from sim_cell.errors import TrialError
 from sim_cell.grasp_trial import TrialParams, TrialRunner, run_trial, run_trials
+from sim_cell.objects import make_object
 from sim_cell.objects.primitive import rotation_to_quat
+from sim_cell.placement import random_table_pose
 from spatial import pose, yaw_rotation
 
 ON_TABLE = np.eye(4)  # object frame origin at its bottom centre: resting on the table top
@@ -183,9 +187,6 @@ def test_bad_parameters_and_conditions_raise() -> None:
 
 def test_a_procedural_tote_is_lifted_by_its_end_walls() -> None:
     """A SimObject (primitive geoms, explicit inertia) at a table pose, pinched at both end rims."""
-    from grasping.gripper_collision import ObjectCollisionModel
-    from sim_cell.objects import make_object
-
     tote = make_object("tote", 0)
     model = ObjectCollisionModel(tote.mesh)
     top = tote.mesh.bounds[1, 2]
@@ -206,9 +207,6 @@ def test_a_procedural_tote_is_lifted_by_its_end_walls() -> None:
 
 @pytest.mark.parametrize("family", __import__("sim_cell.objects", fromlist=["FAMILIES"]).FAMILIES)
 def test_the_cube_hits_an_object_of_every_family(family: str) -> None:
-    from sim_cell.objects import make_object
-    from sim_cell.placement import random_table_pose
-
     obj = make_object(family, 1_000_003)
     T = random_table_pose(obj, np.random.default_rng(3))
     assert grasp_trial.cube_hits_object(obj, T, TrialParams(timestep=0.004))
@@ -225,8 +223,6 @@ def test_a_pool_reports_its_workers_cpu_time() -> None:
 
 def test_the_cube_falls_past_grippers_that_stand_over_the_middle() -> None:
     """A pair holding the beam near its middle shields the preferred aim: the cube goes elsewhere, and hits."""
-    from sim_cell.disturbance import clear_of_grippers, cube_aim_points
-
     aims = cube_aim_points(BEAM.mesh, TrialParams().disturbance_size)
     middle = BimanualGrasp(top_grasp(-0.06, BEAM), top_grasp(0.06, BEAM), 1.0)
     poses, widths = GraspCandidates.from_pairs([middle]).poses[0], np.full(2, BEAM.size[1] + 0.02)

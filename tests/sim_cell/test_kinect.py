@@ -8,6 +8,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 import trimesh
+from scipy.ndimage import maximum_filter, minimum_filter
 
 from perception.frame import Frame
 from robots.cell_config import load_cell_config
@@ -207,14 +208,10 @@ def test_flying_pixels_read_between_foreground_and_background(scene_views: tuple
 
 
 def minimum_filter_3(depth: np.ndarray) -> np.ndarray:
-    from scipy.ndimage import minimum_filter
-
     return minimum_filter(np.where(depth > 0, depth, np.inf), size=3, mode="nearest")
 
 
 def maximum_filter_3(depth: np.ndarray) -> np.ndarray:
-    from scipy.ndimage import maximum_filter
-
     return maximum_filter(depth, size=3, mode="nearest")
 
 

@@ -8,6 +8,7 @@ import pytest
 
 from sim_cell.errors import ObjectError
 from sim_cell.objects import FAMILIES, MAX_MASS, SIZE_LIMITS, make_object
+from sim_cell.objects.sim_object import mass_properties
 
 REQUIRED = ("chair", "stool", "open_bin", "shelf", "toy_box", "picture_frame", "step_stair", "table", "long_board", "barrel")
 SEEDS = (0, 1, 2)
@@ -150,7 +151,6 @@ def test_mesh_surface_is_the_surface_of_the_exact_primitives(family: str) -> Non
 def test_closed_boxes_have_the_mass_properties_of_their_walls(family: str) -> None:
     obj = make_object(family, 0)
     assert obj.density < 300.0  # hollow: far lighter than solid wood or plastic
-    from sim_cell.objects.sim_object import mass_properties
 
     _, _, solid_inertia = mass_properties(obj.mesh, obj.density)  # the same mass, spread evenly
     # walls carry the mass far from the centre: a larger moment about every principal axis

@@ -10,6 +10,7 @@ from grasping.grasp import BimanualGrasp, Grasp
 from grasping.sampler import sample_antipodal
 from sim_cell.grasp_trial import PENETRATION_OBJECT, TrialParams, TrialSimulator, trial_model_xml
 from sim_cell.objects.mesh_import import mesh_object
+from sim_cell.objects.sheet_thickening import _distance_scene, _distances
 from sim_cell.objects.user_meshes import bowl, pail_with_handle
 
 # Only the start of a trial matters here (the gripper_in_object check); keep the rest short.
@@ -61,8 +62,6 @@ def _inside_hull(hull: trimesh.Trimesh, points: np.ndarray, tolerance: float = 1
 
 
 def test_cut_pieces_cover_the_solid_and_stand_proud_only_a_little() -> None:
-    from sim_cell.objects.sheet_thickening import _distance_scene, _distances
-
     obj = mesh_object(trimesh.util.concatenate(bowl()), 0.5)
     assert len(obj.parts) > 1 and all(part.kind == "convex" for part in obj.parts)
     hulls = [part.to_mesh() for part in obj.parts]
