@@ -102,7 +102,7 @@ def test_no_chosen_gripper_starts_with_an_observed_point_inside():
         predictor.selection = replace(predictor.selection, cloud_margin=margin)
         c = predictor.predict_candidates(cloud)
         found[margin] = c, points_in_gripper(cloud, c.poses.reshape(-1, 4, 4), c.widths.reshape(-1), 0.0)
-    unchecked, hit = found[None]
+    _, hit = found[None]
     assert hit.mean() > 0.3  # without the check, many chosen grippers would start in the board
     checked, hit = found[0.0]
     assert len(checked) > 10 and not hit.any()
