@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator, NamedTuple, Sequence
+from typing import NamedTuple
 
 from sim_cell.dataset_generation import GenerationTask, ObjectResult, object_file_name, run_generation_task
 from sim_cell.ray_runtime import MAX_RETRIES, map_unordered, ray_session

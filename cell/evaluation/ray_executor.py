@@ -12,8 +12,8 @@ missing, and a rerun computes only those."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Callable, Iterator, Sequence
 
 from cell.evaluation.run import EvalUnit, UnitOutput
 from sim_cell.ray_runtime import MAX_RETRIES, TaskOutcome, map_unordered, ray_session

@@ -20,7 +20,7 @@ import zlib
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 
@@ -36,7 +36,7 @@ from grasping.errors import GraspingError
 from robots.cell_config import CellConfig, load_cell_config
 from sim_cell.diversity import surface_points
 from sim_cell.errors import SimCellError
-from sim_cell.grasp_trial import CONDITIONS, LABEL_PARAMS, TrialParams, TrialRunner
+from sim_cell.grasp_trial import CONDITIONS, LABEL_PARAMS, Condition, TrialParams, TrialRunner
 from sim_cell.ray_runtime import TaskOutcome
 
 PROTOCOL = "table-v2"
@@ -109,7 +109,7 @@ class EvalUnit(NamedTuple):
     as they do in a local run.
     """
 
-    index: int
+    index: int  # type: ignore[assignment]  # the field shadows tuple.index, which nothing here calls
     label: str
     factory: ObjectFactory
     work: tuple[MethodWork, ...]
@@ -146,7 +146,7 @@ class UnitRunner:
     """
 
     def __init__(
-        self, methods: Sequence[Method], settings: EvalSettings, cell_config: Any, trials: TrialRunner | None = None
+        self, methods: Sequence[Method], settings: EvalSettings, cell_config: CellConfig, trials: TrialRunner | None = None
     ) -> None:
         self.methods = {method.name: method for method in methods}
         self.settings = settings
@@ -298,7 +298,7 @@ class _ObjectJob:
         tried = candidates[ranks[ranks < len(candidates)]]
         records = []
         for condition in conditions:
-            results = runner.run(obj, cloud.T_world_object, tried, condition, params)
+            results = runner.run(obj, cloud.T_world_object, tried, cast(Condition, condition), params)  # checked by _check
             sc = score(candidates, s.n_pairs, ranks, results, surface)
             records.append(
                 EvalRecord(

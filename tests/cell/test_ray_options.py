@@ -8,7 +8,6 @@ import pytest
 
 from cell.cli import main
 
-
 COMMANDS = {  # each command's arguments besides --ray, and what it must not create
     "dataset": lambda tmp: (["dataset", "--out", str(tmp / "made"), "--objects", "2"], tmp / "made"),
     "eval": lambda tmp: (["eval", "--objects", "long_board", "--methods", "distance", "--out", str(tmp / "made")], tmp / "made"),

@@ -38,14 +38,14 @@ def _nothing_reached_the_devices(controls, servers) -> bool:
     return controls == {} and all(server.received == [] for server in servers)
 
 
-def test_a_wrong_preview_suffix_fails_before_anything_is_connected(real_cell, capsys):  # noqa: F811
+def test_a_wrong_preview_suffix_fails_before_anything_is_connected(real_cell, capsys):
     config, controls, servers = real_cell
     code = main(["run", "--config", str(config), "--execute", "--yes", "--allow-recorded-camera", "--preview", "out.png"])
     assert code == 2 and ".html" in capsys.readouterr().err
     assert _nothing_reached_the_devices(controls, servers)
 
 
-def test_a_recorded_camera_with_real_arms_needs_an_explicit_flag(real_cell, tmp_path, capsys):  # noqa: F811
+def test_a_recorded_camera_with_real_arms_needs_an_explicit_flag(real_cell, tmp_path, capsys):
     config, controls, servers = real_cell
     code = main(["run", "--config", str(config), "--execute", "--yes", "--preview", str(tmp_path / "p.html")])
     err = capsys.readouterr().err
@@ -53,7 +53,7 @@ def test_a_recorded_camera_with_real_arms_needs_an_explicit_flag(real_cell, tmp_
     assert _nothing_reached_the_devices(controls, servers)
 
 
-def test_without_a_go_ahead_nothing_is_sent_not_even_the_gripper_activation(real_cell, tmp_path, monkeypatch, capsys):  # noqa: F811
+def test_without_a_go_ahead_nothing_is_sent_not_even_the_gripper_activation(real_cell, tmp_path, monkeypatch, capsys):
     config, controls, servers = real_cell
     sessions = []
     monkeypatch.setattr(ur_rtde_arm, "_rtde_control", lambda host, *args: sessions.append(host))
