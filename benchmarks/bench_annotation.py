@@ -45,9 +45,13 @@ def main() -> None:
     from sim_cell.objects import FAMILIES, make_object
 
     config = GenerationConfig()
-    print(f"annotation, one process, {args.threads} thread(s); {config.n_grasps} grasps, {config.n_pairs} pairs per object")
+    print(
+        f"annotation, one process, {args.threads} thread(s); {config.n_grasps} grasps, {config.n_pairs} pairs per object"
+    )
     print("(wall-clock seconds; on a shared machine the cpu column is the process's own CPU time)")
-    print(f"{'object':<22}{'faces':>7}{'grasps':>8}{'pairs':>9}{'sample s':>10}{'score s':>9}{'annotate s':>12}{'cpu s':>7}{'full s':>8}")
+    print(
+        f"{'object':<22}{'faces':>7}{'grasps':>8}{'pairs':>9}{'sample s':>10}{'score s':>9}{'annotate s':>12}{'cpu s':>7}{'full s':>8}"
+    )
     annotate_times, annotate_cpu, full_times = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.objects):
@@ -93,10 +97,16 @@ def main() -> None:
         timed("gripper-object (FCL)", lambda: matcher.model.gripper_collides(grasps.poses, grasps.widths))
         result = timed("match() total", lambda: matcher.match(grasps))
         ii, jj = np.triu_indices(len(grasps), 1)
-        timed(f"gripper-gripper SAT, all {len(ii)} pairs", lambda: grippers_collide(grasps.poses[ii], grasps.widths[ii], grasps.poses[jj], grasps.widths[jj]))
+        timed(
+            f"gripper-gripper SAT, all {len(ii)} pairs",
+            lambda: grippers_collide(grasps.poses[ii], grasps.widths[ii], grasps.poses[jj], grasps.widths[jj]),
+        )
         pts = np.concatenate([contacts.points[ii], contacts.points[jj]], 1)
         nrm = np.concatenate([contacts.normals[ii], contacts.normals[jj]], 1)
-        timed(f"DA2 quality, all {len(ii)} pairs", lambda: bimanual_quality(pts, nrm, obj.com, torque_scale=matcher.torque_scale))
+        timed(
+            f"DA2 quality, all {len(ii)} pairs",
+            lambda: bimanual_quality(pts, nrm, obj.com, torque_scale=matcher.torque_scale),
+        )
     print(f"  {'stage':<40}{'wall ms':>9}{'cpu ms':>9}")
     for name, values in stages.items():
         wall, cpu = min(values)

@@ -70,7 +70,9 @@ def main() -> int:
         torch.set_num_threads(args.threads)
     assert set(TO_PLAN) <= set(STAGES)
 
-    print(f"torch threads: {torch.get_num_threads()}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; times in ms")
+    print(
+        f"torch threads: {torch.get_num_threads()}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; times in ms"
+    )
     header = " ".join(f"{s:>8s}" for s in TO_PLAN)
     print(f"{'object':16s} {'outcome':9s} {header} {'to plan':>8s} {'source p50':>10s} {'p90':>7s} {'cpu p50':>8s}")
     predict, predict_cpu, to_plan = [], [], []

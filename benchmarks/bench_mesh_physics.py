@@ -107,7 +107,9 @@ def main() -> None:
     procedural = []
     for k, factory in enumerate(resolve_objects(str(args.procedural)) if args.procedural > 0 else []):
         obj = factory()
-        procedural.append(row(obj.name, "procedural", 0.0, len(obj.parts), trial(obj, top_pairs(obj, args.trials, k), None)))
+        procedural.append(
+            row(obj.name, "procedural", 0.0, len(obj.parts), trial(obj, top_pairs(obj, args.trials, k), None))
+        )
     summary("procedural", procedural)
     for model in args.models.split(","):
         rows = []
@@ -116,7 +118,9 @@ def main() -> None:
             obj = load_mesh_object(path, args.size, **MODELS[model])
             import_s = time.perf_counter() - t0
             pairs = top_pairs(obj, args.trials, 100 + k)
-            rows.append(row(path.name, model, import_s, len(obj.parts), trial(obj, pairs, 10 if model == "sdf@10" else None)))
+            rows.append(
+                row(path.name, model, import_s, len(obj.parts), trial(obj, pairs, 10 if model == "sdf@10" else None))
+            )
         summary(f"imported, {model}", rows)
 
 

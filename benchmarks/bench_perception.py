@@ -104,7 +104,9 @@ def _calibrated(truth, noise_model, views: int):
     """The cell as `cell calibrate` measures it in the simulated cell whose truth is `truth`."""
     rng = np.random.default_rng(123)
     options = CalibrationOptions(views_per_camera=views)
-    mounts = {arm: nominal_mount(options.board) @ random_rigid(0.005, np.deg2rad(2.0), rng) for arm in ("left", "right")}
+    mounts = {
+        arm: nominal_mount(options.board) @ random_rigid(0.005, np.deg2rad(2.0), rng) for arm in ("left", "right")
+    }
     with SimulatedRig(truth, mounts, rng, options.board, noise_model) as rig:
         result = run_calibration(rig, truth, options)
     print(f"calibrated: {json.dumps(result.summary()['cameras'])}", file=sys.stderr)
@@ -129,20 +131,40 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--families", default=None, help="comma-separated families (default: all)")
 
     parser.add_argument("--no-noise", action="store_true", help="render ideal depth")
-    parser.add_argument("--scales", default=None, help="ICP stages 'distance:iterations,...' [m] (default: the library's)")
+    parser.add_argument(
+        "--scales", default=None, help="ICP stages 'distance:iterations,...' [m] (default: the library's)"
+    )
     parser.add_argument("--prior", default=None, help="ICP prior 'translation_m:rotation_deg' (default: the library's)")
-    parser.add_argument("--degenerate", type=float, default=None, help="ICP: step only along directions with std below this [m]; 0: Gaussian prior instead")
-    parser.add_argument("--noise", default=None, help="Kinect noise model overrides 'field=value,...' (e.g. field_max=0)")
-    parser.add_argument("--no-table-edges", action="store_true", help="do not give the table size (slide and yaw keep the calibration)")
-    parser.add_argument("--repeat", type=int, default=1, help="time each registration this many times, keep the fastest")
-    parser.add_argument("--errors", default=None, help="a named Kinect error setting (sim_cell.kinect_noise.KINECT_ERRORS)")
-    parser.add_argument("--calibrate", type=int, default=0, metavar="N", help="calibrate the simulated cell first (N poses per arm and camera)")
+    parser.add_argument(
+        "--degenerate",
+        type=float,
+        default=None,
+        help="ICP: step only along directions with std below this [m]; 0: Gaussian prior instead",
+    )
+    parser.add_argument(
+        "--noise", default=None, help="Kinect noise model overrides 'field=value,...' (e.g. field_max=0)"
+    )
+    parser.add_argument(
+        "--no-table-edges", action="store_true", help="do not give the table size (slide and yaw keep the calibration)"
+    )
+    parser.add_argument(
+        "--repeat", type=int, default=1, help="time each registration this many times, keep the fastest"
+    )
+    parser.add_argument(
+        "--errors", default=None, help="a named Kinect error setting (sim_cell.kinect_noise.KINECT_ERRORS)"
+    )
+    parser.add_argument(
+        "--calibrate",
+        type=int,
+        default=0,
+        metavar="N",
+        help="calibrate the simulated cell first (N poses per arm and camera)",
+    )
     parser.add_argument("--camera", type=int, default=1, help="which camera the pose error is put on (0 or 1)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
 
     if args.noise:
-
         overrides = {k: float(v) for k, v in (item.split("=") for item in args.noise.split(","))}
         sim_cell.kinect.KinectNoiseModel = functools.partial(KinectNoiseModel, **overrides)
         sim_cell.kinect._KINECTS.clear()
@@ -182,7 +204,9 @@ def main(argv: list[str] | None = None) -> int:
             ms = cpu_ms = np.inf
             for _ in range(max(1, args.repeat)):  # the fastest run is the least disturbed by other load
                 start, cpu_start = time.perf_counter(), time.process_time()
-                cloud = register_object(frames, cell.workspace.min, cell.workspace.max, n_points=2048, rng=i, options=options, table=table)
+                cloud = register_object(
+                    frames, cell.workspace.min, cell.workspace.max, n_points=2048, rng=i, options=options, table=table
+                )
                 ms = min(ms, (time.perf_counter() - start) * 1000)
                 cpu_ms = min(cpu_ms, (time.process_time() - cpu_start) * 1000)
         except PerceptionError as error:
@@ -228,6 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     ok = [r for r in rows if r["ok"]]
     summary = {"scenes": len(rows), "registered": len(ok), "shift_m": args.shift, "angle_deg": args.angle}
     if ok:
+
         def stats_of(values: list[float]) -> dict:
             v = np.array(values)
             return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90)), "max": float(v.max())}
@@ -246,7 +271,9 @@ def main(argv: list[str] | None = None) -> int:
             surface_p90_mm=stats("surface_p90_mm"),
             ms=stats("ms"),
             cpu_ms=stats("cpu_ms"),
-            table_edges_second={s: sum(r["table_edges"][1] == s for r in ok) for s in sorted({r["table_edges"][1] for r in ok})},
+            table_edges_second={
+                s: sum(r["table_edges"][1] == s for r in ok) for s in sorted({r["table_edges"][1] for r in ok})
+            },
             reference_offset_mm=stats_of([r["reference_offset"]["slide_mm"] for r in ok]),
             reference_offset_deg=stats_of([r["reference_offset"]["yaw_deg"] for r in ok]),
             within_goal=int(sum(r["error_mm"] <= 5.0 and r["error_deg"] <= 0.5 for r in ok)),

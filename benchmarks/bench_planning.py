@@ -93,7 +93,9 @@ def bench_ik(n_poses: int = 100, n_seeds: int = 20) -> None:
     for k in range(n_poses):
         sols = []
         for _ in range(n_seeds):
-            result = kinematics.clik(T_base[k], rng.uniform(-np.pi, np.pi, 6), iterations=100, tolerance=1e-9, damping=1e-3)
+            result = kinematics.clik(
+                T_base[k], rng.uniform(-np.pi, np.pi, 6), iterations=100, tolerance=1e-9, damping=1e-3
+            )
             if result.error >= 1e-9:
                 continue
             q = ik._wrap(result.q)
@@ -104,9 +106,15 @@ def bench_ik(n_poses: int = 100, n_seeds: int = 20) -> None:
         hit_pin += any(np.abs(ik._wrap(s - q_true[k])).max() < 1e-6 for s in sols)
     t_pin = (time.perf_counter() - t0) / n_poses
     print(f"\n== IK ({n_poses} random reachable poses; {_load()})")
-    print(f"closed form, batched        {t_batch * 1e6:8.0f} us/pose  branches {batch.valid.sum(1).mean():.2f}/8  max FK error {err_cf:.1e}")
-    print(f"closed form, one pose       {t_cf * 1e6:8.0f} us/pose  solutions {np.mean(n_cf):.2f}  original found {hit_cf}/{n_poses}")
-    print(f"Pinocchio CLIK, {n_seeds} seeds    {t_pin * 1e6:8.0f} us/pose  solutions {np.mean(n_pin):.2f}  original found {hit_pin}/{n_poses}  any found {found_any}/{n_poses}")
+    print(
+        f"closed form, batched        {t_batch * 1e6:8.0f} us/pose  branches {batch.valid.sum(1).mean():.2f}/8  max FK error {err_cf:.1e}"
+    )
+    print(
+        f"closed form, one pose       {t_cf * 1e6:8.0f} us/pose  solutions {np.mean(n_cf):.2f}  original found {hit_cf}/{n_poses}"
+    )
+    print(
+        f"Pinocchio CLIK, {n_seeds} seeds    {t_pin * 1e6:8.0f} us/pose  solutions {np.mean(n_pin):.2f}  original found {hit_pin}/{n_poses}  any found {found_any}/{n_poses}"
+    )
 
 
 # -- Cartesian -------------------------------------------------------------------------------
@@ -127,7 +135,10 @@ def bench_cartesian(repeats: int = 5) -> None:
     up = np.array([0.0, 0.0, 0.15])
     targets = line_targets(grasp_poses(Tb, q_grasp), np.stack([up, up]), 0.005)
     print(f"\n== Coordinated lift, 0.15 m in {len(targets)} knots ({_load()})")
-    for name, solver in (("analytic (closed form)", AnalyticCartesianSolver(Tb)), ("mink + daqp", MinkCartesianSolver(cell.mjcf()))):
+    for name, solver in (
+        ("analytic (closed form)", AnalyticCartesianSolver(Tb)),
+        ("mink + daqp", MinkCartesianSolver(cell.mjcf())),
+    ):
         times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -138,7 +149,9 @@ def bench_cartesian(repeats: int = 5) -> None:
         rel = np.linalg.inv(T[:, 0]) @ T[:, 1]
         rel0 = np.linalg.inv(targets[0, 0]) @ targets[0, 1]
         rel_err = np.linalg.norm(rel[:, :3, 3] - rel0[:3, 3], axis=-1).max()
-        print(f"{name:24s} {np.median(times) * 1000:7.1f} ms  max TCP error {pos_err:.1e} m  relative-pose drift {rel_err:.1e} m")
+        print(
+            f"{name:24s} {np.median(times) * 1000:7.1f} ms  max TCP error {pos_err:.1e} m  relative-pose drift {rel_err:.1e} m"
+        )
 
 
 # -- planners --------------------------------------------------------------------------------
@@ -162,8 +175,10 @@ def bench_planners(seeds: int = 5) -> None:
             times.append(time.perf_counter() - t0)
             ok += 1
             lengths.append(np.linalg.norm(np.diff(path.waypoints, axis=0), axis=1).sum())
-        print(f"{name:11s} solved {ok}/{seeds}  median {np.median(times):6.2f} s  "
-              f"path {np.median(lengths) if lengths else float('nan'):5.2f} rad")
+        print(
+            f"{name:11s} solved {ok}/{seeds}  median {np.median(times):6.2f} s  "
+            f"path {np.median(lengths) if lengths else float('nan'):5.2f} rad"
+        )
 
 
 # -- deployability filter -------------------------------------------------------------------
@@ -185,9 +200,13 @@ def bench_filter(n_pairs: int = 512, repeats: int = 5) -> None:
         checks = deployable_pairs(candidates, cell, points)
         times["deployable_pairs"].append(time.perf_counter() - t0)
     print(f"\n== Deployability filter, {n_pairs} pairs, {len(points)} cloud points ({_load()})")
-    print(f"grasp_checks     ({2 * n_pairs} grasps, both arms)  median {np.median(times['grasp_checks']) * 1000:6.1f} ms")
-    print(f"deployable_pairs ({n_pairs} pairs, both assignments) median {np.median(times['deployable_pairs']) * 1000:6.1f} ms"
-          f"  ({int(checks.ok.sum())} pass: {count_by_code(_rejections_of(checks))})")
+    print(
+        f"grasp_checks     ({2 * n_pairs} grasps, both arms)  median {np.median(times['grasp_checks']) * 1000:6.1f} ms"
+    )
+    print(
+        f"deployable_pairs ({n_pairs} pairs, both assignments) median {np.median(times['deployable_pairs']) * 1000:6.1f} ms"
+        f"  ({int(checks.ok.sum())} pass: {count_by_code(_rejections_of(checks))})"
+    )
 
 
 def _rejections_of(checks):
@@ -231,7 +250,9 @@ def _predictor():
     return _PREDICTOR[0]
 
 
-def bench_scenes(n_scenes: int = 50, exhaustive: bool = True, planner: str = "RRTConnect", pairs_from: str = "auto") -> None:
+def bench_scenes(
+    n_scenes: int = 50, exhaustive: bool = True, planner: str = "RRTConnect", pairs_from: str = "auto"
+) -> None:
     cell = robots.load_cell()
     q0 = np.concatenate([cell.config.arm("left").home, cell.config.arm("right").home])
     fast = PlannerOptions(planner=planner)
@@ -245,10 +266,16 @@ def bench_scenes(n_scenes: int = 50, exhaustive: bool = True, planner: str = "RR
         t0, c0 = time.perf_counter(), time.process_time()
         try:
             plan = plan_pick_lift(cell, pairs, points, q0, fast)
-            row.update(found=True, rank=plan.pair_index, first=plan.timings["first_feasible_pair"],
-                       cpu=time.process_time() - c0,
-                       total=plan.timings["total"], screen=plan.timings.get("screen", 0.0),
-                       motion=plan.timings.get("motion", 0.0), validation=plan.timings.get("validation", 0.0))
+            row.update(
+                found=True,
+                rank=plan.pair_index,
+                first=plan.timings["first_feasible_pair"],
+                cpu=time.process_time() - c0,
+                total=plan.timings["total"],
+                screen=plan.timings.get("screen", 0.0),
+                motion=plan.timings.get("motion", 0.0),
+                validation=plan.timings.get("validation", 0.0),
+            )
             rejections += plan.rejected
         except NoFeasiblePairError as error:
             row.update(found=False, total=time.perf_counter() - t0)
@@ -266,16 +293,22 @@ def bench_scenes(n_scenes: int = 50, exhaustive: bool = True, planner: str = "RR
     if exhaustive:
         exists = [r for r in rows if r.get("exists")]
         both = [r for r in exists if r["found"]]
-        print(f"feasible pair exists (exhaustive): {len(exists)}/{n_scenes};  found by the search: {len(both)}/{len(exists)}"
-              f"  (search found {len(found)} in all)")
+        print(
+            f"feasible pair exists (exhaustive): {len(exists)}/{n_scenes};  found by the search: {len(both)}/{len(exists)}"
+            f"  (search found {len(found)} in all)"
+        )
         same = sum(r["rank"] == r["exhaustive_rank"] for r in both)
         print(f"same pair as the exhaustive search: {same}/{len(both)}")
     if found:
         first = np.array([r["first"] for r in found])
         total = np.array([r["total"] for r in found])
-        print(f"time to first feasible pair: median {np.median(first) * 1000:.0f} ms  (p90 {np.percentile(first, 90) * 1000:.0f} ms)")
-        print(f"time to full validated plan: median {np.median(total) * 1000:.0f} ms  (p90 {np.percentile(total, 90) * 1000:.0f} ms)"
-              f"  CPU time median {np.median([r['cpu'] for r in found]) * 1000:.0f} ms")
+        print(
+            f"time to first feasible pair: median {np.median(first) * 1000:.0f} ms  (p90 {np.percentile(first, 90) * 1000:.0f} ms)"
+        )
+        print(
+            f"time to full validated plan: median {np.median(total) * 1000:.0f} ms  (p90 {np.percentile(total, 90) * 1000:.0f} ms)"
+            f"  CPU time median {np.median([r['cpu'] for r in found]) * 1000:.0f} ms"
+        )
         for key in ("screen", "motion", "validation"):
             print(f"  {key:10s} median {np.median([r[key] for r in found]) * 1000:.0f} ms")
         print(f"rank of the chosen pair: median {np.median([r['rank'] for r in found]):.0f}")
@@ -285,8 +318,10 @@ def bench_scenes(n_scenes: int = 50, exhaustive: bool = True, planner: str = "RR
         stages = ", ".join(f"{stage} {n}" for (c, stage), n in by_stage.most_common() if c == code)
         print(f"  {count:5d}  {code:20s} ({stages})")
     for r in rows:
-        print(f"  {r['name']:18s} found={r['found']!s:5s} rank={r.get('rank', '-')!s:3s} exists={r.get('exists', '?')!s:5s} "
-              f"total={r['total'] * 1000:.0f} ms")
+        print(
+            f"  {r['name']:18s} found={r['found']!s:5s} rank={r.get('rank', '-')!s:3s} exists={r.get('exists', '?')!s:5s} "
+            f"total={r['total'] * 1000:.0f} ms"
+        )
 
 
 def main() -> None:
@@ -295,8 +330,12 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=50)
     parser.add_argument("--no-exhaustive", action="store_true")
     parser.add_argument("--planner", default="RRTConnect", help="OMPL planner of the scenes' transits")
-    parser.add_argument("--pairs", choices=["auto", "network", "analytic"], default="auto",
-                        help="where the scenes' ranked pairs come from (auto: the network if its checkpoint loads)")
+    parser.add_argument(
+        "--pairs",
+        choices=["auto", "network", "analytic"],
+        default="auto",
+        help="where the scenes' ranked pairs come from (auto: the network if its checkpoint loads)",
+    )
     args = parser.parse_args()
     sections = args.only or ["ik", "cartesian", "planners", "filter", "scenes"]
     if "ik" in sections:

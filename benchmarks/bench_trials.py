@@ -59,7 +59,9 @@ def main() -> None:
     outcomes: dict[str, list[bool]] = {}
     rates: dict[str, float] = {}
     with TrialRunner(args.workers) as runner:
-        runner.run(work[0][0], work[0][1], work[0][2][: args.workers], args.condition, TrialParams())  # start the workers
+        runner.run(
+            work[0][0], work[0][1], work[0][2][: args.workers], args.condition, TrialParams()
+        )  # start the workers
         for name, params in profiles.items():
             t0 = time.perf_counter()
             results = [r for obj, T, pairs in work for r in runner.run(obj, T, pairs, args.condition, params)]
@@ -77,7 +79,9 @@ def main() -> None:
     print(f"agreement eval vs full: {100 * np.mean(np.array(full) == np.array(fast)):.1f}% of pairs")
     trials = 20 * len([m for m in METHODS if m not in NETWORK_METHODS]) * DEFAULT_MAX_TRIALS
     for name, rate in rates.items():
-        print(f"projected default `cell eval` trial time with {name}: {trials} trials / {rate:.2f} = {trials / rate / 60:.1f} min")
+        print(
+            f"projected default `cell eval` trial time with {name}: {trials} trials / {rate:.2f} = {trials / rate / 60:.1f} min"
+        )
 
 
 if __name__ == "__main__":

@@ -30,7 +30,9 @@ def main() -> int:
     parser.add_argument("--grasp-source", default="auto", choices=("auto", "model", "analytic", "oracle"))
     parser.add_argument("--checkpoint", default=None)
     parser.add_argument("--families", default=None, help="comma-separated subset of families")
-    parser.add_argument("--attempts", type=int, default=2, help="grasps tried when one closes on nothing (as cell dry-run)")
+    parser.add_argument(
+        "--attempts", type=int, default=2, help="grasps tried when one closes on nothing (as cell dry-run)"
+    )
     parser.add_argument("--json", default=None, metavar="OUT", help="write the per-object results here")
     args = parser.parse_args()
 
@@ -38,8 +40,13 @@ def main() -> int:
     rows = []
     for k in range(args.start, args.start + args.n):
         family, seed = families[k % len(families)], k // len(families)
-        setup = DryRunSetup(object=family, seed=seed, grasp_source=args.grasp_source, checkpoint=args.checkpoint,
-                            options=PickLiftOptions(attempts=args.attempts, seed=seed))
+        setup = DryRunSetup(
+            object=family,
+            seed=seed,
+            grasp_source=args.grasp_source,
+            checkpoint=args.checkpoint,
+            options=PickLiftOptions(attempts=args.attempts, seed=seed),
+        )
         t0 = time.perf_counter()
         try:
             report, scene = dry_run(setup)
@@ -54,17 +61,32 @@ def main() -> int:
                 "attempts": report.attempts,
             }
         except Exception as error:  # a crash is a failure of the run, reported as such
-            row = {"object": f"{family}_{seed:04d}", "success": False, "stage": "crash", "fault": type(error).__name__,
-                   "reason": str(error), "lift_m": None, "pair_index": None}
+            row = {
+                "object": f"{family}_{seed:04d}",
+                "success": False,
+                "stage": "crash",
+                "fault": type(error).__name__,
+                "reason": str(error),
+                "lift_m": None,
+                "pair_index": None,
+            }
         row["seconds"] = round(time.perf_counter() - t0, 1)
         rows.append(row)
         status = "OK  " if row["success"] else "FAIL"
-        detail = f"lift {100 * row['lift_m']:.1f} cm" if row["success"] else f"{row['stage']}/{row['fault']}: {str(row['reason'])[:160]}"
+        detail = (
+            f"lift {100 * row['lift_m']:.1f} cm"
+            if row["success"]
+            else f"{row['stage']}/{row['fault']}: {str(row['reason'])[:160]}"
+        )
         print(f"{status} {row['object']:<20} {row['seconds']:6.1f} s  {detail}", flush=True)
     n_ok = sum(r["success"] for r in rows)
-    print(f"\ngrasp source: {resolved_source_name(DryRunSetup(grasp_source=args.grasp_source, checkpoint=args.checkpoint))}")
+    print(
+        f"\ngrasp source: {resolved_source_name(DryRunSetup(grasp_source=args.grasp_source, checkpoint=args.checkpoint))}"
+    )
     print(f"dry-run success: {n_ok}/{len(rows)} = {100 * n_ok / max(len(rows), 1):.0f}%")
-    for (stage, fault), count in collections.Counter((r["stage"], r["fault"]) for r in rows if not r["success"]).most_common():
+    for (stage, fault), count in collections.Counter(
+        (r["stage"], r["fault"]) for r in rows if not r["success"]
+    ).most_common():
         print(f"  {count} x {stage} / {fault}")
     if args.json:
         with open(args.json, "w") as f:

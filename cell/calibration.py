@@ -87,7 +87,9 @@ class CalibrationRig(Protocol):
         """Each camera's infrared image (by name) and depth frame."""
 
 
-def _board_pose_facing(camera_position: np.ndarray, centre: np.ndarray, spec: CharucoBoardSpec, rotation: np.ndarray) -> np.ndarray:
+def _board_pose_facing(
+    camera_position: np.ndarray, centre: np.ndarray, spec: CharucoBoardSpec, rotation: np.ndarray
+) -> np.ndarray:
     """T_world_board with the face centred at `centre` looking at the camera, turned by `rotation` (3, 3)."""
     z = centre - camera_position
     z /= np.linalg.norm(z)
@@ -162,7 +164,11 @@ class CalibrationResult:
         return {
             "method": "ChArUco board on each flange, eye-to-hand (OpenCV robot-world hand-eye, joint reprojection refinement)",
             "cameras": {
-                name: {**s.camera_residuals[name].summary(), **s.camera_std[name].summary(), "depth": self.depth[name].summary()}
+                name: {
+                    **s.camera_residuals[name].summary(),
+                    **s.camera_std[name].summary(),
+                    "depth": self.depth[name].summary(),
+                }
                 for name in s.T_ref_camera
             },
             "arms": {arm: {**s.arm_residuals[arm].summary(), **s.base_std[arm].summary()} for arm in s.T_ref_base},
@@ -203,7 +209,9 @@ def calibrated_config(nominal: CellConfig, solution: HandEyeSolution, depth: dic
         replace(
             c,
             T_world_camera=T_world_ref @ solution.T_ref_camera[c.name],
-            depth_correction=(depth[c.name].correction.scale, depth[c.name].correction.offset) if c.name in depth else c.depth_correction,
+            depth_correction=(depth[c.name].correction.scale, depth[c.name].correction.offset)
+            if c.name in depth
+            else c.depth_correction,
         )
         for c in nominal.cameras
     )
@@ -240,10 +248,17 @@ def collect_views(
     return views, depth
 
 
-def run_calibration(rig: CalibrationRig, nominal: CellConfig, options: CalibrationOptions = CalibrationOptions(), on_view: Callable[[], None] | None = None) -> CalibrationResult:
+def run_calibration(
+    rig: CalibrationRig,
+    nominal: CellConfig,
+    options: CalibrationOptions = CalibrationOptions(),
+    on_view: Callable[[], None] | None = None,
+) -> CalibrationResult:
     """The whole procedure on `rig`, planned on the `nominal` cell file."""
     views, depth_views = collect_views(rig, nominal, options, on_view)
-    solution = solve_hand_eye(views, rig.intrinsics, options.board, reference_arm="left", min_views=options.limits.min_views)
+    solution = solve_hand_eye(
+        views, rig.intrinsics, options.board, reference_arm="left", min_views=options.limits.min_views
+    )
     depth = {}
     for name, pairs in depth_views.items():
         samples = [

@@ -40,7 +40,9 @@ class HardwareRig:
 
     def __init__(self, config: CellConfig) -> None:
         if not config.hardware:
-            raise HardwareConfigError(f"{config.source} has no [hardware] table: `cell calibrate` on the real cell needs its devices")
+            raise HardwareConfigError(
+                f"{config.source} has no [hardware] table: `cell calibrate` on the real cell needs its devices"
+            )
         self.config = config
         self.cell = build_cell_model(config)
         self.hardware = BimanualCell.from_hardware_table(config.hardware, config)
@@ -51,7 +53,9 @@ class HardwareRig:
         for camera in self.hardware.cameras:
             if not hasattr(camera, "capture_infrared"):
                 self.hardware.disconnect()
-                raise CameraError(f"camera {camera.name!r} ({camera.config.kind}) gives no infrared image; calibrate with the Kinects")
+                raise CameraError(
+                    f"camera {camera.name!r} ({camera.config.kind}) gives no infrared image; calibrate with the Kinects"
+                )
             self.intrinsics[camera.name] = cast(InfraredCamera, camera).intrinsics
         return self
 
@@ -69,7 +73,9 @@ class HardwareRig:
         for a in np.linspace(0.0, 1.0, 25):
             hits = self.cell.collisions((1 - a) * q_now + a * q_goal)
             if hits:
-                raise RoutineError(f"the move to the next board pose would collide ({hits[0][0]} / {hits[0][1]}); nothing moved")
+                raise RoutineError(
+                    f"the move to the next board pose would collide ({hits[0][0]} / {hits[0][1]}); nothing moved"
+                )
         # BimanualCell has no move_to: this line fails on the real cell (no test reaches it); reported.
         result = self.hardware.move_to(q_goal, SPEED_SCALE)  # type: ignore[attr-defined]
         if not result.completed:

@@ -214,7 +214,9 @@ def oracle_source_for(
     """The simulation-only oracle source for a `SimObject` at `T_world_object` in the cell `cell_config`."""
     T = np.asarray(T_world_object, float)
     com_world = T[:3, :3] @ obj.com + T[:3, 3]
-    return OracleGraspSource(obj.mesh_in_world(T), com_world, seed=seed, cell=cell_config, planner_options=planner_options)
+    return OracleGraspSource(
+        obj.mesh_in_world(T), com_world, seed=seed, cell=cell_config, planner_options=planner_options
+    )
 
 
 def model_checkpoint_available(checkpoint: str | Path | None = None) -> bool:
@@ -242,5 +244,7 @@ def check_real_cell_source(name: str) -> str:
             f"(cell dry-run). On the real cell use one of {list(REAL_CELL_SOURCES)}"
         )
     if name not in REAL_CELL_SOURCES:
-        raise RoutineError(f"grasp source {name!r} does not exist. Available on the real cell: {list(REAL_CELL_SOURCES)}")
+        raise RoutineError(
+            f"grasp source {name!r} does not exist. Available on the real cell: {list(REAL_CELL_SOURCES)}"
+        )
     return name

@@ -248,7 +248,9 @@ class PickLiftRoutine:
         try:
             self.hardware.enable_commands()
         except CellError as error:
-            raise StageAbort(stage, Fault.DEVICE_ERROR, f"readying the arms and grippers for motion failed: {error}") from None
+            raise StageAbort(
+                stage, Fault.DEVICE_ERROR, f"readying the arms and grippers for motion failed: {error}"
+            ) from None
 
     def _check_sent(
         self, stage: Stage, piece: PickLiftPlan, points: np.ndarray | None, fault: Fault = Fault.TRAJECTORY_REJECTED
@@ -301,8 +303,14 @@ class PickLiftRoutine:
         proposed = len(candidates)
         candidates = exclude_near(candidates, self._failed_pairs, self.options.retry_exclusion)
         if len(candidates) == 0:
-            what = "proposed no pair for this cloud" if proposed == 0 else f"proposed only the {proposed} pairs that failed"
-            raise StageAbort(Stage.PREDICT, Fault.NO_GRASPS, f"the grasp source ({candidates.source or 'unnamed'}) {what}")
+            what = (
+                "proposed no pair for this cloud"
+                if proposed == 0
+                else f"proposed only the {proposed} pairs that failed"
+            )
+            raise StageAbort(
+                Stage.PREDICT, Fault.NO_GRASPS, f"the grasp source ({candidates.source or 'unnamed'}) {what}"
+            )
         self._detail = f"{len(candidates)} pairs from {candidates.source or 'the source'}, best quality {candidates.quality.max():.3f}"
         return candidates
 
@@ -311,7 +319,9 @@ class PickLiftRoutine:
             plan = self.planner(self.cell, candidates.top(self.options.top_k), points, self.hardware.joint_positions())
         except NoFeasiblePairError as error:
             self._rejections = tuple(error.rejections)
-            raise StageAbort(Stage.PLAN, Fault.NO_FEASIBLE_PLAN, f"{error} ({len(error.rejections)} rejections in all)") from None
+            raise StageAbort(
+                Stage.PLAN, Fault.NO_FEASIBLE_PLAN, f"{error} ({len(error.rejections)} rejections in all)"
+            ) from None
         except PlanningError as error:
             raise StageAbort(Stage.PLAN, Fault.NO_FEASIBLE_PLAN, str(error)) from None
         self._rejections = tuple(plan.rejected)
@@ -348,7 +358,9 @@ class PickLiftRoutine:
             offset = self.hardware.joint_positions() - piece.q[0]
             if float(np.max(np.abs(offset))) > self.options.max_settle:
                 raise StageAbort(
-                    stage, Fault.TRAJECTORY_REJECTED, f"the arms are {np.max(np.abs(offset)):.3f} rad away from where {stage} starts"
+                    stage,
+                    Fault.TRAJECTORY_REJECTED,
+                    f"the arms are {np.max(np.abs(offset)):.3f} rad away from where {stage} starts",
                 )
             if np.any(offset != 0.0):
                 piece = blend_into(piece, offset, self.options.settle_time)
@@ -433,7 +445,9 @@ class PickLiftRoutine:
                     events=tuple(self._events),
                     earlier_attempts=tuple(earlier),
                 )
-            earlier.append(AttemptRecord(attempt, report.failure_stage, report.fault, report.failure_reason, report.safe_state))
+            earlier.append(
+                AttemptRecord(attempt, report.failure_stage, report.fault, report.failure_reason, report.safe_state)
+            )
             self._event(f"attempt {attempt}: {report.failure_stage} / {report.fault}: {report.failure_reason}")
             if report.pair is not None:
                 self._failed_pairs.append(report.pair)
@@ -450,7 +464,11 @@ class PickLiftRoutine:
                 return self._report(a, success=False, outcome="planned", safe_state="nothing moved")
             self._motion_stages(a, plan)
         except StageAbort as abort:
-            safe = recover(self.hardware, abort, a.plan, self.options, self._commanded, self._event) if self.options.execute else "nothing moved"
+            safe = (
+                recover(self.hardware, abort, a.plan, self.options, self._commanded, self._event)
+                if self.options.execute
+                else "nothing moved"
+            )
             return self._report(a, success=False, outcome="failed", safe_state=safe, abort=abort)
         except BaseException:  # Ctrl-C, a lost connection, a bug: stop both arms before anything else
             self.hardware.stop()
@@ -487,7 +505,9 @@ class PickLiftRoutine:
         # The grip can push the arms a little off the plan: the lift starts where they are.
         self._stage(Stage.LIFT, lambda: self._move(Stage.LIFT, plan, ("lift",), hold_monitor(self.hardware, Stage.LIFT),
                                                    settle=True))  # fmt: skip
-        self._stage(Stage.HOLD, lambda: self._move(Stage.HOLD, plan, ("hold",), hold_monitor(self.hardware, Stage.HOLD)))
+        self._stage(
+            Stage.HOLD, lambda: self._move(Stage.HOLD, plan, ("hold",), hold_monitor(self.hardware, Stage.HOLD))
+        )
 
         def hold_check() -> None:
             if self.lift_probe is not None:

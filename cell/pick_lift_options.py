@@ -35,7 +35,9 @@ class PickLiftOptions:
     retry_exclusion: float = 0.03  # [m] control-point distance under which a pair counts as the failed one
     max_settle: float = 0.3  # [rad] arms up to this far off a lift's or retreat's start blend into it
     settle_time: float = 1.0  # [s] over which that blend happens
-    set_down_release_height: float = 0.05  # [m] a grip lost this close above the set-down pose is the table taking the object
+    set_down_release_height: float = (
+        0.05  # [m] a grip lost this close above the set-down pose is the table taking the object
+    )
     accept_drift: bool = False  # go on from a capture that reports calibration_drift (default: stop there)
 
     def __post_init__(self) -> None:

@@ -70,9 +70,7 @@ def blend_into(piece: PickLiftPlan, offset: np.ndarray, settle_time: float) -> P
     qdd = piece.qdd + fade_dd[:, None] * offset
     stretch = _stretch_for_limits(t, q, qd, qdd)
     segments = tuple(dataclasses.replace(g, t0=g.t0 * stretch, t1=g.t1 * stretch) for g in piece.segments)
-    return dataclasses.replace(
-        piece, t=t * stretch, q=q, qd=qd / stretch, qdd=qdd / stretch**2, segments=segments
-    )
+    return dataclasses.replace(piece, t=t * stretch, q=q, qd=qd / stretch, qdd=qdd / stretch**2, segments=segments)
 
 
 def _stretch_for_limits(t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> float:

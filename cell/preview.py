@@ -65,7 +65,10 @@ class MotionTrack:
         object_poses = [s.T_world_object for s in samples if s.T_world_object is not None]
         poses = None if samples[0].T_world_object is None else np.stack(object_poses)
         return MotionTrack(
-            np.array([s.t for s in samples]), np.stack([s.q for s in samples]), np.stack([s.widths for s in samples]), poses
+            np.array([s.t for s in samples]),
+            np.stack([s.q for s in samples]),
+            np.stack([s.widths for s in samples]),
+            poses,
         )
 
 
@@ -124,7 +127,9 @@ def gripper_segments(T_world_grasp: np.ndarray, width: float) -> np.ndarray:
     return local @ T_world_grasp[:3, :3].T + T_world_grasp[:3, 3]
 
 
-def _arm_poses(content: PreviewContent, q: np.ndarray, widths: tuple[float, float]) -> dict[str, list[tuple[ArmShape, np.ndarray]]]:
+def _arm_poses(
+    content: PreviewContent, q: np.ndarray, widths: tuple[float, float]
+) -> dict[str, list[tuple[ArmShape, np.ndarray]]]:
     out = {}
     for k, arm in enumerate(content.cell.config.arms):
         out[arm.name] = arm_shape_poses(arm.T_world_base, q[6 * k : 6 * k + 6], widths[k])

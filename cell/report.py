@@ -129,7 +129,9 @@ class Report:
         elif self.outcome == "planned":
             text = f"planned pair #{self.pair_index} (not executed: pass --execute to move the robot)"
         else:
-            text = f"failed at {self.failure_stage} ({self.fault}){of}: {self.failure_reason}; cell left {self.safe_state}"
+            text = (
+                f"failed at {self.failure_stage} ({self.fault}){of}: {self.failure_reason}; cell left {self.safe_state}"
+            )
         if self.earlier_attempts:
             text += ". Before that: " + "; ".join(a.describe() for a in self.earlier_attempts)
         return text
@@ -142,7 +144,11 @@ class Report:
 
         pair = None
         if self.pair is not None:
-            pair = {"first": grasp(self.pair.first), "second": grasp(self.pair.second), "quality": float(self.pair.quality)}
+            pair = {
+                "first": grasp(self.pair.first),
+                "second": grasp(self.pair.second),
+                "quality": float(self.pair.quality),
+            }
         return {
             "success": self.success,
             "outcome": self.outcome,
@@ -160,8 +166,13 @@ class Report:
             "n_pairs": self.n_pairs,
             "attempts": self.attempts,
             "earlier_attempts": [
-                {"attempt": a.attempt, "failure_stage": a.failure_stage, "fault": a.fault,
-                 "failure_reason": a.failure_reason, "safe_state": a.safe_state}
+                {
+                    "attempt": a.attempt,
+                    "failure_stage": a.failure_stage,
+                    "fault": a.fault,
+                    "failure_reason": a.failure_reason,
+                    "safe_state": a.safe_state,
+                }
                 for a in self.earlier_attempts
             ],
             "rejections": count_by_code(self.rejections),

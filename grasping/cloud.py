@@ -31,7 +31,9 @@ def check_object_cloud(points: object) -> np.ndarray:
         raise InvalidCloudError("the point cloud is empty; the object was not seen (check the crop and cameras)")
     bad = ~np.isfinite(cloud).all(axis=1)
     if bad.any():
-        raise InvalidCloudError(f"the point cloud has {int(bad.sum())} points with NaN or infinite coordinates; drop them first")
+        raise InvalidCloudError(
+            f"the point cloud has {int(bad.sum())} points with NaN or infinite coordinates; drop them first"
+        )
     if len(cloud) < MIN_POINTS:
         raise InvalidCloudError(f"the point cloud has {len(cloud)} points; at least {MIN_POINTS} are needed")
     return cloud

@@ -76,7 +76,9 @@ def estimate_normals(
     else:
         viewpoints = np.asarray(viewpoints, dtype=np.float64)
         if viewpoints.shape != points.shape:
-            raise GraspingError(f"viewpoints must be one camera position per point {points.shape}, got {viewpoints.shape}")
+            raise GraspingError(
+                f"viewpoints must be one camera position per point {points.shape}, got {viewpoints.shape}"
+            )
         outward = viewpoints - points
     flip = np.einsum("ij,ij->i", normals, outward) < 0
     return np.where(flip[:, None], -normals, normals)

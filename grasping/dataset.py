@@ -229,9 +229,7 @@ def _read_dense(f: h5py.File) -> DenseRecord | None:
     if "dense/point_index" not in f:
         return None
     read = {key: np.asarray(f[f"dense/{key}"][()]) for key in DENSE_LABEL_KEYS}
-    labels = DenseLabels(
-        **{k: (v.astype(bool) if k == "valid" else v.astype(np.float64)) for k, v in read.items()}
-    )
+    labels = DenseLabels(**{k: (v.astype(bool) if k == "valid" else v.astype(np.float64)) for k, v in read.items()})
     index = np.asarray(f["dense/pair_index"][()], np.int64).reshape(-1, 2)
     pairs = LabelPairs(
         index[:, 0], index[:, 1], *(np.asarray(f[f"dense/pair_{k}"][()], np.float64) for k in DENSE_PAIR_KEYS)
@@ -322,7 +320,9 @@ def check_object_file(path: str | Path, required: tuple[str, ...] = GENERATED_KE
                 raise DatasetError(f"{str(path)!r} lacks {missing}")
             f.visititems(lambda name, item: item[()] if isinstance(item, h5py.Dataset) else None)
             if seed is not None and int(np.asarray(f["object/seed"][()])) != int(seed):
-                raise DatasetError(f"{str(path)!r} was made with seed {int(np.asarray(f['object/seed'][()]))}, not {seed}")
+                raise DatasetError(
+                    f"{str(path)!r} was made with seed {int(np.asarray(f['object/seed'][()]))}, not {seed}"
+                )
     except DatasetError:
         raise
     except (OSError, KeyError, ValueError, TypeError, RuntimeError) as error:
@@ -347,7 +347,9 @@ def read_json_file(path: str | Path) -> object:
         raise DatasetError(f"{str(path)!r} is not readable JSON: {error}") from None
 
 
-def split_objects(names: list[str], seed: int, fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)) -> dict[str, list[str]]:
+def split_objects(
+    names: list[str], seed: int, fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)
+) -> dict[str, list[str]]:
     """Split object names into train / val / test by object (seeded, sorted within a split)."""
     names = sorted(names)
     order = np.random.default_rng(seed).permutation(len(names))
@@ -382,7 +384,9 @@ class DatasetIndex:
         if splits_path.is_file():
             content = read_json_file(splits_path)
             if not isinstance(content, dict) or not all(isinstance(content.get(s, []), list) for s in SPLITS):
-                raise DatasetError(f"{str(splits_path)!r} must hold {{\"train\": [file names], \"val\": [...], \"test\": [...]}}")
+                raise DatasetError(
+                    f'{str(splits_path)!r} must hold {{"train": [file names], "val": [...], "test": [...]}}'
+                )
             self.splits = {split: [str(n) for n in content.get(split, [])] for split in SPLITS}
         else:
             self.splits = {"train": sorted(p.name for p in self.root.glob("*.h5")), "val": [], "test": []}

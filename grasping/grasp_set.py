@@ -27,9 +27,7 @@ def _check_poses(poses: np.ndarray) -> np.ndarray:
     proper = np.linalg.det(R) > 0 if len(poses) else np.ones(0, bool)
     bad = np.flatnonzero(~(orthonormal & proper))
     if bad.size:
-        raise InvalidGraspError(
-            f"grasp poses {bad[:5].tolist()} are not rotations (orthonormal, determinant +1)"
-        )
+        raise InvalidGraspError(f"grasp poses {bad[:5].tolist()} are not rotations (orthonormal, determinant +1)")
     if len(poses) and not np.allclose(poses[:, 3], [0.0, 0.0, 0.0, 1.0]):
         raise InvalidGraspError("every grasp pose's last row must be [0, 0, 0, 1]")
     return poses
@@ -54,8 +52,7 @@ class GraspSet:
         out = ~np.isfinite(widths) | (widths < -1e-9) | (widths > gripper.MAX_OPENING + 1e-9)
         if np.any(out):
             raise InvalidGraspError(
-                f"grasp widths {widths[out][:5].tolist()} m are outside the 2F-140 stroke "
-                f"[0, {gripper.MAX_OPENING}] m"
+                f"grasp widths {widths[out][:5].tolist()} m are outside the 2F-140 stroke [0, {gripper.MAX_OPENING}] m"
             )
         object.__setattr__(self, "poses", poses)
         object.__setattr__(self, "widths", np.clip(widths, 0.0, gripper.MAX_OPENING))

@@ -89,13 +89,7 @@ def find_contacts(model: ObjectCollisionModel, grasps: GraspSet, tolerance: floa
     t_left, t_right = t_hit[:K], t_hit[K:]
     reach = grasps.widths + 2 * tolerance
     entering = np.einsum("ij,ij->i", normals, directions) < 0
-    valid = (
-        np.isfinite(t_left)
-        & np.isfinite(t_right)
-        & (t_left + t_right <= reach)
-        & entering[:K]
-        & entering[K:]
-    )
+    valid = np.isfinite(t_left) & np.isfinite(t_right) & (t_left + t_right <= reach) & entering[:K] & entering[K:]
     points = (origins + np.where(np.isfinite(t_hit), t_hit, 0.0)[:, None] * directions).reshape(2, K, 3)
     return GraspContacts(np.swapaxes(points, 0, 1), np.swapaxes(normals.reshape(2, K, 3), 0, 1), valid)
 
@@ -147,7 +141,9 @@ class BimanualPairMatcher:
         self.torque_scale = float(np.linalg.norm(self.model.mesh.vertices - self.com, axis=1).max())
         self._reach = 2 * (_gripper_radius() + collision_margin)
 
-    def grasp_validity(self, grasps: GraspSet, contacts: GraspContacts | None = None) -> tuple[GraspContacts, np.ndarray]:
+    def grasp_validity(
+        self, grasps: GraspSet, contacts: GraspContacts | None = None
+    ) -> tuple[GraspContacts, np.ndarray]:
         """Contacts of every grasp and (K,) whether it can take part in a pair."""
         contacts = find_contacts(self.model, grasps) if contacts is None else contacts
         valid = contacts.valid.copy()
@@ -169,7 +165,10 @@ class BimanualPairMatcher:
         near = np.flatnonzero(distance < self._reach)
         if len(near):
             hit = grippers_collide(
-                grasps.poses[i[near]], grasps.widths[i[near]], grasps.poses[j[near]], grasps.widths[j[near]],
+                grasps.poses[i[near]],
+                grasps.widths[i[near]],
+                grasps.poses[j[near]],
+                grasps.widths[j[near]],
                 margin=self.collision_margin,
             )
             keep = np.ones(len(i), bool)

@@ -20,7 +20,9 @@ import numpy as np
 from grasping.gripper_collision import grippers_collide
 from grasping.pair_matcher import DEFAULT_MIN_DISTANCE
 
-DEFAULT_WIDTH_MARGIN = 0.005  # [m] opened per side beyond a predicted width (the labels' own 5 mm besides): the cloud's noise and bias
+DEFAULT_WIDTH_MARGIN = (
+    0.005  # [m] opened per side beyond a predicted width (the labels' own 5 mm besides): the cloud's noise and bias
+)
 
 
 @dataclass(frozen=True)

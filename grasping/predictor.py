@@ -229,7 +229,9 @@ class GraspPredictor:
         angles = turn_angles(self.selection.turns)
         if len(retry) and len(angles):
             turned = turned_about_closing(poses[retry], angles)  # (R, K, 4, 4), nearest turn first
-            ok, turned_arm_ok = self._judge(points, turned.reshape(-1, 4, 4), np.repeat(widths[retry], len(angles)), arm_filter)
+            ok, turned_arm_ok = self._judge(
+                points, turned.reshape(-1, 4, 4), np.repeat(widths[retry], len(angles)), arm_filter
+            )
             ok = ok.reshape(len(retry), len(angles))
             found = ok.any(axis=1)
             first = ok.argmax(axis=1)[found]
@@ -257,7 +259,9 @@ class GraspPredictor:
             arm_ok[judged] = np.asarray(arm_filter(poses[judged], widths[judged]), bool).reshape(len(judged), 2)
         return arm_ok.any(axis=1), arm_ok
 
-    def _anchored_candidates(self, points: np.ndarray, n_pairs: int | None, arm_filter: ArmFilter | None) -> GraspCandidates:
+    def _anchored_candidates(
+        self, points: np.ndarray, n_pairs: int | None, arm_filter: ArmFilter | None
+    ) -> GraspCandidates:
         cloud, yaw = self._canonical(points)
         R = yaw_rotation(yaw)
         x = torch.as_tensor((cloud.points @ R)[None], dtype=torch.float32, device=self.device)
@@ -341,7 +345,11 @@ class GraspPredictor:
 
     @staticmethod
     def _poses(
-        rotation: torch.Tensor, translation: torch.Tensor, R_caller_canonical: np.ndarray, centre: np.ndarray, scale: float
+        rotation: torch.Tensor,
+        translation: torch.Tensor,
+        R_caller_canonical: np.ndarray,
+        centre: np.ndarray,
+        scale: float,
     ) -> np.ndarray:
         """Canonical-frame rotations (..., 3, 3) and normalised translations (..., 3) ->
         T_caller_grasp (..., 4, 4)."""
@@ -364,7 +372,11 @@ def load_model(path: str | Path | None = None, device: str = "cpu", seed: int = 
     if not path.is_file():
         raise CheckpointError(
             f"checkpoint {str(path)!r} does not exist"
-            + (" (the shipped weights are missing; train them: see grasping/checkpoints/TRAINING.md)" if path.name == DEFAULT_CHECKPOINT else "")
+            + (
+                " (the shipped weights are missing; train them: see grasping/checkpoints/TRAINING.md)"
+                if path.name == DEFAULT_CHECKPOINT
+                else ""
+            )
         )
     loaded = load_checkpoint(path, device)
     meta = {k: v for k, v in loaded.data.items() if k not in ("model", "optimizer")}

@@ -218,7 +218,12 @@ def _ideal_pairs(half_stroke: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     h = np.asarray(half_stroke, dtype=np.float64)
     one, zero = np.ones_like(h), np.zeros_like(h)
     contacts = np.stack(
-        [np.stack([one, -h, zero], -1), np.stack([one, h, zero], -1), np.stack([-one, zero, -h], -1), np.stack([-one, zero, h], -1)],
+        [
+            np.stack([one, -h, zero], -1),
+            np.stack([one, h, zero], -1),
+            np.stack([-one, zero, -h], -1),
+            np.stack([-one, zero, h], -1),
+        ],
         axis=1,
     )
     normals = np.zeros_like(contacts)
@@ -314,9 +319,7 @@ def dexterity(contacts: np.ndarray, com: np.ndarray, torque_scale: float | np.nd
     return _dexterity(values, scale)
 
 
-def torque_balance(
-    contacts: np.ndarray, com: np.ndarray, gravity: np.ndarray = (0.0, 0.0, -1.0)
-) -> np.ndarray:
+def torque_balance(contacts: np.ndarray, com: np.ndarray, gravity: np.ndarray = (0.0, 0.0, -1.0)) -> np.ndarray:
     """Gravity-torque balance of the pair about the com, (P,) in [0, 1] (see module doc).
 
     Args:

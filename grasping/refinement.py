@@ -80,9 +80,11 @@ def _table_backoff(t: np.ndarray, R: np.ndarray, dz: np.ndarray, params: Refinem
     """(C,) how far each candidate backs off along its approach so that its fingertips
     clear the table: only candidates pointing down, at most `max_table_backoff`."""
     tips_z = t[:, 2] + R[:, 2, 2] * (dz + gripper.FINGER_LENGTH)
-    lowest = tips_z - np.abs(R[:, 2, 0]) * (gripper.MAX_OPENING / 2 + gripper.FINGER_THICKNESS) - np.abs(
-        R[:, 2, 1]
-    ) * (gripper.PAD_WIDTH / 2)
+    lowest = (
+        tips_z
+        - np.abs(R[:, 2, 0]) * (gripper.MAX_OPENING / 2 + gripper.FINGER_THICKNESS)
+        - np.abs(R[:, 2, 1]) * (gripper.PAD_WIDTH / 2)
+    )
     deficit = params.table_z + params.table_clearance - lowest
     down = -R[:, 2, 2]
     backoff = np.where((deficit > 0) & (down > 0.5), deficit / np.maximum(down, 1e-6), 0.0)
@@ -125,19 +127,28 @@ def refine_grasp(grasp: Grasp, points: np.ndarray, params: RefinementParams = Re
     half_w = width[:, None] / 2
     m = params.keep_out_margin
     in_pad_y = np.abs(p[..., 1]) < gripper.PAD_WIDTH / 2 + m
-    in_finger = in_pad_y & (z > -0.002) & (z < gripper.FINGER_LENGTH + m) & (np.abs(x) > half_w - 0.002) & (
-        np.abs(x) < half_w + gripper.FINGER_THICKNESS + m
+    in_finger = (
+        in_pad_y
+        & (z > -0.002)
+        & (z < gripper.FINGER_LENGTH + m)
+        & (np.abs(x) > half_w - 0.002)
+        & (np.abs(x) < half_w + gripper.FINGER_THICKNESS + m)
     )
     palm_half_x = np.maximum(gripper.BODY_SIZE[0] / 2, half_w + gripper.FINGER_THICKNESS) + m
-    in_palm = (np.abs(x) < palm_half_x) & (np.abs(p[..., 1]) < gripper.BODY_SIZE[1] / 2 + m) & (z < 0.0) & (
-        z > -gripper.BODY_SIZE[2] - 0.03
+    in_palm = (
+        (np.abs(x) < palm_half_x)
+        & (np.abs(p[..., 1]) < gripper.BODY_SIZE[1] / 2 + m)
+        & (z < 0.0)
+        & (z > -gripper.BODY_SIZE[2] - 0.03)
     )
     ok &= ~np.any(in_finger | in_palm, axis=1)
     origins = t + np.einsum("cij,cj->ci", R, np.stack([dx, np.zeros_like(dx), dz], axis=1))
     if params.table_z is not None:
         tips = origins + gripper.FINGER_LENGTH * R[:, :, 2]
-        lowest = tips[:, 2] - np.abs(R[:, 2, 0]) * (width / 2 + gripper.FINGER_THICKNESS) - np.abs(R[:, 2, 1]) * (
-            gripper.PAD_WIDTH / 2
+        lowest = (
+            tips[:, 2]
+            - np.abs(R[:, 2, 0]) * (width / 2 + gripper.FINGER_THICKNESS)
+            - np.abs(R[:, 2, 1]) * (gripper.PAD_WIDTH / 2)
         )
         ok &= lowest > params.table_z + params.table_clearance
     if not ok.any():

@@ -81,9 +81,7 @@ def _tilt_within(directions: np.ndarray, max_angle: float, rng: np.random.Genera
     return np.cos(angle)[:, None] * directions + np.sin(angle)[:, None] * side
 
 
-def grasp_poses_from_contacts(
-    p_left: np.ndarray, p_right: np.ndarray, angles: np.ndarray
-) -> np.ndarray:
+def grasp_poses_from_contacts(p_left: np.ndarray, p_right: np.ndarray, angles: np.ndarray) -> np.ndarray:
     """T_object_grasp (N, 4, 4) holding the contact midpoint at GRASP_DEPTH between the pads.
 
     x points from the left contact to the right one; z is the reference perpendicular of x

@@ -69,7 +69,9 @@ class AzureKinectConfig:
         if isinstance(self.device_id, bool) or not isinstance(self.device_id, int) or self.device_id < 0:
             raise CameraError(f"camera {self.name!r}: device_id must be an index >= 0, got {self.device_id!r}")
         if self.sync not in ("standalone", "master", "subordinate"):
-            raise CameraError(f"camera {self.name!r}: sync is {self.sync!r}. Allowed: ['standalone', 'master', 'subordinate']")
+            raise CameraError(
+                f"camera {self.name!r}: sync is {self.sync!r}. Allowed: ['standalone', 'master', 'subordinate']"
+            )
         if self.sync == "subordinate" and self.subordinate_delay_usec < MIN_SUBORDINATE_DELAY_USEC:
             raise CameraError(
                 f"camera {self.name!r}: subordinate_delay_usec {self.subordinate_delay_usec} < "
@@ -106,7 +108,9 @@ class AzureKinect:
             camera_fps=pyk4a.FPS.FPS_30,
             synchronized_images_only=self.config.color,
             wired_sync_mode=sync,
-            subordinate_delay_off_master_usec=self.config.subordinate_delay_usec if self.config.sync == "subordinate" else 0,
+            subordinate_delay_off_master_usec=self.config.subordinate_delay_usec
+            if self.config.sync == "subordinate"
+            else 0,
         )
 
     def connect(self) -> None:
@@ -123,7 +127,9 @@ class AzureKinect:
                 calibration.get_distortion_coefficients(pyk4a.CalibrationType.DEPTH), dtype=np.float64
             ).ravel()
         except pyk4a.K4AException as error:
-            raise CameraError(f"camera {self.config.name!r} (device {self.config.device_id}) did not start: {error}") from None
+            raise CameraError(
+                f"camera {self.config.name!r} (device {self.config.device_id}) did not start: {error}"
+            ) from None
         h, w = NFOV_UNBINNED_SIZE
         self._intrinsics = CameraIntrinsics(w, h, K[0, 0], K[1, 1], K[0, 2], K[1, 2], distortion)
         self._device, self._pyk4a = device, pyk4a
@@ -193,7 +199,9 @@ class AzureKinect:
         """The next active-infrared image (uint16 brightness as float32), in the depth camera's geometry."""
         capture = self._next_capture()
         ir = self._checked_image(capture.ir, "infrared")
-        return InfraredImage(ir.astype(np.float32), self.intrinsics, self.config.name, capture.depth_timestamp_usec * 1e-6)
+        return InfraredImage(
+            ir.astype(np.float32), self.intrinsics, self.config.name, capture.depth_timestamp_usec * 1e-6
+        )
 
 
 class AzureKinectPair:
@@ -208,7 +216,9 @@ class AzureKinectPair:
             raise CameraError(f"an AzureKinectPair needs exactly 2 camera configs, got {len(configs)}")
         roles = [c.sync for c in configs]
         if roles != ["master", "subordinate"]:
-            raise CameraError(f"an AzureKinectPair needs sync roles ['master', 'subordinate'] in that order, got {roles}")
+            raise CameraError(
+                f"an AzureKinectPair needs sync roles ['master', 'subordinate'] in that order, got {roles}"
+            )
         if configs[0].device_id == configs[1].device_id:
             raise CameraError(f"both cameras use device_id {configs[0].device_id}; give them different devices")
         self.master, self.subordinate = AzureKinect(configs[0]), AzureKinect(configs[1])

@@ -100,7 +100,9 @@ def shared_surface_part(T: np.ndarray, pivot: np.ndarray, table_pinned: tuple[bo
     return from_twist(rotation, shift, pivot)
 
 
-def significant_part(T: np.ndarray, pivot: np.ndarray, fit_std: float, length: float, options: CalibrationCheckOptions) -> np.ndarray:
+def significant_part(
+    T: np.ndarray, pivot: np.ndarray, fit_std: float, length: float, options: CalibrationCheckOptions
+) -> np.ndarray:
     """The components of correction T (rotation and shift at `pivot`, per cell axis) larger
     than `significance` x their uncertainty: the fit's `fit_std` [m] (rotations at lever
     `length` [m]) with the systematic floor. The rest is the identity (trust the calibration)."""
@@ -144,7 +146,9 @@ def check_calibration(
         mm, deg = beyond_uncertainty(T, pivot, options)
         if mm > limit_mm or deg > limit_deg:
             seen = offsets[name]
-            reasons.append(f"the table says camera {name!r} is off by {seen[0]:.1f} mm / {seen[1]:.2f} deg at the object")
+            reasons.append(
+                f"the table says camera {name!r} is off by {seen[0]:.1f} mm / {seen[1]:.2f} deg at the object"
+            )
     mm, deg = beyond_uncertainty(T_relative, pivot, options)
     if mm > limit_mm or deg > limit_deg:
         reasons.append(

@@ -260,7 +260,7 @@ def read_capture(folder: str | Path) -> list[Frame]:
     cameras = manifest.get("cameras") if isinstance(manifest, dict) else None
     if not isinstance(cameras, list) or not cameras or not all(isinstance(c, str) for c in cameras):
         raise CaptureError(
-            f"{str(folder / CAPTURE_FILE)!r} must hold {{\"cameras\": [names...]}} with at least one camera name"
+            f'{str(folder / CAPTURE_FILE)!r} must hold {{"cameras": [names...]}} with at least one camera name'
         )
     if manifest.get("format", CAPTURE_FORMAT) != CAPTURE_FORMAT:
         raise CaptureError(

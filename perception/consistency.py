@@ -42,7 +42,9 @@ def free_space_violations(
     violating = (seen > 0) & (seen > z + margin)
     if frame_object_points is not None and np.any(violating) and len(frame_object_points):
         candidates = np.flatnonzero(violating)
-        distance, _ = cKDTree(frame_object_points).query(points_world[candidates], k=1, distance_upper_bound=explained_radius)
+        distance, _ = cKDTree(frame_object_points).query(
+            points_world[candidates], k=1, distance_upper_bound=explained_radius
+        )
         violating[candidates[np.isfinite(distance)]] = False
     known = seen > 0
     return float(violating.sum() / max(int(known.sum()), 1))

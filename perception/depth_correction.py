@@ -25,7 +25,9 @@ class DepthCorrection:
     offset: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.scale) and 0.9 < self.scale < 1.1) or not (np.isfinite(self.offset) and abs(self.offset) < 0.1):
+        if not (np.isfinite(self.scale) and 0.9 < self.scale < 1.1) or not (
+            np.isfinite(self.offset) and abs(self.offset) < 0.1
+        ):
             raise CaptureError(
                 f"depth correction scale {self.scale!r} must lie in (0.9, 1.1) and offset {self.offset!r} m within 0.1 m"
             )

@@ -135,7 +135,9 @@ class ProjectiveTarget:
         self.lookup = np.full(h * w, -1, dtype=np.int64)
         self.lookup[pixels] = np.arange(len(pixels))
 
-    def pair(self, p: np.ndarray, n: np.ndarray, max_distance: float, min_normal_cos: float) -> tuple[np.ndarray, np.ndarray]:
+    def pair(
+        self, p: np.ndarray, n: np.ndarray, max_distance: float, min_normal_cos: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Indices (source, target) of the pairs: same pixel, within `max_distance`, compatible normals."""
         h, w = self.frame.depth.shape
         u, v, z = project(p, self.frame)

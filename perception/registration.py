@@ -72,7 +72,9 @@ class RegistrationOptions:
     """Tuning of `register_object`; lengths in [m], angles in [deg]."""
 
     pixel_stride: int = 2  # back-project every 2nd pixel: ~6 mm spacing at 1.4 m, 4x fewer points
-    drop_mixed_pixels: bool = True  # drop flying pixels at depth edges, whatever the sensor did (`perception.mixed_pixels`)
+    drop_mixed_pixels: bool = (
+        True  # drop flying pixels at depth edges, whatever the sensor did (`perception.mixed_pixels`)
+    )
     plane_threshold: float = 0.008  # RANSAC inlier distance to the table plane
     plane_iterations: int = 100
     plane_sample: int = 3000  # RANSAC scores candidate planes on this many points
@@ -159,7 +161,9 @@ def _camera_cloud(
     object_points = above[index]
     camera_position = frame.T_world_camera[:3, 3].copy()
     normals = oriented_normals(object_points, camera_position, options.normal_neighbours)
-    return CameraCloud(frame.camera_name, object_points, normals, above_pixels[index], plane, camera_position, frame, raw_depth)
+    return CameraCloud(
+        frame.camera_name, object_points, normals, above_pixels[index], plane, camera_position, frame, raw_depth
+    )
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -197,7 +201,9 @@ def _table_edge_fits(
     """Each camera's in-plane fit of the known table rectangle, after its plane alignment."""
     if table is None:
         return tuple(no_table_fit("no_table_given") for _ in clouds)
-    return tuple(fit_table_edges(c.frame, c.plane, T, table, pivot, options, c.raw_depth) for c, T in zip(clouds, T_planes))
+    return tuple(
+        fit_table_edges(c.frame, c.plane, T, table, pivot, options, c.raw_depth) for c, T in zip(clouds, T_planes)
+    )
 
 
 def _keep_edge_pinned(T_icp: np.ndarray, T_init: np.ndarray, edges: TableEdgeFit, pivot: np.ndarray) -> np.ndarray:
@@ -230,7 +236,9 @@ def _transform(points: np.ndarray, T: np.ndarray) -> np.ndarray:
 
 def _check_inputs(frames: Sequence[Frame], workspace_min: np.ndarray, workspace_max: np.ndarray) -> None:
     if len(frames) != 2:
-        raise RegistrationError(f"register_object needs exactly 2 frames (reference, then second camera), got {len(frames)}")
+        raise RegistrationError(
+            f"register_object needs exactly 2 frames (reference, then second camera), got {len(frames)}"
+        )
     for i, frame in enumerate(frames):
         if not isinstance(frame, Frame):
             raise RegistrationError(f"frames[{i}] must be a perception.Frame, got {type(frame).__name__}")
@@ -238,7 +246,11 @@ def _check_inputs(frames: Sequence[Frame], workspace_min: np.ndarray, workspace_
         raise RegistrationError(
             f"workspace_min and workspace_max must be (3,) arrays [m], got {workspace_min.shape} and {workspace_max.shape}"
         )
-    if not np.all(np.isfinite(workspace_min)) or not np.all(np.isfinite(workspace_max)) or np.any(workspace_min >= workspace_max):
+    if (
+        not np.all(np.isfinite(workspace_min))
+        or not np.all(np.isfinite(workspace_max))
+        or np.any(workspace_min >= workspace_max)
+    ):
         raise RegistrationError(
             f"workspace_min {workspace_min.tolist()} must be finite and below workspace_max {workspace_max.tolist()} on every axis"
         )
@@ -287,7 +299,11 @@ def register_object(
     T_table = [fit.T_correction @ T for fit, T in zip(edge_fits, T_planes)]
     T_init = np.linalg.inv(T_table[0]) @ T_table[1]  # the second camera into the reference's view of the table
     target = ProjectiveTarget(
-        reference.object_points, reference.object_normals, reference.object_pixels, reference.frame, options.pixel_stride
+        reference.object_points,
+        reference.object_normals,
+        reference.object_pixels,
+        reference.frame,
+        options.pixel_stride,
     )
     icp = refine_alignment(
         second.object_points,
@@ -308,9 +324,15 @@ def register_object(
     second_points = _transform(second.object_points, T_correction)
     margin = options.free_space_margin
     violations = max(
-        free_space_violations(second_points, reference.frame, margin, reference.object_points, options.explained_radius),
         free_space_violations(
-            reference.object_points, _corrected(second.frame, T_correction), margin, second_points, options.explained_radius
+            second_points, reference.frame, margin, reference.object_points, options.explained_radius
+        ),
+        free_space_violations(
+            reference.object_points,
+            _corrected(second.frame, T_correction),
+            margin,
+            second_points,
+            options.explained_radius,
         ),
     )
     consistent = violations <= options.max_free_space_violations
@@ -353,7 +375,13 @@ def register_object(
         if not pinned
     )
     calibration = check_calibration(
-        (reference.camera_name, second.camera_name), (T_table[0], T_table[1]), T_estimate, T_correction, pivot, unchecked, options.check
+        (reference.camera_name, second.camera_name),
+        (T_table[0], T_table[1]),
+        T_estimate,
+        T_correction,
+        pivot,
+        unchecked,
+        options.check,
     )
     timings["icp"] = time.perf_counter() - t1
 

@@ -161,7 +161,9 @@ def _boundary_pixels(
     return pixels, rays[pixels] * scale[:, None], table, front, raw_depth * along + np.float32(d_camera)
 
 
-def _sensor_loses_edge_pixels(pixels: np.ndarray, raw_depth: np.ndarray, raw_height: np.ndarray, threshold: float, steps: int = 4) -> bool:
+def _sensor_loses_edge_pixels(
+    pixels: np.ndarray, raw_depth: np.ndarray, raw_height: np.ndarray, threshold: float, steps: int = 4
+) -> bool:
     """Whether the sensor itself loses the pixels at the table's edge (drops them, as the
     Kinect does, or reads them flying between table and floor), rather than showing the
     floor right beyond the table's last pixel (a sensor or renderer without mixed pixels).
@@ -178,7 +180,9 @@ def _sensor_loses_edge_pixels(pixels: np.ndarray, raw_depth: np.ndarray, raw_hei
         found = np.zeros(len(pixels), dtype=bool)
         for k in range(1, steps + 1):
             r, c = rows + k * dr, cols + k * dc
-            inside = (r >= 0) & (r < h) & (c >= 0) & (c < w) & (r + dr >= 0) & (r + dr < h) & (c + dc >= 0) & (c + dc < w)
+            inside = (
+                (r >= 0) & (r < h) & (c >= 0) & (c < w) & (r + dr >= 0) & (r + dr < h) & (c + dc >= 0) & (c + dc < w)
+            )
             r, c = np.where(inside, r, 0), np.where(inside, c, 0)
             d, height = raw_depth[r, c], raw_height[r, c]
             first = inside & ~found & ~((d > 0) & (np.abs(height) < threshold))  # left the table here
@@ -238,7 +242,9 @@ def _clear_outside(
     return ok
 
 
-def _pinned_directions(H: np.ndarray, noise: float, options: TableEdgeOptions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _pinned_directions(
+    H: np.ndarray, noise: float, options: TableEdgeOptions
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Eigenvalues (3,), eigenvectors (3, 3) of the (theta, tx, ty) normal matrix H with theta
     scaled to motion at `rotation_length`, and which of them the data pins within `max_std`."""
     S = np.array([options.rotation_length, 1.0, 1.0])

@@ -108,8 +108,9 @@ class AnalyticCartesianSolver:
             prev = cand[best]
         return q
 
-    def _track(self, T_base_tool0: np.ndarray, q0: np.ndarray, damping: float = 1e-3,
-               tolerance: float = 1e-6) -> np.ndarray | None:
+    def _track(
+        self, T_base_tool0: np.ndarray, q0: np.ndarray, damping: float = 1e-3, tolerance: float = 1e-6
+    ) -> np.ndarray | None:
         """Damped closed-loop IK along tool0 targets (K, 4, 4) from q0 (6,); None if it fails.
 
         Each knot starts from the last one's solution, so the path stays continuous; a

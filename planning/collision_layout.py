@@ -48,7 +48,13 @@ class CollisionLayout:
     def build(shapes: dict[str, list[FclShape]], self_skip: frozenset, allow: AllowedCollisions) -> CollisionLayout:
         flat = [(a, s) for a, arm in enumerate(ARMS) for s in shapes[arm]]
         S = len(flat)
-        seg0, seg1, radius, box, corners = np.zeros((S, 3)), np.zeros((S, 3)), np.zeros(S), np.zeros(S, bool), np.zeros((S, 8, 3))
+        seg0, seg1, radius, box, corners = (
+            np.zeros((S, 3)),
+            np.zeros((S, 3)),
+            np.zeros(S),
+            np.zeros(S, bool),
+            np.zeros((S, 8, 3)),
+        )
         for k, (_, s) in enumerate(flat):
             geom = s.geometry
             if isinstance(geom, fcl.Capsule):
@@ -74,14 +80,17 @@ class CollisionLayout:
                     if abs(si.frame - sj.frame) < 2:
                         continue
                     prefix = ARMS[ai] + "_"
-                    key = (si.name.removeprefix(prefix).removeprefix("gripper_"),
-                           sj.name.removeprefix(prefix).removeprefix("gripper_"))
+                    key = (
+                        si.name.removeprefix(prefix).removeprefix("gripper_"),
+                        sj.name.removeprefix(prefix).removeprefix("gripper_"),
+                    )
                     if key in self_skip:
                         continue
                 if is_allowed(si, sj.groups):
                     continue
                 ii.append(i)
                 jj.append(j)
+
         # Gripper-gripper pairs first, then arm-arm, then self: with first_only the report
         # names the most telling contact.
         def priority(k: int) -> int:
@@ -98,10 +107,14 @@ class CollisionLayout:
             arm=np.array([a for a, _ in flat]),
             frame=np.array([s.frame for _, s in flat]),
             T_frame_shape=np.stack([s.T_frame_shape for _, s in flat]),
-            seg0=seg0, seg1=seg1, radius=radius,
+            seg0=seg0,
+            seg1=seg1,
+            radius=radius,
             bound=radius + np.linalg.norm(seg1 - seg0, axis=1) / 2,
-            box=box, corners=corners,
-            ii=np.array(ii, dtype=np.int64), jj=np.array(jj, dtype=np.int64),
+            box=box,
+            corners=corners,
+            ii=np.array(ii, dtype=np.int64),
+            jj=np.array(jj, dtype=np.int64),
             table_check=np.array([s.frame != 0 and not is_allowed(s, ("table",)) for _, s in flat]),
             object_check=np.array([not is_allowed(s, ("object",)) for _, s in flat]),
         )

@@ -236,8 +236,9 @@ class CollisionWorld:
                 # Exact capsule-bound to voxel-centre distances drop the shapes that are
                 # near the object's box but clear of every voxel (most of them).
                 shift = off[bb, 0]
-                clear = segments_clear_of(self._object_tree, p0[bb, ss] - shift, p1[bb, ss] - shift,
-                                           L.radius[ss] + self._voxel_half_diagonal)
+                clear = segments_clear_of(
+                    self._object_tree, p0[bb, ss] - shift, p1[bb, ss] - shift, L.radius[ss] + self._voxel_half_diagonal
+                )
                 obj_cand[bb[clear], ss[clear]] = False
         else:
             off = None
@@ -250,16 +251,34 @@ class CollisionWorld:
             if not any_cand[b]:
                 reports.append(free)
                 continue
-            hits = self._narrow(L, T[b], p0[b], p1[b], table_cand[b], pair_cand[b], obj_cand[b],
-                                None if off is None else off[b, 0], first_only)
+            hits = self._narrow(
+                L,
+                T[b],
+                p0[b],
+                p1[b],
+                table_cand[b],
+                pair_cand[b],
+                obj_cand[b],
+                None if off is None else off[b, 0],
+                first_only,
+            )
             reports.append(CollisionReport(bool(hits), tuple(hits)) if hits else free)
             if hits and stop_at_collision:
                 break
         return reports
 
-    def _narrow(self, L: CollisionLayout, T: np.ndarray, p0: np.ndarray, p1: np.ndarray, table_cand: np.ndarray,
-                pair_cand: np.ndarray, obj_cand: np.ndarray, offset: np.ndarray | None,
-                first_only: bool) -> list[tuple[str, str]]:
+    def _narrow(
+        self,
+        L: CollisionLayout,
+        T: np.ndarray,
+        p0: np.ndarray,
+        p1: np.ndarray,
+        table_cand: np.ndarray,
+        pair_cand: np.ndarray,
+        obj_cand: np.ndarray,
+        offset: np.ndarray | None,
+        first_only: bool,
+    ) -> list[tuple[str, str]]:
         """FCL narrow phase of one configuration on the broad phase's candidates."""
         hits: list[tuple[str, str]] = []
         for i in np.flatnonzero(table_cand):
@@ -296,8 +315,13 @@ class CollisionWorld:
         set_fcl_pose(obj, cs.segment_pose(p0, p1))
         return fcl_collide(obj, self._table)
 
-    def is_free(self, q12: np.ndarray, widths: np.ndarray, allow: AllowedCollisions = NOTHING_ALLOWED,
-                object_offset: np.ndarray | None = None) -> bool:
+    def is_free(
+        self,
+        q12: np.ndarray,
+        widths: np.ndarray,
+        allow: AllowedCollisions = NOTHING_ALLOWED,
+        object_offset: np.ndarray | None = None,
+    ) -> bool:
         """True when nothing collides (stops at the first collision)."""
         return not self.check(q12, widths, allow, object_offset, first_only=True).collides
 
@@ -351,8 +375,9 @@ class CollisionWorld:
                     return int(idx[k]), report
         return None
 
-    def _batched(self, Q, widths, allow, object_offsets, first_only: bool, stop: bool,
-                 arms: tuple[str, ...] = ARMS) -> list[CollisionReport]:
+    def _batched(
+        self, Q, widths, allow, object_offsets, first_only: bool, stop: bool, arms: tuple[str, ...] = ARMS
+    ) -> list[CollisionReport]:
         Q = np.asarray(Q, float).reshape(-1, 12)
         if not np.all(np.isfinite(Q)):
             raise PlanningError("configurations to check hold non-finite joint values")
@@ -363,8 +388,9 @@ class CollisionWorld:
         change = np.flatnonzero(np.any(W[1:] != W[:-1], axis=1)) + 1
         bounds = [0, *change.tolist(), len(Q)]
         for start, end in zip(bounds[:-1], bounds[1:]):
-            part = self._check_many(Q[start:end], W[start], allow, None if O is None else O[start:end], first_only, stop,
-                                    arms)
+            part = self._check_many(
+                Q[start:end], W[start], allow, None if O is None else O[start:end], first_only, stop, arms
+            )
             reports.extend(part)
             if stop and part and part[-1].collides:
                 break

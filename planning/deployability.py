@@ -101,7 +101,9 @@ def shoulder_positions(cell: CellModel | CellConfig) -> np.ndarray:
 FLIP_Z = np.diag([-1.0, -1.0, 1.0, 1.0])  # a half turn about the grasp's approach axis: the same 2F-140 grasp
 
 
-def ik_reachable(poses: np.ndarray, cell: CellModel | CellConfig, options: PlannerOptions = PlannerOptions()) -> np.ndarray:
+def ik_reachable(
+    poses: np.ndarray, cell: CellModel | CellConfig, options: PlannerOptions = PlannerOptions()
+) -> np.ndarray:
     """(N, 2) bool: whether each arm (left, right) has an IK branch within its joint limits
     that reaches both grasp `poses` (N, 4, 4) T_world_grasp and its pre-grasp, for the grasp
     as given or turned half a turn about its approach: the search's first IK test
@@ -197,7 +199,9 @@ def grasp_checks(
     count_points = RejectionCode.CLOSES_ON_AIR in rules and cloud is not None and options.min_points_between_fingers > 0
     points = np.full(n, -1, dtype=np.int64)
     if count_points and n:
-        points = points_between_fingers(poses, widths, np.asarray(cloud, dtype=np.float64), options.finger_region_margin)
+        points = points_between_fingers(
+            poses, widths, np.asarray(cloud, dtype=np.float64), options.finger_region_margin
+        )
     failing = {
         RejectionCode.APPROACH_FROM_BELOW: np.repeat((approach[:, 2] > options.max_approach_z)[:, None], 2, axis=1),
         RejectionCode.BELOW_TABLE: np.repeat((lowest < options.table_clearance)[:, None], 2, axis=1),

@@ -38,8 +38,14 @@ def make_fcl_shape(arm: str, shape: cs.ArmShape, is_gripper: bool) -> FclShape:
     groups = {name, f"{arm}_gripper" if is_gripper else f"{arm}_arm", arm}
     if is_gripper and shape.name in FINGER_BOXES:
         groups.add(f"{arm}_fingers")
-    return FclShape(name, frozenset(groups), FRAME_INDEX[shape.frame], np.asarray(shape.T_frame_shape, float),
-                  fcl.CollisionObject(geometry, fcl.Transform()), geometry)
+    return FclShape(
+        name,
+        frozenset(groups),
+        FRAME_INDEX[shape.frame],
+        np.asarray(shape.T_frame_shape, float),
+        fcl.CollisionObject(geometry, fcl.Transform()),
+        geometry,
+    )
 
 
 def set_fcl_pose(obj: fcl.CollisionObject, T: np.ndarray) -> None:

@@ -31,7 +31,9 @@ def check_start(q_start: np.ndarray) -> np.ndarray:
     lo, hi = limits.q_min, limits.q_max
     bad = np.flatnonzero((q < lo) | (q > hi))
     if len(bad):
-        raise PlanningError(f"q_start joint {int(bad[0])} = {q[bad[0]]:.3f} rad is outside [{lo[bad[0]]:.3f}, {hi[bad[0]]:.3f}]")
+        raise PlanningError(
+            f"q_start joint {int(bad[0])} = {q[bad[0]]:.3f} rad is outside [{lo[bad[0]]:.3f}, {hi[bad[0]]:.3f}]"
+        )
     return q
 
 

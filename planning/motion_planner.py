@@ -97,7 +97,9 @@ class JointSpacePlanner:
 
     def __init__(self, world: CollisionWorld, planner: str = "RRTConnect", max_tcp_step: float = 0.01):
         if not hasattr(og, planner):
-            raise PlanningError(f"OMPL has no planner {planner!r}. Try one of ['RRTConnect', 'RRT', 'BKPIECE1', 'KPIECE1', 'PRM']")
+            raise PlanningError(
+                f"OMPL has no planner {planner!r}. Try one of ['RRTConnect', 'RRT', 'BKPIECE1', 'KPIECE1', 'PRM']"
+            )
         self.world = world
         self.planner = planner
         self.max_tcp_step = float(max_tcp_step)
@@ -172,8 +174,9 @@ class JointSpacePlanner:
             path = self._repair(path, widths, allow, active, time_limit, seed, deadline)
         return JointPath(path, self.planner, time.perf_counter() - t0)
 
-    def _one_arm_at_a_time(self, q_start, q_goal, widths, allow, time_limit, seed, via,
-                           deadline) -> tuple[np.ndarray, str] | None:
+    def _one_arm_at_a_time(
+        self, q_start, q_goal, widths, allow, time_limit, seed, via, deadline
+    ) -> tuple[np.ndarray, str] | None:
         """Plan the arms in turn (each 6-D, the other standing still); None when neither order works."""
         for first, second in (("left", "right"), ("right", "left")):
             idx = np.arange(6) if first == "left" else np.arange(6, 12)
@@ -185,7 +188,9 @@ class JointSpacePlanner:
                 via_1 = tuple(np.where(np.isin(np.arange(12), idx), r, q_start) for r in via)
                 via_2 = tuple(np.where(np.isin(np.arange(12), idx), mid, r) for r in via)
                 leg_1 = self.plan(q_start, mid, widths, allow, first, time_limit / 2, seed, via_1, deadline).waypoints
-                leg_2 = self.plan(mid, q_goal, widths, allow, second, time_limit / 2, seed + 1, via_2, deadline).waypoints
+                leg_2 = self.plan(
+                    mid, q_goal, widths, allow, second, time_limit / 2, seed + 1, via_2, deadline
+                ).waypoints
             except MotionPlanningError:
                 continue
             # Both legs at once, each arm along its own leg, if that is free as well.
@@ -226,8 +231,9 @@ class JointSpacePlanner:
             out.extend(piece[1:])
         return np.stack(out)
 
-    def _ompl(self, q_start, q_goal, widths, allow, active, time_limit, seed, deadline=None,
-              resolution: float = 1.0) -> np.ndarray:
+    def _ompl(
+        self, q_start, q_goal, widths, allow, active, time_limit, seed, deadline=None, resolution: float = 1.0
+    ) -> np.ndarray:
         if deadline is not None:
             left = deadline - time.perf_counter()
             if left <= 0.0:

@@ -63,13 +63,24 @@ class PlannerOptions:
             raise PlanningError(
                 f"cartesian_solver {self.cartesian_solver!r} is not supported. Available: {list(CARTESIAN_SOLVERS)}"
             )
-        for name in ("pregrasp_offset", "lift_height", "cartesian_step", "max_tcp_step", "voxel_size",
-                     "planning_time", "time_budget", "sample_rate", "gripper_speed"):
+        for name in (
+            "pregrasp_offset",
+            "lift_height",
+            "cartesian_step",
+            "max_tcp_step",
+            "voxel_size",
+            "planning_time",
+            "time_budget",
+            "sample_rate",
+            "gripper_speed",
+        ):
             value = getattr(self, name)
             if not value > 0:
                 raise PlanningError(f"PlannerOptions.{name} must be > 0, got {value!r}")
         if not -1.0 <= self.max_approach_z <= 1.0:
-            raise PlanningError(f"PlannerOptions.max_approach_z is a direction's z component in [-1, 1], got {self.max_approach_z!r}")
+            raise PlanningError(
+                f"PlannerOptions.max_approach_z is a direction's z component in [-1, 1], got {self.max_approach_z!r}"
+            )
         if self.min_points_between_fingers < 0 or self.finger_region_margin < 0 or self.shoulder_reach <= 0:
             raise PlanningError(
                 "PlannerOptions.min_points_between_fingers and finger_region_margin must be >= 0 and shoulder_reach > 0, "

@@ -91,7 +91,9 @@ class Rejection:
     detail: str = ""
 
     def __str__(self) -> str:
-        who = f"pair {self.pair}" if self.assignment is None else f"pair {self.pair} (left takes grasp {self.assignment})"
+        who = (
+            f"pair {self.pair}" if self.assignment is None else f"pair {self.pair} (left takes grasp {self.assignment})"
+        )
         return f"{who}: {self.stage} / {self.code.label}: {self.detail}"
 
     def to_dict(self) -> dict[str, object]:

@@ -184,8 +184,11 @@ class PickLiftSearch:
         """Joint knots (K, 6) of one arm's straight approach, pre-grasp to grasp (cached)."""
         if option.knots is None:
             o = self.options
-            targets = line_targets(np.stack([option.T_pre] * 2),
-                                   np.stack([option.T_grasp[:3, 3] - option.T_pre[:3, 3]] * 2), o.cartesian_step)[:, 0]
+            targets = line_targets(
+                np.stack([option.T_pre] * 2),
+                np.stack([option.T_grasp[:3, 3] - option.T_pre[:3, 3]] * 2),
+                o.cartesian_step,
+            )[:, 0]
             option.knots = self.cartesian.solve_arm(option.arm, targets, option.q_pre)
         return option.knots
 
@@ -228,13 +231,16 @@ class PickLiftSearch:
             first_fail = first_fail or outcome
         return cast(_Fail, first_fail)  # arm_options returned at least one option per arm
 
-    def _candidate_reason(self, left: _ArmOption, right: _ArmOption, open_w: np.ndarray,
-                          grasp_w: np.ndarray) -> _Fail | tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _candidate_reason(
+        self, left: _ArmOption, right: _ArmOption, open_w: np.ndarray, grasp_w: np.ndarray
+    ) -> _Fail | tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stages 4-5 for one IK option per arm, cheapest first.
 
         Returns why it fails, or (q_pre (12,), approach knots (K, 12), lift knots (K', 12)).
         """
-        report = self.world.check(np.concatenate([left.q_grasp, right.q_grasp]), grasp_w, FINGERS_ON_OBJECT, first_only=True)
+        report = self.world.check(
+            np.concatenate([left.q_grasp, right.q_grasp]), grasp_w, FINGERS_ON_OBJECT, first_only=True
+        )
         if report.collides:
             return _Fail.collision(PlanStage.GRASP, report, "at the grasp")
         q_pre = np.concatenate([left.q_pre, right.q_pre])
@@ -245,8 +251,9 @@ class PickLiftSearch:
             approach = np.concatenate([self.approach_knots(left), self.approach_knots(right)], axis=1)
         except CartesianError as error:
             return _Fail(PlanStage.APPROACH, RejectionCode.LINE_INFEASIBLE, f"approach line infeasible: {error}")
-        hit = self.world.first_collision(densify(approach, self.options.max_tcp_step), open_w, FINGERS_ON_OBJECT,
-                                         exact_order=False)
+        hit = self.world.first_collision(
+            densify(approach, self.options.max_tcp_step), open_w, FINGERS_ON_OBJECT, exact_order=False
+        )
         if hit is not None:
             return _Fail.collision(PlanStage.APPROACH, hit[1], "on the approach")
         try:
@@ -316,8 +323,9 @@ class PickLiftSearch:
         return tcp - self.world.tcp_positions(q_grasp[None]).mean(axis=1)
 
     # -- stage 6 and assembly ------------------------------------------------------------
-    def build_plan(self, c: _Candidate, q_start: np.ndarray, timings: dict[str, float],
-                   deadline: float | None = None) -> PickLiftPlan:
+    def build_plan(
+        self, c: _Candidate, q_start: np.ndarray, timings: dict[str, float], deadline: float | None = None
+    ) -> PickLiftPlan:
         """Transits (OMPL), timing (Ruckig) and the assembled plan of a screened candidate.
 
         Raises `_StageError` when a transit cannot be planned.
@@ -325,17 +333,34 @@ class PickLiftSearch:
         o = self.options
         t0 = time.perf_counter()
         try:
-            transit = self.motion.plan(q_start, c.q_pre, c.open_widths, NOTHING_ALLOWED, "both",
-                                       o.planning_time, o.seed, via=self.via_routes(q_start, c.q_pre),
-                                       deadline=deadline)
+            transit = self.motion.plan(
+                q_start,
+                c.q_pre,
+                c.open_widths,
+                NOTHING_ALLOWED,
+                "both",
+                o.planning_time,
+                o.seed,
+                via=self.via_routes(q_start, c.q_pre),
+                deadline=deadline,
+            )
         except MotionPlanningError as error:
             raise _StageError(_transit_fail(PlanStage.TRANSIT, error)) from None
         home = None
         if o.plan_home:
             try:
                 routes = tuple(r[::-1] for r in self.via_routes(q_start, c.q_pre))
-                home = self.motion.plan(c.q_pre, q_start, c.open_widths, NOTHING_ALLOWED, "both",
-                                        o.planning_time, o.seed + 1, via=routes, deadline=deadline)
+                home = self.motion.plan(
+                    c.q_pre,
+                    q_start,
+                    c.open_widths,
+                    NOTHING_ALLOWED,
+                    "both",
+                    o.planning_time,
+                    o.seed + 1,
+                    via=routes,
+                    deadline=deadline,
+                )
             except MotionPlanningError as error:
                 raise _StageError(_transit_fail(PlanStage.HOME_TRANSIT, error)) from None
         timings["motion"] = timings.get("motion", 0.0) + time.perf_counter() - t0
@@ -369,17 +394,26 @@ class PickLiftSearch:
         for a, arm in enumerate(ARMS):
             commands.append(GripperCommand(0.0, arm, "open", float(c.open_widths[a]), o.grip_force))
         for a, arm in enumerate(ARMS):
-            commands.append(GripperCommand(t_close, arm, "close", float(max(c.grasp_widths[a] - 0.02, 0.0)), o.grip_force))
+            commands.append(
+                GripperCommand(t_close, arm, "close", float(max(c.grasp_widths[a] - 0.02, 0.0)), o.grip_force)
+            )
         for a, arm in enumerate(ARMS):
             commands.append(GripperCommand(segments[6].t0, arm, "open", float(c.open_widths[a]), o.grip_force))
         commands.sort(key=lambda cmd: cmd.t)
         timings["timing"] = time.perf_counter() - t0
         self.transit_methods = (transit.method, home.method if home is not None else "")
         return PickLiftPlan(
-            t=traj.t, q=traj.q, qd=traj.qd, qdd=traj.qdd, segments=tuple(segments),
-            gripper_commands=tuple(commands), pair=c.pair, pair_index=c.index,
+            t=traj.t,
+            q=traj.q,
+            qd=traj.qd,
+            qdd=traj.qdd,
+            segments=tuple(segments),
+            gripper_commands=tuple(commands),
+            pair=c.pair,
+            pair_index=c.index,
             assignment={"left": GRASP_NAMES[c.assignment], "right": GRASP_NAMES[1 - c.assignment]},
-            widths=widths, timings=timings,
+            widths=widths,
+            timings=timings,
         )
 
 
@@ -456,7 +490,12 @@ def plan_pick_lift(
             validate_plan(cell, plan, object_points, options, world=search.world)
             timings["validation"] = time.perf_counter() - t0
             timings["total"] = time.perf_counter() - t_begin
-            return replace(plan, rejected=tuple(rejections), timings=timings, origin=int(cast(np.ndarray, candidates.origin)[index]))  # set by __post_init__
+            return replace(
+                plan,
+                rejected=tuple(rejections),
+                timings=timings,
+                origin=int(cast(np.ndarray, candidates.origin)[index]),
+            )  # set by __post_init__
         timings["screen"] = timings.get("screen", 0.0) + time.perf_counter() - t_pair
     raise NoFeasiblePairError(
         f"none of the {len(candidates)} bimanual pairs can be executed; first reasons: "

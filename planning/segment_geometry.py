@@ -37,7 +37,9 @@ def segment_distances(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.nda
     return np.sqrt((diff * diff).sum(1))
 
 
-def segments_clear_of(tree: cKDTree, p0: np.ndarray, p1: np.ndarray, clearance: np.ndarray, spacing: float = 0.02) -> np.ndarray:
+def segments_clear_of(
+    tree: cKDTree, p0: np.ndarray, p1: np.ndarray, clearance: np.ndarray, spacing: float = 0.02
+) -> np.ndarray:
     """Which segments p0-p1 ((P, 3) each) are farther than clearance (P,) [m] from every tree point.
 
     The segments are sampled every `spacing` [m] and the samples' nearest points looked up

@@ -51,7 +51,9 @@ class TimedPath(NamedTuple):
         return float(self.t[-1]) if len(self.t) else 0.0
 
 
-def _scalar_profile(length: float, v: float, a: float, j: float, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _scalar_profile(
+    length: float, v: float, a: float, j: float, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Rest-to-rest 1-DoF Ruckig profile over `length`, sampled every dt.
 
     Returns t (T,), s, s_dot, s_ddot; the duration is a whole number of dt, and the last

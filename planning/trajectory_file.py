@@ -70,8 +70,12 @@ def layout_hash(cell: CellModel | CellConfig) -> str:
     layout = {
         "table": [list(config.table.size), config.table.height, config.table.thickness],
         "arms": [
-            {"name": a.name, "T_world_base": np.asarray(a.T_world_base).tolist(), "home": np.asarray(a.home).tolist(),
-             "gripper": a.gripper}
+            {
+                "name": a.name,
+                "T_world_base": np.asarray(a.T_world_base).tolist(),
+                "home": np.asarray(a.home).tolist(),
+                "gripper": a.gripper,
+            }
             for a in config.arms
         ],
     }
@@ -107,7 +111,8 @@ def _metadata(plan: PickLiftPlan, stamp: CellStamp) -> dict[str, Any]:
         "joint_names": list(JOINT_NAMES_12),
         "segments": [{"name": s.name, "t0": s.t0, "t1": s.t1} for s in plan.segments],
         "gripper_commands": [
-            {"t": c.t, "arm": c.arm, "action": c.action, "width": c.width, "force": c.force} for c in plan.gripper_commands
+            {"t": c.t, "arm": c.arm, "action": c.action, "width": c.width, "force": c.force}
+            for c in plan.gripper_commands
         ],
         "pair": {"first": _grasp(plan.pair.first), "second": _grasp(plan.pair.second), "quality": plan.pair.quality},
         "pair_index": plan.pair_index,
@@ -137,7 +142,11 @@ def write_trajectory(path: str | Path, plan: PickLiftPlan, cell: CellModel | Cel
     meta = _metadata(plan, cell_stamp(cell))
     path.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".json":
-        samples = {"t": plan.t.tolist(), **{k: getattr(plan, k).tolist() for k in _SAMPLES}, "widths": plan.widths.tolist()}
+        samples = {
+            "t": plan.t.tolist(),
+            **{k: getattr(plan, k).tolist() for k in _SAMPLES},
+            "widths": plan.widths.tolist(),
+        }
         path.write_text(json.dumps({**meta, **samples}, indent=1))
         return path
     out = io.StringIO()
@@ -166,10 +175,14 @@ def _read_csv(path: Path, text: str) -> dict[str, Any]:
         try:
             meta[key.strip()] = json.loads(value)
         except json.JSONDecodeError as error:
-            raise TrajectoryFileError(f"{path}: header line {body + 1} ({key.strip()!r}) is not JSON: {error}") from None
+            raise TrajectoryFileError(
+                f"{path}: header line {body + 1} ({key.strip()!r}) is not JSON: {error}"
+            ) from None
     rows = list(csv.reader(lines[body:]))
     if not rows or rows[0] != _csv_header():
-        raise TrajectoryFileError(f"{path}: the column header must be {','.join(_csv_header()[:4])},... (see the README)")
+        raise TrajectoryFileError(
+            f"{path}: the column header must be {','.join(_csv_header()[:4])},... (see the README)"
+        )
     try:
         values = np.array([[float(row[0])] + [float(v) for v in row[2:]] for row in rows[1:] if row], dtype=np.float64)
     except (ValueError, IndexError) as error:
@@ -213,7 +226,9 @@ def read_trajectory(path: str | Path) -> SavedPlan:
     t = _array(doc, "t", (len(doc.get("t", [])),), path)
     T, n = len(t), len(JOINT_NAMES_12)
     try:
-        first, second = (Grasp(np.asarray(doc["pair"][k]["pose"]), doc["pair"][k]["width"]) for k in ("first", "second"))
+        first, second = (
+            Grasp(np.asarray(doc["pair"][k]["pose"]), doc["pair"][k]["width"]) for k in ("first", "second")
+        )
         pair = BimanualGrasp(first, second, float(doc["pair"]["quality"]))
         plan = PickLiftPlan(
             t=t,
@@ -221,8 +236,10 @@ def read_trajectory(path: str | Path) -> SavedPlan:
             qd=_array(doc, "qd", (T, n), path),
             qdd=_array(doc, "qdd", (T, n), path),
             segments=tuple(Segment(s["name"], float(s["t0"]), float(s["t1"])) for s in doc["segments"]),
-            gripper_commands=tuple(GripperCommand(float(c["t"]), c["arm"], c["action"], float(c["width"]), float(c["force"]))
-                                   for c in doc["gripper_commands"]),
+            gripper_commands=tuple(
+                GripperCommand(float(c["t"]), c["arm"], c["action"], float(c["width"]), float(c["force"]))
+                for c in doc["gripper_commands"]
+            ),
             pair=pair,
             pair_index=int(doc["pair_index"]),
             assignment={str(k): str(v) for k, v in doc["assignment"].items()},
@@ -232,5 +249,7 @@ def read_trajectory(path: str | Path) -> SavedPlan:
         stamp = CellStamp(str(doc["cell"]["path"]), str(doc["cell"]["layout_sha256"]))
         rate = float(doc["rate_hz"])
     except (KeyError, TypeError, ValueError, GraspingError) as error:
-        raise TrajectoryFileError(f"{path}: a field is missing or malformed ({type(error).__name__}: {error})") from None
+        raise TrajectoryFileError(
+            f"{path}: a field is missing or malformed ({type(error).__name__}: {error})"
+        ) from None
     return SavedPlan(plan, stamp, rate)

@@ -145,9 +145,7 @@ class CellConfig:
         for camera in self.cameras:
             if camera.name == name:
                 return camera
-        raise CellConfigError(
-            f"camera {name!r} does not exist. Available cameras: {[c.name for c in self.cameras]}"
-        )
+        raise CellConfigError(f"camera {name!r} does not exist. Available cameras: {[c.name for c in self.cameras]}")
 
 
 def _check_keys(where: str, table: Any, allowed: set[str], required: set[str]) -> None:
@@ -244,9 +242,14 @@ def _depth_correction(where: str, raw: dict[str, Any]) -> tuple[float, float]:
     """(scale, offset [m]) of `depth_correction = {scale = ..., offset = ...}`; the identity when absent."""
     value = raw.get("depth_correction", {"scale": 1.0, "offset": 0.0})
     _check_keys(f"{where}.depth_correction", value, {"scale", "offset"}, {"scale", "offset"})
-    scale, offset = _number(f"{where}.depth_correction.scale", value["scale"]), _number(f"{where}.depth_correction.offset", value["offset"])
+    scale, offset = (
+        _number(f"{where}.depth_correction.scale", value["scale"]),
+        _number(f"{where}.depth_correction.offset", value["offset"]),
+    )
     if not 0.9 < scale < 1.1 or abs(offset) > 0.1:
-        raise CellConfigError(f"{where}.depth_correction must have scale in (0.9, 1.1) and |offset| <= 0.1 m, got {value!r}")
+        raise CellConfigError(
+            f"{where}.depth_correction must have scale in (0.9, 1.1) and |offset| <= 0.1 m, got {value!r}"
+        )
     return scale, offset
 
 
@@ -266,7 +269,9 @@ def _camera_pose(where: str, raw: dict[str, Any]) -> np.ndarray:
 
 def _parse_camera(i: int, raw: Any) -> CameraConfig:
     where = f"cameras[{i}]"
-    _check_keys(where, raw, _CAMERA_KEYS | _CALIBRATED_CAMERA_KEYS, _CAMERA_KEYS - {"depth_range", "position", "look_at"})
+    _check_keys(
+        where, raw, _CAMERA_KEYS | _CALIBRATED_CAMERA_KEYS, _CAMERA_KEYS - {"depth_range", "position", "look_at"}
+    )
     T_world_camera = _camera_pose(where, raw)
     width, height = raw["width"], raw["height"]
     for key, value in (("width", width), ("height", height)):
@@ -274,7 +279,9 @@ def _parse_camera(i: int, raw: Any) -> CameraConfig:
             raise CellConfigError(f"{where}.{key} must be a positive integer [px], got {value!r}")
     depth_range = _vector(f"{where}.depth_range", raw.get("depth_range", [0.5, 3.86]), 2)
     if not 0 < depth_range[0] < depth_range[1]:
-        raise CellConfigError(f"{where}.depth_range must be [near, far] with 0 < near < far, got {depth_range.tolist()}")
+        raise CellConfigError(
+            f"{where}.depth_range must be [near, far] with 0 < near < far, got {depth_range.tolist()}"
+        )
     return CameraConfig(
         name=str(raw["name"]),
         width=width,
@@ -358,7 +365,9 @@ def check_arm_bases(arms: tuple[ArmConfig, ...], table: TableConfig) -> None:
         if z < -table.height:
             raise CellConfigError(f"{where} is under the floor (z = {-table.height} m); the table top is at z = 0")
         if z > MAX_BASE_ABOVE_TABLE:
-            raise CellConfigError(f"{where} is {z:.2f} m above the table top; at most {MAX_BASE_ABOVE_TABLE} m is allowed")
+            raise CellConfigError(
+                f"{where} is {z:.2f} m above the table top; at most {MAX_BASE_ABOVE_TABLE} m is allowed"
+            )
         if off_table == 0.0 and z < -BASE_BELOW_TOP_TOLERANCE:
             inside = "inside the table top" if z > -table.thickness else "under the table top"
             raise CellConfigError(f"{where} is {inside}; a base over the table stands on it (z >= 0)")

@@ -63,11 +63,16 @@ def _table(name: str, values: dict[str, Any]) -> list[str]:
 def cell_config_toml(config: CellConfig, calibration: dict[str, Any], header: str = "") -> str:
     """The cell file of `config` (with its current camera and arm poses) and a `[calibration]` table."""
     lines = [f"# {line}" if line else "#" for line in header.splitlines()] + [""]
-    lines += _table("table", {"size": list(config.table.size), "height": config.table.height, "thickness": config.table.thickness})
+    lines += _table(
+        "table", {"size": list(config.table.size), "height": config.table.height, "thickness": config.table.thickness}
+    )
     lines += [""] + _table("workspace", {"min": config.workspace.min, "max": config.workspace.max})
     for arm in config.arms:
         lines += ["", "[[arms]]", f"name = {_value(arm.name)}"]
-        lines += [f"base_xyz = {_value(arm.T_world_base[:3, 3])}", f"base_rpy = {_value(matrix_to_rpy(arm.T_world_base[:3, :3]))}"]
+        lines += [
+            f"base_xyz = {_value(arm.T_world_base[:3, 3])}",
+            f"base_rpy = {_value(matrix_to_rpy(arm.T_world_base[:3, :3]))}",
+        ]
         lines += [f"home = {_value(arm.home)}", f"gripper = {_value(arm.gripper)}"]
     for camera in config.cameras:
         lines += ["", "[[cameras]]", f"name = {_value(camera.name)}"]
@@ -83,7 +88,9 @@ def cell_config_toml(config: CellConfig, calibration: dict[str, Any], header: st
     return "\n".join(lines) + "\n"
 
 
-def write_cell_config(path: str | Path, config: CellConfig, calibration: dict[str, Any], header: str = "") -> CellConfig:
+def write_cell_config(
+    path: str | Path, config: CellConfig, calibration: dict[str, Any], header: str = ""
+) -> CellConfig:
     """Write the cell file and read it back (so what was written is what loads); returns it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -278,7 +278,12 @@ def _actuators(root: ET.Element, prefixes: list[str]) -> None:
         _element(width, "joint", joint=f"{p}finger_l", coef="1")
         _element(width, "joint", joint=f"{p}finger_r", coef="1")
         _element(
-            equality, "joint", name=f"{p}fingers_equal", joint1=f"{p}finger_l", joint2=f"{p}finger_r", polycoef="0 1 0 0 0"
+            equality,
+            "joint",
+            name=f"{p}fingers_equal",
+            joint1=f"{p}finger_l",
+            joint2=f"{p}finger_r",
+            polycoef="0 1 0 0 0",
         )
         force = gripper.GRIP_FORCE_RANGE[1]
         _element(

@@ -47,9 +47,7 @@ T_FLANGE_GRASP = np.array(
 )
 """Pose of the grasp frame in the tool flange (`tool0`) frame."""
 
-T_FLANGE_TCP = T_FLANGE_GRASP @ np.array(
-    [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, GRASP_DEPTH], [0, 0, 0, 1.0]]
-)
+T_FLANGE_TCP = T_FLANGE_GRASP @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, GRASP_DEPTH], [0, 0, 0, 1.0]])
 """Pose of the TCP (between the pad centres) in the tool flange frame."""
 
 
@@ -57,9 +55,7 @@ def check_width(width: float) -> float:
     """Return `width` [m] as a float, or raise `GripperWidthError` if outside the stroke."""
     width = float(width)
     if not np.isfinite(width) or width < MIN_OPENING - 1e-9 or width > MAX_OPENING + 1e-9:
-        raise GripperWidthError(
-            f"2F-140 opening {width!r} m is outside its stroke [{MIN_OPENING}, {MAX_OPENING}] m"
-        )
+        raise GripperWidthError(f"2F-140 opening {width!r} m is outside its stroke [{MIN_OPENING}, {MAX_OPENING}] m")
     return min(max(width, MIN_OPENING), MAX_OPENING)
 
 

@@ -134,7 +134,9 @@ def _add_capsule(link: ET.Element, prefix: str, spec: collision_shapes.CapsuleSp
         _geometry(link, "collision", f"{name}_end{end}", T_end, "sphere", radius=r)
 
 
-def _add_box(link: ET.Element, name: str, T: np.ndarray, half: np.ndarray, rgba: tuple[float, ...], material: str) -> None:
+def _add_box(
+    link: ET.Element, name: str, T: np.ndarray, half: np.ndarray, rgba: tuple[float, ...], material: str
+) -> None:
     size = _fmt(2 * np.asarray(half))
     _geometry(link, "visual", name, T, "box", size=size)
     _material(link[-1], material, rgba)
@@ -206,7 +208,9 @@ def add_arm(
     hand = ET.SubElement(robot, "link", name=f"{p}{GRIPPER_LINK}")
     _inertial(hand, *gripper_inertia())
     for box in collision_shapes.gripper_boxes(gripper.MAX_OPENING):
-        _add_box(hand, f"{p}{box.name}", gripper.T_FLANGE_GRASP @ box.T_grasp_box, box.half_extents, GRIPPER_COLOR, "gripper")
+        _add_box(
+            hand, f"{p}{box.name}", gripper.T_FLANGE_GRASP @ box.T_grasp_box, box.half_extents, GRIPPER_COLOR, "gripper"
+        )
     _joint(robot, f"{p}gripper_joint", "fixed", f"{p}tool0", f"{p}{GRIPPER_LINK}", np.eye(4))
     for frame, T in (("grasp", gripper.T_FLANGE_GRASP), ("tcp", gripper.T_FLANGE_TCP)):
         ET.SubElement(robot, "link", name=f"{p}{frame}")

@@ -97,7 +97,10 @@ def _mjcf(cell: CellConfig, spec: CharucoBoardSpec) -> str:
 def board_mesh(spec: CharucoBoardSpec, T_world_board: np.ndarray) -> trimesh.Trimesh:
     """The board's plate (face at board z = 0, plate behind it) in the world frame [m], for ray casting."""
     w, h = spec.size
-    plate = trimesh.creation.box([w, h, BOARD_THICKNESS], transform=trimesh.transformations.translation_matrix([w / 2, h / 2, BOARD_THICKNESS / 2]))
+    plate = trimesh.creation.box(
+        [w, h, BOARD_THICKNESS],
+        transform=trimesh.transformations.translation_matrix([w / 2, h / 2, BOARD_THICKNESS / 2]),
+    )
     return plate.apply_transform(T_world_board)
 
 
@@ -139,7 +142,9 @@ class BoardScene:
         self.data.mocap_quat[0] = (qw, qx, qy, qz)
         mujoco.mj_forward(self.model, self.data)
 
-    def capture(self, T_world_board: np.ndarray, rng: np.random.Generator) -> tuple[dict[str, InfraredImage], list[Frame]]:
+    def capture(
+        self, T_world_board: np.ndarray, rng: np.random.Generator
+    ) -> tuple[dict[str, InfraredImage], list[Frame]]:
         """Each camera's infrared image (name -> image) and depth frames (config order) with the board at T_world_board."""
         self._set_board(T_world_board)
         scene = build_scene([*self._static, board_mesh(self.spec, T_world_board)])
@@ -147,7 +152,9 @@ class BoardScene:
         for i, camera in enumerate(self.cell.cameras):
             grey = self._context.render(self.model, self.data, i, camera.width, camera.height)
             ideal = self._ideal[camera.name].capture_scene(scene, rng).depth
-            images[camera.name] = InfraredImage(self._infrared(grey, ideal, camera, rng), camera_intrinsics(camera), camera.name)
+            images[camera.name] = InfraredImage(
+                self._infrared(grey, ideal, camera, rng), camera_intrinsics(camera), camera.name
+            )
             frames.append(self._kinects[camera.name].capture_scene(scene, rng))
         return images, frames
 
@@ -171,7 +178,9 @@ class _EglContext:
         try:
             from mujoco.egl import GLContext
         except (ImportError, RuntimeError) as error:
-            raise SimCellError(f"MuJoCo's EGL rendering is not available ({error}); it needs libEGL (Mesa or a GPU driver)") from None
+            raise SimCellError(
+                f"MuJoCo's EGL rendering is not available ({error}); it needs libEGL (Mesa or a GPU driver)"
+            ) from None
         width, height = model.vis.global_.offwidth, model.vis.global_.offheight
         try:
             self.gl = GLContext(width, height)

@@ -45,7 +45,10 @@ def perturbed_cell(
         T[:3, :3] = E[:3, :3] @ T[:3, :3]
         T[:3, 3] = T[:3, 3] + E[:3, 3]
         cameras.append(replace(camera, T_world_camera=T))
-    arms = tuple(replace(a, T_world_base=_standing(a.T_world_base @ random_rigid(*base_error, rng))) if a.name == "right" else a for a in nominal.arms)
+    arms = tuple(
+        replace(a, T_world_base=_standing(a.T_world_base @ random_rigid(*base_error, rng))) if a.name == "right" else a
+        for a in nominal.arms
+    )
     return replace(nominal, cameras=tuple(cameras), arms=arms)
 
 
@@ -81,7 +84,9 @@ class SimulatedRig:
         return self._q + self.rng.normal(0.0, self.joint_noise, 6)
 
     def capture(self) -> tuple[dict[str, InfraredImage], list[Frame]]:
-        T_world_board = self.truth.arm(self._arm).T_world_base @ ur5e_kinematics().tool_pose(self._q) @ self.mounts[self._arm]
+        T_world_board = (
+            self.truth.arm(self._arm).T_world_base @ ur5e_kinematics().tool_pose(self._q) @ self.mounts[self._arm]
+        )
         return self.scene.capture(T_world_board, self.rng)
 
     def close(self) -> None:

@@ -148,7 +148,9 @@ def find_meshes(mesh_dir: str | Path) -> list[Path]:
     for s in skipped:  # a broken file is skipped with its reason, the others are used
         print(f"--mesh-dir: skipping {s.path.name}: {s.reason}", file=sys.stderr)
     if not meshes:
-        raise DatasetGenerationError(f"no mesh files that can be imported ({', '.join(MESH_SUFFIXES)}) in {str(folder)!r}")
+        raise DatasetGenerationError(
+            f"no mesh files that can be imported ({', '.join(MESH_SUFFIXES)}) in {str(folder)!r}"
+        )
     return meshes
 
 
@@ -173,7 +175,11 @@ def select_pairs(scores: PairScores, n_pairs: int) -> np.ndarray:
 
 
 def object_cloud(
-    obj: SimObject, T_world_object: np.ndarray, cell_config: CellConfig, rng: np.random.Generator, config: GenerationConfig
+    obj: SimObject,
+    T_world_object: np.ndarray,
+    cell_config: CellConfig,
+    rng: np.random.Generator,
+    config: GenerationConfig,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Two-view world-frame cloud of the object, (N, 3) [m], and each point's camera index (N,)."""
     frames = render_object_views(obj, T_world_object, cell_config, rng, noise=config.noise)
@@ -195,7 +201,10 @@ def object_cloud(
 
 def annotate_object(
     mesh: trimesh.Trimesh | ObjectCollisionModel,
-    com: np.ndarray, T_world_object: np.ndarray, rng: np.random.Generator, config: GenerationConfig = GenerationConfig()
+    com: np.ndarray,
+    T_world_object: np.ndarray,
+    rng: np.random.Generator,
+    config: GenerationConfig = GenerationConfig(),
 ) -> tuple[AntipodalGrasps, PairScores, np.ndarray]:
     """The analytic labels of one object at one pose (object frame).
 
@@ -213,7 +222,11 @@ def annotate_object(
         found = found.select(np.sort(rng.choice(len(found), size=config.n_grasps, replace=False)))
     gravity_object = T_world_object[:3, :3].T @ np.array([0.0, 0.0, -1.0])
     matcher = BimanualPairMatcher(
-        model, com, config.friction, config.min_distance, gravity=gravity_object,
+        model,
+        com,
+        config.friction,
+        config.min_distance,
+        gravity=gravity_object,
         check_object_collision=False,  # the sampler kept only collision-free grasps
     )
     contacts = GraspContacts(found.contacts, found.normals, np.ones(len(found), bool))
@@ -268,7 +281,11 @@ def make_dataset_object(index: int, seed: int, mesh_paths: list[Path] | None) ->
 
 
 def generate_object(
-    index: int, seed: int, out: Path, mesh_paths: list[Path] | None = None, config: GenerationConfig = GenerationConfig()
+    index: int,
+    seed: int,
+    out: Path,
+    mesh_paths: list[Path] | None = None,
+    config: GenerationConfig = GenerationConfig(),
 ) -> ObjectResult:
     """Build, render, annotate and write object `index` (see module doc)."""
     start = time.perf_counter()

@@ -53,6 +53,7 @@ def top_surface_grid(mesh_world: trimesh.Trimesh, spacing: float) -> tuple[np.nd
 
 def _window_share(mask: np.ndarray, rx: int, ry: int) -> np.ndarray:
     """Share of True cells of `mask` (nx, ny) in the window of half-size (rx, ry) cells around each cell."""
+
     def box_sum(a: np.ndarray) -> np.ndarray:
         c = np.pad(np.cumsum(np.cumsum(a, axis=0), axis=1), ((1, 0), (1, 0)))
         nx, ny = a.shape
@@ -92,9 +93,7 @@ def cube_aim_point(mesh_world: trimesh.Trimesh, cube_size: float) -> np.ndarray:
     return cube_aim_points(mesh_world, cube_size, 1)[0]
 
 
-def clear_of_grippers(
-    aims: np.ndarray, T_world_grasps: np.ndarray, widths: np.ndarray, cube_size: float
-) -> np.ndarray:
+def clear_of_grippers(aims: np.ndarray, T_world_grasps: np.ndarray, widths: np.ndarray, cube_size: float) -> np.ndarray:
     """(K,) bool: which aim points (K, 3) [m] a cube of edge `cube_size` can fall onto past the grippers.
 
     A gripper blocks an aim when one of its collision boxes (bounding sphere) reaches
@@ -106,5 +105,7 @@ def clear_of_grippers(
     world = (np.einsum("gij,gbj->gbi", T[:, :3, :3], centres) + T[:, None, :3, 3]).reshape(-1, 3)  # (B, 3)
     radius = np.linalg.norm(halves, axis=-1).reshape(-1)  # (B,)
     above = world[None, :, 2] + radius[None] > aims[:, None, 2]  # (K, B)
-    near = np.hypot(*(aims[:, None, :2] - world[None, :, :2]).transpose(2, 0, 1)) < radius[None] + cube_size / np.sqrt(2)
+    near = np.hypot(*(aims[:, None, :2] - world[None, :, :2]).transpose(2, 0, 1)) < radius[None] + cube_size / np.sqrt(
+        2
+    )
     return ~(above & near).any(axis=1)

@@ -545,7 +545,9 @@ class TrialSimulator:
                 remaining -= dt
                 t += dt
                 if not self._step_for(dt, v):
-                    return TrialResult(False, UNSTABLE, worst_slip, worst_rotation, sim_time=t, cube_hit=self._cube_hit(t))
+                    return TrialResult(
+                        False, UNSTABLE, worst_slip, worst_rotation, sim_time=t, cube_hit=self._cube_hit(t)
+                    )
                 slip, rotation = _pose_change(T_ref, self._object_in_gripper())
                 worst_slip, worst_rotation = max(worst_slip, slip), max(worst_rotation, rotation)
                 lift = float(self.data.xpos[self._object_body, 2]) - z0
@@ -584,7 +586,11 @@ def as_candidates(pairs: GraspCandidates | BimanualGrasp | Sequence[BimanualGras
 
 
 def _scene(
-    obj: TrialObject, T_world_object: np.ndarray, condition: Condition, params: TrialParams, cell_config: CellConfig | None
+    obj: TrialObject,
+    T_world_object: np.ndarray,
+    condition: Condition,
+    params: TrialParams,
+    cell_config: CellConfig | None,
 ) -> tuple[str, float]:
     """The trial scene's XML and where its cube can start (None without a cube)."""
     _check_condition(condition)
@@ -593,7 +599,10 @@ def _scene(
 
 
 def cube_hits_object(
-    obj: TrialObject, T_world_object: np.ndarray, params: TrialParams = TrialParams(), cell_config: CellConfig | None = None
+    obj: TrialObject,
+    T_world_object: np.ndarray,
+    params: TrialParams = TrialParams(),
+    cell_config: CellConfig | None = None,
 ) -> bool:
     """Whether the disturbance cube, dropped with no gripper in the way, lands on `obj` at `T_world_object`."""
     xml, cube = _scene(obj, T_world_object, "disturbance", params, cell_config)

@@ -65,7 +65,9 @@ class SimulatedKinect:
         self.noise_model = noise_model or KinectNoiseModel()
         self.intrinsics = camera_intrinsics(camera)
         u, v = np.meshgrid(np.arange(camera.width, dtype=np.float64), np.arange(camera.height, dtype=np.float64))
-        directions_camera = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u)], axis=-1)
+        directions_camera = np.stack(
+            [(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u)], axis=-1
+        )
         self._ray_norm = np.linalg.norm(directions_camera, axis=-1).astype(np.float32)  # (H, W)
         R, t = camera.T_world_camera[:3, :3], camera.T_world_camera[:3, 3]
         directions_world = directions_camera.reshape(-1, 3) @ R.T  # (H*W, 3), unit depth along the optical axis
@@ -77,7 +79,9 @@ class SimulatedKinect:
         """A depth frame of `scene_meshes` (world frame) [m]."""
         return self.capture_scene(build_scene(scene_meshes), rng, timestamp)
 
-    def capture_scene(self, scene: o3d.t.geometry.RaycastingScene, rng: np.random.Generator, timestamp: float = 0.0) -> Frame:
+    def capture_scene(
+        self, scene: o3d.t.geometry.RaycastingScene, rng: np.random.Generator, timestamp: float = 0.0
+    ) -> Frame:
         """A depth frame of a prepared Open3D scene (reuse one scene for several cameras)."""
         h, w = self.camera.height, self.camera.width
         result = scene.cast_rays(self._rays, nthreads=0)
@@ -87,11 +91,17 @@ class SimulatedKinect:
         near, far = self.camera.depth_range
         if self.noise:
             normals = result["primitive_normals"].numpy().reshape(-1, 3)
-            cos_incidence = np.abs(np.einsum("ij,ij->i", normals, self._directions_world)).reshape(h, w) / self._ray_norm
-            depth = self.noise_model.apply(depth, self._ray_norm, cos_incidence, hit, (near, far), rng, self.camera.name)
+            cos_incidence = (
+                np.abs(np.einsum("ij,ij->i", normals, self._directions_world)).reshape(h, w) / self._ray_norm
+            )
+            depth = self.noise_model.apply(
+                depth, self._ray_norm, cos_incidence, hit, (near, far), rng, self.camera.name
+            )
         else:
             depth = np.where(hit & (depth >= near) & (depth <= far), depth, 0.0)
-        return Frame(depth.astype(np.float32), self.intrinsics, self.camera.T_world_camera.copy(), self.camera.name, timestamp)
+        return Frame(
+            depth.astype(np.float32), self.intrinsics, self.camera.T_world_camera.copy(), self.camera.name, timestamp
+        )
 
 
 def render_object_views(
@@ -119,10 +129,23 @@ def render_object_views(
 _KINECTS: dict[tuple, SimulatedKinect] = {}
 
 
-def kinect_for(camera: CameraConfig, noise: bool = True, noise_model: KinectNoiseModel | None = None) -> SimulatedKinect:
+def kinect_for(
+    camera: CameraConfig, noise: bool = True, noise_model: KinectNoiseModel | None = None
+) -> SimulatedKinect:
     """A cached `SimulatedKinect` for `camera` (its rays are built once per camera model and pose)."""
-    key = (camera.name, camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy,
-           camera.T_world_camera.tobytes(), camera.depth_range, noise, noise_model)
+    key = (
+        camera.name,
+        camera.width,
+        camera.height,
+        camera.fx,
+        camera.fy,
+        camera.cx,
+        camera.cy,
+        camera.T_world_camera.tobytes(),
+        camera.depth_range,
+        noise,
+        noise_model,
+    )
     if key not in _KINECTS:
         if len(_KINECTS) >= 8:
             _KINECTS.pop(next(iter(_KINECTS)))

@@ -117,7 +117,9 @@ class KinectNoiseModel:
         coefficients = rng.standard_normal((ni, nj)) / (1.0 + np.add.outer(np.arange(ni), np.arange(nj)))
         rows = np.cos(np.pi * np.outer(np.arange(h) / h, np.arange(ni)))  # (H, ni)
         cols = np.cos(np.pi * np.outer(np.arange(nj), np.arange(w) / w))  # (nj, W)
-        field = np.einsum("ik,kj->ij", (rows @ coefficients).astype(np.float32), cols.astype(np.float32))  # not BLAS: K is tiny
+        field = np.einsum(
+            "ik,kj->ij", (rows @ coefficients).astype(np.float32), cols.astype(np.float32)
+        )  # not BLAS: K is tiny
         peak = np.abs(field).max()
         return field * (self.field_max * rng.uniform(0.3, 1.0) / peak) if peak > 0 else field
 
@@ -149,7 +151,9 @@ class KinectNoiseModel:
         bias = self.multipath_max * np.clip(self.multipath_gain * behind / self.multipath_depth, 0.0, 1.0)
         return np.where(hit & ~near_edge, bias, 0.0).astype(np.float32)
 
-    def flying_pixels(self, depth: np.ndarray, hit: np.ndarray, edges: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def flying_pixels(
+        self, depth: np.ndarray, hit: np.ndarray, edges: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Mixed readings at depth edges: (H, W) depth [m] with a foreground/background mix
         at the chosen edge pixels, and the (H, W) mask of those pixels (they read valid)."""
         if self.flying_pixel_fraction <= 0.0:
@@ -202,17 +206,29 @@ KINECT_ERRORS: dict[str, KinectNoiseModel] = {
     # A Kinect's device errors on: fixed per-camera scale (0.1 % std) and offset (2 mm std)
     # bias, the per-capture part smaller (a warm camera), a few flying pixels, multipath.
     "kinect": KinectNoiseModel(
-        offset_max=0.001, field_max=0.002, scale_max=0.0003,
-        camera_scale_std=0.001, camera_offset_std=0.002, camera_seed=1,
-        flying_pixel_fraction=0.1, multipath_max=0.004,
+        offset_max=0.001,
+        field_max=0.002,
+        scale_max=0.0003,
+        camera_scale_std=0.001,
+        camera_offset_std=0.002,
+        camera_seed=1,
+        flying_pixel_fraction=0.1,
+        multipath_max=0.004,
     ),
     # Another device and setting, never tuned on: larger offsets, more flying pixels,
     # stronger multipath, a larger field, noisier.
     "kinect_b": KinectNoiseModel(
-        random_std_near=0.002, random_std_far=0.02,
-        offset_max=0.0015, field_max=0.003, scale_max=0.0005,
-        camera_scale_std=0.0015, camera_offset_std=0.003, camera_seed=7,
-        flying_pixel_fraction=0.3, multipath_max=0.008, multipath_window=21,
+        random_std_near=0.002,
+        random_std_far=0.02,
+        offset_max=0.0015,
+        field_max=0.003,
+        scale_max=0.0005,
+        camera_scale_std=0.0015,
+        camera_offset_std=0.003,
+        camera_seed=7,
+        flying_pixel_fraction=0.3,
+        multipath_max=0.008,
+        multipath_window=21,
     ),
 }
 """Named error settings for tests and benchmarks (`KINECT_ERRORS[name]`)."""

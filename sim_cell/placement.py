@@ -14,7 +14,9 @@ XY_OFFSET = 0.08  # [m] largest random shift of the object's footprint centre fr
 YAW_TRIES = 32
 
 
-def stable_orientations(obj: SimObject, min_probability: float = 0.05, max_poses: int = 6) -> tuple[np.ndarray, np.ndarray]:
+def stable_orientations(
+    obj: SimObject, min_probability: float = 0.05, max_poses: int = 6
+) -> tuple[np.ndarray, np.ndarray]:
     """Rotations (K, 3, 3) of the object's stable resting faces other than upright, and their probabilities (K,).
 
     From `trimesh.poses.compute_stable_poses` (quasi-static: the convex hull face under

@@ -95,7 +95,9 @@ def map_unordered(
             raise (error.cause if isinstance(error.cause, Exception) else error) from None
         except ray.exceptions.RayError as error:  # the task was lost: its worker or node died, or it was cancelled
             lines = str(error).strip().splitlines()
-            yield TaskOutcome(task, None, f"{type(error).__name__} after {max_retries} retries: {lines[0] if lines else ''}")
+            yield TaskOutcome(
+                task, None, f"{type(error).__name__} after {max_retries} retries: {lines[0] if lines else ''}"
+            )
             continue
         yield TaskOutcome(task, output, "")
 

@@ -375,7 +375,9 @@ class SimCell:
         """Trip a protective stop of arm `side` at simulation time `at_time` [s]."""
         self._scheduled_stops[side] = float(at_time)
 
-    def call_when(self, predicate: Callable[[SimCell], bool], action: Callable[[SimCell], None], once: bool = True) -> None:
+    def call_when(
+        self, predicate: Callable[[SimCell], bool], action: Callable[[SimCell], None], once: bool = True
+    ) -> None:
         """Run `action(self)` at the first step where `predicate(self)` holds."""
         self._triggers.append(_Trigger(predicate, action, once))
 

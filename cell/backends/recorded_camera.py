@@ -50,7 +50,9 @@ class RecordedCamera(Camera):
         frame = by_name[wanted]
         if self.config.use_cell_extrinsics:
             if self.config.calibration is None:
-                raise HardwareConfigError(f"recorded camera {self.name!r}: use_cell_extrinsics needs the cell's calibration")
+                raise HardwareConfigError(
+                    f"recorded camera {self.name!r}: use_cell_extrinsics needs the cell's calibration"
+                )
             frame = dataclasses.replace(frame, T_world_camera=self.config.calibration.T_world_camera)
         if frame.camera_name != self.name:
             frame = dataclasses.replace(frame, camera_name=self.name)

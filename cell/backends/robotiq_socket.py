@@ -224,7 +224,9 @@ class RobotiqSocketGripper(Gripper):
         self._wait_for("STA", STA_ACTIVE, self.config.activation_timeout)
         fault = self.get("FLT")
         if fault:
-            raise GripperFaultError(f"gripper {self.name!r} activation failed: fault {fault}: {FAULTS.get(fault, 'unknown')}")
+            raise GripperFaultError(
+                f"gripper {self.name!r} activation failed: fault {fault}: {FAULTS.get(fault, 'unknown')}"
+            )
 
     def _close_socket(self) -> None:
         if self._socket is not None:
@@ -273,5 +275,3 @@ class RobotiqSocketGripper(Gripper):
         if code == 0:
             return None
         return f"fault {code}: {FAULTS.get(code, 'unknown fault')}"
-
-

@@ -48,7 +48,9 @@ def rtde_handshake(host: str, timeout: float, port: int = RTDE_PORT) -> None:
                 while len(buffer) >= 3:
                     size, kind = struct.unpack(">HB", buffer[:3])
                     if size < 3:
-                        raise DeviceConnectionError(f"{where} answered with a malformed package (size {size}): not RTDE")
+                        raise DeviceConnectionError(
+                            f"{where} answered with a malformed package (size {size}): not RTDE"
+                        )
                     if len(buffer) < size:
                         break
                     package, buffer = buffer[:size], buffer[size:]
@@ -57,7 +59,9 @@ def rtde_handshake(host: str, timeout: float, port: int = RTDE_PORT) -> None:
                             raise DeviceConnectionError(f"{where} refused RTDE protocol version {PROTOCOL_VERSION}")
                         return
                 if len(buffer) > MAX_HANDSHAKE_BYTES:
-                    raise DeviceConnectionError(f"{where} sent {len(buffer)} bytes without answering the handshake: not RTDE")
+                    raise DeviceConnectionError(
+                        f"{where} sent {len(buffer)} bytes without answering the handshake: not RTDE"
+                    )
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise TimeoutError

@@ -221,7 +221,10 @@ class URRTDEArm(Arm):
                 self._last_sent = q
                 self._last_cycle = time.monotonic()
         except BaseException as error:  # a lost connection, a refused command: a fault, never "completed"
-            reason, detail = "fault", f"streaming failed after {sent} of {len(points)} points: {type(error).__name__}: {error}"
+            reason, detail = (
+                "fault",
+                f"streaming failed after {sent} of {len(points)} points: {type(error).__name__}: {error}",
+            )
         finally:
             try:
                 self._control.servoStop(self.config.servo_stop_acceleration)
@@ -263,7 +266,11 @@ class URRTDEArm(Arm):
         if thread is not None:
             deadline = None if timeout is None else time.monotonic() + timeout
             while True:
-                step = self.config.reply_timeout if deadline is None else min(self.config.reply_timeout, deadline - time.monotonic())
+                step = (
+                    self.config.reply_timeout
+                    if deadline is None
+                    else min(self.config.reply_timeout, deadline - time.monotonic())
+                )
                 thread.join(max(step, 0.0))
                 if not thread.is_alive():
                     break

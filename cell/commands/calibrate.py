@@ -27,17 +27,35 @@ HELP = "Calibrate both cameras (pose, depth bias) and the right arm's base with 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", default=None, metavar="CELL.toml", help="the nominal cell file (default: the shipped cell)")
-    parser.add_argument("--out", default="cell_calibrated.toml", metavar="CELL.toml", help="where to write the calibrated cell file")
+    parser.add_argument(
+        "--config", default=None, metavar="CELL.toml", help="the nominal cell file (default: the shipped cell)"
+    )
+    parser.add_argument(
+        "--out", default="cell_calibrated.toml", metavar="CELL.toml", help="where to write the calibrated cell file"
+    )
     parser.add_argument("--sim", action="store_true", help="calibrate the simulated cell (MuJoCo-rendered infrared)")
-    parser.add_argument("--execute", action="store_true", help="real cell: really move the arms through the board poses")
-    parser.add_argument("--views", type=int, default=10, metavar="N", help="board poses per arm facing each camera (default: 10)")
+    parser.add_argument(
+        "--execute", action="store_true", help="real cell: really move the arms through the board poses"
+    )
+    parser.add_argument(
+        "--views", type=int, default=10, metavar="N", help="board poses per arm facing each camera (default: 10)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the poses (and of the simulated cell's errors)")
-    parser.add_argument("--camera-error", default="50,5", metavar="MM,DEG",
-                        help="--sim: how far the true cameras stand from the cell file (default: 50 mm, 5 deg)")
-    parser.add_argument("--base-error", default="10,1", metavar="MM,DEG",
-                        help="--sim: how far the true right base stands from the cell file (default: 10 mm, 1 deg)")
-    parser.add_argument("--errors", default="kinect", metavar="NAME", help="--sim: the Kinects' error setting (default: kinect)")
+    parser.add_argument(
+        "--camera-error",
+        default="50,5",
+        metavar="MM,DEG",
+        help="--sim: how far the true cameras stand from the cell file (default: 50 mm, 5 deg)",
+    )
+    parser.add_argument(
+        "--base-error",
+        default="10,1",
+        metavar="MM,DEG",
+        help="--sim: how far the true right base stands from the cell file (default: 10 mm, 1 deg)",
+    )
+    parser.add_argument(
+        "--errors", default="kinect", metavar="NAME", help="--sim: the Kinects' error setting (default: kinect)"
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -59,15 +77,22 @@ def _simulated(
     if args.errors not in KINECT_ERRORS:
         raise CellError(f"--errors {args.errors!r} is unknown. Available: {sorted(KINECT_ERRORS)}")
     rng = np.random.default_rng(args.seed)
-    truth = perturbed_cell(nominal, rng, _pair(args.camera_error, "--camera-error"), _pair(args.base_error, "--base-error"))
-    mounts = {arm: nominal_mount(options.board) @ random_rigid(0.005, np.deg2rad(2.0), rng) for arm in ("left", "right")}
+    truth = perturbed_cell(
+        nominal, rng, _pair(args.camera_error, "--camera-error"), _pair(args.base_error, "--base-error")
+    )
+    mounts = {
+        arm: nominal_mount(options.board) @ random_rigid(0.005, np.deg2rad(2.0), rng) for arm in ("left", "right")
+    }
     return SimulatedRig(truth, mounts, rng, options.board, KINECT_ERRORS[args.errors]), truth
 
 
 def _truth_errors(result: CalibrationResult, truth: CellConfig) -> dict[str, dict[str, float]]:
     def error(T_true: np.ndarray, T: np.ndarray) -> dict[str, float]:
         D = np.linalg.inv(T_true) @ T
-        return {"mm": float(np.linalg.norm(D[:3, 3]) * 1000), "deg": float(np.rad2deg(Rotation.from_matrix(D[:3, :3]).magnitude()))}
+        return {
+            "mm": float(np.linalg.norm(D[:3, 3]) * 1000),
+            "deg": float(np.rad2deg(Rotation.from_matrix(D[:3, :3]).magnitude())),
+        }
 
     out = {c.name: error(c.T_world_camera, result.config.camera(c.name).T_world_camera) for c in truth.cameras}
     out["right_base"] = error(truth.arm("right").T_world_base, result.config.arm("right").T_world_base)
@@ -77,11 +102,15 @@ def _truth_errors(result: CalibrationResult, truth: CellConfig) -> dict[str, dic
 def _print_text(summary: dict, written: str | None) -> None:
     for name, c in summary["cameras"].items():
         d = c["depth"]
-        print(f"camera {name:14s} {c['views']:3d} views  reprojection {c['rms_px']:.2f} px ({c['rms_mm']:.2f} mm)  "
-              f"pose +- {c['std_mm']:.2f} mm / {c['std_deg']:.3f} deg  depth scale {d['scale']:.5f} offset {d['offset_mm']:+.2f} mm")
+        print(
+            f"camera {name:14s} {c['views']:3d} views  reprojection {c['rms_px']:.2f} px ({c['rms_mm']:.2f} mm)  "
+            f"pose +- {c['std_mm']:.2f} mm / {c['std_deg']:.3f} deg  depth scale {d['scale']:.5f} offset {d['offset_mm']:+.2f} mm"
+        )
     for arm, a in summary["arms"].items():
-        print(f"arm {arm:17s} {a['views']:3d} views  reprojection {a['rms_px']:.2f} px ({a['rms_mm']:.2f} mm)  "
-              f"base +- {a['std_mm']:.2f} mm / {a['std_deg']:.3f} deg")
+        print(
+            f"arm {arm:17s} {a['views']:3d} views  reprojection {a['rms_px']:.2f} px ({a['rms_mm']:.2f} mm)  "
+            f"base +- {a['std_mm']:.2f} mm / {a['std_deg']:.3f} deg"
+        )
     for name, e in summary.get("truth_error", {}).items():
         print(f"sim truth error {name:14s} {e['mm']:.2f} mm / {e['deg']:.3f} deg")
     for problem in summary["problems"]:
@@ -103,7 +132,9 @@ def run(args: argparse.Namespace) -> int:
         rig, truth = _simulated(args, nominal, options)
     else:
         if not args.execute:
-            raise CellError("calibrating the real cell moves both arms through the board poses: run again with --execute")
+            raise CellError(
+                "calibrating the real cell moves both arms through the board poses: run again with --execute"
+            )
         rig = HardwareRig(nominal)
     try:
         with rig:
@@ -116,7 +147,9 @@ def run(args: argparse.Namespace) -> int:
     written = None
     if result.ok:
         header = f"Calibrated by `cell calibrate`{' --sim' if args.sim else ''} from {nominal.source}."
-        write_cell_config(args.out, result.config, {k: v for k, v in summary.items() if k not in ("config", "problems")}, header)
+        write_cell_config(
+            args.out, result.config, {k: v for k, v in summary.items() if k not in ("config", "problems")}, header
+        )
         written = args.out
     summary["written"] = written
     if args.json:

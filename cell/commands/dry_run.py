@@ -22,19 +22,46 @@ HELP = "Run the pick-lift routine in the simulated cell (MuJoCo); physics decide
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--object", default=DEFAULT_OBJECT, metavar="FAMILY|MESH",
-                        help=f"object family or a mesh file (default: {DEFAULT_OBJECT})")
-    parser.add_argument("--seed", type=arguments.seed, default=0, help="object instance, pose, sensor noise (default: 0)")
-    parser.add_argument("--grasp-source", default="auto", choices=("auto", "model", "analytic", "oracle"),
-                        help="model: BiGraspFormer; analytic: antipodal + DA2 quality from the cloud alone (the "
-                             "real cell's network-free fallback); oracle: the same on the simulator's true mesh and "
-                             "com (simulation only); auto: the model if its checkpoint exists, else analytic (default)")
-    parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, metavar="PATH", help="model checkpoint (default: the shipped one)")
+    parser.add_argument(
+        "--object",
+        default=DEFAULT_OBJECT,
+        metavar="FAMILY|MESH",
+        help=f"object family or a mesh file (default: {DEFAULT_OBJECT})",
+    )
+    parser.add_argument(
+        "--seed", type=arguments.seed, default=0, help="object instance, pose, sensor noise (default: 0)"
+    )
+    parser.add_argument(
+        "--grasp-source",
+        default="auto",
+        choices=("auto", "model", "analytic", "oracle"),
+        help="model: BiGraspFormer; analytic: antipodal + DA2 quality from the cloud alone (the "
+        "real cell's network-free fallback); oracle: the same on the simulator's true mesh and "
+        "com (simulation only); auto: the model if its checkpoint exists, else analytic (default)",
+    )
+    parser.add_argument(
+        "--checkpoint",
+        default=None,
+        type=arguments.existing_file,
+        metavar="PATH",
+        help="model checkpoint (default: the shipped one)",
+    )
     parser.add_argument("--inject", default=None, choices=SIM_FAULTS, help="inject a fault to see it caught")
     parser.add_argument("--no-noise", action="store_true", help="noise-free simulated depth cameras")
-    parser.add_argument("--attempts", type=arguments.positive_int, default=2, metavar="N",
-                        help="grasps to try when one closes on nothing (default: 2)")
-    parser.add_argument("--preview", default=None, type=arguments.output_file(".html"), metavar="OUT.html", help="also write the meshcat preview page")
+    parser.add_argument(
+        "--attempts",
+        type=arguments.positive_int,
+        default=2,
+        metavar="N",
+        help="grasps to try when one closes on nothing (default: 2)",
+    )
+    parser.add_argument(
+        "--preview",
+        default=None,
+        type=arguments.output_file(".html"),
+        metavar="OUT.html",
+        help="also write the meshcat preview page",
+    )
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 

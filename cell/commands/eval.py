@@ -47,21 +47,45 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
              "deploys it), analytic, distance, approach, random (cloud-only sampler + pairing rule), oracle "
              "(privileged: true mesh and com)",
     )  # fmt: skip
-    parser.add_argument("--condition", default="normal", choices=("normal", "disturbance", "both"),
-                        help="trial condition; 'disturbance' drops a 1 kg cube from 60 cm during the lift")
-    parser.add_argument("--objects", default="20",
-                        help="a count N of seeded procedural test objects, a comma-separated family list, "
-                             "or a folder of mesh files (default: 20)")
-    parser.add_argument("--target-size", type=arguments.positive_float, default=0.8,
-                        help="largest extent [m] imported meshes are scaled to (default 0.8)")
-    parser.add_argument("--pairs", type=arguments.positive_int, default=512, help="ranked pairs per object and method (default 512)")
-    parser.add_argument("--max-trials", type=arguments.non_negative_int, default=DEFAULT_MAX_TRIALS,
-                        help=f"trials per object, method and condition (default {DEFAULT_MAX_TRIALS}; 0 = all "
-                             "top-50%% ranks)")
-    parser.add_argument("--singles", type=arguments.int_at_least(2), default=256,
-                        help="single grasp candidates the baselines pair (default 256, as in the paper)")
-    parser.add_argument("--cloud-points", type=arguments.int_at_least(16), default=2048,
-                        help="points of the observed cloud every method gets (default 2048, the cell's)")
+    parser.add_argument(
+        "--condition",
+        default="normal",
+        choices=("normal", "disturbance", "both"),
+        help="trial condition; 'disturbance' drops a 1 kg cube from 60 cm during the lift",
+    )
+    parser.add_argument(
+        "--objects",
+        default="20",
+        help="a count N of seeded procedural test objects, a comma-separated family list, "
+        "or a folder of mesh files (default: 20)",
+    )
+    parser.add_argument(
+        "--target-size",
+        type=arguments.positive_float,
+        default=0.8,
+        help="largest extent [m] imported meshes are scaled to (default 0.8)",
+    )
+    parser.add_argument(
+        "--pairs", type=arguments.positive_int, default=512, help="ranked pairs per object and method (default 512)"
+    )
+    parser.add_argument(
+        "--max-trials",
+        type=arguments.non_negative_int,
+        default=DEFAULT_MAX_TRIALS,
+        help=f"trials per object, method and condition (default {DEFAULT_MAX_TRIALS}; 0 = all top-50%% ranks)",
+    )
+    parser.add_argument(
+        "--singles",
+        type=arguments.int_at_least(2),
+        default=256,
+        help="single grasp candidates the baselines pair (default 256, as in the paper)",
+    )
+    parser.add_argument(
+        "--cloud-points",
+        type=arguments.int_at_least(16),
+        default=2048,
+        help="points of the observed cloud every method gets (default 2048, the cell's)",
+    )
     where = parser.add_mutually_exclusive_group()
     # default None, not 2: argparse takes an explicit `--workers 2` for its default and would let it pass with --ray
     where.add_argument("--workers", type=arguments.positive_int, default=None, help="trial processes (default 2)")
@@ -70,17 +94,41 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="one Ray task per object (all its methods and conditions) on the Ray cluster at ADDRESS "
         "(auto, HOST:PORT, ray://HOST:PORT; none: ray.init() on this machine); needs the ray extra",
     )  # fmt: skip
-    parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of objects, sampling and poses (default 0)")
-    parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, help="BiGraspFormer checkpoint (default: the shipped one)")
-    parser.add_argument("--protocol", default="eval", choices=("eval", "full"),
-                        help="trial timing: 'eval' (default, cell.evaluation.EVAL_PARAMS: 4 ms step, 10 cm lift "
-                             "at 0.2 m/s, 0.5 s hold) or 'full' (sim_cell.grasp_trial.TrialParams(): 2 ms step, "
-                             "20 cm lift at 0.1 m/s, 1 s hold; about 5x slower)")
-    parser.add_argument("--timestep", type=arguments.float_in(1e-4, 0.02, " s"), default=None, help="trial time step [s] (overrides the protocol's)")
-    parser.add_argument("--grip-force", type=arguments.grip_force, default=None, help="grip force [N] within 10-125 (default 60)")
-    parser.add_argument("--friction", type=arguments.positive_float, default=None, help="pad/object friction (default 1.0)")
-    parser.add_argument("--out", type=arguments.output_file(), default=None,
-                        help="JSONL file: each result is appended, and a rerun skips what it holds")
+    parser.add_argument(
+        "--seed", type=arguments.seed, default=0, help="seed of objects, sampling and poses (default 0)"
+    )
+    parser.add_argument(
+        "--checkpoint",
+        default=None,
+        type=arguments.existing_file,
+        help="BiGraspFormer checkpoint (default: the shipped one)",
+    )
+    parser.add_argument(
+        "--protocol",
+        default="eval",
+        choices=("eval", "full"),
+        help="trial timing: 'eval' (default, cell.evaluation.EVAL_PARAMS: 4 ms step, 10 cm lift "
+        "at 0.2 m/s, 0.5 s hold) or 'full' (sim_cell.grasp_trial.TrialParams(): 2 ms step, "
+        "20 cm lift at 0.1 m/s, 1 s hold; about 5x slower)",
+    )
+    parser.add_argument(
+        "--timestep",
+        type=arguments.float_in(1e-4, 0.02, " s"),
+        default=None,
+        help="trial time step [s] (overrides the protocol's)",
+    )
+    parser.add_argument(
+        "--grip-force", type=arguments.grip_force, default=None, help="grip force [N] within 10-125 (default 60)"
+    )
+    parser.add_argument(
+        "--friction", type=arguments.positive_float, default=None, help="pad/object friction (default 1.0)"
+    )
+    parser.add_argument(
+        "--out",
+        type=arguments.output_file(),
+        default=None,
+        help="JSONL file: each result is appended, and a rerun skips what it holds",
+    )
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
 
 

@@ -17,12 +17,34 @@ HELP = "Predict ranked bimanual grasps for a point cloud (.ply/.pcd/.xyz/.npy, m
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--cloud", required=True, type=arguments.existing_file, metavar="FILE", help="object point cloud in metres (.ply, .pcd, .xyz, .npy)")
-    parser.add_argument("--top", type=arguments.positive_int, default=10, metavar="K", help="how many pairs to print (default: 10)")
-    parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, metavar="PATH", help="model checkpoint (default: the shipped one)")
+    parser.add_argument(
+        "--cloud",
+        required=True,
+        type=arguments.existing_file,
+        metavar="FILE",
+        help="object point cloud in metres (.ply, .pcd, .xyz, .npy)",
+    )
+    parser.add_argument(
+        "--top", type=arguments.positive_int, default=10, metavar="K", help="how many pairs to print (default: 10)"
+    )
+    parser.add_argument(
+        "--checkpoint",
+        default=None,
+        type=arguments.existing_file,
+        metavar="PATH",
+        help="model checkpoint (default: the shipped one)",
+    )
     parser.add_argument("--device", default="cpu", help="cpu or cuda")
-    parser.add_argument("--views", type=arguments.positive_int, default=1, metavar="V", help="pool the pairs of V yaw turns of the cloud (default: 1)")
-    parser.add_argument("--threads", type=arguments.positive_int, default=None, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument(
+        "--views",
+        type=arguments.positive_int,
+        default=1,
+        metavar="V",
+        help="pool the pairs of V yaw turns of the cloud (default: 1)",
+    )
+    parser.add_argument(
+        "--threads", type=arguments.positive_int, default=None, help="torch CPU threads (default: torch's choice)"
+    )
     parser.add_argument("--json", action="store_true", help="print the pairs as JSON")
 
 
@@ -50,7 +72,12 @@ def run(args: argparse.Namespace) -> int:
                     "n_points": int(len(points)),
                     "inference_s": round(seconds, 4),
                     "pairs": [
-                        {"rank": i, "quality": round(p.quality, 6), "first": _grasp_json(p.first), "second": _grasp_json(p.second)}
+                        {
+                            "rank": i,
+                            "quality": round(p.quality, 6),
+                            "first": _grasp_json(p.first),
+                            "second": _grasp_json(p.second),
+                        }
                         for i, p in enumerate(pairs)
                     ],
                 },

@@ -20,7 +20,13 @@ HELP = "Print the cell: arms (base poses, home, limits), gripper, cameras, table
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", default=None, type=arguments.existing_file, metavar="PATH", help="cell TOML file (default: the shipped cell)")
+    parser.add_argument(
+        "--config",
+        default=None,
+        type=arguments.existing_file,
+        metavar="PATH",
+        help="cell TOML file (default: the shipped cell)",
+    )
     parser.add_argument("--json", action="store_true", help="print the description as JSON")
 
 
@@ -115,7 +121,9 @@ def _print_text(info: dict[str, Any]) -> None:
         f"{g['force_range'][0]:.0f}-{g['force_range'][1]:.0f} N, speed {g['speed_range'][0]:.3f}-"
         f"{g['speed_range'][1]:.3f} m/s, {g['mass']} kg"
     )
-    print(f"  mount: grasp frame {g['T_flange_grasp'][2][3]:.3f} m and tcp {g['T_flange_tcp'][2][3]:.3f} m along the flange z")
+    print(
+        f"  mount: grasp frame {g['T_flange_grasp'][2][3]:.3f} m and tcp {g['T_flange_tcp'][2][3]:.3f} m along the flange z"
+    )
     for camera in info["cameras"]:
         print(
             f"camera {camera['name']}: {camera['width']}x{camera['height']} px, fx {camera['fx']:.1f} fy "

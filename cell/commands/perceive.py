@@ -21,10 +21,30 @@ HELP = "Register a capture folder (two depth frames) into one object cloud; prin
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--frames", required=True, type=arguments.existing_dir, metavar="DIR", help="capture folder (capture.json + per-camera files)")
-    parser.add_argument("--out", default=None, type=arguments.output_file(".ply"), metavar="FILE", help="write the cloud with normals here (.ply)")
-    parser.add_argument("--points", type=arguments.positive_int, default=2048, metavar="N", help="points in the cloud (default: 2048)")
-    parser.add_argument("--config", default=None, type=arguments.existing_file, metavar="TOML", help="cell file (default: the shipped cell)")
+    parser.add_argument(
+        "--frames",
+        required=True,
+        type=arguments.existing_dir,
+        metavar="DIR",
+        help="capture folder (capture.json + per-camera files)",
+    )
+    parser.add_argument(
+        "--out",
+        default=None,
+        type=arguments.output_file(".ply"),
+        metavar="FILE",
+        help="write the cloud with normals here (.ply)",
+    )
+    parser.add_argument(
+        "--points", type=arguments.positive_int, default=2048, metavar="N", help="points in the cloud (default: 2048)"
+    )
+    parser.add_argument(
+        "--config",
+        default=None,
+        type=arguments.existing_file,
+        metavar="TOML",
+        help="cell file (default: the shipped cell)",
+    )
     parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of RANSAC and sampling (default: 0)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
@@ -69,9 +89,13 @@ def _print_text(summary: dict, out: str | None) -> None:
     check = summary.get("calibration_check")
     if check:
         applied, relative = check["applied"], check["relative"]
-        print(f"calibration      {'calibration_drift' if check['calibration_drift'] else 'ok'}: cameras disagree by "
-              f"{relative['mm']:.1f} mm / {relative['deg']:.2f} deg, applied {applied['mm']:.1f} mm / {applied['deg']:.2f} deg"
-              + "".join(f"; table: {name} {o['mm']:.1f} mm / {o['deg']:.2f} deg" for name, o in check["table_offsets"].items()))
+        print(
+            f"calibration      {'calibration_drift' if check['calibration_drift'] else 'ok'}: cameras disagree by "
+            f"{relative['mm']:.1f} mm / {relative['deg']:.2f} deg, applied {applied['mm']:.1f} mm / {applied['deg']:.2f} deg"
+            + "".join(
+                f"; table: {name} {o['mm']:.1f} mm / {o['deg']:.2f} deg" for name, o in check["table_offsets"].items()
+            )
+        )
         for reason in check["reasons"]:
             print(f"                 {reason}")
         if check["calibration_drift"]:

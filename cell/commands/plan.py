@@ -21,21 +21,53 @@ HELP = ("Plan a pick-lift for an object cloud (cell frame) exactly as `cell run`
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     top_k = PickLiftOptions().top_k
-    parser.add_argument("--cloud", required=True, type=arguments.existing_file, metavar="FILE",
-                        help="object cloud in the cell frame [m] (.ply, .pcd, .xyz, .npy)")
-    parser.add_argument("--top", type=arguments.positive_int, default=top_k, metavar="K",
-                        help=f"how many ranked pairs the planner may try (default: {top_k}, as the routine)")
-    parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, metavar="PATH",
-                        help="model checkpoint (default: the shipped one)")
-    parser.add_argument("--cell", default=None, type=arguments.existing_file, metavar="TOML",
-                        help="cell layout file (default: the shipped one)")
-    parser.add_argument("--seed", type=arguments.seed, default=0, help="planner seed (default: 0; `cell dry-run --seed S` uses S)")
+    parser.add_argument(
+        "--cloud",
+        required=True,
+        type=arguments.existing_file,
+        metavar="FILE",
+        help="object cloud in the cell frame [m] (.ply, .pcd, .xyz, .npy)",
+    )
+    parser.add_argument(
+        "--top",
+        type=arguments.positive_int,
+        default=top_k,
+        metavar="K",
+        help=f"how many ranked pairs the planner may try (default: {top_k}, as the routine)",
+    )
+    parser.add_argument(
+        "--checkpoint",
+        default=None,
+        type=arguments.existing_file,
+        metavar="PATH",
+        help="model checkpoint (default: the shipped one)",
+    )
+    parser.add_argument(
+        "--cell",
+        default=None,
+        type=arguments.existing_file,
+        metavar="TOML",
+        help="cell layout file (default: the shipped one)",
+    )
+    parser.add_argument(
+        "--seed", type=arguments.seed, default=0, help="planner seed (default: 0; `cell dry-run --seed S` uses S)"
+    )
     parser.add_argument("--planner", default="RRTConnect", help="OMPL planner for the transits (default: RRTConnect)")
-    parser.add_argument("--rate", type=arguments.positive_float, default=None, metavar="HZ",
-                        help="sample rate of the timed plan (default: the planner's, 125 Hz)")
+    parser.add_argument(
+        "--rate",
+        type=arguments.positive_float,
+        default=None,
+        metavar="HZ",
+        help="sample rate of the timed plan (default: the planner's, 125 Hz)",
+    )
     parser.add_argument("--no-home", action="store_true", help="stop after the retreat (no transit back to the start)")
-    parser.add_argument("--trajectory", default=None, type=arguments.output_file(".json", ".csv"), metavar="FILE",
-                        help="write the timed plan to FILE: JSON, or CSV when FILE ends in .csv (format: README)")
+    parser.add_argument(
+        "--trajectory",
+        default=None,
+        type=arguments.output_file(".json", ".csv"),
+        metavar="FILE",
+        help="write the timed plan to FILE: JSON, or CSV when FILE ends in .csv (format: README)",
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -102,12 +134,17 @@ def run(args: argparse.Namespace) -> int:
           f"left takes {plan.assignment['left']}, right takes {plan.assignment['right']}")  # fmt: skip
     for arm in ("left", "right"):
         g = plan.grasp_for(arm)
-        print(f"  {arm:5s} grasp at {g.position.round(3).tolist()} approach {g.approach.round(2).tolist()} width {g.width:.3f} m")
+        print(
+            f"  {arm:5s} grasp at {g.position.round(3).tolist()} approach {g.approach.round(2).tolist()} width {g.width:.3f} m"
+        )
     print(f"plan: {plan.duration:.2f} s, {len(plan.t)} samples")
     for s in plan.segments:
         print(f"  {s.name:17s} {s.t0:7.2f} -> {s.t1:7.2f} s")
     if plan.rejected:
-        print(f"rejected ({len(plan.rejected)}): " + ", ".join(f"{k} {n}" for k, n in count_by_code(plan.rejected).items()))
+        print(
+            f"rejected ({len(plan.rejected)}): "
+            + ", ".join(f"{k} {n}" for k, n in count_by_code(plan.rejected).items())
+        )
         for rejection in plan.rejected:
             print(f"  {rejection}")
     if args.trajectory:

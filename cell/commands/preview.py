@@ -17,18 +17,44 @@ HELP = "Plan a pick-lift in the simulated cell and write (or --serve) the meshca
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--object", default=DEFAULT_OBJECT, metavar="FAMILY|MESH",
-                        help=f"object family or a mesh file (default: {DEFAULT_OBJECT})")
+    parser.add_argument(
+        "--object",
+        default=DEFAULT_OBJECT,
+        metavar="FAMILY|MESH",
+        help=f"object family or a mesh file (default: {DEFAULT_OBJECT})",
+    )
     parser.add_argument("--seed", type=arguments.seed, default=0, help="object instance and pose (default: 0)")
-    parser.add_argument("--grasp-source", default="auto", choices=("auto", "model", "analytic", "oracle"),
-                        help="where the pairs come from (default: the model if its checkpoint exists)")
-    parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, metavar="PATH", help="model checkpoint (default: the shipped one)")
-    parser.add_argument("--top", type=arguments.positive_int, default=10, metavar="N", help="pairs to draw (default: 10)")
-    parser.add_argument("--out", default="preview.html", type=arguments.output_file(".html"), metavar="OUT.html", help="page to write (default: preview.html)")
+    parser.add_argument(
+        "--grasp-source",
+        default="auto",
+        choices=("auto", "model", "analytic", "oracle"),
+        help="where the pairs come from (default: the model if its checkpoint exists)",
+    )
+    parser.add_argument(
+        "--checkpoint",
+        default=None,
+        type=arguments.existing_file,
+        metavar="PATH",
+        help="model checkpoint (default: the shipped one)",
+    )
+    parser.add_argument(
+        "--top", type=arguments.positive_int, default=10, metavar="N", help="pairs to draw (default: 10)"
+    )
+    parser.add_argument(
+        "--out",
+        default="preview.html",
+        type=arguments.output_file(".html"),
+        metavar="OUT.html",
+        help="page to write (default: preview.html)",
+    )
     parser.add_argument("--serve", action="store_true", help="also show it live in the meshcat server until Ctrl-C")
-    parser.add_argument("--host", default="127.0.0.1", metavar="ADDRESS",
-                        help="with --serve: the address the live page is served on (default: 127.0.0.1, this "
-                             "machine only; 0.0.0.0 serves every network the machine is on)")
+    parser.add_argument(
+        "--host",
+        default="127.0.0.1",
+        metavar="ADDRESS",
+        help="with --serve: the address the live page is served on (default: 127.0.0.1, this "
+        "machine only; 0.0.0.0 serves every network the machine is on)",
+    )
     parser.add_argument("--json", action="store_true", help="print what was drawn as JSON")
 
 
@@ -70,7 +96,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        print(f"wrote {args.out}: {counts['points']} cloud points, {counts['pairs']} pairs, {counts['frames']} animation frames")
+        print(
+            f"wrote {args.out}: {counts['points']} cloud points, {counts['pairs']} pairs, {counts['frames']} animation frames"
+        )
         if report.outcome != "planned":
             print(f"no motion to show: {report.summary()}")
     if args.serve:

@@ -59,28 +59,73 @@ sync = "subordinate"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", required=True, type=arguments.existing_file, metavar="CELL.toml", help="cell file with a [hardware] table")
+    parser.add_argument(
+        "--config",
+        required=True,
+        type=arguments.existing_file,
+        metavar="CELL.toml",
+        help="cell file with a [hardware] table",
+    )
     parser.add_argument("--execute", action="store_true", help="really move the robot (default: plan and preview only)")
-    parser.add_argument("--checkpoint", default=None, type=arguments.existing_file, metavar="PATH", help="model checkpoint (default: the shipped one)")
-    parser.add_argument("--grasp-source", default="model", choices=("model", "analytic", "oracle"),
-                        help="model: BiGraspFormer (default); analytic: antipodal + DA2 quality from the cloud alone, "
-                             "no network (the fallback); oracle: simulation only, refused here")
-    parser.add_argument("--preview", default="cell_run_preview.html", type=arguments.output_file(".html"), metavar="OUT.html",
-                        help="where to write the preview page (default: cell_run_preview.html)")
-    parser.add_argument("--grip-force", type=arguments.grip_force, default=None, metavar="N",
-                        help="grip force [N] (10-125; default: the plan's)")
-    parser.add_argument("--attempts", type=arguments.positive_int, default=2, metavar="N",
-                        help="grasps to try when one closes on nothing (default: 2)")
-    parser.add_argument("--yes", action="store_true",
-                        help="with --execute: give the go-ahead for every motion without asking (print what moves)")
-    parser.add_argument("--allow-recorded-camera", action="store_true",
-                        help="with --execute: accept a recorded camera with real arms (they move to where the object "
-                             "was when it was recorded)")
-    parser.add_argument("--accept-drift", action="store_true",
-                        help="go on from a capture whose calibration check reports calibration_drift (default: stop, move nothing)")
-    parser.add_argument("--trajectory", default=None, type=arguments.existing_file, metavar="FILE",
-                        help="run a plan saved by `cell plan --trajectory` (validated against this cell and the "
-                             "object as seen now) instead of planning one")
+    parser.add_argument(
+        "--checkpoint",
+        default=None,
+        type=arguments.existing_file,
+        metavar="PATH",
+        help="model checkpoint (default: the shipped one)",
+    )
+    parser.add_argument(
+        "--grasp-source",
+        default="model",
+        choices=("model", "analytic", "oracle"),
+        help="model: BiGraspFormer (default); analytic: antipodal + DA2 quality from the cloud alone, "
+        "no network (the fallback); oracle: simulation only, refused here",
+    )
+    parser.add_argument(
+        "--preview",
+        default="cell_run_preview.html",
+        type=arguments.output_file(".html"),
+        metavar="OUT.html",
+        help="where to write the preview page (default: cell_run_preview.html)",
+    )
+    parser.add_argument(
+        "--grip-force",
+        type=arguments.grip_force,
+        default=None,
+        metavar="N",
+        help="grip force [N] (10-125; default: the plan's)",
+    )
+    parser.add_argument(
+        "--attempts",
+        type=arguments.positive_int,
+        default=2,
+        metavar="N",
+        help="grasps to try when one closes on nothing (default: 2)",
+    )
+    parser.add_argument(
+        "--yes",
+        action="store_true",
+        help="with --execute: give the go-ahead for every motion without asking (print what moves)",
+    )
+    parser.add_argument(
+        "--allow-recorded-camera",
+        action="store_true",
+        help="with --execute: accept a recorded camera with real arms (they move to where the object "
+        "was when it was recorded)",
+    )
+    parser.add_argument(
+        "--accept-drift",
+        action="store_true",
+        help="go on from a capture whose calibration check reports calibration_drift (default: stop, move nothing)",
+    )
+    parser.add_argument(
+        "--trajectory",
+        default=None,
+        type=arguments.existing_file,
+        metavar="FILE",
+        help="run a plan saved by `cell plan --trajectory` (validated against this cell and the "
+        "object as seen now) instead of planning one",
+    )
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
@@ -98,6 +143,7 @@ def check_cameras(hardware: BimanualCell, execute: bool, allow_recorded: bool) -
 
 def operator_confirmation(args: argparse.Namespace, cell: CellModel, bar: tqdm) -> Callable[[MotionRequest], bool]:
     """The routine's confirm callback: show what will move (and write its preview), then ask."""
+
     def confirm(request: MotionRequest) -> bool:
         bar.clear()
         print(f"\nabout to command: {request.describe()}", file=sys.stderr)
@@ -126,7 +172,13 @@ def drift_before_motion(hardware: BimanualCell, cell: CellModel) -> CalibrationC
 
     ws = cell.config.workspace
     try:
-        cloud = register_object(hardware.capture(), ws.min, ws.max, rng=np.random.default_rng(0), table=TableRectangle(*cell.config.table.size))
+        cloud = register_object(
+            hardware.capture(),
+            ws.min,
+            ws.max,
+            rng=np.random.default_rng(0),
+            table=TableRectangle(*cell.config.table.size),
+        )
     except PerceptionError:
         return None
     return cloud.calibration_check if cloud.calibration_drift else None
@@ -137,8 +189,14 @@ def _report_drift(check: CalibrationCheck, args: argparse.Namespace) -> int:
     from cell.pick_lift import drift_reason
 
     report = {
-        "success": False, "outcome": "failed", "failure_stage": "perceive", "fault": "calibration_drift",
-        "failure_reason": drift_reason(check), "safe_state": "nothing moved", "config": args.config, "executed": False,
+        "success": False,
+        "outcome": "failed",
+        "failure_stage": "perceive",
+        "fault": "calibration_drift",
+        "failure_reason": drift_reason(check),
+        "safe_state": "nothing moved",
+        "config": args.config,
+        "executed": False,
         "calibration_check": check.summary(),
     }
     if args.json:
@@ -174,7 +232,11 @@ def run(args: argparse.Namespace) -> int:
     if args.trajectory:
         saved = read_trajectory(args.trajectory)
         source, planner = saved_plan_source(saved), saved_plan_planner(saved)
-        extra["trajectory"] = {"file": args.trajectory, "planned_for": saved.cell.path, "same_cell": saved.same_cell(cell)}
+        extra["trajectory"] = {
+            "file": args.trajectory,
+            "planned_for": saved.cell.path,
+            "same_cell": saved.same_cell(cell),
+        }
     elif args.grasp_source == "analytic":
         source = analytic_source_for(cell.config, planner_options=PlannerOptions())
     else:

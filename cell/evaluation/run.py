@@ -146,7 +146,11 @@ class UnitRunner:
     """
 
     def __init__(
-        self, methods: Sequence[Method], settings: EvalSettings, cell_config: CellConfig, trials: TrialRunner | None = None
+        self,
+        methods: Sequence[Method],
+        settings: EvalSettings,
+        cell_config: CellConfig,
+        trials: TrialRunner | None = None,
     ) -> None:
         self.methods = {method.name: method for method in methods}
         self.settings = settings
@@ -298,7 +302,9 @@ class _ObjectJob:
         tried = candidates[ranks[ranks < len(candidates)]]
         records = []
         for condition in conditions:
-            results = runner.run(obj, cloud.T_world_object, tried, cast(Condition, condition), params)  # checked by _check
+            results = runner.run(
+                obj, cloud.T_world_object, tried, cast(Condition, condition), params
+            )  # checked by _check
             sc = score(candidates, s.n_pairs, ranks, results, surface)
             records.append(
                 EvalRecord(

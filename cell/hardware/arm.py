@@ -118,7 +118,11 @@ class Arm(Device):
         if not state.ok:
             raise ArmFaultError(
                 f"arm {self.name!r} cannot move: "
-                + ("protective stop active (unlock it on the teach pendant)" if state.protective_stop else str(state.fault))
+                + (
+                    "protective stop active (unlock it on the teach pendant)"
+                    if state.protective_stop
+                    else str(state.fault)
+                )
             )
         command = clamp_trajectory(trajectory, state.q, self.limits, self.config.max_start_offset)
         self._start(command)

@@ -113,7 +113,9 @@ class BimanualCell:
                 )
         unknown = set(hardware) - {"arms", "grippers", "cameras"}
         if unknown:
-            raise HardwareConfigError(f"unknown key(s) {sorted(unknown)} in [hardware]. Allowed: arms, grippers, cameras")
+            raise HardwareConfigError(
+                f"unknown key(s) {sorted(unknown)} in [hardware]. Allowed: arms, grippers, cameras"
+            )
         arms: dict[str, Arm] = {}
         grippers: dict[str, Gripper] = {}
         for side in SIDES:
@@ -122,7 +124,9 @@ class BimanualCell:
         names = [c.name for c in cell_config.cameras]
         missing = set(names) - set(hardware["cameras"])
         if missing:
-            raise HardwareConfigError(f"[hardware.cameras] has no entry for camera(s) {sorted(missing)}; cameras: {names}")
+            raise HardwareConfigError(
+                f"[hardware.cameras] has no entry for camera(s) {sorted(missing)}; cameras: {names}"
+            )
         cameras = []
         for camera in cell_config.cameras:
             raw = {"name": camera.name, **hardware["cameras"][camera.name]}
@@ -253,7 +257,9 @@ class BimanualCell:
         try:
             return self.arms[side].wait(poll)
         except CellError as error:
-            return ExecutionResult("fault", 0.0, np.full(N_ARM_JOINTS, np.nan), None, f"{type(error).__name__}: {error}")
+            return ExecutionResult(
+                "fault", 0.0, np.full(N_ARM_JOINTS, np.nan), None, f"{type(error).__name__}: {error}"
+            )
 
     def stop(self) -> None:
         """Stop both arms now (safe to call from a signal handler's aftermath, or when idle)."""
@@ -264,7 +270,9 @@ class BimanualCell:
                 pass
 
     # -- grippers -----------------------------------------------------------------------
-    def grip(self, widths: dict[str, float], force: float | None = None, speed: float | None = None) -> dict[str, GripResult]:
+    def grip(
+        self, widths: dict[str, float], force: float | None = None, speed: float | None = None
+    ) -> dict[str, GripResult]:
         """Move both grippers at once to `widths` [m] per side; returns when both stopped."""
         for side in SIDES:
             self.grippers[side].command(widths[side], force, speed)

@@ -34,7 +34,9 @@ class JointTrajectory:
             raise TrajectoryError("trajectory has non-finite times or joint values")
         if t.size > 1 and np.any(np.diff(t) <= 0.0):
             i = int(np.argmax(np.diff(t) <= 0.0))
-            raise TrajectoryError(f"trajectory times must increase strictly; t[{i}] = {t[i]} >= t[{i + 1}] = {t[i + 1]}")
+            raise TrajectoryError(
+                f"trajectory times must increase strictly; t[{i}] = {t[i]} >= t[{i + 1}] = {t[i + 1]}"
+            )
         if t[0] < 0.0:
             raise TrajectoryError(f"trajectory must start at t >= 0 s, got t[0] = {t[0]}")
         object.__setattr__(self, "t", t)

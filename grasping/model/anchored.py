@@ -63,7 +63,9 @@ class FeaturePropagation(nn.Module):
 
     def __init__(self, local_features: int, width: int):
         super().__init__()
-        self.mlp = nn.Sequential(nn.Linear(width + local_features, width), nn.ReLU(inplace=True), nn.Linear(width, width))
+        self.mlp = nn.Sequential(
+            nn.Linear(width + local_features, width), nn.ReLU(inplace=True), nn.Linear(width, width)
+        )
 
     def forward(
         self, anchors: torch.Tensor, local: torch.Tensor, centres: torch.Tensor, features: torch.Tensor
@@ -144,12 +146,19 @@ def grasp_embedding_input(singles: dict[str, torch.Tensor]) -> torch.Tensor:
     """What the generator knows of each proposal's grasp: (B, A, 10) = grasp centre,
     closing and approach directions, width as a fraction of the stroke."""
     return torch.cat(
-        [singles["centre"], singles["closing"], singles["approach"], (singles["width"] / gripper.MAX_OPENING)[..., None]],
+        [
+            singles["centre"],
+            singles["closing"],
+            singles["approach"],
+            (singles["width"] / gripper.MAX_OPENING)[..., None],
+        ],
         dim=-1,
     )
 
 
-def pair_geometry(singles: dict[str, torch.Tensor], i: torch.Tensor, j: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+def pair_geometry(
+    singles: dict[str, torch.Tensor], i: torch.Tensor, j: torch.Tensor, scale: torch.Tensor
+) -> torch.Tensor:
     """Features of pairs (i, j) that do not change when the two are swapped.
 
     Args:
@@ -219,7 +228,9 @@ class AnchoredPairGenerator(nn.Module):
 
     def __init__(self, config: ModelConfig):
         super().__init__()
-        self.embed = nn.Sequential(nn.Linear(10, config.width), nn.ReLU(inplace=True), nn.Linear(config.width, config.width))
+        self.embed = nn.Sequential(
+            nn.Linear(10, config.width), nn.ReLU(inplace=True), nn.Linear(config.width, config.width)
+        )
         self.position = PositionEmbedding(config.width)
         self.blocks = nn.ModuleList(
             EncoderBlock(config.width, config.heads, config.ffn, config.dropout) for _ in range(config.bgg_blocks)

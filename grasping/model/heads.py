@@ -166,7 +166,9 @@ class ProposalPointer(nn.Module):
         super().__init__()
         self.query = nn.Linear(width, 2 * width)
         self.key = nn.Linear(width, width)
-        self.embed = nn.Sequential(nn.Linear(2 * GRASP_PARAMETERS, width), nn.ReLU(inplace=True), nn.Linear(width, width))
+        self.embed = nn.Sequential(
+            nn.Linear(2 * GRASP_PARAMETERS, width), nn.ReLU(inplace=True), nn.Linear(width, width)
+        )
 
     def forward(
         self, x: torch.Tensor, single_features: torch.Tensor, proposals: torch.Tensor

@@ -133,9 +133,7 @@ class SetAbstraction(nn.Module):
         self.mlp = shared_mlp([3 + in_features, *mlp])
         self.out_features = mlp[-1]
 
-    def forward(
-        self, xyz: torch.Tensor, features: torch.Tensor | None, centres: torch.Tensor
-    ) -> torch.Tensor:
+    def forward(self, xyz: torch.Tensor, features: torch.Tensor | None, centres: torch.Tensor) -> torch.Tensor:
         """Features of the centres.
 
         Args:

@@ -102,7 +102,9 @@ def loss_contact(ctx: _Context) -> torch.Tensor:
 
 
 def loss_quality(ctx: _Context) -> torch.Tensor:
-    return _masked_mean((torch.sigmoid(ctx.pair_logits) - ctx.batch["partner_quality"]).abs(), ctx.batch["partner_mask"])
+    return _masked_mean(
+        (torch.sigmoid(ctx.pair_logits) - ctx.batch["partner_quality"]).abs(), ctx.batch["partner_mask"]
+    )
 
 
 def loss_lift(ctx: _Context) -> torch.Tensor:

@@ -173,7 +173,9 @@ def partner_table(
     return partner, partner_quality, mask
 
 
-def outcome_table(obj: TrainingObject, picked: np.ndarray, anchor_of_label: np.ndarray, q: int) -> tuple[np.ndarray, ...]:
+def outcome_table(
+    obj: TrainingObject, picked: np.ndarray, anchor_of_label: np.ndarray, q: int
+) -> tuple[np.ndarray, ...]:
     """The picked simulated pairs whose two grasps are anchors: (i, j, success, mask), (q,) each."""
     i, j = np.zeros(q, np.int64), np.zeros(q, np.int64)
     success, mask = np.zeros(q, np.float32), np.zeros(q, bool)
@@ -189,7 +191,9 @@ def outcome_table(obj: TrainingObject, picked: np.ndarray, anchor_of_label: np.n
     return i, j, success, mask
 
 
-def make_anchored_sample(obj: TrainingObject, index: int, ds: AnchoredTrainingSet, rng: np.random.Generator) -> AnchoredSample:
+def make_anchored_sample(
+    obj: TrainingObject, index: int, ds: AnchoredTrainingSet, rng: np.random.Generator
+) -> AnchoredSample:
     picked, forced = _forced_outcomes(obj, ds.config.max_outcomes, rng)
     points, label_index, moved = _input_points(obj, ds, forced, rng)
     T_aug_world = random_transform(points, ds.augmentation, rng)
@@ -199,7 +203,9 @@ def make_anchored_sample(obj: TrainingObject, index: int, ds: AnchoredTrainingSe
     T_metric_aug[:3, 3] = -cloud.centre
     T_metric_object = T_metric_aug @ T_aug_world @ obj.T_world_object
 
-    order = farthest_point_sample_numpy(cloud.points, min(ds.config.n_anchors, len(points)), first=np.arange(len(forced)))
+    order = farthest_point_sample_numpy(
+        cloud.points, min(ds.config.n_anchors, len(points)), first=np.arange(len(forced))
+    )
     labels, anchor_labels = obj.dense_labels, label_index[order]
     anchor_moved = moved[order]
     graspable = labels.graspable[anchor_labels] & ~anchor_moved
@@ -219,7 +225,9 @@ def make_anchored_sample(obj: TrainingObject, index: int, ds: AnchoredTrainingSe
     partner, partner_quality, mask = partner_table(
         pairs.i, pairs.j, pairs.quality, anchor_of_label, len(order), ds.config.max_partners
     )
-    outcome_i, outcome_j, outcome_success, outcome_mask = outcome_table(obj, picked, anchor_of_label, ds.config.max_outcomes)
+    outcome_i, outcome_j, outcome_success, outcome_mask = outcome_table(
+        obj, picked, anchor_of_label, ds.config.max_outcomes
+    )
     return AnchoredSample(
         points=torch.as_tensor(cloud.points, dtype=torch.float32),
         scale=torch.tensor(cloud.scale, dtype=torch.float32),
@@ -242,6 +250,8 @@ def make_anchored_sample(obj: TrainingObject, index: int, ds: AnchoredTrainingSe
 
 def collate_anchored(samples: list[AnchoredSample]) -> dict:
     """Stack every field (all samples share N, A, R and Kp)."""
-    batch = {name: torch.stack([getattr(s, name) for s in samples]) for name in AnchoredSample._fields if name != "index"}
+    batch = {
+        name: torch.stack([getattr(s, name) for s in samples]) for name in AnchoredSample._fields if name != "index"
+    }
     batch["index"] = [s.index for s in samples]
     return batch

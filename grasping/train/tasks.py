@@ -115,8 +115,12 @@ class AnchoredTask:
                 "data made by this version of `cell dataset` (dense labels on by default)"
             )
         set_config = AnchoredSetConfig(model_config.n_points, 2 * model_config.n_centres, max_partners)
-        self.train_set = AnchoredTrainingSet(train_objects, set_config, augmentation, camera_errors, camera_positions, seed)
-        self.val_set = AnchoredTrainingSet(val_objects, set_config, NO_AUGMENTATION, NO_CAMERA_ERRORS, camera_positions, seed + 1)
+        self.train_set = AnchoredTrainingSet(
+            train_objects, set_config, augmentation, camera_errors, camera_positions, seed
+        )
+        self.val_set = AnchoredTrainingSet(
+            val_objects, set_config, NO_AUGMENTATION, NO_CAMERA_ERRORS, camera_positions, seed + 1
+        )
         self.collate = collate_anchored
         self.criterion = AnchoredCriterion()
 

@@ -154,7 +154,9 @@ def make_task(
 
 
 @torch.no_grad()
-def evaluate(model: torch.nn.Module, task: TrainingTask, step: int, device: torch.device, batch_size: int) -> dict[str, float]:
+def evaluate(
+    model: torch.nn.Module, task: TrainingTask, step: int, device: torch.device, batch_size: int
+) -> dict[str, float]:
     """Mean losses and statistics over the validation set (eval mode)."""
     model.eval()
     task.use(task.val_set)
@@ -352,7 +354,9 @@ class _Loop:
                 p.flush(ctx)
                 self._log_step()
             _advance(self.bar, config, self.start)
-            out_of_budget = (config.max_steps is not None and p.step >= config.max_steps) or _seconds_left(self.start, config.minutes) <= 0
+            out_of_budget = (config.max_steps is not None and p.step >= config.max_steps) or _seconds_left(
+                self.start, config.minutes
+            ) <= 0
             done = any_rank(out_of_budget, ctx) or self.schedule.plateaued
             if done and p.running:
                 p.flush(ctx)
@@ -410,7 +414,13 @@ def _validate_and_save(
     if ctx.is_main:
         val = evaluate(model, task, step, ctx.device, config.batch_size) if len(task.val_set) else {}
         improved = schedule.after_validation(val["total"], config) if val else False
-        record = {"step": step, "seconds": round(time.monotonic() - start, 1), "lr": schedule.lr, "train": last_train, "val": val}
+        record = {
+            "step": step,
+            "seconds": round(time.monotonic() - start, 1),
+            "lr": schedule.lr,
+            "train": last_train,
+            "val": val,
+        }
         history.append(record)
         log(f"val step {step} lr={schedule.lr:.2e}{' best' if improved else ''} {_format(val)}")
         state = {"lr": schedule.lr, "best_val": schedule.best_val, "stale_validations": schedule.stale_validations}

@@ -45,13 +45,17 @@ class CharucoBoardSpec:
 
     def __post_init__(self) -> None:
         if self.dictionary not in DICTIONARIES:
-            raise CalibrationError(f"board dictionary {self.dictionary!r} is unknown. Available: {sorted(DICTIONARIES)}")
+            raise CalibrationError(
+                f"board dictionary {self.dictionary!r} is unknown. Available: {sorted(DICTIONARIES)}"
+            )
         if not 0 < self.marker_length < self.square_length:
             raise CalibrationError(
                 f"marker_length {self.marker_length} m must be positive and below square_length {self.square_length} m"
             )
         if self.squares_x < 3 or self.squares_y < 3:
-            raise CalibrationError(f"a ChArUco board needs at least 3 x 3 squares, got {self.squares_x} x {self.squares_y}")
+            raise CalibrationError(
+                f"a ChArUco board needs at least 3 x 3 squares, got {self.squares_x} x {self.squares_y}"
+            )
 
     @property
     def size(self) -> tuple[float, float]:
@@ -66,7 +70,9 @@ class CharucoBoardSpec:
 
     def board(self) -> cv2.aruco.CharucoBoard:
         dictionary = cv2.aruco.getPredefinedDictionary(DICTIONARIES[self.dictionary])
-        return cv2.aruco.CharucoBoard((self.squares_x, self.squares_y), self.square_length, self.marker_length, dictionary)
+        return cv2.aruco.CharucoBoard(
+            (self.squares_x, self.squares_y), self.square_length, self.marker_length, dictionary
+        )
 
     def corner_points(self) -> np.ndarray:
         """(N, 3) the inner chessboard corners in the board frame [m], indexed by ChArUco id."""
@@ -91,7 +97,11 @@ class BoardDetection(NamedTuple):
 
 
 def detect_board(
-    image: np.ndarray, spec: CharucoBoardSpec, intrinsics: CameraIntrinsics, camera_name: str = "camera", min_corners: int = 6
+    image: np.ndarray,
+    spec: CharucoBoardSpec,
+    intrinsics: CameraIntrinsics,
+    camera_name: str = "camera",
+    min_corners: int = 6,
 ) -> BoardDetection | None:
     """The ChArUco corners in an (H, W) uint8 image, sub-pixel refined; None when fewer than
     `min_corners` are found (board out of view, too oblique or too far)."""
@@ -151,7 +161,9 @@ def project_points(points_camera: np.ndarray, intrinsics: CameraIntrinsics) -> n
     return pixels.reshape(-1, 2)
 
 
-def board_pose_pnp(detection: BoardDetection, spec: CharucoBoardSpec, intrinsics: CameraIntrinsics) -> np.ndarray | None:
+def board_pose_pnp(
+    detection: BoardDetection, spec: CharucoBoardSpec, intrinsics: CameraIntrinsics
+) -> np.ndarray | None:
     """T_camera_board (4, 4) from one detection (iterative PnP); None if it fails."""
     object_points = spec.corner_points()[detection.ids]
     ok, rvec, tvec = cv2.solvePnP(

@@ -44,7 +44,9 @@ def board_face_samples(
     """(true, measured) radial distances [m] of the valid pixels on the board's face,
     `margin` [m] inside its border (clear of mixed pixels at its edge)."""
     w, h = spec.size
-    outline = np.array([[margin, margin, 0], [w - margin, margin, 0], [w - margin, h - margin, 0], [margin, h - margin, 0]])
+    outline = np.array(
+        [[margin, margin, 0], [w - margin, margin, 0], [w - margin, h - margin, 0], [margin, h - margin, 0]]
+    )
     corners_camera = outline @ T_camera_board[:3, :3].T + T_camera_board[:3, 3]
     if np.any(corners_camera[:, 2] <= 0):
         return np.zeros(0), np.zeros(0)

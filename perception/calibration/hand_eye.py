@@ -88,7 +88,9 @@ class HandEyeSolution:
 
     def T_camera_board(self, camera: str, arm: str, T_base_flange: np.ndarray) -> np.ndarray:
         """(4, 4) the board's pose in `camera` when `arm`'s flange is at T_base_flange."""
-        return np.linalg.inv(self.T_ref_camera[camera]) @ self.T_ref_base[arm] @ T_base_flange @ self.T_flange_board[arm]
+        return (
+            np.linalg.inv(self.T_ref_camera[camera]) @ self.T_ref_base[arm] @ T_base_flange @ self.T_flange_board[arm]
+        )
 
 
 def _pose(x: np.ndarray) -> np.ndarray:
@@ -103,7 +105,9 @@ def _vector(T: np.ndarray) -> np.ndarray:
     return np.concatenate([Rotation.from_matrix(T[:3, :3]).as_rotvec(), T[:3, 3]])
 
 
-def _initial_hand_eye(views: Sequence[BoardView], spec: CharucoBoardSpec, intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
+def _initial_hand_eye(
+    views: Sequence[BoardView], spec: CharucoBoardSpec, intrinsics: CameraIntrinsics
+) -> tuple[np.ndarray, np.ndarray]:
     """(T_base_camera, T_flange_board) of one camera and arm from OpenCV's robot-world hand-eye solve."""
     R_board_camera, t_board_camera, R_flange_base, t_flange_base = [], [], [], []
     for view in views:
@@ -211,14 +215,20 @@ def solve_hand_eye(
         best = max(cameras, key=lambda c: sum(v.arm == arm for v in views[c]))
         arm_views = [v for v in views[best] if v.arm == arm]
         if len(arm_views) < min_views:
-            raise CalibrationError(f"the {arm} arm's board was seen in {len(arm_views)} views at most; it needs {min_views}")
+            raise CalibrationError(
+                f"the {arm} arm's board was seen in {len(arm_views)} views at most; it needs {min_views}"
+            )
         T_base_camera, mount_init[arm] = _initial_hand_eye(arm_views, spec, intrinsics[best])
         base_init[arm] = cam_init[best] @ np.linalg.inv(T_base_camera)
     layout = _Layout(cameras, arms)
     flat = [(c, v) for c in cameras for v in views[c]]
     fit = least_squares(
-        _residuals, layout.pack(cam_init, mount_init, base_init), args=(layout, flat, corners, intrinsics),
-        loss="soft_l1", f_scale=1.0, x_scale="jac",
+        _residuals,
+        layout.pack(cam_init, mount_init, base_init),
+        args=(layout, flat, corners, intrinsics),
+        loss="soft_l1",
+        f_scale=1.0,
+        x_scale="jac",
     )
     T_cameras, T_mounts, T_bases = layout.unpack(fit.x)
     residual = _residuals(fit.x, layout, flat, corners, intrinsics)
@@ -231,12 +241,23 @@ def solve_hand_eye(
         chosen = [i for i, (c, v) in enumerate(flat) if select(c, v)]
         parts = [residual[sizes[i] : sizes[i + 1]] for i in chosen]
         distances = [
-            np.linalg.norm((np.linalg.inv(T_cameras[flat[i][0]]) @ T_bases[flat[i][1].arm] @ flat[i][1].T_base_flange
-                            @ T_mounts[flat[i][1].arm])[:3, 3])
+            np.linalg.norm(
+                (
+                    np.linalg.inv(T_cameras[flat[i][0]])
+                    @ T_bases[flat[i][1].arm]
+                    @ flat[i][1].T_base_flange
+                    @ T_mounts[flat[i][1].arm]
+                )[:3, 3]
+            )
             for i in chosen
         ]
         focal = float(np.mean([intrinsics[flat[i][0]].fx for i in chosen])) if chosen else 1.0
-        return (np.concatenate(parts) if parts else np.zeros(0)), float(np.mean(distances) if distances else 0.0), focal, len(chosen)
+        return (
+            (np.concatenate(parts) if parts else np.zeros(0)),
+            float(np.mean(distances) if distances else 0.0),
+            focal,
+            len(chosen),
+        )
 
     camera_residuals = {c: _stats(*group(lambda cam, v, c=c: cam == c)) for c in cameras}
     arm_residuals = {a: _stats(*group(lambda cam, v, a=a: v.arm == a)) for a in arms}
@@ -244,4 +265,6 @@ def solve_hand_eye(
     base_offset = 6 * (len(cameras) + len(arms))
     base_std = {reference_arm: PoseStd(0.0, 0.0)}
     base_std.update({a: _pose_std(covariance, base_offset + 6 * i) for i, a in enumerate(arms[1:])})
-    return HandEyeSolution(reference_arm, T_cameras, T_bases, T_mounts, camera_residuals, arm_residuals, camera_std, base_std)
+    return HandEyeSolution(
+        reference_arm, T_cameras, T_bases, T_mounts, camera_residuals, arm_residuals, camera_std, base_std
+    )

@@ -28,7 +28,9 @@ def _open_box(length: float, width: float, height: float, wall: float, bottom: f
     ]
 
 
-def _bar_handle(x_wall: float, direction: float, z: float, length: float, standoff: float, radius: float) -> list[Primitive]:
+def _bar_handle(
+    x_wall: float, direction: float, z: float, length: float, standoff: float, radius: float
+) -> list[Primitive]:
     """A round bar along y on two standoff blocks, outside the wall at x = `x_wall` (facing `direction` = +-1)."""
     x_bar = x_wall + direction * (standoff + radius)
     parts = []
@@ -93,7 +95,9 @@ def crate(rng: np.random.Generator, size: float) -> FamilyBuild:
     n_bottom = int(rng.integers(3, 6))
     slat_w = (2 * y - 2 * slat_t) / n_bottom * rng.uniform(0.6, 0.85)
     for yc in np.linspace(-y + slat_t + slat_w / 2, y - slat_t - slat_w / 2, n_bottom):
-        parts.append(box_between((-x + slat_t - OVERLAP, yc - slat_w / 2, 0.0), (x - slat_t + OVERLAP, yc + slat_w / 2, slat_t)))
+        parts.append(
+            box_between((-x + slat_t - OVERLAP, yc - slat_w / 2, 0.0), (x - slat_t + OVERLAP, yc + slat_w / 2, slat_t))
+        )
     return FamilyBuild(parts, rng.uniform(*SOFTWOOD))
 
 
@@ -124,7 +128,10 @@ def drawer(rng: np.random.Generator, size: float) -> FamilyBuild:
     standoff, radius = rng.uniform(0.03, 0.04), rng.uniform(0.01, 0.013)
     body = depth - front_t - standoff - 2 * radius
     width_body = width - 2 * lip
-    parts = [p.moved(_shift(-(front_t + standoff + 2 * radius) / 2, 0.0)) for p in _open_box(body, width_body, height - lip, wall, wall)]
+    parts = [
+        p.moved(_shift(-(front_t + standoff + 2 * radius) / 2, 0.0))
+        for p in _open_box(body, width_body, height - lip, wall, wall)
+    ]
     x_front = body / 2 - (front_t + standoff + 2 * radius) / 2
     parts.append(box_between((x_front - OVERLAP, -width / 2, 0.0), (x_front + front_t, width / 2, height)))
     handle_len = min(rng.uniform(0.12, 0.2), 0.7 * width)
@@ -179,11 +186,18 @@ def suitcase(rng: np.random.Generator, size: float) -> FamilyBuild:
         for sy in (-1, 1):
             centre = (sx * (x - wheel_r - 0.01), sy * (y - 0.02), wheel_r)
             parts.append(Primitive.cylinder(wheel_r, 0.02, centre, axis=(0, 1, 0)))
-            parts.append(box_between((centre[0] - 0.008, centre[1] - 0.006, wheel_r), (centre[0] + 0.008, centre[1] + 0.006, z_body + OVERLAP)))
+            parts.append(
+                box_between(
+                    (centre[0] - 0.008, centre[1] - 0.006, wheel_r),
+                    (centre[0] + 0.008, centre[1] + 0.006, z_body + OVERLAP),
+                )
+            )
     handle_len = min(rng.uniform(0.12, 0.16), 0.8 * length)
     for xc in (-handle_len / 2 + 0.015, handle_len / 2 - 0.015):  # top handle posts
         parts.append(box_between((xc - 0.012, -0.012, body_top - OVERLAP), (xc + 0.012, 0.012, body_top + handle_h)))
-    parts.append(Primitive.cylinder(radius, handle_len, (0.0, 0.0, body_top + handle_h + radius - 0.002), axis=(1, 0, 0)))
+    parts.append(
+        Primitive.cylinder(radius, handle_len, (0.0, 0.0, body_top + handle_h + radius - 0.002), axis=(1, 0, 0))
+    )
     # a side handle on the +x end, bar along y
     parts += _bar_handle(x, 1.0, (z_body + body_top) / 2, min(handle_len, 0.8 * width), 0.03, radius)
     cavity = box_between((-x + shell, -y + shell, z_body + shell), (x - shell, y - shell, body_top - shell))

@@ -41,7 +41,8 @@ def convex_cuts(solid_mesh: trimesh.Trimesh, max_cell: float = MAX_CELL, min_cel
         pieces = part.decompose()
         piece_hulls = [piece.hull() for piece in pieces]
         convex_enough = size <= max_cell and all(
-            (hull.volume() - piece.volume()) <= max_gap * hull.surface_area() for piece, hull in zip(pieces, piece_hulls)
+            (hull.volume() - piece.volume()) <= max_gap * hull.surface_area()
+            for piece, hull in zip(pieces, piece_hulls)
         )
         if convex_enough or size / 2 < min_cell:
             hulls += piece_hulls

@@ -49,7 +49,9 @@ def chair(rng: np.random.Generator, size: float) -> FamilyBuild:
     for k in range(n_rails):
         top = height - k * (back_span / (n_rails + 0.5))
         parts.append(
-            box_between((-x_leg - rail_t / 2, -y_leg + OVERLAP, top - rail_h), (-x_leg + rail_t / 2, y_leg - OVERLAP, top))
+            box_between(
+                (-x_leg - rail_t / 2, -y_leg + OVERLAP, top - rail_h), (-x_leg + rail_t / 2, y_leg - OVERLAP, top)
+            )
         )
     if rng.random() < 0.5:  # side stretchers low between front and rear legs
         z = rng.uniform(0.12, 0.2) * height
@@ -116,7 +118,11 @@ def bench(rng: np.random.Generator, size: float) -> FamilyBuild:
     seat_bottom = height - seat_t
     parts = [box_between((-length / 2, -depth / 2, seat_bottom), (length / 2, depth / 2, height))]
     for x in (-x_panel, x_panel):
-        parts.append(box_between((x - panel_t / 2, -depth / 2 + inset, 0.0), (x + panel_t / 2, depth / 2 - inset, seat_bottom + OVERLAP)))
+        parts.append(
+            box_between(
+                (x - panel_t / 2, -depth / 2 + inset, 0.0), (x + panel_t / 2, depth / 2 - inset, seat_bottom + OVERLAP)
+            )
+        )
     stretcher_h = rng.uniform(0.06, 0.1)
     z = seat_bottom * rng.uniform(0.35, 0.6)
     parts.append(box_between((-x_panel, -0.01, z - stretcher_h / 2), (x_panel, 0.01, z + stretcher_h / 2)))
@@ -173,7 +179,9 @@ def cabinet(rng: np.random.Generator, size: float) -> FamilyBuild:
     top_t, overhang = rng.uniform(0.02, 0.025), rng.uniform(0.015, 0.025)
     body_top = height - top_t
     parts = [box_between((-depth / 2, -width / 2, 0.0), (depth / 2, width / 2, body_top + OVERLAP))]
-    parts.append(box_between((-depth / 2, -width / 2 - overhang, body_top), (depth / 2 + overhang, width / 2 + overhang, height)))
+    parts.append(
+        box_between((-depth / 2, -width / 2 - overhang, body_top), (depth / 2 + overhang, width / 2 + overhang, height))
+    )
     n_drawers = int(rng.integers(2, 4))
     gap = 0.006
     drawer_h = (body_top - 0.04) / n_drawers
@@ -187,8 +195,15 @@ def cabinet(rng: np.random.Generator, size: float) -> FamilyBuild:
         zc = (z0 + z1) / 2
         for y in (-handle_len / 2 + 0.01, handle_len / 2 - 0.01):  # standoffs
             parts.append(box_between((x_face - OVERLAP, y - 0.01, zc - 0.01), (x_face + standoff, y + 0.01, zc + 0.01)))
-        parts.append(box_between((x_face + standoff - 0.002, -handle_len / 2, zc - 0.01), (x_face + standoff + 0.016, handle_len / 2, zc + 0.01)))
-    cavity = box_between((-depth / 2 + wall, -width / 2 + wall, wall), (depth / 2 - wall, width / 2 - wall, body_top - wall))
+        parts.append(
+            box_between(
+                (x_face + standoff - 0.002, -handle_len / 2, zc - 0.01),
+                (x_face + standoff + 0.016, handle_len / 2, zc + 0.01),
+            )
+        )
+    cavity = box_between(
+        (-depth / 2 + wall, -width / 2 + wall, wall), (depth / 2 - wall, width / 2 - wall, body_top - wall)
+    )
     return FamilyBuild(parts, rng.uniform(*PLYWOOD), cavity=cavity)
 
 
@@ -199,7 +214,9 @@ def ladder(rng: np.random.Generator, size: float) -> FamilyBuild:
     rail_h, rail_t = rng.uniform(0.06, 0.09), rng.uniform(0.022, 0.03)
     rung_r = rng.uniform(0.013, 0.017)
     y_rail = width / 2 - rail_t / 2
-    parts = [box_between((-length / 2, y - rail_t / 2, 0.0), (length / 2, y + rail_t / 2, rail_h)) for y in (-y_rail, y_rail)]
+    parts = [
+        box_between((-length / 2, y - rail_t / 2, 0.0), (length / 2, y + rail_t / 2, rail_h)) for y in (-y_rail, y_rail)
+    ]
     n_rungs = max(2, int(round(length / rng.uniform(0.25, 0.3))))
     for x in np.linspace(-length / 2 + 0.1, length / 2 - 0.1, n_rungs):
         parts.append(Primitive.cylinder_between((x, -y_rail, rail_h / 2), (x, y_rail, rail_h / 2), rung_r))

@@ -53,7 +53,9 @@ def readable_mesh_files(folder: str | Path) -> tuple[list[Path], list[SkippedMes
     return readable, skipped
 
 
-def load_mesh_folder(folder: str | Path, target_size: float, **kwargs: object) -> tuple[list[SimObject], list[SkippedMesh]]:
+def load_mesh_folder(
+    folder: str | Path, target_size: float, **kwargs: object
+) -> tuple[list[SimObject], list[SkippedMesh]]:
     """(objects, skipped files with reasons) for every mesh file in `folder`, scaled to `target_size` [m].
 
     kwargs go to `load_mesh_object` (density, mass, collision, ...). Each object's

@@ -53,7 +53,9 @@ def read_mesh(path: str | Path) -> trimesh.Trimesh:
     if not path.is_file():
         raise ObjectError(f"mesh file {str(path)!r} does not exist")
     if path.suffix.lower() not in MESH_SUFFIXES:
-        raise ObjectError(f"mesh file {str(path)!r} has suffix {path.suffix!r}. Allowed suffixes: {list(MESH_SUFFIXES)}")
+        raise ObjectError(
+            f"mesh file {str(path)!r} has suffix {path.suffix!r}. Allowed suffixes: {list(MESH_SUFFIXES)}"
+        )
     try:
         loaded = trimesh.load(path, force="mesh", process=False)
     except Exception as error:
@@ -67,7 +69,9 @@ def _checked_triangles(mesh: object, what: str) -> trimesh.Trimesh:
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     bad = ~np.all(np.isfinite(vertices), axis=1)
     if bad.any():
-        raise ObjectError(f"{what} has {int(bad.sum())} of {len(vertices)} vertices with NaN or infinite coordinates; the file is corrupt")
+        raise ObjectError(
+            f"{what} has {int(bad.sum())} of {len(vertices)} vertices with NaN or infinite coordinates; the file is corrupt"
+        )
     faces = np.asarray(mesh.faces, dtype=np.int64)
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise ObjectError(f"{what} has faces that index missing vertices; the file is corrupt")
@@ -113,7 +117,9 @@ def physics_parts(pieces: tuple[trimesh.Trimesh, ...], mesh: trimesh.Trimesh, co
     return parts
 
 
-def convex_pieces(mesh: trimesh.Trimesh, max_pieces: int = 16, threshold: float = 0.08, seed: int = 0) -> list[trimesh.Trimesh]:
+def convex_pieces(
+    mesh: trimesh.Trimesh, max_pieces: int = 16, threshold: float = 0.08, seed: int = 0
+) -> list[trimesh.Trimesh]:
     """Convex pieces covering `mesh`: its hull if it is convex, else a CoACD decomposition.
 
     threshold: CoACD's concavity threshold (0.05-0.1: coarse and quick); max_pieces caps the count.
@@ -240,5 +246,14 @@ def load_mesh_object(
     path = Path(path)
     mesh = read_mesh(path)
     return mesh_object(
-        mesh, target_size, density, name or f"mesh_{path.stem}", mass, max_mass, repair, collision, max_pieces, threshold
+        mesh,
+        target_size,
+        density,
+        name or f"mesh_{path.stem}",
+        mass,
+        max_mass,
+        repair,
+        collision,
+        max_pieces,
+        threshold,
     )

@@ -72,7 +72,9 @@ def _is_bottom(loop_points: np.ndarray, z_min: float, height: float) -> bool:
     return bool(loop_points[:, 2].max() <= z_min + BOTTOM_BAND * max(height, 1e-9))
 
 
-def _close_holes(shell: trimesh.Trimesh, size: float, z_min: float, height: float) -> tuple[trimesh.Trimesh, list[float], int]:
+def _close_holes(
+    shell: trimesh.Trimesh, size: float, z_min: float, height: float
+) -> tuple[trimesh.Trimesh, list[float], int]:
     """(shell with its closable holes closed, their widths [m], how many holes stay open (-1: not simple))."""
     loops = boundary_loops(shell)
     if loops is None:
@@ -142,8 +144,7 @@ def _authored_parts(mesh: trimesh.Trimesh) -> list[trimesh.Trimesh]:
     _, labels = connected_components(coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n)), directed=False)
     face_label = labels[faces[:, 0]]
     return [
-        trimesh.Trimesh(mesh.vertices, faces[face_label == label], process=False)
-        for label in np.unique(face_label)
+        trimesh.Trimesh(mesh.vertices, faces[face_label == label], process=False) for label in np.unique(face_label)
     ]
 
 

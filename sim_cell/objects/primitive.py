@@ -68,15 +68,25 @@ class Primitive:
             object.__setattr__(self, "vertices", vertices)
         if self.kind == "sdf":
             faces = np.asarray(self.faces, dtype=np.int64) if self.faces is not None else np.zeros((0, 3), np.int64)
-            if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) < 4 or faces.min() < 0 or faces.max() >= len(vertices):
-                raise ObjectError(f"an sdf piece needs at least 4 faces (F, 3) indexing its vertices, got shape {faces.shape}")
+            if (
+                faces.ndim != 2
+                or faces.shape[1] != 3
+                or len(faces) < 4
+                or faces.min() < 0
+                or faces.max() >= len(vertices)
+            ):
+                raise ObjectError(
+                    f"an sdf piece needs at least 4 faces (F, 3) indexing its vertices, got shape {faces.shape}"
+                )
             object.__setattr__(self, "faces", faces)
         object.__setattr__(self, "size", size)
         object.__setattr__(self, "T_object_part", np.asarray(self.T_object_part, dtype=np.float64))
 
     # ----------------------------------------------------------------- constructors
     @staticmethod
-    def box(extents: tuple[float, float, float], centre: tuple[float, float, float], R: np.ndarray | None = None) -> Primitive:
+    def box(
+        extents: tuple[float, float, float], centre: tuple[float, float, float], R: np.ndarray | None = None
+    ) -> Primitive:
         """A box of full `extents` [m] centred at `centre`, rotated by `R` (object frame)."""
         return Primitive("box", np.asarray(extents, float), pose(R, centre))
 
@@ -87,7 +97,9 @@ class Primitive:
         return Primitive("box", np.abs(hi - lo), pose(translation=(lo + hi) / 2))
 
     @staticmethod
-    def cylinder(radius: float, length: float, centre: tuple[float, float, float], axis: tuple[float, float, float] = (0, 0, 1)) -> Primitive:
+    def cylinder(
+        radius: float, length: float, centre: tuple[float, float, float], axis: tuple[float, float, float] = (0, 0, 1)
+    ) -> Primitive:
         """A cylinder of `radius` and `length` [m] centred at `centre`, its axis along `axis`."""
         return Primitive("cylinder", np.array([radius, length]), pose(_axis_rotation(np.asarray(axis, float)), centre))
 
@@ -109,7 +121,9 @@ class Primitive:
         """A closed non-convex piece from `mesh` (object frame, watertight, outward); part frame at its centroid."""
         vertices = np.asarray(mesh.vertices, dtype=np.float64)
         centre = vertices.mean(axis=0)
-        return Primitive("sdf", np.zeros(0), pose(translation=centre), vertices=vertices - centre, faces=np.asarray(mesh.faces))
+        return Primitive(
+            "sdf", np.zeros(0), pose(translation=centre), vertices=vertices - centre, faces=np.asarray(mesh.faces)
+        )
 
     # ------------------------------------------------------------------- geometry
     def moved(self, T_new_object: np.ndarray) -> Primitive:

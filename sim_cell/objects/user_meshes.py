@@ -40,10 +40,14 @@ class UserMesh(NamedTuple):
 
 def _box(lo: tuple[float, float, float], hi: tuple[float, float, float]) -> trimesh.Trimesh:
     lo_, hi_ = np.asarray(lo, float), np.asarray(hi, float)
-    return trimesh.creation.box(extents=hi_ - lo_, transform=trimesh.transformations.translation_matrix((lo_ + hi_) / 2))
+    return trimesh.creation.box(
+        extents=hi_ - lo_, transform=trimesh.transformations.translation_matrix((lo_ + hi_) / 2)
+    )
 
 
-def _ellipsoid(centre: tuple[float, float, float], radii: tuple[float, float, float], tilt_y: float = 0.0) -> trimesh.Trimesh:
+def _ellipsoid(
+    centre: tuple[float, float, float], radii: tuple[float, float, float], tilt_y: float = 0.0
+) -> trimesh.Trimesh:
     """The convex hull of an icosphere scaled to `radii` [m], tilted about y by `tilt_y` [rad]."""
     sphere = trimesh.creation.icosphere(subdivisions=2)
     sphere.apply_scale(radii)
@@ -86,7 +90,9 @@ def _tube(path: np.ndarray, radius: float, sections: int = 16) -> trimesh.Trimes
 def _arc(start: np.ndarray, end: np.ndarray, bulge: np.ndarray, n: int = 24) -> np.ndarray:
     """(n, 3) points from `start` to `end` bowed by the vector `bulge` [m] at the middle."""
     s = np.linspace(0.0, 1.0, n)[:, None]
-    return (1 - s) * np.asarray(start, float) + s * np.asarray(end, float) + np.sin(np.pi * s) * np.asarray(bulge, float)
+    return (
+        (1 - s) * np.asarray(start, float) + s * np.asarray(end, float) + np.sin(np.pi * s) * np.asarray(bulge, float)
+    )
 
 
 def _revolve(profile: list[tuple[float, float]], sections: int = 64) -> trimesh.Trimesh:
@@ -227,7 +233,10 @@ def basket_with_handles() -> list[trimesh.Trimesh]:
         _box((-x, y - t, 0.0), (x, y, h)),
     ]
     handles = [
-        _tube(_arc((side * (x - t / 2), -0.07, h - 0.04), (side * (x - t / 2), 0.07, h - 0.04), (side * 0.06, 0.0, 0.0)), 0.012)
+        _tube(
+            _arc((side * (x - t / 2), -0.07, h - 0.04), (side * (x - t / 2), 0.07, h - 0.04), (side * 0.06, 0.0, 0.0)),
+            0.012,
+        )
         for side in (-1.0, 1.0)
     ]
     return walls + handles
@@ -242,15 +251,31 @@ def bowl() -> list[trimesh.Trimesh]:
 
 
 USER_MESHES: tuple[UserMesh, ...] = (
-    UserMesh("crate_open_top", "obj", "mm", "open surface: a crate of five single-sided faces, top removed", crate_open_top),
-    UserMesh("scan_missing_bottom", "stl", "cm", "open scan: no underside, two small holes; STL triangle soup", scan_missing_bottom),
+    UserMesh(
+        "crate_open_top", "obj", "mm", "open surface: a crate of five single-sided faces, top removed", crate_open_top
+    ),
+    UserMesh(
+        "scan_missing_bottom",
+        "stl",
+        "cm",
+        "open scan: no underside, two small holes; STL triangle soup",
+        scan_missing_bottom,
+    ),
     UserMesh("blob_with_holes", "ply", "mm", "scan with four small holes", blob_with_holes),
     UserMesh("chair_of_boxes", "glb", "m", "several shells: seven overlapping boxes, one node each", chair_of_boxes),
     UserMesh("teddy_of_hulls", "ply", "inch", "several shells: ten overlapping convex hulls", teddy_of_hulls),
     UserMesh("tray_thin", "off", "cm", "thin part: 6 mm floor and walls", tray_thin),
     UserMesh("frame_flat", "stl", "inch", "flat sheet: zero thickness, a window in it", frame_flat),
-    UserMesh("pail_with_handle", "obj", "cm", "concave handle: a mug-like pail, handle as a second shell", pail_with_handle),
-    UserMesh("basket_with_handles", "glb", "mm", "concave handles: overlapping wall boxes and two loop handles", basket_with_handles),
+    UserMesh(
+        "pail_with_handle", "obj", "cm", "concave handle: a mug-like pail, handle as a second shell", pail_with_handle
+    ),
+    UserMesh(
+        "basket_with_handles",
+        "glb",
+        "mm",
+        "concave handles: overlapping wall boxes and two loop handles",
+        basket_with_handles,
+    ),
     UserMesh("bowl", "off", "m", "concave: a bowl", bowl),
 )
 
@@ -272,7 +297,9 @@ def broken_files() -> dict[str, bytes]:
     """Deliberately broken files (name -> content): a folder import must skip each with a reason."""
     garbage = np.random.default_rng(0).integers(0, 256, size=4096, dtype=np.uint8).tobytes()
     nan_off = "OFF\n4 4 0\nnan 0 0\n1 nan 0\n0 1 nan\nnan nan nan\n3 0 1 2\n3 0 3 1\n3 0 2 3\n3 1 3 2\n"
-    points = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+    points = (
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+    )
     points += "0 0 0\n1 0 0\n0 1 0\n0 0 1\n"
     return {
         "broken_empty.obj": b"",

@@ -21,6 +21,8 @@ class FixedPredictor:
                            arm_filter: ArmFilter | None = None) -> GraspCandidates:  # fmt: skip
         c = self.candidates
         if arm_filter is not None and len(c):
-            ok = np.asarray(arm_filter(c.poses.reshape(-1, 4, 4), c.widths.reshape(-1))).reshape(-1, 2, 2)  # (pair, grasp, arm)
+            ok = np.asarray(arm_filter(c.poses.reshape(-1, 4, 4), c.widths.reshape(-1))).reshape(
+                -1, 2, 2
+            )  # (pair, grasp, arm)
             c = c[(ok[:, 0, 0] & ok[:, 1, 1]) | (ok[:, 0, 1] & ok[:, 1, 0])]
         return c.top(n_pairs)

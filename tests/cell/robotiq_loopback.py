@@ -22,7 +22,18 @@ class LoopbackRobotiq:
         self.fault = 0
         self.ignore_activation = False
         self.received: list[str] = []
-        self._vars = {"ACT": 0, "GTO": 0, "ATR": 0, "POS": 0, "PRE": 0, "SPE": 255, "FOR": 255, "STA": 0, "OBJ": 3, "FLT": 0}
+        self._vars = {
+            "ACT": 0,
+            "GTO": 0,
+            "ATR": 0,
+            "POS": 0,
+            "PRE": 0,
+            "SPE": 255,
+            "FOR": 255,
+            "STA": 0,
+            "OBJ": 3,
+            "FLT": 0,
+        }
         self._position = 0.0
         self._t_last = time.monotonic()
         self._activate_at: float | None = None

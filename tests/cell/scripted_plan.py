@@ -25,7 +25,9 @@ LIFT = 0.10  # [m]
 
 
 def bar_object():
-    return build_object("bar", "test", [Primitive("box", np.array(BAR), pose(translation=(0.0, 0.0, BAR[2] / 2)))], 500.0)
+    return build_object(
+        "bar", "test", [Primitive("box", np.array(BAR), pose(translation=(0.0, 0.0, BAR[2] / 2)))], 500.0
+    )
 
 
 def bar_candidates(points=None) -> GraspCandidates:
@@ -60,7 +62,9 @@ def scripted_plan(cell, candidates: GraspCandidates, points, q_start, rate: floa
     targets = {"left": pair.first.pose, "right": pair.second.pose}
 
     def both(dz: float, q_ref: np.ndarray) -> np.ndarray:
-        return np.concatenate([_ik(cell, a, _raised(targets[a], dz), q_ref[k * 6 : k * 6 + 6]) for k, a in enumerate(("left", "right"))])
+        return np.concatenate(
+            [_ik(cell, a, _raised(targets[a], dz), q_ref[k * 6 : k * 6 + 6]) for k, a in enumerate(("left", "right"))]
+        )
 
     q_above = both(0.12, q_start)
     q_grasp = both(0.0, q_above)
@@ -102,7 +106,14 @@ def scripted_plan(cell, candidates: GraspCandidates, points, q_start, rate: floa
     )
     widths = np.full((t.size, 2), gripper.MAX_OPENING)
     return PickLiftPlan(
-        t=t, q=q, qd=np.gradient(q, t, axis=0), qdd=np.zeros_like(q), segments=tuple(segments),
-        gripper_commands=commands, pair=pair, pair_index=0, assignment={"left": "first", "right": "second"},
+        t=t,
+        q=q,
+        qd=np.gradient(q, t, axis=0),
+        qdd=np.zeros_like(q),
+        segments=tuple(segments),
+        gripper_commands=commands,
+        pair=pair,
+        pair_index=0,
+        assignment={"left": "first", "right": "second"},
         widths=widths,
     )

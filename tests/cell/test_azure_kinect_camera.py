@@ -17,7 +17,9 @@ from tests.perception.test_azure_kinect import _fake_pyk4a
 
 def _camera(name: str, **raw):
     calibration = load_cell_config().camera(name)
-    config = camera_config_from_table(f"[hardware.cameras.{name}]", {"name": name, "kind": "azure_kinect", **raw}, calibration=calibration)
+    config = camera_config_from_table(
+        f"[hardware.cameras.{name}]", {"name": name, "kind": "azure_kinect", **raw}, calibration=calibration
+    )
     return make_camera(config), calibration
 
 

@@ -39,7 +39,10 @@ def test_from_hardware_table_builds_every_device(cell, tmp_path):
     write_capture(tmp_path, [recorded])
     hardware = {
         "arms": {"left": {"kind": "sim", "side": "left"}, "right": {"kind": "sim", "side": "right"}},
-        "grippers": {"left": {"kind": "sim", "side": "left", "default_force": 40.0}, "right": {"kind": "sim", "side": "right"}},
+        "grippers": {
+            "left": {"kind": "sim", "side": "left", "default_force": 40.0},
+            "right": {"kind": "sim", "side": "right"},
+        },
         "cameras": {"kinect_left": {"kind": "recorded", "folder": str(tmp_path)}, "kinect_right": {"kind": "sim"}},
     }
     with BimanualCell.from_hardware_table(hardware, cell.config, world=world) as cell_devices:
@@ -74,12 +77,23 @@ def test_hardware_table_errors(cell):
 
 
 class _IdleGripper(Gripper):
-    def _connect(self): pass
-    def _disconnect(self): pass
-    def _command(self, command): self.last = command
-    def _wait(self, timeout): return GripResult(False, 0.14, self.last)
-    def _read_width(self): return 0.14
-    def _read_object_detected(self): return False
+    def _connect(self):
+        pass
+
+    def _disconnect(self):
+        pass
+
+    def _command(self, command):
+        self.last = command
+
+    def _wait(self, timeout):
+        return GripResult(False, 0.14, self.last)
+
+    def _read_width(self):
+        return 0.14
+
+    def _read_object_detected(self):
+        return False
 
 
 def _rtde_cell(hold_at: int | None = None):
@@ -91,8 +105,12 @@ def _rtde_cell(hold_at: int | None = None):
         control = FakeControl(HOME, hold_at)
         receive = FakeReceive(control)
         controls[side] = control
-        config = URRTDEArmConfig(name=prefixed(side, "arm"), host=f"10.0.0.{len(arms) + 1}",
-                                 control_factory=lambda h, f, c=control: c, receive_factory=lambda h, f, r=receive: r)
+        config = URRTDEArmConfig(
+            name=prefixed(side, "arm"),
+            host=f"10.0.0.{len(arms) + 1}",
+            control_factory=lambda h, f, c=control: c,
+            receive_factory=lambda h, f, r=receive: r,
+        )
         arms[side] = make_arm(config)
     for side, arm in arms.items():
         controls[side].release = arm._stop_requested

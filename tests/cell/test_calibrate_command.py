@@ -47,8 +47,14 @@ def test_targets_in_the_json_report(tmp_path, capsys) -> None:
 def test_poor_residuals_are_refused() -> None:
     r = ResidualStats(12, 200, 1.5, 4.0)
     solution = HandEyeSolution(
-        "left", {"k": np.eye(4)}, {"left": np.eye(4), "right": np.eye(4)}, {}, {"k": r}, {"left": r, "right": r},
-        {"k": PoseStd(0.002, 0.001)}, {"left": PoseStd(0, 0), "right": PoseStd(0.001, 0.002)},
+        "left",
+        {"k": np.eye(4)},
+        {"left": np.eye(4), "right": np.eye(4)},
+        {},
+        {"k": r},
+        {"left": r, "right": r},
+        {"k": PoseStd(0.002, 0.001)},
+        {"left": PoseStd(0, 0), "right": PoseStd(0.001, 0.002)},
     )
     problems = _check(solution, CalibrationLimits())
     assert any("reprojection RMS 1.50 px" in p for p in problems)

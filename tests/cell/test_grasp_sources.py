@@ -34,7 +34,11 @@ def scene():
 
 
 def _sources(cell, box, options: PlannerOptions, monkeypatch):
-    monkeypatch.setattr(grasping, "load_model", lambda *a, **k: FixedPredictor(GraspCandidates.from_pairs([side_pair()], "bigraspformer")))
+    monkeypatch.setattr(
+        grasping,
+        "load_model",
+        lambda *a, **k: FixedPredictor(GraspCandidates.from_pairs([side_pair()], "bigraspformer")),
+    )
     model = ModelGraspSource(refine=False, cell=cell.config, planner_options=options)
     analytic = AnalyticGraspSource(n_grasps=64, n_pairs=64, cell=cell.config, planner_options=options)
     oracle = OracleGraspSource(box, BOX_CENTER, n_grasps=64, n_pairs=64, cell=cell.config, planner_options=options)

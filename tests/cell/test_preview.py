@@ -66,7 +66,7 @@ def test_preview_page_draws_the_cell_in_chromium(cell, tmp_path):
     assert server.poll() is not None  # the server was stopped
     assert counts["points"] == 1500 and counts["pairs"] == 2 and counts["frames"] == int(plan.duration * 4) + 1
     html = page.read_text()
-    assert "<script" in html and "src=\"http" not in html  # self-contained: no script fetched from a server
+    assert "<script" in html and 'src="http' not in html  # self-contained: no script fetched from a server
 
     shot, log = _screenshot(page, tmp_path)
     console = [line for line in log.splitlines() if ":CONSOLE" in line]
@@ -76,7 +76,9 @@ def test_preview_page_draws_the_cell_in_chromium(cell, tmp_path):
     assert _brown_fraction(shot) > 0.05  # the table is drawn
     cloud_blue = np.mean((shot[..., 2] > 150) & (shot[..., 0] < 90) & (shot[..., 1] > 90) & (shot[..., 1] < 190))
     assert cloud_blue > 0.0005  # the cloud / chosen pair is drawn
-    grey = np.mean((np.abs(shot[..., 0] - shot[..., 1]) < 8) & (np.abs(shot[..., 1] - shot[..., 2]) < 8) & (shot[..., 0] > 120))
+    grey = np.mean(
+        (np.abs(shot[..., 0] - shot[..., 1]) < 8) & (np.abs(shot[..., 1] - shot[..., 2]) < 8) & (shot[..., 0] > 120)
+    )
     assert grey > 0.01  # the arms are drawn
 
 
@@ -90,4 +92,3 @@ def test_colours_and_gripper_lines():
     np.testing.assert_allclose(segments[4], (0.05, 0.2, 0.3))  # a finger base, width / 2 along x
     with pytest.raises(CellError, match="html"):
         write_preview("preview.png", PreviewContent(cell=None))
-

@@ -38,7 +38,9 @@ def test_ray_tasks_give_the_local_runs_records(local_ray, local_run, tmp_path):
     out = tmp_path / "results.jsonl"
     records = _run(out, RayEvalExecutor())
     assert _without_time(records) == _without_time(local_run[1])  # in the run's order
-    assert sorted(r.to_json() for r in read_records(out)) == sorted(r.to_json() for r in records)  # streamed to the file
+    assert sorted(r.to_json() for r in read_records(out)) == sorted(
+        r.to_json() for r in records
+    )  # streamed to the file
 
 
 def test_a_ray_run_resumes_from_partial_records(local_ray, local_run, tmp_path):
@@ -65,7 +67,8 @@ def test_an_executor_gets_one_unit_per_object_with_its_pending_work(local_run, t
     records = _run(out, recording)
     assert [u.index for u in units] == [0]  # the one object, observed once for every method
     assert [(w.method, w.conditions) for w in units[0].work] == [
-        ("distance", ("disturbance",)), ("oracle", ("normal", "disturbance"))
+        ("distance", ("disturbance",)),
+        ("oracle", ("normal", "disturbance")),
     ]
     assert all(isinstance(w, MethodWork) for w in units[0].work)
     assert _without_time(records) == _without_time(local_run[1])

@@ -10,7 +10,10 @@ from cell.cli import main
 
 COMMANDS = {  # each command's arguments besides --ray, and what it must not create
     "dataset": lambda tmp: (["dataset", "--out", str(tmp / "made"), "--objects", "2"], tmp / "made"),
-    "eval": lambda tmp: (["eval", "--objects", "long_board", "--methods", "distance", "--out", str(tmp / "made")], tmp / "made"),
+    "eval": lambda tmp: (
+        ["eval", "--objects", "long_board", "--methods", "distance", "--out", str(tmp / "made")],
+        tmp / "made",
+    ),
 }
 
 
@@ -31,7 +34,9 @@ def test_a_bad_ray_option_is_refused_while_parsing(tmp_path, capsys, command, ex
 
 
 @pytest.mark.parametrize("command", COMMANDS)
-def test_without_ray_installed_the_option_says_how_to_install_it_before_any_work(tmp_path, capsys, monkeypatch, command):
+def test_without_ray_installed_the_option_says_how_to_install_it_before_any_work(
+    tmp_path, capsys, monkeypatch, command
+):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
     argv, made = COMMANDS[command](tmp_path)
     code = main([*argv, "--ray"])

@@ -41,7 +41,13 @@ def test_cell_extrinsics_override_and_table_parsing(tmp_path):
     calibration = load_cell_config().camera("kinect_left")
     config = camera_config_from_table(
         "[hardware.cameras.kinect_left]",
-        {"name": "kinect_left", "kind": "recorded", "folder": str(tmp_path), "camera_name": "cam_a", "use_cell_extrinsics": True},
+        {
+            "name": "kinect_left",
+            "kind": "recorded",
+            "folder": str(tmp_path),
+            "camera_name": "cam_a",
+            "use_cell_extrinsics": True,
+        },
         calibration=calibration,
     )
     with make_camera(config) as camera:

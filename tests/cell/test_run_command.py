@@ -55,7 +55,11 @@ def real_cell(tmp_path, monkeypatch):
         return receive(host, frequency)
 
     monkeypatch.setattr(ur_rtde_arm, "_rtde_receive", receive_first)
-    monkeypatch.setattr(ur_rtde_arm, "_rtde_control", lambda host, frequency, timeout: controls["left" if host.endswith(".101") else "right"])
+    monkeypatch.setattr(
+        ur_rtde_arm,
+        "_rtde_control",
+        lambda host, frequency, timeout: controls["left" if host.endswith(".101") else "right"],
+    )
     monkeypatch.setattr(grasp_sources, "ModelGraspSource", lambda checkpoint=None, **kw: bar_candidates)
     monkeypatch.setattr(pick_lift, "default_planner", lambda options=None: scripted_plan)
     servers = [LoopbackRobotiq(object_count=int(round(255 * (1 - 0.06 / 0.14))), lifetime=600.0) for _ in range(2)]
@@ -82,10 +86,10 @@ port = {servers[1].port}
 poll_period = 0.002
 [hardware.cameras.kinect_left]
 kind = "recorded"
-folder = "{tmp_path / 'capture'}"
+folder = "{tmp_path / "capture"}"
 [hardware.cameras.kinect_right]
 kind = "recorded"
-folder = "{tmp_path / 'capture'}"
+folder = "{tmp_path / "capture"}"
 """
     config = tmp_path / "cell.toml"
     config.write_text(text)

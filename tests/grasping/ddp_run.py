@@ -35,7 +35,9 @@ def main(out: Path) -> None:
     boards = [dense_board_object(seed) for seed in range(4)]
     config = TrainConfig(batch_size=1, lr=2e-3, minutes=None, max_steps=STEPS, val_every=1000, log_every=1, seed=0)
     with mock.patch.object(trainer, "build_model", recording_build_model):
-        result = trainer.train(boards, boards[:1], config, out / "ddp.pt", progress=False, model_config=TINY, device="cpu")
+        result = trainer.train(
+            boards, boards[:1], config, out / "ddp.pt", progress=False, model_config=TINY, device="cpu"
+        )
     [(model, initial)] = built
     parameters = [name for name, _ in model.named_parameters()]
     state = {"initial": initial, "final": model.state_dict(), "parameters": parameters, "steps": result.steps}

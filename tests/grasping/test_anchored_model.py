@@ -12,8 +12,19 @@ from grasping.sampler import DEFAULT_CLEARANCE
 from robots import robotiq_2f140 as gripper
 
 TINY = ModelConfig(
-    head="anchored", n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32,
-    heads=2, ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, pair_hidden=16,
+    head="anchored",
+    n_points=256,
+    n_centres=32,
+    sa_samples=(8, 8),
+    sa_mlp1=(16, 16),
+    sa_mlp2=(32, 32),
+    width=32,
+    heads=2,
+    ffn=64,
+    encoder_blocks=1,
+    sgp_blocks=1,
+    bgg_blocks=1,
+    pair_hidden=16,
 )
 
 

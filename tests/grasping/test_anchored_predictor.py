@@ -13,10 +13,23 @@ from spatial import pose, yaw_rotation
 from tests.grasping.synthetic_board import board_object
 
 TINY = ModelConfig(
-    head="anchored", n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32,
-    heads=2, ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, pair_hidden=16,
+    head="anchored",
+    n_points=256,
+    n_centres=32,
+    sa_samples=(8, 8),
+    sa_mlp1=(16, 16),
+    sa_mlp2=(32, 32),
+    width=32,
+    heads=2,
+    ffn=64,
+    encoder_blocks=1,
+    sgp_blocks=1,
+    bgg_blocks=1,
+    pair_hidden=16,
 )
-LOOSE = PairSelection(max_grasps=64, min_score=0.0, max_pairs_per_grasp=4, cloud_margin=None)  # random weights: every gripper holds points
+LOOSE = PairSelection(
+    max_grasps=64, min_score=0.0, max_pairs_per_grasp=4, cloud_margin=None
+)  # random weights: every gripper holds points
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +130,9 @@ def test_a_turn_about_the_closing_axis_keeps_the_contacts():
     assert np.allclose(np.abs(np.rad2deg(angles)), [45, 45, 90, 90, 135, 135, 180])  # nearest first
     turned = turned_about_closing(T[None], angles)[0]
     centre = T[:3, 3] + gripper.GRASP_DEPTH * T[:3, 2]
-    np.testing.assert_allclose(turned[:, :3, 3] + gripper.GRASP_DEPTH * turned[:, :3, 2], np.tile(centre, (7, 1)), atol=1e-12)
+    np.testing.assert_allclose(
+        turned[:, :3, 3] + gripper.GRASP_DEPTH * turned[:, :3, 2], np.tile(centre, (7, 1)), atol=1e-12
+    )
     np.testing.assert_allclose(turned[:, :3, 0], np.tile(T[:3, 0], (7, 1)), atol=1e-12)  # the same closing axis
     np.testing.assert_allclose(turned[-1, :3, 2], -T[:3, 2], atol=1e-12)  # half a turn: from the other side
     assert len(turn_angles(1)) == 0

@@ -19,8 +19,19 @@ from grasping.train.trainer import best_checkpoint_path, make_task
 from tests.grasping.synthetic_board import dense_board_object
 
 TINY = ModelConfig(
-    head="anchored", n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32,
-    heads=2, ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, pair_hidden=16,
+    head="anchored",
+    n_points=256,
+    n_centres=32,
+    sa_samples=(8, 8),
+    sa_mlp1=(16, 16),
+    sa_mlp2=(32, 32),
+    width=32,
+    heads=2,
+    ffn=64,
+    encoder_blocks=1,
+    sgp_blocks=1,
+    bgg_blocks=1,
+    pair_hidden=16,
 )
 
 
@@ -123,7 +134,9 @@ def test_a_tiny_model_learns_the_board_and_resumes(boards, tmp_path):
     losses = [h["val"]["total"] for h in first.history]
     assert first.steps == 40 and losses[-1] < losses[0]
     assert best_checkpoint_path(out).is_file()
-    resumed = train(boards, boards, TrainConfig(**{**config.__dict__, "max_steps": 45}), out, resume=out, progress=False)
+    resumed = train(
+        boards, boards, TrainConfig(**{**config.__dict__, "max_steps": 45}), out, resume=out, progress=False
+    )
     assert resumed.steps == 45
     saved = load_checkpoint(out).data
     assert saved["schedule"]["best_val"] <= losses[0]

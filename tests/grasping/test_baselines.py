@@ -38,7 +38,9 @@ def grasp_set(specs: list[tuple[tuple[float, float, float], tuple[float, float, 
 
 
 # Four grasps on a line; 0 and 3 are farthest apart; 0 faces +x, 1 and 3 face -x, 2 faces +y.
-LINE = grasp_set([((-0.5, 0, 0), (1, 0, 0)), ((-0.2, 0, 0), (-1, 0, 0)), ((0.1, 0, 0), (0, 1, 0)), ((0.5, 0, 0), (-1, 0, 0))])
+LINE = grasp_set(
+    [((-0.5, 0, 0), (1, 0, 0)), ((-0.2, 0, 0), (-1, 0, 0)), ((0.1, 0, 0), (0, 1, 0)), ((0.5, 0, 0), (-1, 0, 0))]
+)
 CLOUD = np.random.default_rng(0).uniform(-0.5, 0.5, (64, 3))
 
 

@@ -69,7 +69,12 @@ def test_dense_labels_round_trip_through_the_object_file(board, tmp_path):
     labels = label_points(board, _face_points(30, rng))
     pairs = sample_label_pairs(labels, np.zeros(3), np.array([0.0, 0.0, -1.0]), 0.35, 4, rng)
     record = ObjectRecord(
-        "board.procedural", 1.0, np.tile(np.eye(4), (1, 2, 1, 1)), np.zeros(1), np.zeros(1), np.zeros(1),
+        "board.procedural",
+        1.0,
+        np.tile(np.eye(4), (1, 2, 1, 1)),
+        np.zeros(1),
+        np.zeros(1),
+        np.zeros(1),
         dense=DenseRecord(np.arange(30), labels, pairs),
     )
     back = read_object_file(write_object_file(tmp_path / "o.h5", record)).dense

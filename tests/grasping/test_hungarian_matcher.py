@@ -25,7 +25,9 @@ def _brute_force(cost: np.ndarray) -> float:
     """Minimum total cost over all injective assignments of the smaller side."""
     n_rows, n_cols = cost.shape
     if n_rows >= n_cols:
-        return min(sum(cost[r, c] for c, r in enumerate(rows)) for rows in itertools.permutations(range(n_rows), n_cols))
+        return min(
+            sum(cost[r, c] for c, r in enumerate(rows)) for rows in itertools.permutations(range(n_rows), n_cols)
+        )
     return min(sum(cost[r, c] for r, c in enumerate(cols)) for cols in itertools.permutations(range(n_cols), n_rows))
 
 

@@ -19,8 +19,20 @@ from grasping.model.pointnet2 import ball_query, farthest_point_sample
 from robots import robotiq_2f140 as gripper
 
 TINY = ModelConfig(
-    n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32, heads=2,
-    ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, single_queries=16, bimanual_queries=12, pointers=True,
+    n_points=256,
+    n_centres=32,
+    sa_samples=(8, 8),
+    sa_mlp1=(16, 16),
+    sa_mlp2=(32, 32),
+    width=32,
+    heads=2,
+    ffn=64,
+    encoder_blocks=1,
+    sgp_blocks=1,
+    bgg_blocks=1,
+    single_queries=16,
+    bimanual_queries=12,
+    pointers=True,
 )
 
 

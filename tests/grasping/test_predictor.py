@@ -20,8 +20,19 @@ from spatial import yaw_rotation
 from tests.grasping.synthetic_board import board_object
 
 TINY = ModelConfig(
-    n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32, heads=2,
-    ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, single_queries=16, bimanual_queries=12,
+    n_points=256,
+    n_centres=32,
+    sa_samples=(8, 8),
+    sa_mlp1=(16, 16),
+    sa_mlp2=(32, 32),
+    width=32,
+    heads=2,
+    ffn=64,
+    encoder_blocks=1,
+    sgp_blocks=1,
+    bgg_blocks=1,
+    single_queries=16,
+    bimanual_queries=12,
 )
 
 
@@ -219,7 +230,18 @@ def test_cell_grasp_prints_json(tmp_path, cloud, capsys):
     save_checkpoint(tmp_path / "tiny.pt", build_model(TINY), "tiny")
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud))
     o3d.io.write_point_cloud(str(tmp_path / "board.ply"), pcd)
-    code = main(["grasp", "--cloud", str(tmp_path / "board.ply"), "--json", "--top", "3", "--checkpoint", str(tmp_path / "tiny.pt")])
+    code = main(
+        [
+            "grasp",
+            "--cloud",
+            str(tmp_path / "board.ply"),
+            "--json",
+            "--top",
+            "3",
+            "--checkpoint",
+            str(tmp_path / "tiny.pt"),
+        ]
+    )
     assert code == 0
     result = json.loads(capsys.readouterr().out)
     assert len(result["pairs"]) == 3 and result["n_points"] == len(cloud)

@@ -91,7 +91,9 @@ def test_force_closure_does_not_depend_on_the_frame():
     R *= np.sign(np.linalg.det(R))
     t = np.array([0.3, -0.2, 1.0])
     moved = BOX_CONTACTS @ R.T + t
-    assert force_closure(moved, BOX_NORMALS @ R.T, t)[0] == pytest.approx(force_closure(BOX_CONTACTS, BOX_NORMALS, COM)[0], rel=0.05)
+    assert force_closure(moved, BOX_NORMALS @ R.T, t)[0] == pytest.approx(
+        force_closure(BOX_CONTACTS, BOX_NORMALS, COM)[0], rel=0.05
+    )
     assert dexterity(moved, t)[0] == pytest.approx(dexterity(BOX_CONTACTS, COM)[0])
 
 

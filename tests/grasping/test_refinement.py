@@ -102,4 +102,7 @@ def test_low_rim_is_held_higher_on_the_pads_clear_of_the_table():
     assert tips_z >= params.table_z + params.table_clearance - 1e-6
     # still deep enough: the pads reach at least 30 mm down the wall
     assert rim_height - tips_z >= 0.03
-    assert refine_grasp(top_down_grasp(0.0, 0.0, rim_height + 0.02), points, RefinementParams(max_table_backoff=0.0)) is None
+    assert (
+        refine_grasp(top_down_grasp(0.0, 0.0, rim_height + 0.02), points, RefinementParams(max_table_backoff=0.0))
+        is None
+    )

@@ -21,14 +21,28 @@ from grasping.train.training_set import GraspTrainingSet, collate
 from tests.grasping.synthetic_board import board_object
 
 TINY = ModelConfig(
-    n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32, heads=2,
-    ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, single_queries=16, bimanual_queries=16, pointers=True,
+    n_points=256,
+    n_centres=32,
+    sa_samples=(8, 8),
+    sa_mlp1=(16, 16),
+    sa_mlp2=(32, 32),
+    width=32,
+    heads=2,
+    ffn=64,
+    encoder_blocks=1,
+    sgp_blocks=1,
+    bgg_blocks=1,
+    single_queries=16,
+    bimanual_queries=16,
+    pointers=True,
 )
 
 
 def test_augmented_sample_keeps_cloud_and_targets_together():
     obj = board_object(0)
-    ds = GraspTrainingSet([obj], 256, n_target_singles=8, n_target_pairs=5, augmentation=AugmentationConfig(jitter_sigma=0.0))
+    ds = GraspTrainingSet(
+        [obj], 256, n_target_singles=8, n_target_pairs=5, augmentation=AugmentationConfig(jitter_sigma=0.0)
+    )
     for epoch in range(3):
         ds.set_epoch(epoch)
         s = ds[0]
@@ -95,10 +109,20 @@ def test_a_tiny_model_overfits_one_object(tmp_path):
     torch.manual_seed(0)
     obj = board_object(0)
     config = TrainConfig(
-        batch_size=1, lr=1e-3, minutes=None, max_steps=160, val_every=40, log_every=20,
-        n_target_singles=12, n_target_pairs=12, bpm=False, augmentation=NO_AUGMENTATION,
+        batch_size=1,
+        lr=1e-3,
+        minutes=None,
+        max_steps=160,
+        val_every=40,
+        log_every=20,
+        n_target_singles=12,
+        n_target_pairs=12,
+        bpm=False,
+        augmentation=NO_AUGMENTATION,
     )
-    result = train([obj], [obj], config, tmp_path / "tiny.pt", log_path=tmp_path / "log.txt", progress=False, model_config=TINY)
+    result = train(
+        [obj], [obj], config, tmp_path / "tiny.pt", log_path=tmp_path / "log.txt", progress=False, model_config=TINY
+    )
     first, last = result.history[0]["val"], result.history[-1]["val"]
     assert result.steps == 160 and len(result.history) == 4
     # single grasps from ~0.3 m off at random init to a couple of cm
@@ -112,7 +136,13 @@ def test_checkpoint_round_trip_and_resume(tmp_path):
     torch.manual_seed(1)
     obj = board_object(2)
     config = TrainConfig(
-        batch_size=1, minutes=None, max_steps=6, val_every=3, log_every=3, n_target_singles=8, n_target_pairs=8,
+        batch_size=1,
+        minutes=None,
+        max_steps=6,
+        val_every=3,
+        log_every=3,
+        n_target_singles=8,
+        n_target_pairs=8,
         bpm=False,
     )
     out = tmp_path / "ck.pt"
@@ -133,7 +163,9 @@ def test_checkpoint_round_trip_and_resume(tmp_path):
         c = load_checkpoint(tmp_path / "copy.pt").model.eval()(x)
     assert all(torch.equal(a[k], c[k]) for k in a)
     # resume continues the step count
-    result = train([obj], [obj], TrainConfig(**{**config.__dict__, "max_steps": 9, "lr": 1e-5}), out, resume=out, progress=False)
+    result = train(
+        [obj], [obj], TrainConfig(**{**config.__dict__, "max_steps": 9, "lr": 1e-5}), out, resume=out, progress=False
+    )
     resumed = load_checkpoint(out).data
     assert result.steps == 9 and resumed["step"] == 9
     # and anneals at the learning rate it was given, not the saved one

@@ -32,16 +32,25 @@ def _fake_pyk4a(log: list, depth_shape=(576, 640), timeout=False) -> types.Modul
         pass
 
     m.K4AException, m.K4ATimeoutException = K4AException, K4ATimeoutException
-    m.DepthMode = IntEnum("DepthMode", "OFF NFOV_2X2BINNED NFOV_UNBINNED WFOV_2X2BINNED WFOV_UNBINNED PASSIVE_IR", start=0)
+    m.DepthMode = IntEnum(
+        "DepthMode", "OFF NFOV_2X2BINNED NFOV_UNBINNED WFOV_2X2BINNED WFOV_UNBINNED PASSIVE_IR", start=0
+    )
     m.WiredSyncMode = IntEnum("WiredSyncMode", "STANDALONE MASTER SUBORDINATE", start=0)
     m.ColorResolution = IntEnum("ColorResolution", "OFF RES_720P RES_1080P", start=0)
     m.FPS = IntEnum("FPS", "FPS_5 FPS_15 FPS_30", start=0)
     m.CalibrationType = IntEnum("CalibrationType", "DEPTH COLOR GYRO ACCEL", start=0)
 
     class Config:
-        def __init__(self, color_resolution=m.ColorResolution.RES_720P, depth_mode=m.DepthMode.NFOV_UNBINNED,
-                     camera_fps=m.FPS.FPS_30, synchronized_images_only=True, wired_sync_mode=m.WiredSyncMode.STANDALONE,
-                     subordinate_delay_off_master_usec=0, **kwargs):
+        def __init__(
+            self,
+            color_resolution=m.ColorResolution.RES_720P,
+            depth_mode=m.DepthMode.NFOV_UNBINNED,
+            camera_fps=m.FPS.FPS_30,
+            synchronized_images_only=True,
+            wired_sync_mode=m.WiredSyncMode.STANDALONE,
+            subordinate_delay_off_master_usec=0,
+            **kwargs,
+        ):
             self.color_resolution, self.depth_mode, self.camera_fps = color_resolution, depth_mode, camera_fps
             self.synchronized_images_only, self.wired_sync_mode = synchronized_images_only, wired_sync_mode
             self.subordinate_delay_off_master_usec = subordinate_delay_off_master_usec
@@ -176,4 +185,6 @@ def test_bad_configs() -> None:
     with pytest.raises(CameraError, match="interfere"):
         AzureKinectConfig("k", sync="subordinate", subordinate_delay_usec=0)
     with pytest.raises(CameraError, match="master', 'subordinate"):
-        AzureKinectPair([AzureKinectConfig("a", sync="subordinate", device_id=1), AzureKinectConfig("b", sync="master")])
+        AzureKinectPair(
+            [AzureKinectConfig("a", sync="subordinate", device_id=1), AzureKinectConfig("b", sync="master")]
+        )

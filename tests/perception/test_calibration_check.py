@@ -49,7 +49,9 @@ def _register(frames):
     return register_object(frames, CELL.workspace.min, CELL.workspace.max, n_points=1024, rng=0, table=TABLE)
 
 
-@pytest.mark.parametrize("errors,family,seed", [("kinect", "toy_box", 1), ("kinect_b", "stool", 2), ("kinect_b", "chair", 3)])
+@pytest.mark.parametrize(
+    "errors,family,seed", [("kinect", "toy_box", 1), ("kinect_b", "stool", 2), ("kinect_b", "chair", 3)]
+)
 def test_a_good_calibration_is_left_alone(errors, family, seed) -> None:
     frames, _ = _scene(errors, family, seed)
     cloud = _register(frames)

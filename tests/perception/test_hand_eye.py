@@ -41,7 +41,10 @@ def _views(rng: np.random.Generator, noise_px: float):
         for name, T_ref_camera in cameras.items():
             for _ in range(10):
                 camera_position = T_ref_camera[:3, 3]
-                centre = np.linalg.inv(T_world_left)[:3, :3] @ rng.uniform([-0.2, -0.2, 0.2], [0.2, 0.2, 0.5]) + np.linalg.inv(T_world_left)[:3, 3]
+                centre = (
+                    np.linalg.inv(T_world_left)[:3, :3] @ rng.uniform([-0.2, -0.2, 0.2], [0.2, 0.2, 0.5])
+                    + np.linalg.inv(T_world_left)[:3, 3]
+                )
                 z = centre - camera_position  # board z (into the board) points away from the camera
                 z /= np.linalg.norm(z)
                 R = Rotation.from_rotvec(rng.normal(0, 0.35, 3)).as_matrix() @ _look(z)
@@ -95,6 +98,8 @@ def test_exact_detections_give_an_exact_solution() -> None:
 
 def test_too_few_views_are_refused() -> None:
     views, *_ = _views(np.random.default_rng(2), noise_px=0.2)
-    few = {name: [v for v in vs if v.arm == "right"] + [v for v in vs if v.arm == "left"][:2] for name, vs in views.items()}
+    few = {
+        name: [v for v in vs if v.arm == "right"] + [v for v in vs if v.arm == "left"][:2] for name, vs in views.items()
+    }
     with pytest.raises(CalibrationError, match="needs 4"):
         solve_hand_eye(few, dict.fromkeys(views, INTRINSICS), SPEC)

@@ -124,7 +124,9 @@ def test_edge_fit_refuses_a_rectangle_the_edges_contradict(cell, box_frames) -> 
 
 def test_registration_options_carry_the_edge_options(cell, box_frames) -> None:
     options = RegistrationOptions(table_edges=TableEdgeOptions(min_points=10**6))
-    cloud = register_object(box_frames, cell.workspace.min, cell.workspace.max, n_points=128, rng=0, options=options, table=_table(cell))
+    cloud = register_object(
+        box_frames, cell.workspace.min, cell.workspace.max, n_points=128, rng=0, options=options, table=_table(cell)
+    )
     assert [fit.status for fit in cloud.table_edges] == ["not_visible", "not_visible"]
 
 

@@ -53,9 +53,15 @@ HAND_MADE = {
         PlannerOptions(min_points_between_fingers=0),
     ),
     RejectionCode.GRIPPERS_OVERLAP: (  # both top-down, 4 cm apart
-        GraspCandidates.from_pairs([BimanualGrasp(Grasp(grasp_pose(TOP + [0, 0.02, 0], [0, 0, -1], [1, 0, 0]), 0.13),
-                                                  Grasp(grasp_pose(TOP - [0, 0.02, 0], [0, 0, -1], [1, 0, 0]), 0.13),
-                                                  0.9)]),
+        GraspCandidates.from_pairs(
+            [
+                BimanualGrasp(
+                    Grasp(grasp_pose(TOP + [0, 0.02, 0], [0, 0, -1], [1, 0, 0]), 0.13),
+                    Grasp(grasp_pose(TOP - [0, 0.02, 0], [0, 0, -1], [1, 0, 0]), 0.13),
+                    0.9,
+                )
+            ]
+        ),
         None,
     ),
 }
@@ -88,14 +94,21 @@ def test_with_its_rule_off_the_planner_judges_the_pair_itself(cell, box_points, 
         return
     with pytest.raises(NoFeasiblePairError) as info:
         plan_pick_lift(cell, candidates, box_points, q_home, fast)
-    passed = [r for r in info.value.rejections if r.assignment == checks.assignment[0]]  # the one the filter let through
+    passed = [
+        r for r in info.value.rejections if r.assignment == checks.assignment[0]
+    ]  # the one the filter let through
     assert len(passed) == 1 and passed[0].stage != PlanStage.DEPLOYABILITY
-    expected = {RejectionCode.OUT_OF_REACH: RejectionCode.NO_IK, RejectionCode.BELOW_TABLE: RejectionCode.TABLE_COLLISION}
+    expected = {
+        RejectionCode.OUT_OF_REACH: RejectionCode.NO_IK,
+        RejectionCode.BELOW_TABLE: RejectionCode.TABLE_COLLISION,
+    }
     assert passed[0].code == expected[code], str(passed[0])
 
 
 def test_the_good_pair_passes_with_each_arm_on_its_own_side(cell, box_points):
-    checks = deployable_pairs(GraspCandidates.from_pairs([GOOD, BimanualGrasp(GOOD.second, GOOD.first, 0.8)]), cell, box_points)
+    checks = deployable_pairs(
+        GraspCandidates.from_pairs([GOOD, BimanualGrasp(GOOD.second, GOOD.first, 0.8)]), cell, box_points
+    )
     assert checks.ok.tolist() == [True, True]
     assert checks.assignment.tolist() == [0, 1]  # the left arm (+y) takes the +y grasp
     crossed = RejectionCode.OUT_OF_REACH  # an arm does not reach the panel's far end
@@ -120,7 +133,9 @@ def test_vectorised_geometry_matches_the_gripper_model_one_grasp_at_a_time(cell,
     widths = rng.uniform(0.0, gripper.MAX_OPENING, n)
     signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
     for T, w, low in zip(poses, widths, lowest_corner_z(poses, widths)):
-        corners = [T @ box.T_grasp_box @ np.r_[s * box.half_extents, 1.0] for box in gripper.collision_boxes(w) for s in signs]
+        corners = [
+            T @ box.T_grasp_box @ np.r_[s * box.half_extents, 1.0] for box in gripper.collision_boxes(w) for s in signs
+        ]
         assert low == pytest.approx(min(c[2] for c in corners), abs=1e-9)
     counts = points_between_fingers(poses, widths, box_points, margin=0.01)
     for T, w, count in zip(poses, widths, counts):

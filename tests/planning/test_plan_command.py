@@ -33,7 +33,22 @@ def test_plan_json_names_the_chosen_pair_and_writes_the_trajectory(cloud_file, t
     proposed = GraspCandidates.from_pairs([crossed, good], "bigraspformer")
     monkeypatch.setattr(grasping, "load_model", lambda *a, **k: FixedPredictor(proposed))
     trajectory = tmp_path / "plan.csv"
-    assert main(["plan", "--cloud", str(cloud_file), "--json", "--no-home", "--rate", "250", "--trajectory", str(trajectory)]) == 0
+    assert (
+        main(
+            [
+                "plan",
+                "--cloud",
+                str(cloud_file),
+                "--json",
+                "--no-home",
+                "--rate",
+                "250",
+                "--trajectory",
+                str(trajectory),
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["feasible"] and out["source"] == "bigraspformer" and out["n_pairs"] == 1
     assert out["pair_index"] == 0 and out["assignment"] == {"left": "first", "right": "second"}
@@ -46,7 +61,11 @@ def test_plan_json_names_the_chosen_pair_and_writes_the_trajectory(cloud_file, t
 
 def test_plan_reports_when_nothing_is_feasible(cloud_file, monkeypatch, capsys):
     good = side_pair()
-    monkeypatch.setattr(grasping, "load_model", lambda *a, **k: FixedPredictor(GraspCandidates.from_pairs([BimanualGrasp(good.first, good.first, 0.9)])))
+    monkeypatch.setattr(
+        grasping,
+        "load_model",
+        lambda *a, **k: FixedPredictor(GraspCandidates.from_pairs([BimanualGrasp(good.first, good.first, 0.9)])),
+    )
     assert main(["plan", "--cloud", str(cloud_file)]) == 1
     assert "no feasible pair" in capsys.readouterr().out
 

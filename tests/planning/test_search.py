@@ -111,15 +111,22 @@ def test_bad_input_raises_planning_errors(cell, box_points, q_home):
 
 def test_time_budget_stops_the_search_with_that_reason(cell, box_points, q_home):
     with pytest.raises(NoFeasiblePairError) as info:
-        plan_pick_lift(cell, GraspCandidates.from_pairs([side_pair()]), box_points, q_home, PlannerOptions(time_budget=1e-9))
+        plan_pick_lift(
+            cell, GraspCandidates.from_pairs([side_pair()]), box_points, q_home, PlannerOptions(time_budget=1e-9)
+        )
     last = info.value.rejections[-1]
     assert (last.stage, last.code, last.assignment) == (PlanStage.SEARCH, RejectionCode.OUT_OF_TIME, None)
     assert "time budget" in last.detail
 
 
 def test_mink_lift_keeps_the_relative_pose_too(cell, box_points, q_home):
-    plan = plan_pick_lift(cell, GraspCandidates.from_pairs([side_pair()]), box_points, q_home,
-                          PlannerOptions(cartesian_solver="mink", plan_home=False))
+    plan = plan_pick_lift(
+        cell,
+        GraspCandidates.from_pairs([side_pair()]),
+        box_points,
+        q_home,
+        PlannerOptions(cartesian_solver="mink", plan_home=False),
+    )
     idx = np.flatnonzero((plan.t >= plan.segment("lift").t0) & (plan.t <= plan.segment("lift").t1))
     rel = np.array([np.linalg.inv(a) @ b for a, b in (cell.grasp_poses(plan.q[k]) for k in idx)])
     assert np.max(np.linalg.norm(rel[:, :3, 3] - rel[0, :3, 3], axis=1)) < 1e-3

@@ -25,8 +25,12 @@ def test_linear_path_respects_limits_and_stays_on_the_lines():
     assert np.allclose(np.diff(path.t), 1 / 125.0)
     # Every sample lies on one of the two straight pieces.
     d = waypoints[1] - waypoints[0]
-    on_first = np.linalg.norm(np.cross(np.c_[path.q[:, :2] - waypoints[0, :2], np.zeros(len(path.q))],
-                                       np.r_[d[:2], 0.0]), axis=1) < 1e-9
+    on_first = (
+        np.linalg.norm(
+            np.cross(np.c_[path.q[:, :2] - waypoints[0, :2], np.zeros(len(path.q))], np.r_[d[:2], 0.0]), axis=1
+        )
+        < 1e-9
+    )
     assert on_first.sum() > 10
     # At rest at the corner.
     corner = np.argmin(np.linalg.norm(path.q - waypoints[1], axis=1))

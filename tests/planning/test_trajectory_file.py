@@ -21,7 +21,11 @@ def test_a_plan_round_trips_exactly(cell, box_plan, tmp_path, suffix):
         assert np.array_equal(getattr(plan, name), getattr(box_plan, name)), name  # bit for bit
     assert plan.segments == box_plan.segments and plan.gripper_commands == box_plan.gripper_commands
     assert np.array_equal(plan.pair.first.pose, box_plan.pair.first.pose) and plan.pair.quality == box_plan.pair.quality
-    assert (plan.pair_index, plan.origin, plan.assignment) == (box_plan.pair_index, box_plan.origin, box_plan.assignment)
+    assert (plan.pair_index, plan.origin, plan.assignment) == (
+        box_plan.pair_index,
+        box_plan.origin,
+        box_plan.assignment,
+    )
     assert saved.rate == pytest.approx(125.0) and saved.same_cell(cell)
     assert saved.cell.path == cell.config.source
 
@@ -42,7 +46,9 @@ def test_the_cell_hash_follows_the_layout_only(cell):
     moved_arm = dataclasses.replace(cell.config.arms[1], T_world_base=T_world_base)
     moved = dataclasses.replace(cell.config, arms=(cell.config.arms[0], moved_arm))
     assert layout_hash(moved) != layout_hash(cell)
-    assert layout_hash(dataclasses.replace(cell.config, hardware={"arms": {}}, source="elsewhere.toml")) == layout_hash(cell)
+    assert layout_hash(dataclasses.replace(cell.config, hardware={"arms": {}}, source="elsewhere.toml")) == layout_hash(
+        cell
+    )
 
 
 def test_bad_files_are_refused_with_the_reason(cell, box_plan, tmp_path):

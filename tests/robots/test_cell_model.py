@@ -58,7 +58,10 @@ def test_home_grippers_stay_out_of_the_workspace(cell):
         for shape in cell.arm_shapes(arm, cell.config.arm(arm).home, gripper.MAX_OPENING):
             if shape.shape.frame != "grasp":
                 continue
-            corners = [shape.T_world_shape @ np.append(np.array(c) * shape.shape.size, 1.0) for c in itertools.product((-1, 1), repeat=3)]
+            corners = [
+                shape.T_world_shape @ np.append(np.array(c) * shape.shape.size, 1.0)
+                for c in itertools.product((-1, 1), repeat=3)
+            ]
             assert not cell.config.workspace.contains(np.array(corners)[:, :3]).any(), shape.name
 
 

@@ -44,7 +44,9 @@ def test_body_and_site_poses_equal_pinocchio(cell, mj_model):
         for arm in ("left", "right"):
             for body in BODIES:
                 b = mj_model.body(f"{arm}_{body}").id
-                np.testing.assert_allclose(_pose(data.xpos[b], data.xmat[b]), cell.frame_pose(f"{arm}_{body}", q), atol=1e-6)
+                np.testing.assert_allclose(
+                    _pose(data.xpos[b], data.xmat[b]), cell.frame_pose(f"{arm}_{body}", q), atol=1e-6
+                )
             for site in SITES:
                 s = mj_model.site(f"{arm}_{site}").id
                 np.testing.assert_allclose(
@@ -95,7 +97,9 @@ def test_servo_feedforward_tracks_a_moving_reference(cell, mj_model):
         t = k * mj_model.opt.timestep
         q_ref = cell.q_home + 0.3 * np.sin(np.pi * t)
         qd_ref = np.full(12, 0.3 * np.pi * np.cos(np.pi * t))
-        data.ctrl[ids] = np.concatenate([mjcf.servo_ctrl(q_ref[:6], qd_ref[:6]), mjcf.servo_ctrl(q_ref[6:], qd_ref[6:])])
+        data.ctrl[ids] = np.concatenate(
+            [mjcf.servo_ctrl(q_ref[:6], qd_ref[:6]), mjcf.servo_ctrl(q_ref[6:], qd_ref[6:])]
+        )
         mujoco.mj_step(mj_model, data)
         errors.append(np.abs(data.qpos[adr] - q_ref).max())
     assert max(errors[100:]) < 0.01

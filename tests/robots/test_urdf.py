@@ -26,7 +26,9 @@ def test_cell_tool0_through_pinocchio_is_the_published_dh_chain(cell):
             np.testing.assert_allclose(
                 data.oMf[model.getFrameId(f"{arm}_tcp")].homogeneous, T_fk @ gripper.T_FLANGE_TCP, atol=1e-9
             )
-            np.testing.assert_allclose(data.oMf[model.getFrameId(f"{arm}_base_link")].homogeneous, T_world_base, atol=1e-12)
+            np.testing.assert_allclose(
+                data.oMf[model.getFrameId(f"{arm}_base_link")].homogeneous, T_world_base, atol=1e-12
+            )
 
 
 def test_single_arm_urdf_matches_dh_frames():
@@ -76,6 +78,8 @@ def test_urdf_collision_geometry_loads_in_pinocchio_and_mujoco(cell):
 def test_rpy_round_trip():
     rng = np.random.default_rng(4)
     for rpy in rng.uniform([-3, -1.5, -3], [3, 1.5, 3], size=(50, 3)):
-        np.testing.assert_allclose(rpy_to_matrix(urdf.matrix_to_rpy(rpy_to_matrix(rpy))), rpy_to_matrix(rpy), atol=1e-12)
+        np.testing.assert_allclose(
+            rpy_to_matrix(urdf.matrix_to_rpy(rpy_to_matrix(rpy))), rpy_to_matrix(rpy), atol=1e-12
+        )
     R = rpy_to_matrix(np.array([0.3, np.pi / 2, 0.0]))  # gimbal lock
     np.testing.assert_allclose(rpy_to_matrix(urdf.matrix_to_rpy(R)), R, atol=1e-9)

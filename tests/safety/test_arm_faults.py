@@ -61,14 +61,24 @@ class _Gripper(Gripper):
         super().__init__(GripperDeviceConfig(name=name))
         self.commands: list[float] = []
 
-    def _connect(self): pass
-    def _disconnect(self): pass
+    def _connect(self):
+        pass
+
+    def _disconnect(self):
+        pass
+
     def _command(self, command):
         self.commands.append(command.width)
         self.last = command
-    def _wait(self, timeout): return GripResult(True, 0.06, self.last)
-    def _read_width(self): return 0.14
-    def _read_object_detected(self): return True
+
+    def _wait(self, timeout):
+        return GripResult(True, 0.06, self.last)
+
+    def _read_width(self):
+        return 0.14
+
+    def _read_object_detected(self):
+        return True
 
 
 def _cell(left_control: FakeControl, left_receive=None, period_sleep: float = 0.0005):

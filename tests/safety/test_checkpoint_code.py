@@ -23,8 +23,19 @@ from grasping.predictor import default_checkpoint_path
 from robots.cell_config import DEFAULT_CELL_FILE
 
 TINY = ModelConfig(
-    n_points=256, n_centres=32, sa_samples=(8, 8), sa_mlp1=(16, 16), sa_mlp2=(32, 32), width=32, heads=2,
-    ffn=64, encoder_blocks=1, sgp_blocks=1, bgg_blocks=1, single_queries=16, bimanual_queries=16,
+    n_points=256,
+    n_centres=32,
+    sa_samples=(8, 8),
+    sa_mlp1=(16, 16),
+    sa_mlp2=(32, 32),
+    width=32,
+    heads=2,
+    ffn=64,
+    encoder_blocks=1,
+    sgp_blocks=1,
+    bgg_blocks=1,
+    single_queries=16,
+    bimanual_queries=16,
 )
 
 

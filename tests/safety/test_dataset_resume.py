@@ -118,7 +118,9 @@ def test_a_file_of_another_seed_is_redone(folder, tmp_path):
 def test_a_dataset_grows_by_resuming_with_more_objects(folder, monkeypatch):
     made_now = []
     real = generation.generate_object
-    monkeypatch.setattr(generation, "generate_object", lambda index, *a, **k: made_now.append(index) or real(index, *a, **k))
+    monkeypatch.setattr(
+        generation, "generate_object", lambda index, *a, **k: made_now.append(index) or real(index, *a, **k)
+    )
     summary = generate_dataset(folder, 3, seed=7, workers=1, config=CONFIG, progress=False)
     assert made_now == [2] and summary.skipped == 2
     assert json.loads((folder / "dataset.json").read_text())["n_objects"] == 3

@@ -40,7 +40,9 @@ def _nothing_reached_the_devices(controls, servers) -> bool:
 
 def test_a_wrong_preview_suffix_fails_before_anything_is_connected(real_cell, capsys):
     config, controls, servers = real_cell
-    code = main(["run", "--config", str(config), "--execute", "--yes", "--allow-recorded-camera", "--preview", "out.png"])
+    code = main(
+        ["run", "--config", str(config), "--execute", "--yes", "--allow-recorded-camera", "--preview", "out.png"]
+    )
     assert code == 2 and ".html" in capsys.readouterr().err
     assert _nothing_reached_the_devices(controls, servers)
 
@@ -105,7 +107,9 @@ def test_the_library_asks_its_confirm_callback_before_the_first_command_and_befo
     assert report.success, report.summary()
     assert [r.stage for r in asked] == ["home", "approach"]
     plan_request = asked[1]
-    assert plan_request.artifacts.plan is report.artifacts.plan and plan_request.duration == report.artifacts.plan.duration
+    assert (
+        plan_request.artifacts.plan is report.artifacts.plan and plan_request.duration == report.artifacts.plan.duration
+    )
     assert "left arm takes" in plan_request.describe() and "lift 10 cm" in plan_request.summary
 
 

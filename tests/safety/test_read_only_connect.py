@@ -22,7 +22,9 @@ from tests.cell.test_run_command import real_cell  # noqa: F401  (the fixture)
 from tests.cell.test_ur_rtde_arm import HOME, FakeControl, FakeReceive
 
 
-def test_cell_run_without_execute_sends_nothing_to_grippers_and_opens_no_control_session(real_cell, tmp_path, monkeypatch, capsys):
+def test_cell_run_without_execute_sends_nothing_to_grippers_and_opens_no_control_session(
+    real_cell, tmp_path, monkeypatch, capsys
+):
     config, controls, servers = real_cell
     control_sessions = []
     monkeypatch.setattr(ur_rtde_arm, "_rtde_control", lambda host, *args: control_sessions.append(host))

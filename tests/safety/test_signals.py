@@ -35,7 +35,9 @@ def _wait_for_line(process: subprocess.Popen, wanted: str, timeout: float) -> No
             pytest.fail(f"the child never printed {wanted!r}: {process.communicate()[1].decode()[-3000:]}")
         chunk = os.read(process.stdout.fileno(), 4096)
         if not chunk:
-            pytest.fail(f"the child exited ({process.wait()}) before {wanted!r}: {process.stderr.read().decode()[-3000:]}")
+            pytest.fail(
+                f"the child exited ({process.wait()}) before {wanted!r}: {process.stderr.read().decode()[-3000:]}"
+            )
         buffer += chunk
 
 

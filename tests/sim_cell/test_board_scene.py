@@ -42,7 +42,9 @@ def test_board_is_detected_where_it_is_in_a_rendered_infrared_image(scene) -> No
     detection = detect_board(image.as_uint8(), SPEC, image.intrinsics, camera.name)
     assert detection is not None and len(detection) == len(SPEC.corner_points())  # all 20 inner corners
     T_camera_board = np.linalg.inv(camera.T_world_camera) @ T_world_board
-    truth = project_points(SPEC.corner_points()[detection.ids] @ T_camera_board[:3, :3].T + T_camera_board[:3, 3], image.intrinsics)
+    truth = project_points(
+        SPEC.corner_points()[detection.ids] @ T_camera_board[:3, :3].T + T_camera_board[:3, 3], image.intrinsics
+    )
     error = detection.pixels - truth
     assert np.all(np.abs(error.mean(axis=0)) < 0.1) and np.sqrt(np.mean(np.sum(error**2, axis=1))) < 0.3  # [px]
     # the depth frame of the same moment sees the board's face where it is

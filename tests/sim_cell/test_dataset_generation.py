@@ -60,7 +60,10 @@ def test_same_seed_same_dataset_and_resume_skips_finished_objects(first, tmp_pat
     assert resumed.skipped == 1 and resumed.written == 1
     assert (tmp_path / "object_00000.h5").stat().st_mtime_ns == stamp
     assert not list(tmp_path.glob("*.tmp"))
-    assert np.array_equal(read_object_file(tmp_path / "object_00001.h5").pair_transforms, read_object_file(out / "object_00001.h5").pair_transforms)
+    assert np.array_equal(
+        read_object_file(tmp_path / "object_00001.h5").pair_transforms,
+        read_object_file(out / "object_00001.h5").pair_transforms,
+    )
     splits = json.loads((tmp_path / "splits.json").read_text())
     assert sorted(splits["train"] + splits["val"] + splits["test"]) == ["object_00000.h5", "object_00001.h5"]
 

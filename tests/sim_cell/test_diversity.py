@@ -39,8 +39,14 @@ def test_no_successful_grasps_give_zero() -> None:
 
 
 def test_diversity_grows_when_grasps_spread_out() -> None:
-    together = [BimanualGrasp(top_grasp(0.0), top_grasp(0.02), 1.0), BimanualGrasp(top_grasp(0.01), top_grasp(0.03), 1.0)]
-    spread = [BimanualGrasp(top_grasp(-0.4), top_grasp(-0.15), 1.0), BimanualGrasp(top_grasp(0.15), top_grasp(0.4), 1.0)]
+    together = [
+        BimanualGrasp(top_grasp(0.0), top_grasp(0.02), 1.0),
+        BimanualGrasp(top_grasp(0.01), top_grasp(0.03), 1.0),
+    ]
+    spread = [
+        BimanualGrasp(top_grasp(-0.4), top_grasp(-0.15), 1.0),
+        BimanualGrasp(top_grasp(0.15), top_grasp(0.4), 1.0),
+    ]
     d_together = diversity(POINTS, together)
     d_spread = diversity(POINTS, spread)
     assert 0.0 < d_together < d_spread < 100.0

@@ -177,7 +177,12 @@ def test_device_errors_are_off_by_default() -> None:
 
 def test_per_camera_bias_is_fixed_per_device_and_measured_on_a_wall() -> None:
     model = dataclasses.replace(
-        KinectNoiseModel(), offset_max=0.0, field_max=0.0, scale_max=0.0, camera_scale_std=0.002, camera_offset_std=0.003
+        KinectNoiseModel(),
+        offset_max=0.0,
+        field_max=0.0,
+        scale_max=0.0,
+        camera_scale_std=0.002,
+        camera_offset_std=0.003,
     )
     left, right = model.camera_bias("kinect_left"), model.camera_bias("kinect_right")
     assert left == model.camera_bias("kinect_left") and left != right  # fixed per camera, differs between them
@@ -188,15 +193,24 @@ def test_per_camera_bias_is_fixed_per_device_and_measured_on_a_wall() -> None:
     for depth in (1.0, 2.0):
         scene = build_scene([_wall(depth)])
         centre = (slice(268, 308), slice(300, 340))
-        error = float(np.mean(kinect.capture_scene(scene, rng).depth[centre] - ideal.capture_scene(scene, rng).depth[centre]))
+        error = float(
+            np.mean(kinect.capture_scene(scene, rng).depth[centre] - ideal.capture_scene(scene, rng).depth[centre])
+        )
         scale, offset = left
         assert error == pytest.approx(offset + scale * depth, abs=4e-4)
 
 
 def test_flying_pixels_read_between_foreground_and_background(scene_views: tuple) -> None:
     obj, T, ideal, _ = scene_views
-    model = dataclasses.replace(KinectNoiseModel(), flying_pixel_fraction=1.0, random_std_near=1e-4, random_std_far=1e-4,
-                                offset_max=0.0, field_max=0.0, scale_max=0.0)
+    model = dataclasses.replace(
+        KinectNoiseModel(),
+        flying_pixel_fraction=1.0,
+        random_std_near=1e-4,
+        random_std_far=1e-4,
+        offset_max=0.0,
+        field_max=0.0,
+        scale_max=0.0,
+    )
     meshes = [obj.mesh_in_world(T), *table_mesh(CONFIG, floor=False)]
     frame = SimulatedKinect(CAMERA, noise=True, noise_model=model).capture(meshes, np.random.default_rng(0))
     clean = ideal[0].depth

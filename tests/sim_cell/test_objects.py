@@ -10,7 +10,18 @@ from sim_cell.errors import ObjectError
 from sim_cell.objects import FAMILIES, MAX_MASS, SIZE_LIMITS, make_object
 from sim_cell.objects.sim_object import mass_properties
 
-REQUIRED = ("chair", "stool", "open_bin", "shelf", "toy_box", "picture_frame", "step_stair", "table", "long_board", "barrel")
+REQUIRED = (
+    "chair",
+    "stool",
+    "open_bin",
+    "shelf",
+    "toy_box",
+    "picture_frame",
+    "step_stair",
+    "table",
+    "long_board",
+    "barrel",
+)
 SEEDS = (0, 1, 2)
 
 
@@ -79,7 +90,9 @@ def test_mujoco_mass_properties_and_geoms_match(family: str) -> None:
     R = np.zeros(9)
     mujoco.mju_quat2Mat(R, model.body_iquat[body])
     R = R.reshape(3, 3)
-    np.testing.assert_allclose(R @ np.diag(model.body_inertia[body]) @ R.T, obj.inertia, atol=1e-6 * np.abs(obj.inertia).max())
+    np.testing.assert_allclose(
+        R @ np.diag(model.body_inertia[body]) @ R.T, obj.inertia, atol=1e-6 * np.abs(obj.inertia).max()
+    )
     # the geoms cover the same box in the world as the mesh
     corners = []
     for g in range(model.ngeom):
@@ -101,7 +114,7 @@ def test_object_stands_still_when_dropped_in_mujoco(family: str) -> None:
     T[2, 3] = 0.002
     xml = (
         '<mujoco><option timestep="0.002"/><worldbody><geom name="floor" type="plane" size="2 2 0.1"/>'
-        f'{obj.mjcf_body("object", T)}</worldbody></mujoco>'
+        f"{obj.mjcf_body('object', T)}</worldbody></mujoco>"
     )
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)

@@ -75,7 +75,10 @@ def test_a_concave_piece_can_collide_as_a_mesh_sdf() -> None:
 
 
 def test_convex_shells_stay_exact_convex_parts() -> None:
-    shells = [trimesh.creation.box([0.4, 0.1, 0.1]), trimesh.creation.icosphere(radius=0.08).apply_translation([0.2, 0, 0])]
+    shells = [
+        trimesh.creation.box([0.4, 0.1, 0.1]),
+        trimesh.creation.icosphere(radius=0.08).apply_translation([0.2, 0, 0]),
+    ]
     obj = mesh_object(trimesh.util.concatenate(shells), 0.5)
     assert sorted(part.kind for part in obj.parts) == ["convex", "convex"]
     assert sum(part.to_mesh().volume for part in obj.parts) > obj.volume  # they overlap; the mesh is their union

@@ -27,7 +27,9 @@ def cell():
 
 
 def _cube():
-    return build_object("cube", "test", [Primitive("box", np.full(3, CUBE), pose(translation=(0.0, 0.0, CUBE / 2)))], 500.0)
+    return build_object(
+        "cube", "test", [Primitive("box", np.full(3, CUBE), pose(translation=(0.0, 0.0, CUBE / 2)))], 500.0
+    )
 
 
 def _world(cell) -> SimCell:
