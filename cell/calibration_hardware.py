@@ -16,8 +16,10 @@ from cell.errors import CameraError, HardwareConfigError, RoutineError
 from cell.hardware.bimanual_cell import SIDES, BimanualCell
 from perception.frame import CameraIntrinsics, Frame
 from perception.infrared_image import InfraredImage
+from planning.timing import time_linear_path
 from robots.cell_config import CellConfig
 from robots.cell_model import build_cell_model
+from robots.joint_limits import JointLimits
 
 SPEED_SCALE = 0.2
 
@@ -76,8 +78,8 @@ class HardwareRig:
                 raise RoutineError(
                     f"the move to the next board pose would collide ({hits[0][0]} / {hits[0][1]}); nothing moved"
                 )
-        # BimanualCell has no move_to: this line fails on the real cell (no test reaches it); reported.
-        result = self.hardware.move_to(q_goal, SPEED_SCALE)  # type: ignore[attr-defined]
+        timed = time_linear_path(np.stack([q_now, q_goal]), JointLimits.ur5e_pair(SPEED_SCALE))
+        result = self.hardware.execute(timed.t, timed.q)  # both arms streamed; a fault of one stops both
         if not result.completed:
             raise RoutineError(f"the {arm} arm did not reach the board pose: {result.describe()}")
         return self.hardware.joint_positions()[6 * k : 6 * k + 6]

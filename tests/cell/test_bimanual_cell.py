@@ -157,3 +157,20 @@ def test_ctrl_c_stops_both_arms():
         assert len(controls[side].servo) == 50  # of 2501: nothing after Ctrl-C
     assert signal.getsignal(signal.SIGINT) is handler_before
     hardware.disconnect()
+
+
+def test_the_calibration_rig_streams_a_timed_move_to_the_board_pose():
+    """`cell calibrate --execute` moves one arm through both arms' streams (a fault of one stops both)."""
+    from cell.calibration_hardware import HardwareRig
+
+    hardware, controls = _rtde_cell()
+    hardware.connect()
+    rig = HardwareRig.__new__(HardwareRig)  # its devices, without a cell file's [hardware] table
+    rig.hardware, rig.cell = hardware, load_cell()
+    q_goal = HOME + np.array([0.1, -0.05, 0.05, 0.0, 0.0, 0.1])
+    reached = rig.move_arm("left", q_goal)
+    left, right = (np.array([servo[0] for servo in controls[s].servo]) for s in ("left", "right"))
+    assert len(left) > 10 and np.allclose(left[-1], q_goal) and np.allclose(right, HOME)
+    assert np.all(np.abs(np.diff(left, axis=0)).max(axis=0) < 0.01)  # timed: small steps, not a jump
+    np.testing.assert_allclose(reached, q_goal, atol=1e-6)
+    hardware.disconnect()
