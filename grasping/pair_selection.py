@@ -83,11 +83,15 @@ def admissible_pairs(
     return ok
 
 
-def rank_pairs(i: np.ndarray, j: np.ndarray, score: np.ndarray, n_pairs: int, max_per_grasp: int) -> np.ndarray:
+def rank_pairs(
+    i: np.ndarray, j: np.ndarray, score: np.ndarray, n_pairs: int, max_per_grasp: int, fill: bool = True
+) -> np.ndarray:
     """Positions into (i, j, score) of up to `n_pairs` pairs, best score first, keeping a
     pair only while each of its grasps has appeared in fewer than `max_per_grasp` better
     pairs (counting every better pair, kept or not: a vectorised stand-in for the greedy
-    count, slightly stricter)."""
+    count, slightly stricter). The cap spreads the best ranks over many grasps; when it
+    leaves fewer than `n_pairs` and `fill`, the pairs it held back follow, best score
+    first, so the caller still gets the ranks it asked for."""
     order = np.argsort(-score, kind="stable")
     if max_per_grasp <= 0 or len(order) == 0:
         return order[:n_pairs]
@@ -100,4 +104,6 @@ def rank_pairs(i: np.ndarray, j: np.ndarray, score: np.ndarray, n_pairs: int, ma
     seen = np.empty(2 * P, np.int64)
     seen[by_grasp] = np.arange(2 * P) - first  # better pairs this grasp is in
     keep = (seen[:P] < max_per_grasp) & (seen[P:] < max_per_grasp)
-    return order[keep][:n_pairs]
+    if not fill:
+        return order[keep][:n_pairs]
+    return np.concatenate([order[keep], order[~keep]])[:n_pairs]

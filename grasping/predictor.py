@@ -284,7 +284,11 @@ class GraspPredictor:
         logits = self.model.pair_logits(out, *pair_index, scale)[0]  # (P, 2): quality, lift
         quality = torch.sigmoid(logits[:, PAIR_OUTPUTS.index(self.model.config.ranking)]).double().cpu().numpy()
         ranking = quality * score[i] * score[j]
-        keep = rank_pairs(i, j, ranking, n_pairs or len(i), self.selection.max_pairs_per_grasp)
+        # Asked for n_pairs, the caller gets them all if there are that many admissible; asked
+        # for all, only those the per-grasp cap lets through (thousands otherwise).
+        keep = rank_pairs(
+            i, j, ranking, n_pairs or len(i), self.selection.max_pairs_per_grasp, fill=n_pairs is not None
+        )
         i, j = i[keep], j[keep]
         return GraspCandidates(
             np.stack([poses[i], poses[j]], axis=1), np.stack([widths[i], widths[j]], axis=1),

@@ -97,8 +97,10 @@ def test_width_margin_opens_every_grasp_and_keeps_its_pose(cloud):
 def test_rank_pairs_caps_each_grasp():
     i = np.array([0, 0, 0, 1, 2])
     j = np.array([1, 2, 3, 2, 3])
-    chosen = rank_pairs(i, j, np.array([0.9, 0.8, 0.7, 0.6, 0.5]), 10, 2)
-    assert chosen.tolist() == [0, 1, 3]  # grasp 0 is in two better pairs when (0, 3) comes
+    score = np.array([0.9, 0.8, 0.7, 0.6, 0.5])
+    assert rank_pairs(i, j, score, 10, 2, fill=False).tolist() == [0, 1, 3]  # grasp 0 is in two better pairs at (0, 3)
+    assert rank_pairs(i, j, score, 10, 2).tolist() == [0, 1, 3, 2, 4]  # the held-back pairs fill the ranks asked
+    assert rank_pairs(i, j, score, 4, 2).tolist() == [0, 1, 3, 2]
 
 
 @pytest.mark.skipif(not default_checkpoint_path().is_file(), reason="no shipped checkpoint")
