@@ -129,6 +129,17 @@ def test_bad_object_specs_raise(tmp_path) -> None:
         resolve_objects("0")
 
 
+def test_a_folder_with_a_broken_file_evaluates_the_others(tmp_path, capsys) -> None:
+    import trimesh
+
+    trimesh.creation.box(extents=(0.6, 0.3, 0.2)).export(tmp_path / "box.stl")
+    (tmp_path / "broken.obj").write_text("this is not a mesh\n")
+    objects = resolve_objects(str(tmp_path))
+    assert [f.label for f in objects] == [str(tmp_path / "box.stl")]
+    assert objects[0]().mesh.is_watertight
+    assert "skipping broken.obj" in capsys.readouterr().err
+
+
 def test_counted_objects_cycle_through_families() -> None:
     from sim_cell.objects import FAMILIES
 
