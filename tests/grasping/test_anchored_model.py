@@ -6,26 +6,13 @@ import numpy as np
 import pytest
 import torch
 
-from grasping.model import AnchoredBiGraspFormer, ModelConfig, build_model, get_preset, to_metric
+from grasping.model import AnchoredBiGraspFormer, build_model, get_preset, to_metric
 from grasping.model.anchored import decode_anchored
 from grasping.sampler import DEFAULT_CLEARANCE
 from robots import robotiq_2f140 as gripper
+from tests.grasping.tiny_models import TINY_ANCHORED
 
-TINY = ModelConfig(
-    head="anchored",
-    n_points=256,
-    n_centres=32,
-    sa_samples=(8, 8),
-    sa_mlp1=(16, 16),
-    sa_mlp2=(32, 32),
-    width=32,
-    heads=2,
-    ffn=64,
-    encoder_blocks=1,
-    sgp_blocks=1,
-    bgg_blocks=1,
-    pair_hidden=16,
-)
+TINY = TINY_ANCHORED
 
 
 @pytest.fixture(scope="module")

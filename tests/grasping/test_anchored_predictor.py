@@ -6,27 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from grasping.model import ModelConfig, build_model
+from grasping.model import build_model
 from grasping.pair_selection import PairSelection, rank_pairs
 from grasping.predictor import GraspPredictor, default_checkpoint_path, load_model
 from spatial import pose, yaw_rotation
 from tests.grasping.synthetic_board import board_object
+from tests.grasping.tiny_models import TINY_ANCHORED
 
-TINY = ModelConfig(
-    head="anchored",
-    n_points=256,
-    n_centres=32,
-    sa_samples=(8, 8),
-    sa_mlp1=(16, 16),
-    sa_mlp2=(32, 32),
-    width=32,
-    heads=2,
-    ffn=64,
-    encoder_blocks=1,
-    sgp_blocks=1,
-    bgg_blocks=1,
-    pair_hidden=16,
-)
+TINY = TINY_ANCHORED
 LOOSE = PairSelection(
     max_grasps=64, min_score=0.0, max_pairs_per_grasp=4, cloud_margin=None
 )  # random weights: every gripper holds points

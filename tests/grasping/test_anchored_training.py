@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from grasping.dense_labels import PairOutcomes
-from grasping.model import ModelConfig, build_model, to_metric
+from grasping.model import build_model, to_metric
 from grasping.model.checkpoint import load_checkpoint, save_checkpoint, warm_start
 from grasping.train import TrainConfig, train
 from grasping.train.anchored_criterion import AnchoredCriterion, forward_batch, grasp_distances
@@ -17,22 +17,9 @@ from grasping.train.anchored_set import partner_table
 from grasping.train.camera_errors import OFF_SURFACE, CameraErrorConfig, apply_camera_errors
 from grasping.train.trainer import best_checkpoint_path, make_task
 from tests.grasping.synthetic_board import dense_board_object
+from tests.grasping.tiny_models import TINY_ANCHORED
 
-TINY = ModelConfig(
-    head="anchored",
-    n_points=256,
-    n_centres=32,
-    sa_samples=(8, 8),
-    sa_mlp1=(16, 16),
-    sa_mlp2=(32, 32),
-    width=32,
-    heads=2,
-    ffn=64,
-    encoder_blocks=1,
-    sgp_blocks=1,
-    bgg_blocks=1,
-    pair_hidden=16,
-)
+TINY = TINY_ANCHORED
 
 
 @pytest.fixture(scope="module")
