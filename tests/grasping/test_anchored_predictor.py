@@ -8,7 +8,7 @@ import torch
 
 from grasping.model import build_model
 from grasping.pair_selection import PairSelection, rank_pairs
-from grasping.predictor import GraspPredictor, default_checkpoint_path, load_model
+from grasping.predictor import GraspPredictor
 from spatial import pose, yaw_rotation
 from tests.grasping.synthetic_board import board_object
 from tests.grasping.tiny_models import TINY_ANCHORED
@@ -90,23 +90,25 @@ def test_rank_pairs_caps_each_grasp():
     assert rank_pairs(i, j, score, 4, 2).tolist() == [0, 1, 3, 2]
 
 
-@pytest.mark.skipif(not default_checkpoint_path().is_file(), reason="no shipped checkpoint")
-def test_no_chosen_gripper_starts_with_an_observed_point_inside():
-    """The cloud check drops the proposals a trial would fail as `gripper_in_object`, and no others."""
+def test_no_chosen_gripper_starts_with_an_observed_point_inside(cloud):
+    """The cloud check drops every proposal whose gripper boxes (grown by `cloud_margin`)
+    hold an observed point; random weights put most grippers into the board."""
     from dataclasses import replace
 
     from grasping.cloud_sampler import points_in_gripper
 
-    cloud = board_object(2).cloud
-    predictor = load_model()
+    torch.manual_seed(0)
+    model = build_model(TINY)
+    margin = -0.01  # boxes shrunk by 1 cm: some random grasps pass
     found = {}
-    for margin in (None, 0.0):
-        predictor.selection = replace(predictor.selection, cloud_margin=margin)
-        c = predictor.predict_candidates(cloud)
-        found[margin] = c, points_in_gripper(cloud, c.poses.reshape(-1, 4, 4), c.widths.reshape(-1), 0.0)
+    for check in (None, margin):
+        c = GraspPredictor(model, selection=replace(LOOSE, cloud_margin=check), width_margin=0.0).predict_candidates(
+            cloud
+        )
+        found[check] = c, points_in_gripper(cloud, c.poses.reshape(-1, 4, 4), c.widths.reshape(-1), margin)
     _, hit = found[None]
-    assert hit.mean() > 0.3  # without the check, many chosen grippers would start in the board
-    checked, hit = found[0.0]
+    assert hit.mean() > 0.3  # without the check, many chosen grippers start in the board
+    checked, hit = found[margin]
     assert len(checked) > 10 and not hit.any()
 
 
