@@ -391,7 +391,8 @@ class PickLiftRoutine:
     def _set_down(self, plan: PickLiftPlan) -> None:
         """Lower the object; a gripper letting go in the last `set_down_release_height` is the table taking it."""
         try:
-            self._move(Stage.SET_DOWN, plan, ("set_down",), hold_monitor(self.hardware, Stage.SET_DOWN))
+            # Holding the object's weight the arms sag a little: the set-down starts where they are.
+            self._move(Stage.SET_DOWN, plan, ("set_down",), hold_monitor(self.hardware, Stage.SET_DOWN), settle=True)
         except StageAbort as abort:
             if abort.fault is not Fault.OBJECT_SLIPPED or abort.t_plan is None:
                 raise
@@ -401,7 +402,7 @@ class PickLiftRoutine:
             if above - final > self.options.set_down_release_height:
                 raise  # it fell from a height: a drop
             self._event(f"{abort.reason} {100 * (above - final):.1f} cm above the set-down pose: the table holds it")
-            self._move(Stage.SET_DOWN, plan, ("set_down",), t_from=abort.t_plan)
+            self._move(Stage.SET_DOWN, plan, ("set_down",), t_from=abort.t_plan, settle=True)
 
     def _close(self, plan: PickLiftPlan) -> dict[str, GripResult]:
         results = close_both(self.hardware, plan, self.options)
@@ -506,7 +507,8 @@ class PickLiftRoutine:
         self._stage(Stage.LIFT, lambda: self._move(Stage.LIFT, plan, ("lift",), hold_monitor(self.hardware, Stage.LIFT),
                                                    settle=True))  # fmt: skip
         self._stage(
-            Stage.HOLD, lambda: self._move(Stage.HOLD, plan, ("hold",), hold_monitor(self.hardware, Stage.HOLD))
+            Stage.HOLD,
+            lambda: self._move(Stage.HOLD, plan, ("hold",), hold_monitor(self.hardware, Stage.HOLD), settle=True),
         )
 
         def hold_check() -> None:
