@@ -25,20 +25,23 @@ from cell.grasp_sources import ModelGraspSource
 from cell.pick_lift import PickLiftOptions
 from cell.report import STAGES
 from planning.planner_options import PlannerOptions
+from robots.cell_config import CellConfig
 
 DEFAULT_OBJECTS = ("tote:0", "crate:0", "bench:0", "chair:1", "long_board:1", "barrel:2")
 TO_PLAN = ("capture", "perceive", "predict", "plan", "validate")
 
 
-def routine_timings(family: str, seed: int, checkpoint: str | None) -> tuple[dict[str, float], str, np.ndarray | None]:
-    """(stage -> wall seconds up to the validated plan, outcome, the registered cloud)."""
+def routine_timings(
+    family: str, seed: int, checkpoint: str | None
+) -> tuple[dict[str, float], str, np.ndarray | None, CellConfig]:
+    """(stage -> wall seconds up to the validated plan, outcome, the registered cloud, the cell config)."""
     scene = build_scene(family, seed)
     setup = DryRunSetup(family, seed, grasp_source="model", checkpoint=checkpoint,
                         options=PickLiftOptions(execute=False, seed=seed))  # fmt: skip
     report, _ = dry_run(setup, scene)
     timings = {name: float(report.stage_timings.get(name, np.nan)) for name in TO_PLAN}
     cloud = None if report.artifacts.cloud is None else np.asarray(report.artifacts.cloud.points)
-    return timings, report.outcome, cloud
+    return timings, report.outcome, cloud, scene.cell.config
 
 
 def source_times(source: ModelGraspSource, cloud: np.ndarray, runs: int) -> tuple[np.ndarray, np.ndarray]:
@@ -78,9 +81,8 @@ def main() -> int:
     predict, predict_cpu, to_plan = [], [], []
     for spec in args.objects:
         family, seed = spec.split(":")
-        timings, outcome, cloud = routine_timings(family, int(seed), args.checkpoint)
-        scene = build_scene(family, int(seed))
-        source = ModelGraspSource(args.checkpoint, cell=scene.cell.config, planner_options=PlannerOptions())
+        timings, outcome, cloud, cell_config = routine_timings(family, int(seed), args.checkpoint)
+        source = ModelGraspSource(args.checkpoint, cell=cell_config, planner_options=PlannerOptions())
         calls, cpu = source_times(source, cloud, args.runs) if cloud is not None else (np.full(1, np.nan),) * 2
         total = sum(timings.values())
         predict.append(np.median(calls))

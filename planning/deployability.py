@@ -101,6 +101,16 @@ def shoulder_positions(cell: CellModel | CellConfig) -> np.ndarray:
 FLIP_Z = np.diag([-1.0, -1.0, 1.0, 1.0])  # a half turn about the grasp's approach axis: the same 2F-140 grasp
 
 
+def turns_and_pregrasps(poses: np.ndarray, pregrasp_offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """(turns, pre-grasps), each (N, 2, 4, 4), of grasps (N, 4, 4): each grasp as given and
+    turned half a turn about its approach (the same 2F-140 grasp), and each of those backed
+    off `pregrasp_offset` [m] along its approach: the poses the planner's IK must reach."""
+    turns = np.stack([poses, poses @ FLIP_Z], axis=1)
+    pres = turns.copy()
+    pres[..., :3, 3] -= pregrasp_offset * turns[..., :3, 2]
+    return turns, pres
+
+
 def ik_reachable(
     poses: np.ndarray, cell: CellModel | CellConfig, options: PlannerOptions = PlannerOptions()
 ) -> np.ndarray:
@@ -115,9 +125,7 @@ def ik_reachable(
     n = len(poses)
     if n == 0:
         return np.zeros((0, 2), dtype=bool)
-    turns = np.stack([poses, poses @ FLIP_Z], axis=1)  # (N, 2, 4, 4)
-    pres = turns.copy()
-    pres[..., :3, 3] -= options.pregrasp_offset * turns[..., :3, 2]
+    turns, pres = turns_and_pregrasps(poses, options.pregrasp_offset)
     targets = np.stack([turns, pres], axis=2).reshape(-1, 4, 4)  # (N * 2 turns * 2 [grasp, pre])
     config = cell_config_of(cell)
     reachable = np.zeros((n, 2), dtype=bool)

@@ -39,7 +39,7 @@ from planning import ik
 from planning.cartesian import AnalyticCartesianSolver, CartesianError, MinkCartesianSolver, line_targets
 from planning.cartesian import grasp_poses as cartesian_grasp_poses
 from planning.collision_world import FINGERS_ON_OBJECT, NOTHING_ALLOWED, CollisionReport, CollisionWorld
-from planning.deployability import FLIP_Z, PairChecks, deployable_pairs, opening, rejection
+from planning.deployability import PairChecks, deployable_pairs, opening, rejection, turns_and_pregrasps
 from planning.errors import NoFeasiblePairError, PlanningError
 from planning.inputs import cell_config_of, check_cloud, check_start
 from planning.motion_planner import JointSpacePlanner, MotionPlanningError, densify
@@ -146,9 +146,8 @@ class PickLiftSearch:
         """
         o = self.options
         name = ARMS[arm]
-        poses = np.stack([grasp.pose, grasp.pose @ FLIP_Z])  # (2, 4, 4)
-        pres = poses.copy()
-        pres[:, :3, 3] -= o.pregrasp_offset * grasp.approach
+        turns, pre_grasps = turns_and_pregrasps(grasp.pose[None], o.pregrasp_offset)
+        poses, pres = turns[0], pre_grasps[0]  # (2, 4, 4) each: as given, half a turn
         T_base = self.T_base_world[arm] @ np.concatenate([poses, pres]) @ ik.T_GRASP_FLANGE
         sols = ik.solve_batch(T_base, q6_default=np.full(4, q0[5]))
         if not sols.valid[:2].any():
