@@ -9,9 +9,10 @@ about and shift at the object centre, per cell axis) that are larger than
 `significance` times their uncertainty, which counts the depth camera's systematic error
 after calibration (`systematic_translation`, `systematic_rotation`) besides the fit's own.
 Any camera or the pair off by more than `max_translation` / `max_rotation_deg` at the
-object, beyond the same uncertainty (each component shrunk by it first), is
-`calibration_drift`: reported, with the advice to run `cell calibrate`, and `cell run`
-stops before moving.
+object, beyond the same uncertainty (each component shrunk by it first; for a camera's
+table reading also by `significance` times its edge fit's std, which is large where only
+the far edge, seen at a grazing angle, reads y), is `calibration_drift`: reported, with
+the advice to run `cell calibrate`, and `cell run` stops before moving.
 """
 
 from __future__ import annotations
@@ -115,13 +116,22 @@ def significant_part(
     return from_twist(rotation, shift, pivot)
 
 
-def beyond_uncertainty(T: np.ndarray, pivot: np.ndarray, options: CalibrationCheckOptions) -> tuple[float, float]:
+def beyond_uncertainty(
+    T: np.ndarray,
+    pivot: np.ndarray,
+    options: CalibrationCheckOptions,
+    fit_shift_std: np.ndarray | None = None,
+    fit_rotation_std: np.ndarray | None = None,
+) -> tuple[float, float]:
     """(mm, deg) of correction T after each component (rotation and shift at `pivot`, per
-    cell axis) is shrunk by its systematic uncertainty: how far the camera is off for sure
-    (a far edge along a pixel row alone is known to +-5.6 mm)."""
+    cell axis) is shrunk by its uncertainty: the systematic one with `significance` times
+    the fit's own (`fit_shift_std` [m], `fit_rotation_std` [rad], (3,) each; None: exact):
+    how far the camera is off for sure."""
     rotation, shift = twist_at(T, pivot)
-    sigma_t = np.asarray(options.systematic_translation, dtype=np.float64)
-    sigma_r = np.deg2rad(options.systematic_rotation_deg)
+    fit_t = np.zeros(3) if fit_shift_std is None else np.nan_to_num(fit_shift_std, posinf=0.0)
+    fit_r = np.zeros(3) if fit_rotation_std is None else np.nan_to_num(fit_rotation_std, posinf=0.0)
+    sigma_t = np.hypot(np.asarray(options.systematic_translation, dtype=np.float64), options.significance * fit_t)
+    sigma_r = np.hypot(np.deg2rad(options.systematic_rotation_deg), options.significance * fit_r)
     shift = np.sign(shift) * np.maximum(np.abs(shift) - sigma_t, 0.0)
     rotation = np.sign(rotation) * np.maximum(np.abs(rotation) - sigma_r, 0.0)
     return float(np.linalg.norm(shift) * 1000.0), float(np.rad2deg(np.linalg.norm(rotation)))
@@ -130,6 +140,7 @@ def beyond_uncertainty(T: np.ndarray, pivot: np.ndarray, options: CalibrationChe
 def check_calibration(
     camera_names: tuple[str, str],
     T_table: tuple[np.ndarray, np.ndarray],
+    table_std: tuple[np.ndarray, np.ndarray],
     T_relative: np.ndarray,
     T_applied: np.ndarray,
     pivot: np.ndarray,
@@ -137,13 +148,16 @@ def check_calibration(
     options: CalibrationCheckOptions,
 ) -> CalibrationCheck:
     """Compare each camera's table correction and the pair's relative one with the limits:
-    drift where one is beyond them by more than its systematic uncertainty."""
+    drift where one is beyond them by more than its uncertainty. `table_std`: per camera
+    the (3,) std of its table fit's x [m], y [m] and yaw [rad] (`TableEdgeFit.std`; inf
+    where the edges do not pin it, and the correction there is the identity)."""
     offsets = {name: size_at(T, pivot) for name, T in zip(camera_names, T_table)}
     relative = size_at(T_relative, pivot)
     reasons = []
     limit_mm, limit_deg = options.max_translation * 1000.0, options.max_rotation_deg
-    for name, T in zip(camera_names, T_table):
-        mm, deg = beyond_uncertainty(T, pivot, options)
+    for name, T, std in zip(camera_names, T_table, table_std):
+        std = np.where(np.isfinite(std), std, 0.0)
+        mm, deg = beyond_uncertainty(T, pivot, options, np.array([std[0], std[1], 0.0]), np.array([0.0, 0.0, std[2]]))
         if mm > limit_mm or deg > limit_deg:
             seen = offsets[name]
             reasons.append(

@@ -377,6 +377,7 @@ def register_object(
     calibration = check_calibration(
         (reference.camera_name, second.camera_name),
         (T_table[0], T_table[1]),
+        (edge_fits[0].std, edge_fits[1].std),
         T_estimate,
         T_correction,
         pivot,

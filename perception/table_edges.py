@@ -18,6 +18,16 @@ so each boundary pixel is expected D0 + max|n| / 2 pixels inside; the fit conver
 metres on the table through the camera's projection at the pixel. A boundary point is its
 pixel ray cut with the fitted table plane, so range noise does not enter, only the plane.
 
+A boundary pixel counts only where the table really ends there: the pixels just beyond
+are neither table nor in front of it, and the first valid pixel further out is not an
+occluder (an object overhanging the table, seen across the band of pixels the sensor
+drops at its silhouette, ends the visible table where the table does not end).
+
+Uncertainty (`TableEdgeFit.std`): the points' noise, and the fitted plane's local height
+error (`plane_height_std`, a depth camera's smooth systematic error): a plane a little
+too high slides a boundary point along its ray by the cotangent of the ray's elevation,
+about 2 at the default cameras' far edge, the same for every point of an edge.
+
 Limit: an edge that runs exactly along a pixel row (the far edge of a camera without roll)
 puts every boundary pixel at the same sub-pixel distance, so its position is known only to
 about +-0.5 pixel (+-5.6 mm at the default cameras' far edge, 2.1 m away at 26 deg).
@@ -63,11 +73,17 @@ class TableEdgeOptions:
     clean_radius: float = 1.0  # a sensor without mixed pixels, after `perception.mixed_pixels`
     bands: tuple[float, ...] = (0.10, 0.05, 0.03, 0.015, 0.01, 0.01)  # per iteration: max distance to an edge
     outward_steps: int = 4  # pixels beyond a boundary pixel that must not be table (holes) nor in front (occluders)
+    occluder_steps: int = 16  # how far beyond it the first valid pixel must not be an occluder (or the table)
     min_points: int = 25  # boundary points in all, fewer: not visible
     max_rmse: float = 0.006  # a fit worse than this is refused
     max_std: float = 0.001  # a motion pinned worse than this [m] keeps the calibration
     rotation_length: float = 0.3  # a rotation counts as motion at this lever arm, for `max_std`
     point_noise: float = 0.002  # floor of the per-point std used for `max_std`
+    # the fitted plane's local height error: a Kinect's systematic depth error (a few mm,
+    # smooth across the image) tilts and lifts a plane fitted to one camera's view of the
+    # table; a boundary point is its ray cut with that plane, so at the far edge, seen 26 deg
+    # above grazing, it slides twice that along the table
+    plane_height_std: float = 0.002
 
 
 class TableEdgeFit(NamedTuple):
@@ -79,8 +95,9 @@ class TableEdgeFit(NamedTuple):
     rectangle). T_correction: (4, 4) cell-frame correction, a rotation about the vertical
     through `pivot` and a horizontal shift, applied after the plane alignment.
     points_per_edge: boundary points used per edge (`EDGE_NAMES`); rmse: their distance to
-    the model [m]; pinned: (x, y, yaw) whether the edges pin each; std: how well the data
-    pins x [m], y [m] and yaw [rad] (inf when not at all).
+    the model [m]; pinned: (x, y, yaw) whether the points' noise leaves each pinned to
+    `max_std`; std: how well the fit knows x [m], y [m] and yaw [rad], the plane's height
+    error included (inf when not pinned at all).
     """
 
     status: str
@@ -114,6 +131,15 @@ class TableEdgeFit(NamedTuple):
 def no_table_fit(status: str, n_edges: int = 4) -> TableEdgeFit:
     """The identity fit with `status` (nothing seen, nothing applied)."""
     return TableEdgeFit(status, np.eye(4), (0,) * n_edges, float("nan"), (False, False, False), np.full(3, np.inf))
+
+
+class _PixelClasses(NamedTuple):
+    """(H, W) masks of one depth image: `table` (valid, on the plane), `front` (valid, above
+    it: an occluder) and `behind` (valid, below it: the floor beyond the table)."""
+
+    table: np.ndarray
+    front: np.ndarray
+    behind: np.ndarray
 
 
 def _shifted(mask: np.ndarray, dr: int, dc: int, fill: bool) -> np.ndarray:
@@ -226,19 +252,34 @@ def _pixel_offsets(points_believed: np.ndarray, frame: Frame, invalid_radius: fl
 
 
 def _clear_outside(
-    pixels: np.ndarray, steps: np.ndarray, table: np.ndarray, front: np.ndarray, n_steps: int
+    pixels: np.ndarray,
+    steps: np.ndarray,
+    classes: _PixelClasses,
+    n_steps: int,
+    walk_steps: int,
 ) -> np.ndarray:
-    """(B,) whether the `n_steps` pixels beyond each boundary pixel (along its (B, 2) step)
-    are inside the image, not table (no hole) and not in front of the plane (no occluder)."""
-    h, w = table.shape
+    """(B,) whether beyond each boundary pixel (along its (B, 2) step) the table really ends.
+
+    The `n_steps` pixels beyond must be inside the image, not table (no hole) and not in
+    front of the plane (no occluder); and the first valid pixel within `walk_steps` must
+    lie below the table (the floor) or there is none: an occluder seen across a band of
+    invalid pixels (a sensor that drops the pixels at a depth jump leaves one wider than
+    `n_steps`) makes a boundary that is no edge of the table.
+    """
+    h, w = classes.table.shape
     rows, cols = pixels // w, pixels % w
     ok = np.ones(len(pixels), dtype=bool)
-    for k in range(1, n_steps + 1):
+    resolved = np.zeros(len(pixels), dtype=bool)
+    for k in range(1, max(n_steps, walk_steps) + 1):
         r, c = rows + k * steps[:, 0], cols + k * steps[:, 1]
         inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-        ok &= inside
         r, c = np.where(inside, r, 0), np.where(inside, c, 0)
-        ok &= ~table[r, c] & ~front[r, c]
+        table_or_front = classes.table[r, c] | classes.front[r, c]
+        if k <= n_steps:
+            ok &= inside & ~table_or_front
+        if k <= walk_steps:
+            ok &= ~(inside & ~resolved & table_or_front)  # first valid pixel: above or on the table
+            resolved |= ~inside | table_or_front | classes.behind[r, c]
     return ok
 
 
@@ -292,14 +333,16 @@ def _near_edge_lines(q: np.ndarray, half: np.ndarray, band: float) -> np.ndarray
 
 
 def _clear_beyond_each_edge(
-    pixels: np.ndarray, steps: np.ndarray, table: np.ndarray, front: np.ndarray, n_steps: int
+    pixels: np.ndarray, steps: np.ndarray, classes: _PixelClasses, options: TableEdgeOptions
 ) -> np.ndarray:
     """(B, 4) whether the pixels beyond each boundary pixel, stepping outward from each edge
     (`steps`: (B, 2, 2) per edge family, toward +normal), are clear (see `_clear_outside`)."""
     clear = np.zeros((len(pixels), 4), dtype=bool)
     for k in range(4):
         family, sign = _NORMAL_AXIS[k], _OUTWARD[k, _NORMAL_AXIS[k]]
-        clear[:, k] = _clear_outside(pixels, steps[:, family] * int(sign), table, front, n_steps)
+        clear[:, k] = _clear_outside(
+            pixels, steps[:, family] * int(sign), classes, options.outward_steps, options.occluder_steps
+        )
     return clear
 
 
@@ -329,17 +372,25 @@ def _assign_edges(
     return _EdgeAssignment(moved, edge, residual, use)
 
 
+def _weighted_jacobian(
+    assignment: _EdgeAssignment, pivot_xy: np.ndarray, band: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Over the used points: residuals (K,), d residual / d (theta [rad], tx, ty [m]) (K, 3)
+    and their Tukey weights (K,) for `band` [m]."""
+    use = assignment.use
+    r = assignment.residual[use]
+    m = _OUTWARD[assignment.edge[use]]  # (K, 2)
+    lever = assignment.moved[use] - pivot_xy
+    J = np.stack([m[:, 1] * lever[:, 0] - m[:, 0] * lever[:, 1], m[:, 0], m[:, 1]], axis=1)
+    return r, J, (1.0 - (r / band) ** 2) ** 2
+
+
 def _robust_step(
     assignment: _EdgeAssignment, pivot_xy: np.ndarray, band: float, options: TableEdgeOptions
 ) -> tuple[np.ndarray, np.ndarray]:
     """One Tukey-weighted Gauss-Newton step (3,) in (theta [rad], tx, ty [m]) over the used
     points, taken only along the directions the edges pin, and the normal matrix H (3, 3)."""
-    use = assignment.use
-    r = assignment.residual[use]  # (K,)
-    m = _OUTWARD[assignment.edge[use]]  # (K, 2)
-    lever = assignment.moved[use] - pivot_xy
-    J = np.stack([m[:, 1] * lever[:, 0] - m[:, 0] * lever[:, 1], m[:, 0], m[:, 1]], axis=1)  # d r / d (theta, t)
-    w = (1.0 - (r / band) ** 2) ** 2  # Tukey
+    r, J, w = _weighted_jacobian(assignment, pivot_xy, band)
     H = (J * w[:, None]).T @ J
     g = (J * w[:, None]).T @ r
     noise = max(options.point_noise, float(np.sqrt(np.sum(w * r**2) / max(np.sum(w), 1e-12))))
@@ -348,6 +399,37 @@ def _robust_step(
     coeff = np.where(pinned_directions, -(vectors.T @ (g / S)) / np.maximum(values, 1e-30), 0.0)
     step = (vectors @ coeff) / S  # only along what the edges pin: the rest keeps the calibration
     return step, H
+
+
+def _plane_height_sensitivity(believed: np.ndarray, T_world_camera: np.ndarray, T_plane: np.ndarray) -> np.ndarray:
+    """(B, 2) how far each boundary point (B, 3) slides on the table [m] per metre the
+    fitted plane is too high: along its ray, by the cotangent of the ray's elevation."""
+    rays = (believed - T_world_camera[:3, 3]) @ T_plane[:3, :3].T
+    return rays[:, :2] / np.minimum(rays[:, 2:3], -1e-6)
+
+
+def _plane_height_std(
+    assignment: _EdgeAssignment,
+    sensitivity: np.ndarray,
+    pivot_xy: np.ndarray,
+    H: np.ndarray,
+    options: TableEdgeOptions,
+) -> np.ndarray:
+    """(3,) std of (theta [rad], tx, ty [m]) from the fitted plane's local height error
+    (`plane_height_std`), one error per edge (it is systematic along an edge: averaging the
+    edge's points does not reduce it, and the far edge seen at a grazing angle is where it
+    matters). `sensitivity`: (B, 2) of `_plane_height_sensitivity`."""
+    _, J, w = _weighted_jacobian(assignment, pivot_xy, options.bands[-1])
+    use = assignment.use
+    edge = assignment.edge[use]
+    slide = np.einsum("ij,ij->i", _OUTWARD[edge], sensitivity[use])  # (K,) residual per metre of height
+    H_inverse = np.linalg.pinv(H)
+    variance = np.zeros(3)
+    for k in range(4):
+        on_edge = edge == k
+        moved = H_inverse @ ((J[on_edge] * w[on_edge, None]).T @ slide[on_edge])
+        variance += moved**2
+    return options.plane_height_std * np.sqrt(variance)
 
 
 def _refine_correction(
@@ -401,13 +483,17 @@ def _edge_fit(
     assignment: _EdgeAssignment,
     H: np.ndarray,
     pivot_xy: np.ndarray,
+    sensitivity: np.ndarray,
     options: TableEdgeOptions,
 ) -> TableEdgeFit:
-    """The fit's status, counts, rmse and std from the converged correction and last assignment."""
+    """The fit's status, counts, rmse and std from the converged correction and last
+    assignment; the std counts the plane's height error (`_plane_height_std`) besides the
+    points' noise, the pinning only the noise (what the data pins, not how exactly)."""
     use = assignment.use
     counts = tuple(int(n) for n in np.bincount(assignment.edge[use], minlength=4))
     rmse = float(np.sqrt(np.mean(assignment.residual[use] ** 2)))
-    axis_pinned, std = _pinned_axes_and_std(H, max(options.point_noise, rmse), options)
+    axis_pinned, noise_std = _pinned_axes_and_std(H, max(options.point_noise, rmse), options)
+    std = np.hypot(noise_std, _plane_height_std(assignment, sensitivity, pivot_xy, H, options)[[1, 2, 0]])
     if rmse > options.max_rmse:
         return TableEdgeFit("poor_fit", np.eye(4), counts, rmse, (False, False, False), std)
     T_fit = _in_plane_correction(theta, shift, pivot_xy)
@@ -445,9 +531,11 @@ def fit_table_edges(
     half = rectangle.half_sizes()
     near = _near_edge_lines(q, half, options.bands[0])
     pixels, believed, q = pixels[near], believed[near], q[near]
+    sensitivity = _plane_height_sensitivity(believed, frame.T_world_camera, T_plane)
     insets0, steps = _pixel_offsets(believed, frame, 0.0)
     insets1, _ = _pixel_offsets(believed, frame, 1.0)
-    clear = _clear_beyond_each_edge(pixels, steps, table, front, options.outward_steps)
+    classes = _PixelClasses(table, front, (frame.depth > 0) & ~table & ~front)
+    clear = _clear_beyond_each_edge(pixels, steps, classes, options)
     pivot_xy = pivot[:2]
     radius = options.invalid_radius
     if radius is None:
@@ -457,4 +545,4 @@ def fit_table_edges(
     if refined is None:
         return no_table_fit("not_visible")
     theta, shift, assignment, H = refined
-    return _edge_fit(theta, shift, assignment, H, pivot_xy, options)
+    return _edge_fit(theta, shift, assignment, H, pivot_xy, sensitivity, options)

@@ -12,6 +12,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from perception.calibration_check import CalibrationCheckOptions, check_calibration
 from perception.depth_correction import DepthCorrection
 from perception.registration import register_object
 from perception.table_edges import TableRectangle
@@ -50,7 +51,16 @@ def _register(frames):
 
 
 @pytest.mark.parametrize(
-    "errors,family,seed", [("kinect", "toy_box", 1), ("kinect_b", "stool", 2), ("kinect_b", "chair", 3)]
+    "errors,family,seed",
+    [
+        ("kinect", "toy_box", 1),
+        ("kinect_b", "stool", 2),
+        ("kinect_b", "chair", 3),
+        # a table hides most of the right camera's far edge, and the table pixels seen
+        # under its top end at its silhouette across a band of dropped pixels: not an edge
+        ("kinect", "table", 0),
+        ("default", "table", 0),
+    ],
 )
 def test_a_good_calibration_is_left_alone(errors, family, seed) -> None:
     frames, _ = _scene(errors, family, seed)
@@ -92,3 +102,32 @@ def test_an_uncorrected_depth_bias_is_not_taken_for_drift() -> None:
     frames = [DepthCorrection(1.0 / 1.0015, 0.0).apply(f) for f in frames]  # reads 0.15 % long
     cloud = _register(frames)
     assert not cloud.calibration_drift, cloud.calibration_check.reasons
+
+
+def _table_correction(shift_y: float) -> np.ndarray:
+    T = np.eye(4)
+    T[1, 3] = shift_y
+    return T
+
+
+@pytest.mark.parametrize("shift_y,std_y,drift", [(0.010, 0.0, True), (0.010, 0.004, False), (0.022, 0.004, True)])
+def test_the_table_check_counts_how_well_the_edges_read_the_camera(shift_y, std_y, drift) -> None:
+    # A far edge read at a grazing angle is known to a few mm only (`TableEdgeFit.std`): a
+    # 10 mm reading is drift when the edges pin y exactly, noise when they read it to 4 mm,
+    # and 22 mm is drift either way.
+    pivot = np.array([0.0, 0.1, 0.2])
+    reading = _table_correction(shift_y)
+    std = np.array([0.001, std_y, 1e-4])
+    check = check_calibration(
+        ("kinect_left", "kinect_right"),
+        (np.eye(4), reading),
+        (np.zeros(3), std),
+        np.eye(4),
+        np.eye(4),
+        pivot,
+        (),
+        CalibrationCheckOptions(),
+    )
+    assert check.drift is drift
+    assert check.table_offsets["kinect_right"][0] == pytest.approx(shift_y * 1000.0)
+    assert all("kinect_right" in reason for reason in check.reasons)

@@ -67,6 +67,26 @@ def test_a_good_calibration_is_confirmed_by_the_edges(cell, box_frames, box_cent
     assert moved < 0.003 and np.rad2deg(angle) < 0.15
 
 
+def test_the_far_edge_reads_y_only_as_well_as_the_plane_is_known(cell, box_frames) -> None:
+    # A boundary point is its pixel's ray cut with the fitted plane: a plane a little too
+    # high slides it along the ray, by the cotangent of the ray's elevation (about 2 at the
+    # far edge, 2.1 m away). That error is systematic along an edge, so the far edge's y
+    # is uncertain by about twice the plane's height error however many points it has;
+    # the side edges, seen more steeply across, read x much better.
+    frame = box_frames[1]
+    plane = fit_table_plane(_table_points(frame), np.random.default_rng(0))
+    pivot = np.array([0.1, 0.05, 0.17])
+    stds = []
+    for height_std in (0.001, 0.002):
+        options = TableEdgeOptions(plane_height_std=height_std)
+        fit = fit_table_edges(frame, plane, np.eye(4), _table(cell), pivot, options)
+        assert fit.status == "fitted" and fit.points_per_edge[3] > 100
+        assert 1.5 * height_std < fit.std[1] < 3.0 * height_std
+        assert fit.std[0] < fit.std[1] / 2.0
+        stds.append(fit.std[1])
+    assert stds[1] == pytest.approx(2.0 * stds[0], rel=0.2)
+
+
 def test_without_the_table_size_slide_and_yaw_keep_the_calibration(cell, box_frames, box_centre) -> None:
     T_error = _in_plane_error(0.015, -0.012, 1.5, 0.0, pivot=box_centre)
     frames = [box_frames[0], with_pose_error(box_frames[1], T_error)]
