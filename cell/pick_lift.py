@@ -58,7 +58,7 @@ from cell.motion_request import Confirm, MotionRequest
 from cell.operator_requests import homing_request, plan_request
 from cell.pick_lift_options import PickLiftOptions
 from cell.plan_heights import planned_lift, tool_height
-from cell.plan_piece import blend_into, plan_piece
+from cell.plan_piece import blend_into, grasp_configuration, plan_piece
 from cell.recovery import recover
 from cell.report import Artifacts, AttemptRecord, Report, StageRecord
 from cell.retry_exclusion import exclude_near
@@ -124,7 +124,17 @@ class Perceive(Protocol):
                  rng: np.random.Generator, table: TableRectangle) -> ObjectCloud: ...  # fmt: skip
 
 
-Validate = Callable[[CellModel, PickLiftPlan, np.ndarray | None], None]  # planning.validate_plan
+class Validate(Protocol):
+    """`planning.validate_plan`'s signature, as the routine calls it."""
+
+    def __call__(
+        self,
+        cell: CellModel,
+        plan: PickLiftPlan,
+        object_points: np.ndarray | None,
+        *,
+        carry_from: np.ndarray | None = None,
+    ) -> None: ...
 
 
 def drift_reason(check: CalibrationCheck) -> str:
@@ -253,11 +263,18 @@ class PickLiftRoutine:
             ) from None
 
     def _check_sent(
-        self, stage: Stage, piece: PickLiftPlan, points: np.ndarray | None, fault: Fault = Fault.TRAJECTORY_REJECTED
+        self,
+        stage: Stage,
+        piece: PickLiftPlan,
+        points: np.ndarray | None,
+        fault: Fault = Fault.TRAJECTORY_REJECTED,
+        carry_from: np.ndarray | None = None,
     ) -> None:
-        """Validate a motion that is not a verbatim part of the validated plan before it is sent."""
+        """Validate a motion that is not a verbatim part of the validated plan before it is
+        sent; `carry_from`: (12,) the configuration at the grasp, where a piece that carries
+        the object takes it from (see `planning.validate_plan`)."""
         try:
-            self.validate(self.cell, piece, points)
+            self.validate(self.cell, piece, points, carry_from=carry_from)
         except PlanningError as error:
             raise StageAbort(stage, fault, f"the motion about to be sent failed validation: {error}") from None
 
@@ -364,7 +381,7 @@ class PickLiftRoutine:
                 )
             if np.any(offset != 0.0):
                 piece = blend_into(piece, offset, self.options.settle_time)
-                self._check_sent(stage, piece, self._points)
+                self._check_sent(stage, piece, self._points, carry_from=grasp_configuration(plan))
         result = self._execute(stage, piece.t, piece.q, monitor)
         if result.aborted is not None:
             t0 = plan.segment(names[0]).t0 if t_from is None else t_from

@@ -1,7 +1,8 @@
 """The part of a plan the cell sends as one arm motion, as a plan of its own.
 
 `plan_piece(plan, names, t_from)` cuts consecutive segments out of a validated
-`planning.PickLiftPlan` (times re-based to 0). `blend_into(piece, offset, settle_time)`
+`planning.PickLiftPlan` (times re-based to 0); `grasp_configuration(plan)` is where a
+piece that carries the object takes it from. `blend_into(piece, offset, settle_time)`
 makes the arms start `offset` (12,) [rad] away from the piece's start and fade that
 offset out with a minimum-jerk law over `settle_time` [s]; the blended piece is a new
 motion, so it is slowed down just enough (a uniform time stretch, which keeps the path)
@@ -25,6 +26,15 @@ def _at(plan: PickLiftPlan, values: np.ndarray, t0: float, inside: np.ndarray) -
     """`values` (T, n) of `plan` at t0 (interpolated) followed by the samples `inside`."""
     first = np.array([np.interp(t0, plan.t, values[:, j]) for j in range(values.shape[1])])
     return np.concatenate([first[None], values[inside]])
+
+
+def grasp_configuration(plan: PickLiftPlan) -> np.ndarray | None:
+    """(12,) both arms' joints where the plan's lift starts: at the grasp, where the object
+    still stands as it was seen (None: the plan has no lift)."""
+    lift = next((s for s in plan.segments if s.name == "lift"), None)
+    if lift is None:
+        return None
+    return np.array([np.interp(lift.t0, plan.t, plan.q[:, j]) for j in range(plan.q.shape[1])])
 
 
 def plan_piece(plan: PickLiftPlan, names: tuple[str, ...], t_from: float | None = None) -> PickLiftPlan:
@@ -56,7 +66,7 @@ def plan_piece(plan: PickLiftPlan, names: tuple[str, ...], t_from: float | None 
 
 def blend_into(piece: PickLiftPlan, offset: np.ndarray, settle_time: float) -> PickLiftPlan:
     """`piece` starting `offset` (12,) [rad] off its first point, the offset faded out over
-    `settle_time` [s] (minimum jerk), time-stretched to keep within the UR5e limits (`JointLimits.ur5e_pair`)."""
+    `settle_time` [s] (minimum jerk), time-stretched to keep within the UR5e velocity, acceleration and jerk limits (`JointLimits.ur5e_pair`)."""
     offset = np.asarray(offset, dtype=np.float64)
     t = piece.t
     T = min(float(settle_time), float(t[-1])) if t[-1] > 0 else 1.0
@@ -74,14 +84,16 @@ def blend_into(piece: PickLiftPlan, offset: np.ndarray, settle_time: float) -> P
 
 
 def _stretch_for_limits(t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> float:
-    """The smallest time stretch >= 1 that brings velocity and acceleration (reported and
-    finite-differenced, as `planning.validation.check_limits` reads them) within the limits."""
+    """The smallest time stretch >= 1 that brings velocity, acceleration and jerk (reported
+    and finite-differenced, as `planning.validation.check_limits` reads them) within the
+    limits; a stretch s divides them by s, s^2 and s^3."""
     if len(t) < 2:
         return 1.0
     limits = JointLimits.ur5e_pair()
-    vmax, amax = limits.qd_max, limits.qdd_max
+    vmax, amax, jmax = limits.qd_max, limits.qdd_max, limits.qddd_max
     dt = np.diff(t)[:, None]
     velocity = max(float(np.max(np.abs(qd) / vmax)), float(np.max(np.abs(np.diff(q, axis=0) / dt) / vmax)))
     acceleration = max(float(np.max(np.abs(qdd) / amax)), float(np.max(np.abs(np.diff(qd, axis=0) / dt) / amax)))
-    need = max(velocity, np.sqrt(acceleration))
+    jerk = float(np.max(np.abs(np.diff(qdd, axis=0) / dt) / jmax))
+    need = max(velocity, np.sqrt(acceleration), np.cbrt(jerk))
     return 1.0 if need <= 1.0 else need * (1.0 + _LIMIT_MARGIN)

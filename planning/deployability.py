@@ -12,8 +12,9 @@ turn down at a glance never reaches it. Two levels:
 The rules (constants in `PlannerOptions`; its docstring says exactly what is measured):
 approach from below (`APPROACH_FROM_BELOW`), gripper below the table top at the grasp or
 the pre-grasp (`BELOW_TABLE`), tool flange out of the shoulder's reach (`OUT_OF_REACH`),
-too few cloud points between the pads (`CLOSES_ON_AIR`), the two grippers overlapping
-(`GRIPPERS_OVERLAP`). Where several fail, the first in that order is reported.
+too few cloud points between the pads (`CLOSES_ON_AIR`), the palm meeting the object's
+voxels at the grasp or on the approach to it (`PALM_IN_OBJECT`), the two grippers
+overlapping (`GRIPPERS_OVERLAP`). Where several fail, the first in that order is reported.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from planning.inputs import cell_config_of
 from planning.pick_lift_plan import ARMS
 from planning.planner_options import PlannerOptions
 from planning.rejection import PlanStage, Rejection, RejectionCode
+from planning.voxels import voxelize
 from robots import robotiq_2f140 as gripper
 from robots import ur5e
 from robots.cell_config import CellConfig
@@ -43,6 +45,7 @@ GRASP_RULES: tuple[RejectionCode, ...] = (
     RejectionCode.BELOW_TABLE,
     RejectionCode.OUT_OF_REACH,
     RejectionCode.CLOSES_ON_AIR,
+    RejectionCode.PALM_IN_OBJECT,
 )
 """The per-grasp rules, in the order they are reported."""
 PAIR_RULES: tuple[RejectionCode, ...] = GRASP_RULES + (RejectionCode.GRIPPERS_OVERLAP,)
@@ -57,6 +60,7 @@ class GraspChecks(NamedTuple):
         the pre-grasp.
     reach: (N, 2) [m] tool flange to each arm's shoulder (left, right).
     points_between: (N,) cloud points in each closing region (-1: not counted).
+    palm_hits: (N,) whether the palm meets the object's voxels (False: not checked).
     codes: (N, 2) int8 `RejectionCode` of the first failing rule per arm (`OK` = 0).
     """
 
@@ -64,6 +68,7 @@ class GraspChecks(NamedTuple):
     lowest_z: np.ndarray
     reach: np.ndarray
     points_between: np.ndarray
+    palm_hits: np.ndarray
     codes: np.ndarray
 
     @property
@@ -173,6 +178,42 @@ def points_between_fingers(poses: np.ndarray, widths: np.ndarray, cloud: np.ndar
     return np.bincount(grasp[inside], minlength=n)
 
 
+def palm_meets_voxels(
+    poses: np.ndarray, widths: np.ndarray, voxels: np.ndarray, voxel_size: float, sweep: float
+) -> np.ndarray:
+    """(N,) whether each gripper's palm box, swept back along its approach axis by `sweep`
+    [m] (the approach from the pre-grasp), overlaps one of the object's voxel boxes
+    (centres (V, 3) [m, world], axis-aligned, side `voxel_size`), as the planner's
+    collision world holds the object; the fingers and knuckles may touch it.
+
+    Separating-axis test on the palm's three axes and the world's three (not the nine
+    edge-edge axes: an overlap it reports may be a near miss, never the reverse). Only
+    voxels within the two boxes' half diagonals (a KD-tree query) are tested, all grasps at once.
+    """
+    n = len(poses)
+    if n == 0 or len(voxels) == 0:
+        return np.zeros(n, dtype=bool)
+    centres, halves = gripper_boxes(widths)
+    half = halves[:, 0].copy()  # (N, 3) the palm, in its grasp frame
+    half[:, 2] += sweep / 2.0
+    local = centres[:, 0].copy()
+    local[:, 2] -= sweep / 2.0
+    R = poses[:, :3, :3]
+    centre = np.einsum("nij,nj->ni", R, local) + poses[:, :3, 3]  # (N, 3) world
+    voxel_half = voxel_size / 2.0
+    radius = np.linalg.norm(half, axis=1) + voxel_half * np.sqrt(3.0)
+    near = cKDTree(voxels).query_ball_point(centre, radius)
+    lengths = np.fromiter(map(len, near), dtype=np.int64, count=n)
+    voxel = np.fromiter(itertools.chain.from_iterable(near), dtype=np.int64, count=int(lengths.sum()))
+    grasp = np.repeat(np.arange(n), lengths)
+    d = voxels[voxel] - centre[grasp]  # (K, 3) world
+    absR = np.abs(R[grasp])  # (K, 3, 3)
+    on_palm_axes = np.abs(np.einsum("kj,kja->ka", d, R[grasp])) <= half[grasp] + voxel_half * absR.sum(axis=1)
+    on_world_axes = np.abs(d) <= voxel_half + np.einsum("kja,ka->kj", absR, half[grasp])
+    overlap = np.all(on_palm_axes, axis=1) & np.all(on_world_axes, axis=1)
+    return np.bincount(grasp[overlap], minlength=n) > 0
+
+
 def grasp_checks(
     poses: np.ndarray,
     widths: np.ndarray,
@@ -187,7 +228,7 @@ def grasp_checks(
         poses: (N, 4, 4) T_world_grasp.
         widths: (N,) grasp openings [m].
         cell: the `CellModel` (or `CellConfig`): the shoulders.
-        cloud: (P, 3) object cloud [m, world] for the finger rule (None: rule off).
+        cloud: (P, 3) object cloud [m, world] for the finger and palm rules (None: rules off).
         options: the constants.
         rules: which of `GRASP_RULES` to apply (default all).
     Returns:
@@ -210,6 +251,11 @@ def grasp_checks(
         points = points_between_fingers(
             poses, widths, np.asarray(cloud, dtype=np.float64), options.finger_region_margin
         )
+    check_palm = RejectionCode.PALM_IN_OBJECT in rules and cloud is not None
+    palm = np.zeros(n, dtype=bool)
+    if check_palm and n:
+        voxels = voxelize(np.asarray(cloud, dtype=np.float64), options.voxel_size)
+        palm = palm_meets_voxels(poses, widths, voxels, options.voxel_size, options.pregrasp_offset)
     failing = {
         RejectionCode.APPROACH_FROM_BELOW: np.repeat((approach[:, 2] > options.max_approach_z)[:, None], 2, axis=1),
         RejectionCode.BELOW_TABLE: np.repeat((lowest < options.table_clearance)[:, None], 2, axis=1),
@@ -217,12 +263,13 @@ def grasp_checks(
         RejectionCode.CLOSES_ON_AIR: np.repeat(
             (count_points & (points < options.min_points_between_fingers))[:, None], 2, axis=1
         ),
+        RejectionCode.PALM_IN_OBJECT: np.repeat(palm[:, None], 2, axis=1),
     }
     codes = np.zeros((n, 2), dtype=np.int8)
     for code in reversed(GRASP_RULES):  # the first rule in the order wins
         if code in rules:
             codes[failing[code]] = code
-    return GraspChecks(approach[:, 2].copy(), lowest, reach, points, codes)
+    return GraspChecks(approach[:, 2].copy(), lowest, reach, points, palm, codes)
 
 
 def deployable_pairs(
@@ -302,5 +349,7 @@ def rejection(checks: PairChecks, pair: int, assignment: int, options: PlannerOp
         f"(> {o.shoulder_reach} m)",
         RejectionCode.CLOSES_ON_AIR: f"{who} closes on air ({g.points_between[k]} cloud points between the pads, "
         f"fewer than {o.min_points_between_fingers})",
+        RejectionCode.PALM_IN_OBJECT: f"{who}: the palm meets the object's {o.voxel_size} m voxels at the grasp "
+        f"or on the {o.pregrasp_offset} m approach to it",
     }[code]
     return Rejection(pair, assignment, PlanStage.DEPLOYABILITY, code, detail)

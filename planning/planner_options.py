@@ -28,6 +28,8 @@ class PlannerOptions:
     - fingers: at least `min_points_between_fingers` cloud points inside the closing
       region (the volume the pads sweep from the grasp's width), grown by
       `finger_region_margin` on every side (0 points: rule off);
+    - palm: the gripper's palm box at the grasp and along the approach from the
+      pre-grasp clear of the object's `voxel_size` boxes (the collision world's object);
     - per pair: the two grippers at their grasps (and widths) do not overlap.
     """
 

@@ -41,17 +41,18 @@ class RejectionCode(IntEnum):
     BELOW_TABLE = 2
     OUT_OF_REACH = 3
     CLOSES_ON_AIR = 4
-    GRIPPERS_OVERLAP = 5
+    PALM_IN_OBJECT = 5
+    GRIPPERS_OVERLAP = 6
     # the dearer stages
-    NO_IK = 6
-    NO_COMMON_BRANCH = 7
-    TABLE_COLLISION = 8
-    OBJECT_COLLISION = 9
-    ARMS_COLLIDE = 10
-    SELF_COLLISION = 11
-    LINE_INFEASIBLE = 12
-    NO_PATH = 13
-    OUT_OF_TIME = 14
+    NO_IK = 7
+    NO_COMMON_BRANCH = 8
+    TABLE_COLLISION = 9
+    OBJECT_COLLISION = 10
+    ARMS_COLLIDE = 11
+    SELF_COLLISION = 12
+    LINE_INFEASIBLE = 13
+    NO_PATH = 14
+    OUT_OF_TIME = 15
 
     @property
     def label(self) -> str:

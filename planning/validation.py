@@ -79,12 +79,31 @@ def _segment_of(plan: PickLiftPlan) -> np.ndarray:
     return np.clip(np.searchsorted(starts, plan.t + 1e-9, side="right") - 1, 0, len(starts) - 1)
 
 
+def _carry_reference(
+    plan: PickLiftPlan, world: CollisionWorld, tcp: np.ndarray, carry_from: np.ndarray | None, has_object: bool
+) -> np.ndarray | None:
+    """(3,) mean TCP position [m] at which the object is where its cloud shows it (None: nothing carried)."""
+    if carry_from is not None:
+        return world.tcp_positions(np.asarray(carry_from, dtype=np.float64).reshape(1, 12))[0].mean(axis=0)
+    lift_start = next((s.t0 for s in plan.segments if s.name == "lift"), None)
+    if lift_start is not None:
+        return tcp[int(np.argmin(np.abs(plan.t - lift_start)))].mean(axis=0)
+    carried = [s.name for s in plan.segments if s.name in CARRY_SEGMENTS]
+    if carried and has_object:
+        raise PlanValidationError(
+            f"segments {carried} carry the object but the plan has no lift segment to say where it was grasped: "
+            "pass carry_from, the arms' configuration at the grasp"
+        )
+    return None
+
+
 def validate_plan(
     cell: CellModel | CellConfig,
     plan: PickLiftPlan,
     object_points: np.ndarray | None,
     options: PlannerOptions = PlannerOptions(),
     world: CollisionWorld | None = None,
+    carry_from: np.ndarray | None = None,
 ) -> None:
     """Raise `PlanValidationError` (naming the time and the joint or link) unless the plan is safe.
 
@@ -94,6 +113,10 @@ def validate_plan(
         object_points: (N, 3) object cloud [m] in the world frame, or None.
         options: resolution (`max_tcp_step`), table clearance, voxel size, limit scale.
         world: a collision world already built for this cell and object (else built here).
+        carry_from: (12,) the arms' configuration at the grasp, where `object_points` show
+            the object: in the carrying segments (`CARRY_SEGMENTS`) it moves with the TCPs
+            from there. None: the start of the plan's lift segment; a plan that carries
+            the object but has no lift segment (a piece of one) must give it.
     """
     check_limits(plan, options.velocity_scale)
     if not plan.segments:
@@ -114,10 +137,7 @@ def validate_plan(
         )
 
     seg_index = _segment_of(plan)
-    lift_start = next((s.t0 for s in plan.segments if s.name == "lift"), None)
-    tcp_ref = None
-    if lift_start is not None:
-        tcp_ref = tcp[int(np.argmin(np.abs(plan.t - lift_start)))].mean(axis=0)
+    tcp_ref = _carry_reference(plan, world, tcp, carry_from, object_points is not None)
     for s_i, seg in enumerate(plan.segments):
         idx = np.flatnonzero(seg_index == s_i)
         if len(idx) == 0:

@@ -37,7 +37,7 @@ def _run(cell, fault=None, options=PickLiftOptions()):
         bar_candidates,
         options=options,
         planner=scripted_plan,
-        validate=lambda *args: None,
+        validate=lambda *args, **kwargs: None,
         lift_probe=world.object_lift,
         on_stage=fault_injector(world, fault),
     )
@@ -121,7 +121,7 @@ def test_the_network_as_grasp_source_runs_the_routine(cell, tmp_path):
     world = SimCell(cell, bar_object(), np.eye(4))
     hardware = sim_bimanual_cell(world, camera_noise=False)
     hardware.connect()
-    report = PickLiftRoutine(hardware, cell, source, planner=planner, validate=lambda *a: None,
+    report = PickLiftRoutine(hardware, cell, source, planner=planner, validate=lambda *a, **k: None,
                              options=PickLiftOptions(execute=False)).run()  # fmt: skip
     assert report.outcome == "planned", report.summary()
     candidates = seen["candidates"]
@@ -158,7 +158,7 @@ def _run_with_slip_in_set_down(cell, when_lift_below: float):
             world.call_when(lambda w: w.object_lift() < when_lift_below, lambda w: w.move_object(aside))
 
     routine = PickLiftRoutine(hardware, cell, bar_candidates, planner=scripted_plan,
-                              validate=lambda *a: None, lift_probe=world.object_lift, on_stage=on_stage)  # fmt: skip
+                              validate=lambda *a, **k: None, lift_probe=world.object_lift, on_stage=on_stage)  # fmt: skip
     hardware.connect()
     return routine.run(), world, hardware
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import fcl
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -20,8 +21,14 @@ from planning import (
     plan_pick_lift,
     select_deployable,
 )
-from planning.deployability import lowest_corner_z, points_between_fingers, shoulder_positions
+from planning.deployability import (
+    lowest_corner_z,
+    palm_meets_voxels,
+    points_between_fingers,
+    shoulder_positions,
+)
 from planning.example_scenes import BOX_CENTER, BOX_HALF, grasp_pose, side_pair
+from planning.voxels import voxelize
 from robots import robotiq_2f140 as gripper
 
 GOOD = side_pair()
@@ -51,6 +58,10 @@ HAND_MADE = {
     RejectionCode.CLOSES_ON_AIR: (  # the +y end grasp moved 20 cm aside: nothing between the pads
         _with_right(Grasp(grasp_pose(BOX_CENTER + [0.2, BOX_HALF[1], 0.0], [0, -1, 0], [1, 0, 0]), 0.13)),
         PlannerOptions(min_points_between_fingers=0),
+    ),
+    RejectionCode.PALM_IN_OBJECT: (  # the +y end grasp pushed 8 cm deeper: the palm in the box's end
+        _with_right(Grasp(grasp_pose(BOX_CENTER + [0.0, BOX_HALF[1] - 0.08, 0.0], [0, -1, 0], [1, 0, 0]), 0.13)),
+        None,
     ),
     RejectionCode.GRIPPERS_OVERLAP: (  # both top-down, 4 cm apart
         GraspCandidates.from_pairs(
@@ -186,3 +197,46 @@ def test_ik_reachable_is_the_search_s_ik_test_batched():
     assert 0.1 < expected.mean() < 0.9  # the set holds both kinds
     np.testing.assert_array_equal(batched, expected)
     assert ik_reachable(np.zeros((0, 4, 4)), cell).shape == (0, 2)
+
+
+def test_the_palm_rule_finds_every_overlap_fcl_finds(box_points):
+    # Random grasps around the box: wherever FCL puts the swept palm (grasp back to
+    # pre-grasp) into one of the object's voxel boxes (the planner's collision world), the
+    # vectorised rule says so too; it may also refuse a near miss, rarely.
+    rng = np.random.default_rng(3)
+    n = 300
+    poses = np.stack(
+        [grasp_pose(BOX_CENTER + rng.uniform(-1, 1, 3) * (BOX_HALF + 0.08), *_random_frame(rng)) for _ in range(n)]
+    )
+    widths = rng.uniform(0.02, gripper.MAX_OPENING, n)
+    options = PlannerOptions()
+    voxels = voxelize(box_points, options.voxel_size)
+    rule = palm_meets_voxels(poses, widths, voxels, options.voxel_size, options.pregrasp_offset)
+    truth = _palm_sweep_hits_fcl(poses, widths, voxels, options.voxel_size, options.pregrasp_offset)
+    assert truth.sum() > 30 and (~truth).sum() > 30  # both kinds are in the sample
+    assert np.all(rule[truth])
+    assert np.mean(rule[~truth]) < 0.1
+
+
+def _random_frame(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    R = Rotation.random(random_state=rng).as_matrix()
+    return R[:, 2], R[:, 0]
+
+
+def _palm_sweep_hits_fcl(poses, widths, voxels, voxel_size, sweep) -> np.ndarray:
+    manager = fcl.DynamicAABBTreeCollisionManager()
+    manager.registerObjects(
+        [fcl.CollisionObject(fcl.Box(voxel_size, voxel_size, voxel_size), fcl.Transform(c)) for c in voxels]
+    )
+    manager.setup()
+    hits = []
+    for T, width in zip(poses, widths):
+        palm = gripper.collision_boxes(float(width))[0]
+        size = 2.0 * palm.half_extents + [0.0, 0.0, sweep]
+        T_palm = T @ palm.T_grasp_box
+        centre = T_palm[:3, 3] - T_palm[:3, 2] * sweep / 2.0
+        data = fcl.CollisionData(request=fcl.CollisionRequest())
+        manager.collide(fcl.CollisionObject(fcl.Box(*size), fcl.Transform(T_palm[:3, :3], centre)), data,
+                        fcl.defaultCollisionCallback)  # fmt: skip
+        hits.append(data.result.is_collision)
+    return np.array(hits)

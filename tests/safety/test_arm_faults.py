@@ -145,7 +145,7 @@ def test_the_routine_reports_the_fault_and_does_not_close_the_grippers():
 
     routine = PickLiftRoutine(
         hardware, cell, bar_candidates, PickLiftOptions(),
-        planner=lambda *args: plan, validate=lambda *args: None,
+        planner=lambda *args: plan, validate=lambda *args, **kwargs: None,
         perceive=lambda *args, **kw: type("Cloud", (), {"points": np.zeros((50, 3)) + [0.0, 0.0, 0.03]})(),
     )  # fmt: skip
     with hardware:

@@ -88,7 +88,7 @@ def test_the_library_asks_its_confirm_callback_before_the_first_command_and_befo
         asked.append(request)
         return False
 
-    report = PickLiftRoutine(hardware, cell, bar_candidates, planner=scripted_plan, validate=lambda *a: None,
+    report = PickLiftRoutine(hardware, cell, bar_candidates, planner=scripted_plan, validate=lambda *a, **k: None,
                              confirm=refuse).run()  # fmt: skip
     assert (report.failure_stage, report.fault, report.safe_state) == ("home", "not_confirmed", "nothing moved")
     assert [r.stage for r in asked] == ["home"]
@@ -102,7 +102,7 @@ def test_the_library_asks_its_confirm_callback_before_the_first_command_and_befo
         asked.append(request)
         return True
 
-    report = PickLiftRoutine(hardware, cell, bar_candidates, planner=scripted_plan, validate=lambda *a: None,
+    report = PickLiftRoutine(hardware, cell, bar_candidates, planner=scripted_plan, validate=lambda *a, **k: None,
                              lift_probe=world.object_lift, confirm=approve).run()  # fmt: skip
     assert report.success, report.summary()
     assert [r.stage for r in asked] == ["home", "approach"]
@@ -121,7 +121,7 @@ def test_the_homing_move_is_planned_around_what_the_straight_line_would_hit(cell
     _world, hardware = _sim(cell, q_start)
     checked, at_capture = [], {}
 
-    def validate(cell_model, plan, points):
+    def validate(cell_model, plan, points, carry_from=None):
         checked.append(tuple(s.name for s in plan.segments))
         if checked[-1] == ("home",):
             assert not any(cell.collisions(q) for q in plan.q)  # (the validator checks it densely too)
@@ -141,7 +141,7 @@ def test_a_blended_segment_is_validated_before_it_is_sent(cell):
     world, hardware = _sim(cell)
     seen = []
 
-    def validate(cell_model, plan, points):
+    def validate(cell_model, plan, points, carry_from=None):
         names = tuple(s.name for s in plan.segments)
         seen.append((names, plan.q[0].copy()))
         if names == ("lift",):

@@ -29,7 +29,7 @@ def test_a_retry_after_a_grasp_on_nothing_reports_what_really_happened():
     world.advance(0.2)
     hardware = sim_bimanual_cell(world, camera_noise=False)
     routine = PickLiftRoutine(hardware, cell, bar_candidates, PickLiftOptions(attempts=2),
-                              planner=scripted_plan, validate=lambda *a: None, lift_probe=world.object_lift,
+                              planner=scripted_plan, validate=lambda *a, **k: None, lift_probe=world.object_lift,
                               on_stage=fault_injector(world, "gripper_empty"))  # fmt: skip
     with hardware:
         report = routine.run()
