@@ -17,9 +17,9 @@ execute with the planner's own filter (`planning.deployability`, constants in
 from __future__ import annotations
 
 from collections.abc import Collection
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -38,7 +38,7 @@ from robots.cell_config import CellConfig
 if TYPE_CHECKING:  # types only: the predictor module imports torch, sim_cell MuJoCo
     import trimesh
 
-    from grasping.predictor import ArmFilter
+    from grasping.predictor import ArmFilter, GraspPredictor
     from sim_cell.objects.sim_object import SimObject
 
 GRASP_SOURCES: tuple[str, ...] = ("model", "analytic", "oracle")
@@ -69,14 +69,21 @@ class ModelGraspSource:
     max_refine_tries: int = 256  # pairs tried at most: a cloud nothing snaps onto fails in seconds
     cell: CellConfig | None = None  # None: no deployability filter; else pairs beyond reach go before refining
     planner_options: PlannerOptions = PlannerOptions()  # the filter's constants
+    predictor: GraspPredictor | None = field(default=None, repr=False)  # already loaded (else from `checkpoint`)
 
     def __post_init__(self) -> None:
-        self.predictor = grasping.load_model(self.checkpoint, self.device, views=self.views)
+        if self.predictor is None:
+            self.predictor = grasping.load_model(self.checkpoint, self.device, views=self.views)
         if self.refine is None:  # anchored grasps execute as predicted; a DETR head's (the paper's) need the snap
             self.refine = not self.predictor.anchored
 
     def __call__(self, points: np.ndarray) -> GraspCandidates:
-        candidates = self.predictor.predict_candidates(points, self.top_k, self._arm_filter(points))
+        return self.propose(points, self.top_k)
+
+    def propose(self, points: np.ndarray, top_k: int | None) -> GraspCandidates:
+        """The ranked pairs for `points` (N, 3) [m, world], at most `top_k` (None: all)."""
+        predictor = cast("GraspPredictor", self.predictor)
+        candidates = predictor.predict_candidates(points, top_k, self._arm_filter(points))
         if self.cell is not None:  # the snap moves a grasp a few cm at most: reach first, the rest after
             candidates = self._deployable(candidates, points, self._single_rules())
         if not self.refine:

@@ -28,7 +28,7 @@ SAMPLING_NOTE = (
     "cell.evaluation.EVAL_PARAMS (4 ms step, 10 cm lift at 0.2 m/s, 0.5 s hold, 60 N, friction "
     "1.0); the disturbance cube is aimed at the object's top surface. See benchmarks/bench_trials.py."
 )
-DEFAULT_METHODS = "bigraspformer,bigraspformer_refined,analytic,distance,approach,random,oracle"
+DEFAULT_METHODS = "bigraspformer,bigraspformer_cell,analytic,distance,approach,random,oracle"
 
 
 def _cpu_seconds() -> float:
@@ -43,9 +43,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.epilog = SAMPLING_NOTE
     parser.add_argument(
         "--methods", default=DEFAULT_METHODS,
-        help="comma-separated methods: bigraspformer, bigraspformer_refined (snapped onto the cloud, as the cell "
-             "deploys it), analytic, distance, approach, random (cloud-only sampler + pairing rule), oracle "
-             "(privileged: true mesh and com)",
+        help="comma-separated methods: bigraspformer (the network's pairs, none into the table), "
+             "bigraspformer_cell (the grasp source the cell deploys: only pairs its arms can take), "
+             "bigraspformer_refined (snapped onto the cloud, for a DETR-head checkpoint), analytic, distance, "
+             "approach, random (cloud-only sampler + pairing rule), oracle (privileged: true mesh and com)",
     )  # fmt: skip
     parser.add_argument(
         "--condition",

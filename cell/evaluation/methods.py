@@ -6,9 +6,11 @@ cameras also gave (outward normals), the table height and the request (how many 
 pairs, how many single grasps, a seed). It returns at most `n_pairs` pairs in the world
 frame, best first.
 
-- `bigraspformer`, `bigraspformer_refined`: the network on the cloud (`GraspPredictor.
-  predict`), the second with its pairs snapped onto the cloud (`grasping.refinement`),
-  as the cell deploys it.
+- `bigraspformer`, `bigraspformer_refined`, `bigraspformer_cell`: the network on the
+  cloud (`GraspPredictor.predict`); the second with its pairs snapped onto the cloud
+  (`grasping.refinement`, the cell's way for a DETR-head checkpoint); the third the grasp
+  source the cell deploys (`cell.grasp_sources.ModelGraspSource` with the cell's layout:
+  the planner's deployability rules and IK test before pairing, `MethodContext.cell`).
 - `analytic`, `distance`, `approach`, `random`: the cloud-only antipodal sampler
   (`grasping.cloud_sampler`, one sampling per object, shared) paired by a baseline rule
   (`grasping.baselines`); `analytic` scores pairs with the DA2 quality from the cloud
@@ -32,24 +34,27 @@ import trimesh
 
 import grasping
 from cell.errors import EvaluationError
+from cell.grasp_sources import ModelGraspSource
 from grasping.baselines import analytic_pairs, baseline_pairs
 from grasping.candidates import GraspCandidates
 from grasping.cloud_sampler import TABLE_CLEARANCE, sample_cloud_antipodal
 from grasping.gripper_collision import lowest_box_z
 from grasping.refinement import refine_pairs
 from grasping.sampler import sample_antipodal
+from robots.cell_config import CellConfig
 
 if TYPE_CHECKING:  # a type only: the predictor module imports torch
     from grasping.predictor import GraspPredictor
 
 T = TypeVar("T")
 
-NETWORK_METHODS: tuple[str, ...] = ("bigraspformer", "bigraspformer_refined")
+NETWORK_METHODS: tuple[str, ...] = ("bigraspformer", "bigraspformer_refined", "bigraspformer_cell")
 CLOUD_METHODS: tuple[str, ...] = ("analytic", "distance", "approach", "random")
 PRIVILEGED_METHODS: tuple[str, ...] = ("oracle",)
 METHODS: tuple[str, ...] = NETWORK_METHODS + CLOUD_METHODS + PRIVILEGED_METHODS
-"""`bigraspformer_refined` is the network as the cell deploys it: its pairs snapped onto the
-cloud by `grasping.refinement` (pairs it cannot snap are dropped, so it may rank fewer)."""
+"""`bigraspformer_refined`: its pairs snapped onto the cloud by `grasping.refinement` (pairs
+it cannot snap are dropped, so it may rank fewer); `bigraspformer_cell`: only pairs the
+cell's arms can take (so it may rank fewer)."""
 ORACLE_OVERSAMPLE = 1.5  # mesh grasps sampled per wanted one: some are lost to the table
 
 
@@ -71,7 +76,8 @@ class MethodContext:
 
     normals: (N, 3) the cloud's outward normals (perception's). table_z: [m] the table top.
     n_pairs: ranked pairs asked for. n_single: single grasps a pairing baseline pairs.
-    seed: the object's seed. truth: privileged, read by the oracle alone.
+    seed: the object's seed. truth: privileged, read by the oracle alone. cell: the
+    layout the cloud was seen in (its arms' reach, for `bigraspformer_cell`).
     Work shared between methods (the cloud sampler's grasps) is computed once by
     `shared`; `reused_seconds` is what a method was spared by it, added to its time.
     """
@@ -82,6 +88,7 @@ class MethodContext:
     seed: int
     table_z: float = 0.0
     truth: GroundTruth | None = field(default=None, repr=False)
+    cell: CellConfig | None = field(default=None, repr=False)
     reused_seconds: float = 0.0
     _shared: dict[str, tuple[object, float]] = field(default_factory=dict, repr=False)
 
@@ -172,10 +179,28 @@ class NetworkMethod:
         self.fingerprint = fingerprint
 
     def propose(self, cloud_world: np.ndarray, context: MethodContext) -> GraspCandidates:
-        pairs = self.predictor.predict(cloud_world, top_k=context.n_pairs)
-        if self.name == "bigraspformer_refined":
-            pairs = refine_pairs(pairs, cloud_world)
-        return GraspCandidates.from_pairs(list(pairs)[: context.n_pairs], self.name)
+        if self.name == "bigraspformer_cell":
+            if context.cell is None:
+                raise EvaluationError("bigraspformer_cell needs the cell's layout (MethodContext.cell)")
+            source = ModelGraspSource(cell=context.cell, predictor=self.predictor)
+            return source.propose(cloud_world, context.n_pairs).top(context.n_pairs)
+        above_table = table_filter(context.table_z)
+        if self.name == "bigraspformer_refined":  # the snap moves grasps: the table is judged after it
+            pairs = refine_pairs(self.predictor.predict(cloud_world, top_k=context.n_pairs), cloud_world)
+            return GraspCandidates.from_pairs(pairs, self.name).top(context.n_pairs)
+        return self.predictor.predict_candidates(cloud_world, context.n_pairs, above_table).top(context.n_pairs)
+
+
+def table_filter(table_z: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """An arm filter (`grasping.predictor.ArmFilter`) passing the grasps whose gripper stays
+    `TABLE_CLEARANCE` above the table top at `table_z` [m] (either arm): the rule every
+    cloud method's sampler applies, so the network is not paired into the table either."""
+
+    def above(poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
+        free = lowest_box_z(poses, widths) >= table_z + TABLE_CLEARANCE
+        return np.repeat(free[:, None], 2, axis=1)
+
+    return above
 
 
 def checkpoint_fingerprint(checkpoint: str | None) -> str:

@@ -281,7 +281,7 @@ class _ObjectJob:
             cloud = observe(obj, seed, self.cell_config, s.cloud_points)
             T = cloud.T_world_object
             truth = GroundTruth(obj.mesh_in_world(T), T[:3, :3] @ obj.com + T[:3, 3])
-            context = MethodContext(cloud.normals, s.n_pairs, s.n_single, seed, 0.0, truth)
+            context = MethodContext(cloud.normals, s.n_pairs, s.n_single, seed, 0.0, truth, self.cell_config)
             surface = surface_points(obj.mesh, s.diversity_points, seed=s.seed) @ T[:3, :3].T + T[:3, 3]
             self._ready = (obj, cloud, context, surface)
         return self._ready

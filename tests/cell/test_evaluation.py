@@ -249,3 +249,26 @@ def test_cell_eval_rejects_unknown_methods(capsys) -> None:
 
     assert main(["eval", "--objects", "long_board", "--methods", "magic", "--workers", "1"]) == 2
     assert "Available methods" in capsys.readouterr().err
+
+
+def test_the_network_rows_keep_off_the_table_and_the_cell_row_within_the_arms() -> None:
+    """`bigraspformer` pairs no gripper into the table (the rule every cloud method's sampler
+    applies); `bigraspformer_cell` is the cell's own grasp source: only pairs its arms can take."""
+    from cell.evaluation import MethodContext, build_methods
+    from grasping.cloud_sampler import TABLE_CLEARANCE
+    from grasping.gripper_collision import lowest_box_z
+    from planning.deployability import deployable_pairs
+    from robots.cell_config import load_cell_config
+
+    cell = load_cell_config()
+    _, points, normals = _box_cloud((0.0, 0.0, 0.0), size=(0.7, 0.08, 0.25), n=2048)
+    raw, cell_row = build_methods(["bigraspformer", "bigraspformer_cell"])
+    pairs = raw.propose(points, MethodContext(normals, 64, 0, seed=0))
+    assert len(pairs) > 0
+    poses, widths = pairs.poses.reshape(-1, 4, 4), pairs.widths.reshape(-1)
+    assert np.all(lowest_box_z(poses, widths) >= TABLE_CLEARANCE - 1e-9)
+    deployed = cell_row.propose(points, MethodContext(normals, 64, 0, seed=0, cell=cell))
+    assert len(deployed) > 0 and deployed.source == "bigraspformer"
+    assert np.all(deployable_pairs(deployed, cell, points).ok)
+    with pytest.raises(EvaluationError, match="layout"):
+        cell_row.propose(points, MethodContext(normals, 64, 0, seed=0))
