@@ -20,9 +20,12 @@ import numpy as np
 from grasping.gripper_collision import grippers_collide
 from grasping.pair_matcher import DEFAULT_MIN_DISTANCE
 
-DEFAULT_WIDTH_MARGIN = (
-    0.005  # [m] opened per side beyond a predicted width (the labels' own 5 mm besides): the cloud's noise and bias
-)
+# [m] opened per side beyond a predicted width (the labels' own 5 mm besides): the cloud's
+# noise and bias, and the far side of a wall, which the cameras do not see (the finger there
+# started inside the object in a third of the crates' and totes' top grasps at 5 mm).
+# Measured, `cell eval --objects 36 --seed 7|8` (tuning objects, not the test set): top-1%
+# 58 / 58 % at 5 mm, 72 at 7.5, 76 / 68 at 10, 69 at 12.5, 59 at 15.
+DEFAULT_WIDTH_MARGIN = 0.01
 
 
 @dataclass(frozen=True)
