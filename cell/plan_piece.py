@@ -22,10 +22,14 @@ from robots.joint_limits import JointLimits
 _LIMIT_MARGIN = 1e-4  # relative headroom left under each limit by the stretch
 
 
+def _interpolated(plan: PickLiftPlan, values: np.ndarray, t: float) -> np.ndarray:
+    """`values` (T, n) of `plan` at time t [s], linearly interpolated: (n,)."""
+    return np.array([np.interp(t, plan.t, values[:, j]) for j in range(values.shape[1])])
+
+
 def _at(plan: PickLiftPlan, values: np.ndarray, t0: float, inside: np.ndarray) -> np.ndarray:
     """`values` (T, n) of `plan` at t0 (interpolated) followed by the samples `inside`."""
-    first = np.array([np.interp(t0, plan.t, values[:, j]) for j in range(values.shape[1])])
-    return np.concatenate([first[None], values[inside]])
+    return np.concatenate([_interpolated(plan, values, t0)[None], values[inside]])
 
 
 def grasp_configuration(plan: PickLiftPlan) -> np.ndarray | None:
@@ -34,7 +38,7 @@ def grasp_configuration(plan: PickLiftPlan) -> np.ndarray | None:
     lift = next((s for s in plan.segments if s.name == "lift"), None)
     if lift is None:
         return None
-    return np.array([np.interp(lift.t0, plan.t, plan.q[:, j]) for j in range(plan.q.shape[1])])
+    return _interpolated(plan, plan.q, lift.t0)
 
 
 def plan_piece(plan: PickLiftPlan, names: tuple[str, ...], t_from: float | None = None) -> PickLiftPlan:

@@ -154,6 +154,15 @@ def lowest_corner_z(poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
     return z.min(axis=1) + poses[:, 2, 3]
 
 
+def _near_pairs(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every (centre, point) pair within the centre's radius (a KD-tree query): (K,) index
+    into `centres` (N, 3) and (K,) index into `points` (P, 3), grouped by centre."""
+    near = cKDTree(points).query_ball_point(centres, radii)  # (N,) lists of point indices
+    lengths = np.fromiter(map(len, near), dtype=np.int64, count=len(centres))
+    point = np.fromiter(itertools.chain.from_iterable(near), dtype=np.int64, count=int(lengths.sum()))
+    return np.repeat(np.arange(len(centres)), lengths), point
+
+
 def points_between_fingers(poses: np.ndarray, widths: np.ndarray, cloud: np.ndarray, margin: float) -> np.ndarray:
     """(N,) how many cloud points (P, 3) lie in each grasp's closing region, grown by `margin` [m].
 
@@ -169,10 +178,7 @@ def points_between_fingers(poses: np.ndarray, widths: np.ndarray, cloud: np.ndar
     half += margin
     R = poses[:, :3, :3]
     centres = R @ region.T_grasp_box[:3, 3] + poses[:, :3, 3]  # (N, 3) world
-    near = cKDTree(cloud).query_ball_point(centres, np.linalg.norm(half, axis=1))  # (N,) lists of point indices
-    lengths = np.fromiter(map(len, near), dtype=np.int64, count=n)
-    point = np.fromiter(itertools.chain.from_iterable(near), dtype=np.int64, count=int(lengths.sum()))
-    grasp = np.repeat(np.arange(n), lengths)  # (K,) which grasp each near point belongs to
+    grasp, point = _near_pairs(cloud, centres, np.linalg.norm(half, axis=1))
     local = ((cloud[point] - centres[grasp])[:, None, :] @ R[grasp])[:, 0]  # (K, 3) in the region's frame
     inside = np.all(np.abs(local) <= half[grasp], axis=1)
     return np.bincount(grasp[inside], minlength=n)
@@ -202,10 +208,7 @@ def palm_meets_voxels(
     centre = np.einsum("nij,nj->ni", R, local) + poses[:, :3, 3]  # (N, 3) world
     voxel_half = voxel_size / 2.0
     radius = np.linalg.norm(half, axis=1) + voxel_half * np.sqrt(3.0)
-    near = cKDTree(voxels).query_ball_point(centre, radius)
-    lengths = np.fromiter(map(len, near), dtype=np.int64, count=n)
-    voxel = np.fromiter(itertools.chain.from_iterable(near), dtype=np.int64, count=int(lengths.sum()))
-    grasp = np.repeat(np.arange(n), lengths)
+    grasp, voxel = _near_pairs(voxels, centre, radius)
     d = voxels[voxel] - centre[grasp]  # (K, 3) world
     absR = np.abs(R[grasp])  # (K, 3, 3)
     on_palm_axes = np.abs(np.einsum("kj,kja->ka", d, R[grasp])) <= half[grasp] + voxel_half * absR.sum(axis=1)

@@ -155,7 +155,7 @@ class OracleMethod:
         rng = np.random.default_rng(context.seed)
         found = sample_antipodal(truth.mesh_world, int(np.ceil(ORACLE_OVERSAMPLE * context.n_single)), rng)
         if len(found):
-            free = lowest_box_z(found.grasps.poses, found.grasps.widths) >= context.table_z + TABLE_CLEARANCE
+            free = clear_of_table(found.grasps.poses, found.grasps.widths, context.table_z)
             found = found.select(np.flatnonzero(free))
         if len(found) > context.n_single:
             found = found.select(np.sort(rng.choice(len(found), size=context.n_single, replace=False)))
@@ -184,11 +184,17 @@ class NetworkMethod:
                 raise EvaluationError("bigraspformer_cell needs the cell's layout (MethodContext.cell)")
             source = ModelGraspSource(cell=context.cell, predictor=self.predictor)
             return source.propose(cloud_world, context.n_pairs).top(context.n_pairs)
-        above_table = table_filter(context.table_z)
         if self.name == "bigraspformer_refined":  # the snap moves grasps: the table is judged after it
             pairs = refine_pairs(self.predictor.predict(cloud_world, top_k=context.n_pairs), cloud_world)
             return GraspCandidates.from_pairs(pairs, self.name).top(context.n_pairs)
+        above_table = table_filter(context.table_z)
         return self.predictor.predict_candidates(cloud_world, context.n_pairs, above_table).top(context.n_pairs)
+
+
+def clear_of_table(poses: np.ndarray, widths: np.ndarray, table_z: float) -> np.ndarray:
+    """(N,) whether each gripper (poses (N, 4, 4), widths (N,)) stays `TABLE_CLEARANCE` above
+    the table top at `table_z` [m]: the rule every method's grasps keep."""
+    return lowest_box_z(poses, widths) >= table_z + TABLE_CLEARANCE
 
 
 def table_filter(table_z: float) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
@@ -197,8 +203,7 @@ def table_filter(table_z: float) -> Callable[[np.ndarray, np.ndarray], np.ndarra
     cloud method's sampler applies, so the network is not paired into the table either."""
 
     def above(poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
-        free = lowest_box_z(poses, widths) >= table_z + TABLE_CLEARANCE
-        return np.repeat(free[:, None], 2, axis=1)
+        return np.repeat(clear_of_table(poses, widths, table_z)[:, None], 2, axis=1)
 
     return above
 

@@ -261,12 +261,14 @@ def test_the_network_rows_keep_off_the_table_and_the_cell_row_within_the_arms() 
     from robots.cell_config import load_cell_config
 
     cell = load_cell_config()
-    _, points, normals = _box_cloud((0.0, 0.0, 0.0), size=(0.7, 0.08, 0.25), n=2048)
     raw, cell_row = build_methods(["bigraspformer", "bigraspformer_cell"])
-    pairs = raw.propose(points, MethodContext(normals, 64, 0, seed=0))
+    # a 5 cm board lying flat: a third of the network's own grasps on its rim reach into the table
+    _, board, board_normals = _box_cloud((0.0, 0.0, 0.0), size=(0.8, 0.4, 0.05), n=2048)
+    pairs = raw.propose(board, MethodContext(board_normals, 64, 0, seed=0))
     assert len(pairs) > 0
     poses, widths = pairs.poses.reshape(-1, 4, 4), pairs.widths.reshape(-1)
     assert np.all(lowest_box_z(poses, widths) >= TABLE_CLEARANCE - 1e-9)
+    _, points, normals = _box_cloud((0.0, 0.0, 0.0), size=(0.7, 0.08, 0.25), n=2048)
     deployed = cell_row.propose(points, MethodContext(normals, 64, 0, seed=0, cell=cell))
     assert len(deployed) > 0 and deployed.source == "bigraspformer"
     assert np.all(deployable_pairs(deployed, cell, points).ok)
