@@ -40,12 +40,16 @@ class PairSelection:
         at its predicted width is not considered: it would start inside the object (the
         commonest failure of raw proposals in physics: on 12 test objects, dropping them
         raised the top-16 pairs' success from 50 % to 62 %). None: no such check.
-    turns: a proposal that fails that check or the caller's arm filter is tried turned
-        about its closing axis in steps of a full turn / `turns` (1: never), as the dense
-        labels' 8 rotations about the contact normal: a rim grasp from above that no arm
-        reaches may be reachable from the side. Off by default: with 8, 4 of the 7 dry
-        runs of seeds 0-2 that had no pair found one but failed later, and no more
-        objects were lifted (37 of 54 either way).
+    turns, turn_below_pairs: when the proposals as predicted give fewer than
+        `turn_below_pairs` admissible pairs, those that fail the cloud check or the
+        caller's arm filter are tried turned about their closing axis in steps of a full
+        turn / `turns` (1: never), as the dense labels' 8 rotations about the contact
+        normal: a barrel's rim grasp from above that no arm reaches is reachable tilted
+        toward the side. Measured on tuning objects with the cell's filter (`cell eval
+        --methods bigraspformer_cell --objects 36 --seed 7|8`, top-1%, mean of the two)
+        and their dry runs (seeds 0-2, of 54 lifted): below 1 pair 65.0 % / 48 (two
+        barrels more than without turns), below 16 67.8 %, below 64 68.3 % / 48, always
+        69.2 % / 46 (turned grasps ranked first that then fail planning).
     """
 
     max_grasps: int = 128
@@ -53,7 +57,8 @@ class PairSelection:
     max_pairs_per_grasp: int = 8
     min_distance: float = DEFAULT_MIN_DISTANCE
     cloud_margin: float | None = 0.0
-    turns: int = 1
+    turns: int = 8
+    turn_below_pairs: int = 64
 
 
 class ChosenPairs(NamedTuple):

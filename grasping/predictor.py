@@ -205,16 +205,17 @@ class GraspPredictor:
         return GraspCandidates(p.pair_poses, p.pair_widths, np.clip(p.quality, 0.0, 1.0), "bigraspformer").top(n_pairs)
 
     def _screen(
-        self, points: np.ndarray, poses: np.ndarray, widths: np.ndarray, score: np.ndarray, arm_filter: ArmFilter | None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        self, points: np.ndarray, poses: np.ndarray, widths: np.ndarray, score: np.ndarray,
+        arm_filter: ArmFilter | None, turns: int,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:  # fmt: skip
         """(poses (A, 4, 4), usable (A,), arm_ok (A, 2) or None) of the A proposals.
 
         Only the proposals pairing could consider are judged (the best-scored
         `SCREEN_POOL` x `max_grasps` above `min_score`; the rest are not usable), by
-        `_judge`. The best-scored `MAX_TURNED` that fail are tried again turned about
-        their closing axis (`PairSelection.turns`: the same two contacts, the gripper
-        coming from another side, as the dense labels' rotations are): the nearest turn
-        that passes replaces the proposal's pose.
+        `_judge`. With `turns` > 1, the best-scored `MAX_TURNED` that fail are tried again
+        turned about their closing axis in steps of a full turn / `turns` (the same two
+        contacts, the gripper coming from another side, as the dense labels' rotations
+        are): the nearest turn that passes replaces the proposal's pose.
         """
         pool_size = SCREEN_POOL * self.selection.max_grasps
         pool = candidate_grasps(score, np.ones(len(score), bool), replace(self.selection, max_grasps=pool_size))
@@ -226,7 +227,7 @@ class GraspPredictor:
         if arm_ok is not None:
             arm_ok[pool] = pool_arm_ok
         retry = pool[~passed][:MAX_TURNED]
-        angles = turn_angles(self.selection.turns)
+        angles = turn_angles(turns)
         if len(retry) and len(angles):
             turned = turned_about_closing(poses[retry], angles)  # (R, K, 4, 4), nearest turn first
             ok, turned_arm_ok = self._judge(
@@ -259,6 +260,19 @@ class GraspPredictor:
             arm_ok[judged] = np.asarray(arm_filter(poses[judged], widths[judged]), bool).reshape(len(judged), 2)
         return arm_ok.any(axis=1), arm_ok
 
+    def _pairs(
+        self, points: np.ndarray, poses: np.ndarray, widths: np.ndarray, centres: np.ndarray, score: np.ndarray,
+        arm_filter: ArmFilter | None, turns: int,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """(poses (A, 4, 4) as screened, i (P,), j (P,)): the admissible pairs of the
+        usable proposals (`_screen` with `turns`), unranked."""
+        poses, usable, arm_ok = self._screen(points, poses, widths, score, arm_filter, turns)
+        chosen = candidate_grasps(score, usable, self.selection)
+        ii, jj = np.triu_indices(len(chosen), k=1)
+        i, j = chosen[ii], chosen[jj]
+        ok = admissible_pairs(poses, widths, centres, i, j, arm_ok, self.selection.min_distance)
+        return poses, i[ok], j[ok]
+
     def _anchored_candidates(
         self, points: np.ndarray, n_pairs: int | None, arm_filter: ArmFilter | None
     ) -> GraspCandidates:
@@ -272,12 +286,11 @@ class GraspPredictor:
         widths = np.minimum(self._widths(out["single_width"][0]) + 2 * self.width_margin, gripper.MAX_OPENING)
         centres = (out["single_centre"][0].double().cpu().numpy() * cloud.scale) @ R.T + cloud.centre
         score = torch.sigmoid(out["single_score"][0]).double().cpu().numpy()
-        poses, usable, arm_ok = self._screen(check_cloud(points), poses, widths, score, arm_filter)
-        chosen = candidate_grasps(score, usable, self.selection)
-        ii, jj = np.triu_indices(len(chosen), k=1)
-        i, j = chosen[ii], chosen[jj]
-        ok = admissible_pairs(poses, widths, centres, i, j, arm_ok, self.selection.min_distance)
-        i, j = i[ok], j[ok]
+        points = check_cloud(points)
+        selection = self.selection
+        screened, i, j = self._pairs(points, poses, widths, centres, score, arm_filter, 1)
+        if len(i) < selection.turn_below_pairs and selection.turns > 1:
+            screened, i, j = self._pairs(points, poses, widths, centres, score, arm_filter, selection.turns)
         if len(i) == 0:
             return GraspCandidates.empty("bigraspformer")
         pair_index = [torch.as_tensor(v[None], dtype=torch.long, device=self.device) for v in (i, j)]
@@ -291,7 +304,7 @@ class GraspPredictor:
         )
         i, j = i[keep], j[keep]
         return GraspCandidates(
-            np.stack([poses[i], poses[j]], axis=1), np.stack([widths[i], widths[j]], axis=1),
+            np.stack([screened[i], screened[j]], axis=1), np.stack([widths[i], widths[j]], axis=1),
             np.clip(ranking[keep], 0.0, 1.0), "bigraspformer",
         )  # fmt: skip
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from planning.rejection import Rejection
+from planning.rejection import Rejection, RejectionCode
 
 
 class PlanningError(Exception):
@@ -22,7 +22,12 @@ class NoFeasiblePairError(PlanningError):
 
 
 class PlanValidationError(PlanningError):
-    """A plan violates a joint, velocity, acceleration, collision or table limit."""
+    """A plan violates a joint, velocity, acceleration, collision or table limit; `code`
+    says which (`RejectionCode.INVALID_PLAN` unless it is a collision)."""
+
+    def __init__(self, message: str, code: RejectionCode = RejectionCode.INVALID_PLAN):
+        super().__init__(message)
+        self.code = code
 
 
 class MotionPlanningError(PlanningError):

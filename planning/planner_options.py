@@ -35,6 +35,10 @@ class PlannerOptions:
 
     pregrasp_offset: float = 0.10  # back along each grasp's approach axis
     lift_height: float = 0.15  # straight up, both TCPs together
+    # A lift the arms cannot follow that far (a tall object near the top of their reach)
+    # stops lower, in steps of 2 cm, but not below this: a lift of 8 cm still clears the
+    # table and shows the grasp holds. Equal to lift_height: all or nothing.
+    min_lift_height: float = 0.08
     hold_time: float = 0.5
     open_margin: float = 0.02  # opening beyond the grasp width during approach (clamped to the stroke)
     grip_force: float = 60.0
@@ -79,6 +83,11 @@ class PlannerOptions:
             value = getattr(self, name)
             if not value > 0:
                 raise PlanningError(f"PlannerOptions.{name} must be > 0, got {value!r}")
+        if not 0 < self.min_lift_height <= self.lift_height:
+            raise PlanningError(
+                f"PlannerOptions.min_lift_height must be in (0, lift_height = {self.lift_height!r}], "
+                f"got {self.min_lift_height!r}"
+            )
         if not -1.0 <= self.max_approach_z <= 1.0:
             raise PlanningError(
                 f"PlannerOptions.max_approach_z is a direction's z component in [-1, 1], got {self.max_approach_z!r}"

@@ -29,6 +29,7 @@ class PlanStage(StrEnum):
     LIFT = "lift"  # the coordinated lift with the object in both hands
     TRANSIT = "transit"  # start -> pre-grasp (OMPL and the via routes)
     HOME_TRANSIT = "home_transit"  # pre-grasp -> start
+    VALIDATION = "validation"  # the assembled, timed plan's final check (`validate_plan`)
     SEARCH = "search"  # the search itself (its time budget)
 
 
@@ -53,6 +54,7 @@ class RejectionCode(IntEnum):
     LINE_INFEASIBLE = 13
     NO_PATH = 14
     OUT_OF_TIME = 15
+    INVALID_PLAN = 16  # a limit of the timed plan (collisions have their own codes)
 
     @property
     def label(self) -> str:

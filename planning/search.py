@@ -40,7 +40,7 @@ from planning.cartesian import AnalyticCartesianSolver, CartesianError, MinkCart
 from planning.cartesian import grasp_poses as cartesian_grasp_poses
 from planning.collision_world import FINGERS_ON_OBJECT, NOTHING_ALLOWED, CollisionReport, CollisionWorld
 from planning.deployability import PairChecks, deployable_pairs, opening, rejection, turns_and_pregrasps
-from planning.errors import NoFeasiblePairError, PlanningError
+from planning.errors import NoFeasiblePairError, PlanningError, PlanValidationError
 from planning.inputs import cell_config_of, check_cloud, check_start
 from planning.motion_planner import JointSpacePlanner, MotionPlanningError, densify
 from planning.pick_lift_plan import ARMS, GripperCommand, PickLiftPlan, Segment
@@ -74,6 +74,17 @@ class _StageError(Exception):
     def __init__(self, fail: _Fail) -> None:
         super().__init__(fail.detail)
         self.fail = fail
+
+
+LIFT_HEIGHT_STEP = 0.02  # [m] a lift the arms cannot follow is tried this much lower
+
+
+def lift_heights(options: PlannerOptions) -> list[float]:
+    """The lift heights [m] tried, highest first: `lift_height`, then `LIFT_HEIGHT_STEP`
+    lower each time, ending at `min_lift_height`."""
+    top, bottom = options.lift_height, options.min_lift_height
+    n = int(np.ceil((top - bottom) / LIFT_HEIGHT_STEP - 1e-9))
+    return [max(top - k * LIFT_HEIGHT_STEP, bottom) for k in range(n + 1)]
 
 
 def open_width(grasp: Grasp, options: PlannerOptions) -> float:
@@ -263,9 +274,17 @@ class PickLiftSearch:
         return fail or (q_pre, approach, lift)
 
     def _lift(self, q_grasp: np.ndarray, T_world_grasp: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        up = np.array([0.0, 0.0, self.options.lift_height])
-        targets = line_targets(np.stack(T_world_grasp), np.stack([up, up]), self.options.cartesian_step)
-        return self.lift_solver.solve(targets, q_grasp).q
+        """Joint knots of the straight lift, as high as the arms follow it
+        (`lift_heights`); raises the first height's `CartesianError` if none works."""
+        first: CartesianError | None = None
+        for height in lift_heights(self.options):
+            up = np.array([0.0, 0.0, height])
+            targets = line_targets(np.stack(T_world_grasp), np.stack([up, up]), self.options.cartesian_step)
+            try:
+                return self.lift_solver.solve(targets, q_grasp).q
+            except CartesianError as error:
+                first = first or error
+        raise cast(CartesianError, first)
 
     def raised(self, q12: np.ndarray, height: float) -> np.ndarray | None:
         """q12 with both grippers `height` [m] higher, same orientation, nearest IK; None if unreachable."""
@@ -486,8 +505,14 @@ def plan_pick_lift(
                 t_pair = time.perf_counter()
                 continue
             t0 = time.perf_counter()
-            validate_plan(cell, plan, object_points, options, world=search.world)
-            timings["validation"] = time.perf_counter() - t0
+            try:  # a transit OMPL found can still fail once timed: the pair is turned down, the search goes on
+                validate_plan(cell, plan, object_points, options, world=search.world)
+            except PlanValidationError as error:
+                rejections.append(Rejection(index, item.assignment, PlanStage.VALIDATION, error.code, str(error)))
+                timings["validation"] = timings.get("validation", 0.0) + time.perf_counter() - t0
+                t_pair = time.perf_counter()
+                continue
+            timings["validation"] = timings.get("validation", 0.0) + time.perf_counter() - t0
             timings["total"] = time.perf_counter() - t_begin
             return replace(
                 plan,

@@ -18,6 +18,7 @@ from planning.inputs import cell_config_of
 from planning.motion_planner import resample
 from planning.pick_lift_plan import PickLiftPlan
 from planning.planner_options import PlannerOptions
+from planning.rejection import collision_code
 from robots import ur5e
 from robots.cell_config import CellConfig
 from robots.cell_model import CellModel
@@ -155,4 +156,6 @@ def validate_plan(
             if hit is not None:
                 k_dense, report = hit
                 t_hit = float(np.interp(where[k_dense], np.arange(len(part)), plan.t[part]))
-                raise PlanValidationError(f"at t = {t_hit:.3f} s (segment {seg.name}): {report.reason()}")
+                raise PlanValidationError(
+                    f"at t = {t_hit:.3f} s (segment {seg.name}): {report.reason()}", collision_code(report.pairs)
+                )

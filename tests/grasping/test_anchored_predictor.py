@@ -141,7 +141,16 @@ def test_proposals_an_arm_filter_refuses_are_tried_turned(cloud):
     model = build_model(TINY)
     found = {}
     for turns in (1, 8):
-        predictor = GraspPredictor(model, selection=replace(LOOSE, turns=turns), width_margin=0.0)
+        always = replace(LOOSE, turns=turns, turn_below_pairs=10**9)
+        predictor = GraspPredictor(model, selection=always, width_margin=0.0)
         found[turns] = predictor.predict_candidates(cloud, arm_filter=from_above)
     assert len(found[8]) > 2 * max(1, len(found[1]))
     assert np.all(found[8].poses[:, :, 2, 2] < -0.9)
+    # by default only when the proposals as predicted give few pairs: none is from above here
+    predictor = GraspPredictor(model, selection=replace(LOOSE, turns=8), width_margin=0.0)
+    assert len(found[1]) == 0
+    fallback = predictor.predict_candidates(cloud, arm_filter=from_above)
+    np.testing.assert_array_equal(fallback.poses, found[8].poses)
+    as_predicted = GraspPredictor(model, selection=replace(LOOSE, turns=1), width_margin=0.0)
+    unfiltered = predictor.predict_candidates(cloud)
+    assert len(unfiltered) and np.array_equal(unfiltered.poses, as_predicted.predict_candidates(cloud).poses)

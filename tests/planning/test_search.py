@@ -10,12 +10,14 @@ from planning import (
     PlannerOptions,
     PlanningError,
     PlanStage,
+    PlanValidationError,
     RejectionCode,
     plan_pick_lift,
     validate_plan,
 )
 from planning.example_scenes import BOX_CENTER, BOX_HALF, grasp_pose, side_pair
 from planning.pick_lift_plan import SEGMENT_NAMES
+from planning.search import lift_heights
 from robots import ur5e
 
 
@@ -62,6 +64,21 @@ def test_tcps_keep_their_relative_pose_during_the_lift(cell, box_plan):
     assert np.max(heights) - heights[0] == pytest.approx(PlannerOptions().lift_height, abs=1e-3)
 
 
+def test_a_lift_the_arms_cannot_follow_stops_lower_but_not_below_the_minimum(cell, box_points, q_home):
+    pair = GraspCandidates.from_pairs([side_pair()])
+    options = PlannerOptions(lift_height=0.9, min_lift_height=0.15, plan_home=False)  # 0.9 m is out of reach
+    plan = plan_pick_lift(cell, pair, box_points, q_home, options)
+    lift = plan.segment("lift")
+    z = [cell.grasp_poses(plan.q[int(np.argmin(np.abs(plan.t - t)))])[0][2, 3] for t in (lift.t0, lift.t1)]
+    rise = z[1] - z[0]
+    assert 0.15 - 1e-6 <= rise < 0.9 and np.min(np.abs(np.array(lift_heights(options)) - rise)) < 1e-4
+    validate_plan(cell, plan, box_points)
+    with pytest.raises(NoFeasiblePairError, match="lift infeasible"):
+        plan_pick_lift(cell, pair, box_points, q_home, PlannerOptions(lift_height=0.9, min_lift_height=0.9))
+    with pytest.raises(PlanningError, match="min_lift_height"):
+        PlannerOptions(min_lift_height=0.2)
+
+
 def test_pair_putting_the_grippers_into_each_other_is_rejected_with_that_reason(cell, box_points, q_home):
     top = BOX_CENTER + [0.0, 0.0, BOX_HALF[2]]
     a = Grasp(grasp_pose(top + [0.0, 0.02, 0.0], [0, 0, -1], [1, 0, 0]), 0.13)
@@ -73,6 +90,36 @@ def test_pair_putting_the_grippers_into_each_other_is_rejected_with_that_reason(
     assert {(r.pair, r.stage, r.code) for r in rejections} == {
         (0, PlanStage.DEPLOYABILITY, RejectionCode.GRIPPERS_OVERLAP)
     }, [str(r) for r in rejections]
+
+
+def test_a_plan_failing_its_final_validation_turns_its_pair_down_and_the_search_goes_on(
+    cell, box_points, q_home, monkeypatch
+):
+    import planning.search as search
+
+    checked = []
+
+    def fails_first(cell_, plan, *args, **kwargs):
+        checked.append(plan.origin)
+        if len(checked) == 1:  # as a transit OMPL found can, once timed
+            raise PlanValidationError("at t = 1.250 s (segment approach_transit): ...", RejectionCode.OBJECT_COLLISION)
+        validate_plan(cell_, plan, *args, **kwargs)
+
+    monkeypatch.setattr(search, "validate_plan", fails_first)
+    pair = side_pair()
+    plan = plan_pick_lift(cell, GraspCandidates.from_pairs([pair, pair]), box_points, q_home,
+                          PlannerOptions(plan_home=False))  # fmt: skip
+    assert len(checked) == 2 and plan.pair_index in (0, 1)
+    first = plan.rejected[0]
+    assert (first.pair, first.stage, first.code) == (0, PlanStage.VALIDATION, RejectionCode.OBJECT_COLLISION)
+
+    def never_valid(*args, **kwargs):
+        raise PlanValidationError("joint 3 of the left arm exceeds its velocity limit")
+
+    monkeypatch.setattr(search, "validate_plan", never_valid)
+    with pytest.raises(NoFeasiblePairError, match="validation / invalid_plan") as info:
+        plan_pick_lift(cell, GraspCandidates.from_pairs([pair]), box_points, q_home, PlannerOptions(plan_home=False))
+    assert (PlanStage.VALIDATION, RejectionCode.INVALID_PLAN) in {(r.stage, r.code) for r in info.value.rejections}
 
 
 def test_cheap_rejections_and_the_first_feasible_pair_wins(cell, box_points, q_home):
