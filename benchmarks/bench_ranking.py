@@ -1,12 +1,12 @@
 """How well the network's pair ranking predicts simulated success (Spearman rank correlation).
 
-`cell eval`'s procedural test objects (seeds 1,000,000 and up), each seen as `cell eval`
-sees it (the registered two-view Kinect cloud on the table); the network's `--top` best
+`cell eval`'s procedural test objects (seeds 1,000,000 and up; `--seed 7` or `8`: the
+tuning objects, to choose weights on), each seen as `cell eval` sees it (the registered two-view Kinect cloud on the table); the network's `--top` best
 pairs (no arm filter), every one tried in physics (the table, normal condition,
 `cell.evaluation.EVAL_PARAMS`). Prints per object the success rate, whether the best pair
 lifted, and the Spearman correlation of the ranking score with success; then pooled.
 
-    .venv/bin/python benchmarks/bench_ranking.py [--objects 10] [--top 64] [--checkpoint CKPT]
+    .venv/bin/python benchmarks/bench_ranking.py [--objects 10] [--top 64] [--seed 0] [--checkpoint CKPT]
 """
 
 from __future__ import annotations
@@ -33,15 +33,16 @@ def main() -> int:
     parser.add_argument("--top", type=int, default=64, help="pairs tried per object")
     parser.add_argument("--checkpoint", default=None, help="default: the shipped one")
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0, help="cell eval's object set (0: the test objects)")
     args = parser.parse_args()
 
     cell = load_cell_config()
     predictor = load_model(args.checkpoint)
     scores, successes, per_object = [], [], []
     with TrialRunner(workers=args.workers) as runner:
-        for factory in resolve_objects(str(args.objects)):
+        for factory in resolve_objects(str(args.objects), args.seed):
             obj = factory()
-            cloud = observe(obj, object_seed(factory.label, 0), cell, 2048)
+            cloud = observe(obj, object_seed(factory.label, args.seed), cell, 2048)
             candidates = predictor.predict_candidates(cloud.points, args.top)
             results = runner.run(obj, cloud.T_world_object, candidates, "normal", EVAL_PARAMS)
             success = np.array([r.success for r in results], dtype=float)

@@ -111,6 +111,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="target single grasps per sample (paper: 128)",
     )
     parser.add_argument("--no-bpm", action="store_true", help="train the generator on annotated pairs only")
+    parser.add_argument(
+        "--train-only",
+        nargs="+",
+        default=(),
+        metavar="MODULE",
+        help="train only these modules of the network (anchored: encoder, proposer, generator); "
+        "the rest stay frozen, in eval mode (default: train everything)",
+    )
     parser.add_argument("--seed", type=arguments.seed, default=0)
     parser.add_argument(
         "--threads", type=arguments.positive_int, default=None, help="torch CPU threads (default: torch's choice)"
@@ -124,11 +132,14 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from grasping.dataset import DatasetIndex
-    from grasping.model import get_preset
+    from grasping.model import build_model, get_preset
     from grasping.train import TrainConfig, train
     from grasping.train.dataset_objects import load_training_objects
+    from grasping.train.trainer import frozen_modules
 
-    get_preset(args.preset)  # fail early on an unknown preset
+    get_preset(args.preset)  # fail early on an unknown preset, or module to train
+    if args.train_only:
+        frozen_modules(build_model(get_preset(args.preset)), tuple(args.train_only))
     n_listed = sum(
         len(DatasetIndex(d).require("train")) for d in args.data
     )  # an empty folder fails here, before any work
@@ -150,6 +161,7 @@ def run(args: argparse.Namespace) -> int:
         lr_patience=args.lr_patience,
         min_lr=args.min_lr,
         stop_on_plateau=args.until_plateau,
+        train_only=tuple(args.train_only),
     )
     dense = get_preset(args.preset).head == "anchored"
     train_objects = load_training_objects(args.data, "train", progress=not args.json, dense=dense)

@@ -28,6 +28,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
 from tqdm import tqdm
 
+from grasping.errors import GraspingError
 from grasping.model import ModelConfig, Network, build_model, get_preset
 from grasping.model.checkpoint import load_checkpoint, save_checkpoint, warm_start
 from grasping.train.augmentation import AugmentationConfig
@@ -54,6 +55,9 @@ class TrainConfig:
     warmup_steps, lr_patience, lr_factor, min_lr, stop_on_plateau: the schedule (module doc).
     n_target_singles, n_target_pairs, bpm*, min_bpm_pairs: DETR heads only
     (`grasping.train.pair_targets`). camera_errors, max_partners: anchored heads only.
+    train_only: names of the network's top-level modules to train (anchored: "encoder",
+    "proposer", "generator"); the others are frozen: no gradients, and in eval mode, so
+    the trained ones see the features inference gives them. Empty: train everything.
     """
 
     preset: str = "small"
@@ -77,6 +81,7 @@ class TrainConfig:
     max_partners: int = 16
     grad_clip: float = 1.0
     seed: int = 0
+    train_only: tuple[str, ...] = ()
     augmentation: AugmentationConfig = field(default_factory=AugmentationConfig)
     camera_errors: CameraErrorConfig = field(default_factory=CameraErrorConfig)
 
@@ -153,10 +158,30 @@ def make_task(
     )  # fmt: skip
 
 
+def frozen_modules(model: torch.nn.Module, train_only: tuple[str, ...]) -> list[str]:
+    """The top-level modules of `model` that `TrainConfig.train_only` freezes."""
+    names = [name for name, _ in model.named_children()]
+    unknown = sorted(set(train_only) - set(names))
+    if unknown:
+        raise GraspingError(f"train_only names {unknown}, which this network does not have; its modules: {names}")
+    return [name for name in names if train_only and name not in train_only]
+
+
+def training_mode(model: torch.nn.Module, train_only: tuple[str, ...] = ()) -> None:
+    """Put `model` in training mode, its frozen modules (`frozen_modules`) in eval mode
+    without gradients."""
+    model.train()
+    for name in frozen_modules(model, train_only):
+        module = model.get_submodule(name)
+        module.eval()
+        module.requires_grad_(False)
+
+
 @torch.no_grad()
 def evaluate(
-    model: torch.nn.Module, task: TrainingTask, step: int, device: torch.device, batch_size: int
-) -> dict[str, float]:
+    model: torch.nn.Module, task: TrainingTask, step: int, device: torch.device, batch_size: int,
+    train_only: tuple[str, ...] = (),
+) -> dict[str, float]:  # fmt: skip
     """Mean losses and statistics over the validation set (eval mode)."""
     model.eval()
     task.use(task.val_set)
@@ -170,7 +195,7 @@ def evaluate(
             totals[k] = totals.get(k, 0.0) + v * n
         count += n
     task.use(task.train_set)
-    model.train()
+    training_mode(model, train_only)
     return {k: v / max(count, 1) for k, v in totals.items()}
 
 
@@ -305,7 +330,9 @@ class _Loop:
     ) -> None:  # fmt: skip
         self.run, self.task, self.config, self.out, self.log, self.ctx = run, task, config, out, log, ctx
         self.model, self.schedule = run.model, run.schedule
-        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+        training_mode(self.model, config.train_only)
+        self.trained = [p for p in self.model.parameters() if p.requires_grad]
+        self.optimizer = torch.optim.AdamW(self.trained, lr=config.lr, weight_decay=config.weight_decay)
         if run.optimizer_state is not None:
             self.optimizer.load_state_dict(run.optimizer_state)
         self.net = DistributedDataParallel(self.model) if ctx.enabled else self.model
@@ -316,10 +343,11 @@ class _Loop:
     def __call__(self) -> TrainResult:
         run, config, ctx, model = self.run, self.config, self.ctx, self.model
         params = sum(p.numel() for p in model.parameters())
+        trained = sum(p.numel() for p in self.trained)
         self.log(
             f"# start {time.strftime('%Y-%m-%dT%H:%M:%S')} preset={run.preset} head={model.config.head} step={run.step} "
             f"world_size={ctx.world_size} device={ctx.device} train={self.meta['n_train']} val={self.meta['n_val']} "
-            f"params={params} config={json.dumps(self.meta['train_config'])}"
+            f"params={params} trained={trained} config={json.dumps(self.meta['train_config'])}"
         )
         self.start = time.monotonic()
         self.bar = tqdm(
@@ -327,7 +355,7 @@ class _Loop:
             unit="step" if config.max_steps is not None else "s", disable=not (self.progress and ctx.is_main),
             file=sys.stderr, dynamic_ncols=True,
         )  # fmt: skip
-        model.train()
+        training_mode(model, config.train_only)
         done = False
         while not done:
             done = self._epoch()
@@ -378,7 +406,7 @@ class _Loop:
         self.optimizer.zero_grad(set_to_none=True)
         losses["total"].backward()
         if config.grad_clip:
-            torch.nn.utils.clip_grad_norm_(self.model.parameters(), config.grad_clip)
+            torch.nn.utils.clip_grad_norm_(self.trained, config.grad_clip)
         self.optimizer.step()
         return {**{k: float(v.detach()) for k, v in losses.items()}, **stats}
 
@@ -412,7 +440,7 @@ def _validate_and_save(
     (learning rate, plateau) is then broadcast so that every rank steps alike."""
     val: dict[str, float] = {}
     if ctx.is_main:
-        val = evaluate(model, task, step, ctx.device, config.batch_size) if len(task.val_set) else {}
+        val = evaluate(model, task, step, ctx.device, config.batch_size, config.train_only) if len(task.val_set) else {}
         improved = schedule.after_validation(val["total"], config) if val else False
         record = {
             "step": step,

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from grasping.dense_labels import PairOutcomes
+from grasping.errors import GraspingError
 from grasping.model import build_model, to_metric
 from grasping.model.checkpoint import load_checkpoint, save_checkpoint, warm_start
 from grasping.train import TrainConfig, train
@@ -138,6 +139,26 @@ def test_the_learning_rate_halves_on_a_plateau_and_the_run_stops(boards, tmp_pat
     # a learning rate of zero after the first step cannot improve: the schedule must end the run early
     result = train(boards, boards, config, tmp_path / "p.pt", progress=False, model_config=TINY)
     assert result.steps < 200
+
+
+def test_training_only_the_generator_leaves_the_rest_as_it_was(boards, tmp_path):
+    torch.manual_seed(2)
+    start = build_model(TINY)
+    save_checkpoint(tmp_path / "start.pt", start, "tiny")
+    config = TrainConfig(batch_size=3, lr=2e-3, minutes=None, max_steps=6, val_every=3, log_every=3,
+                         train_only=("generator",))  # fmt: skip
+    train(boards, boards, config, tmp_path / "g.pt", progress=False, model_config=TINY, init=tmp_path / "start.pt")
+    trained = load_checkpoint(tmp_path / "g.pt").model
+    before, after = start.state_dict(), trained.state_dict()
+    # every tensor of the encoder and proposer is untouched
+    for name in before:
+        if not name.startswith("generator."):
+            torch.testing.assert_close(after[name], before[name], rtol=0, atol=0, msg=name)
+    moved = [n for n in before if n.startswith("generator.") and not torch.equal(after[n], before[n])]
+    assert len(moved) > 5
+    with pytest.raises(GraspingError, match="head"):
+        train(boards, boards, replace(config, train_only=("head",)), tmp_path / "h.pt", progress=False,
+              model_config=TINY)  # fmt: skip
 
 
 def test_simulated_outcomes_reach_the_samples_and_train_the_lift_logit(boards):

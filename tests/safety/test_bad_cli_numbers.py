@@ -53,6 +53,7 @@ BAD = [
     ("train --data EMPTY --out CKPT --val-every 0", "--val-every"),
     ("train --data EMPTY --out CKPT --seed -2", "--seed"),
     ("train --data EMPTY --out CKPT --resume MISSING", "--resume"),
+    ("train --data EMPTY --out CKPT --train-only head", "train_only names ['head']"),
     ("train --data EMPTY --out DIR", "--out: "),
     ("train --data MISSING --out CKPT", "--data: folder"),
     ("train --data EMPTY --out CKPT", "holds no object files"),
