@@ -55,6 +55,17 @@ MAX_TURNED = 64  # of those failing the screen, the best-scored this many are tr
 EXTENT_RANGE = (0.1, 3.0)  # [m], largest side of the bounding box (see check_cloud)
 
 
+class Screening(NamedTuple):
+    """Anchored proposals as judged for pairing: poses (A, 4, 4) (some maybe turned),
+    usable (A,), arm_ok (A, 2) or None (no arm filter), failed (R,) the indices of the
+    best-scored proposals that failed, at most `MAX_TURNED` (those worth turning)."""
+
+    poses: np.ndarray
+    usable: np.ndarray
+    arm_ok: np.ndarray | None
+    failed: np.ndarray
+
+
 class Prediction(NamedTuple):
     """Raw predictions in the caller's frame, pairs sorted by quality (best first).
 
@@ -205,43 +216,50 @@ class GraspPredictor:
         return GraspCandidates(p.pair_poses, p.pair_widths, np.clip(p.quality, 0.0, 1.0), "bigraspformer").top(n_pairs)
 
     def _screen(
-        self, points: np.ndarray, poses: np.ndarray, widths: np.ndarray, score: np.ndarray,
-        arm_filter: ArmFilter | None, turns: int,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:  # fmt: skip
-        """(poses (A, 4, 4), usable (A,), arm_ok (A, 2) or None) of the A proposals.
+        self, points: np.ndarray, poses: np.ndarray, widths: np.ndarray, score: np.ndarray, arm_filter: ArmFilter | None
+    ) -> Screening:
+        """The A proposals judged as predicted (`Screening`).
 
         Only the proposals pairing could consider are judged (the best-scored
         `SCREEN_POOL` x `max_grasps` above `min_score`; the rest are not usable), by
-        `_judge`. With `turns` > 1, the best-scored `MAX_TURNED` that fail are tried again
-        turned about their closing axis in steps of a full turn / `turns` (the same two
-        contacts, the gripper coming from another side, as the dense labels' rotations
-        are): the nearest turn that passes replaces the proposal's pose.
+        `_judge`.
         """
         pool_size = SCREEN_POOL * self.selection.max_grasps
         pool = candidate_grasps(score, np.ones(len(score), bool), replace(self.selection, max_grasps=pool_size))
-        poses = poses.copy()
         usable = np.zeros(len(score), bool)
         arm_ok = None if arm_filter is None else np.zeros((len(score), 2), bool)
         passed, pool_arm_ok = self._judge(points, poses[pool], widths[pool], arm_filter)
         usable[pool] = passed
         if arm_ok is not None:
             arm_ok[pool] = pool_arm_ok
-        retry = pool[~passed][:MAX_TURNED]
-        angles = turn_angles(turns)
-        if len(retry) and len(angles):
-            turned = turned_about_closing(poses[retry], angles)  # (R, K, 4, 4), nearest turn first
-            ok, turned_arm_ok = self._judge(
-                points, turned.reshape(-1, 4, 4), np.repeat(widths[retry], len(angles)), arm_filter
-            )
-            ok = ok.reshape(len(retry), len(angles))
-            found = ok.any(axis=1)
-            first = ok.argmax(axis=1)[found]
-            rescued = retry[found]
-            poses[rescued] = turned[found, first]
-            usable[rescued] = True
-            if arm_ok is not None:
-                arm_ok[rescued] = turned_arm_ok.reshape(len(retry), len(angles), 2)[found, first]
-        return poses, usable, arm_ok
+        return Screening(poses, usable, arm_ok, pool[~passed][:MAX_TURNED])
+
+    def _turned(
+        self, points: np.ndarray, screening: Screening, widths: np.ndarray, arm_filter: ArmFilter | None
+    ) -> Screening:
+        """`screening` with its failed proposals tried turned about their closing axis in
+        steps of a full turn / `PairSelection.turns` (the same two contacts, the gripper
+        coming from another side, as the dense labels' rotations are): the nearest turn
+        that passes `_judge` replaces the proposal's pose and makes it usable."""
+        retry, angles = screening.failed, turn_angles(self.selection.turns)
+        if len(retry) == 0 or len(angles) == 0:
+            return screening
+        turned = turned_about_closing(screening.poses[retry], angles)  # (R, K, 4, 4), nearest turn first
+        ok, turned_arm_ok = self._judge(
+            points, turned.reshape(-1, 4, 4), np.repeat(widths[retry], len(angles)), arm_filter
+        )
+        ok = ok.reshape(len(retry), len(angles))
+        found = ok.any(axis=1)
+        first = ok.argmax(axis=1)[found]
+        rescued = retry[found]
+        poses, usable = screening.poses.copy(), screening.usable.copy()
+        poses[rescued] = turned[found, first]
+        usable[rescued] = True
+        arm_ok = screening.arm_ok
+        if arm_ok is not None and turned_arm_ok is not None:
+            arm_ok = arm_ok.copy()
+            arm_ok[rescued] = turned_arm_ok.reshape(len(retry), len(angles), 2)[found, first]
+        return Screening(poses, usable, arm_ok, retry[~found])
 
     def _judge(
         self, points: np.ndarray, poses: np.ndarray, widths: np.ndarray, arm_filter: ArmFilter | None
@@ -261,17 +279,14 @@ class GraspPredictor:
         return arm_ok.any(axis=1), arm_ok
 
     def _pairs(
-        self, points: np.ndarray, poses: np.ndarray, widths: np.ndarray, centres: np.ndarray, score: np.ndarray,
-        arm_filter: ArmFilter | None, turns: int,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-        """(poses (A, 4, 4) as screened, i (P,), j (P,)): the admissible pairs of the
-        usable proposals (`_screen` with `turns`), unranked."""
-        poses, usable, arm_ok = self._screen(points, poses, widths, score, arm_filter, turns)
-        chosen = candidate_grasps(score, usable, self.selection)
+        self, screening: Screening, widths: np.ndarray, centres: np.ndarray, score: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(i (P,), j (P,)): the admissible pairs of the usable proposals, unranked."""
+        chosen = candidate_grasps(score, screening.usable, self.selection)
         ii, jj = np.triu_indices(len(chosen), k=1)
         i, j = chosen[ii], chosen[jj]
-        ok = admissible_pairs(poses, widths, centres, i, j, arm_ok, self.selection.min_distance)
-        return poses, i[ok], j[ok]
+        ok = admissible_pairs(screening.poses, widths, centres, i, j, screening.arm_ok, self.selection.min_distance)
+        return i[ok], j[ok]
 
     def _anchored_candidates(
         self, points: np.ndarray, n_pairs: int | None, arm_filter: ArmFilter | None
@@ -287,10 +302,11 @@ class GraspPredictor:
         centres = (out["single_centre"][0].double().cpu().numpy() * cloud.scale) @ R.T + cloud.centre
         score = torch.sigmoid(out["single_score"][0]).double().cpu().numpy()
         points = check_cloud(points)
-        selection = self.selection
-        screened, i, j = self._pairs(points, poses, widths, centres, score, arm_filter, 1)
-        if len(i) < selection.turn_below_pairs and selection.turns > 1:
-            screened, i, j = self._pairs(points, poses, widths, centres, score, arm_filter, selection.turns)
+        screening = self._screen(points, poses, widths, score, arm_filter)
+        i, j = self._pairs(screening, widths, centres, score)
+        if len(i) < self.selection.turn_below_pairs and self.selection.turns > 1:
+            screening = self._turned(points, screening, widths, arm_filter)
+            i, j = self._pairs(screening, widths, centres, score)
         if len(i) == 0:
             return GraspCandidates.empty("bigraspformer")
         pair_index = [torch.as_tensor(v[None], dtype=torch.long, device=self.device) for v in (i, j)]
@@ -304,7 +320,7 @@ class GraspPredictor:
         )
         i, j = i[keep], j[keep]
         return GraspCandidates(
-            np.stack([screened[i], screened[j]], axis=1), np.stack([widths[i], widths[j]], axis=1),
+            np.stack([screening.poses[i], screening.poses[j]], axis=1), np.stack([widths[i], widths[j]], axis=1),
             np.clip(ranking[keep], 0.0, 1.0), "bigraspformer",
         )  # fmt: skip
 
