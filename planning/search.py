@@ -509,10 +509,10 @@ def plan_pick_lift(
                 validate_plan(cell, plan, object_points, options, world=search.world)
             except PlanValidationError as error:
                 rejections.append(Rejection(index, item.assignment, PlanStage.VALIDATION, error.code, str(error)))
-                timings["validation"] = timings.get("validation", 0.0) + time.perf_counter() - t0
                 t_pair = time.perf_counter()
                 continue
-            timings["validation"] = timings.get("validation", 0.0) + time.perf_counter() - t0
+            finally:
+                timings["validation"] = timings.get("validation", 0.0) + time.perf_counter() - t0
             timings["total"] = time.perf_counter() - t_begin
             return replace(
                 plan,

@@ -334,7 +334,13 @@ class _Loop:
         self.trained = [p for p in self.model.parameters() if p.requires_grad]
         self.optimizer = torch.optim.AdamW(self.trained, lr=config.lr, weight_decay=config.weight_decay)
         if run.optimizer_state is not None:
-            self.optimizer.load_state_dict(run.optimizer_state)
+            try:
+                self.optimizer.load_state_dict(run.optimizer_state)
+            except ValueError as error:  # another set of trained parameters
+                raise GraspingError(
+                    f"the checkpoint's optimiser state does not fit the parameters this run trains ({error}): "
+                    "resume with the --train-only modules of the run that wrote it"
+                ) from None
         self.net = DistributedDataParallel(self.model) if ctx.enabled else self.model
         self.meta = {"train_config": _config_dict(config), "n_train": n_train, "n_val": n_val}
         self.progress = progress

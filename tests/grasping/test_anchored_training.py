@@ -156,6 +156,9 @@ def test_training_only_the_generator_leaves_the_rest_as_it_was(boards, tmp_path)
             torch.testing.assert_close(after[name], before[name], rtol=0, atol=0, msg=name)
     moved = [n for n in before if n.startswith("generator.") and not torch.equal(after[n], before[n])]
     assert len(moved) > 5
+    with pytest.raises(GraspingError, match="--train-only"):  # resumed training everything
+        train(boards, boards, replace(config, train_only=(), max_steps=9), tmp_path / "g2.pt",
+              resume=tmp_path / "g.pt", progress=False)  # fmt: skip
     with pytest.raises(GraspingError, match="head"):
         train(boards, boards, replace(config, train_only=("head",)), tmp_path / "h.pt", progress=False,
               model_config=TINY)  # fmt: skip
