@@ -222,6 +222,8 @@ def _dense_arrays(dense: DenseRecord) -> dict[str, np.ndarray]:
         arrays["dense/outcome_pair"] = np.asarray(dense.outcomes.pair, np.int32)
         arrays["dense/outcome_rotation"] = np.asarray(dense.outcomes.rotation, np.int8).reshape(-1, 2)
         arrays["dense/outcome_success"] = np.asarray(dense.outcomes.success, np.uint8)
+        if dense.outcomes.width_margin is not None:
+            arrays["dense/outcome_width_margin"] = np.array([dense.outcomes.width_margin], np.float64)
     return arrays
 
 
@@ -240,6 +242,7 @@ def _read_dense(f: h5py.File) -> DenseRecord | None:
             np.asarray(f["dense/outcome_pair"][()], np.int64),
             np.asarray(f["dense/outcome_rotation"][()], np.int64).reshape(-1, 2),
             np.asarray(f["dense/outcome_success"][()]).astype(bool),
+            float(f["dense/outcome_width_margin"][0]) if "dense/outcome_width_margin" in f else None,
         )
     return DenseRecord(np.asarray(f["dense/point_index"][()], np.int64), labels, pairs, outcomes)
 

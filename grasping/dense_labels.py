@@ -189,12 +189,15 @@ class PairOutcomes(NamedTuple):
     """Simulated lifts of some label pairs (`sim_cell.physics_labels`).
 
     pair: (P,) indices into the object's `LabelPairs`; rotation: (P, 2) which labelled
-    rotation each of the two grasps took; success: (P,) bool, the pair lifted the object.
+    rotation each of the two grasps took; success: (P,) bool, the pair lifted the object;
+    width_margin: [m] per side the grasps were opened beyond their labelled width (None:
+    not recorded, as in files labelled before it was, with 5 mm).
     """
 
     pair: np.ndarray
     rotation: np.ndarray
     success: np.ndarray
+    width_margin: float | None = None
 
 
 def sample_label_pairs(

@@ -12,7 +12,9 @@ learn the outcome:
 2. each grasp of a pair takes one of its anchor's valid rotations at random, opened by
    the deployed width margin (`grasping.pair_selection.DEFAULT_WIDTH_MARGIN`) like the
    network's grasps;
-3. one trial each in the normal condition; the outcome (lifted or not) is the label.
+3. one trial each in the normal condition; the outcome (lifted or not) is the label, and
+   the width margin is recorded with the outcomes: files labelled with another margin
+   than the deployed one are labelled again (`add_outcomes`).
 
 Everything is seeded by the object's generator, so a file does not depend on workers.
 """
@@ -70,19 +72,20 @@ def physics_labels(
     """Trials of `n_pairs` of the object's dense pairs (module docstring)."""
     chosen = choose_pairs(dense.pairs.quality, n_pairs, rng)
     if len(chosen) == 0:
-        return PairOutcomes(chosen, np.zeros((0, 2), np.int64), np.zeros(0, bool))
+        return PairOutcomes(chosen, np.zeros((0, 2), np.int64), np.zeros(0, bool), DEFAULT_WIDTH_MARGIN)
     candidates, rotation = trial_candidates(dense, chosen, T_world_object, rng)
     if runner is None:
         with TrialRunner(1) as local:
             results = local.run(obj, T_world_object, candidates, "normal", LABEL_PARAMS)
     else:
         results = runner.run(obj, T_world_object, candidates, "normal", LABEL_PARAMS)
-    return PairOutcomes(chosen, rotation, np.array([r.success for r in results], bool))
+    return PairOutcomes(chosen, rotation, np.array([r.success for r in results], bool), DEFAULT_WIDTH_MARGIN)
 
 
 def add_outcomes(folder: str | Path, n_pairs: int, workers: int = 1, progress: bool = True) -> int:
     """Add simulated lifts to every object file of a dataset folder that has dense labels
-    but none (files rewritten atomically; resumable). Returns how many files gained them."""
+    but no lifts, or lifts simulated with another width margin than the deployed one
+    (`is_current`); files rewritten atomically, resumable. Returns how many were labelled."""
     from tqdm import tqdm
 
     folder = Path(folder)
@@ -106,6 +109,12 @@ def add_outcomes(folder: str | Path, n_pairs: int, workers: int = 1, progress: b
     return done
 
 
+def is_current(outcomes: PairOutcomes | None) -> bool:
+    """Whether `outcomes` were simulated with the deployed width margin."""
+    margin = None if outcomes is None else outcomes.width_margin
+    return margin is not None and abs(margin - DEFAULT_WIDTH_MARGIN) < 1e-9
+
+
 def _add_to_file(task: tuple[str, int]) -> bool:
     from dataclasses import replace
 
@@ -114,7 +123,7 @@ def _add_to_file(task: tuple[str, int]) -> bool:
 
     path, n_pairs = Path(task[0]), task[1]
     record = read_object_file(path)
-    if record.dense is None or record.dense.outcomes is not None or record.seed is None:
+    if record.dense is None or is_current(record.dense.outcomes) or record.seed is None:
         return False
     if not record.object_file.endswith(".procedural"):
         return False  # a mesh object: its mesh folder is not known here
@@ -128,7 +137,9 @@ def _add_to_file(task: tuple[str, int]) -> bool:
 if __name__ == "__main__":
     import argparse
 
-    parser = argparse.ArgumentParser(description="Add simulated lifts to a dataset folder's object files.")
+    parser = argparse.ArgumentParser(
+        description="Add simulated lifts to a dataset folder's object files (again where made with another width margin)."
+    )
     parser.add_argument("folder")
     parser.add_argument("--pairs", type=int, default=24)
     parser.add_argument("--workers", type=int, default=1)

@@ -1,0 +1,49 @@
+"""Physics labels on a one-object dataset: written with the width margin, redone when it changed."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from grasping.dataset import read_object_file, write_object_file
+from grasping.pair_selection import DEFAULT_WIDTH_MARGIN
+from sim_cell.dataset_generation import GenerationConfig, generate_dataset
+from sim_cell.physics_labels import add_outcomes, is_current
+
+CONFIG = GenerationConfig(n_grasps=24, n_pairs=40, n_cloud_points=400, dense_points=400, dense_partners=8)
+
+
+@pytest.fixture(scope="module")
+def labelled(tmp_path_factory):
+    out = tmp_path_factory.mktemp("outcomes")
+    generate_dataset(out, 1, seed=11, workers=1, config=CONFIG, progress=False)
+    path = next(out.glob("object_*.h5"))
+    assert read_object_file(path).dense.outcomes is None
+    assert add_outcomes(out, 4, progress=False) == 1
+    return out, path
+
+
+def test_lifts_are_written_with_the_deployed_width_margin_and_not_redone(labelled):
+    out, path = labelled
+    outcomes = read_object_file(path).dense.outcomes
+    assert len(outcomes.pair) == 4 and outcomes.success.dtype == bool
+    assert outcomes.width_margin == pytest.approx(DEFAULT_WIDTH_MARGIN) and is_current(outcomes)
+    assert add_outcomes(out, 4, progress=False) == 0  # current: skipped
+
+
+def test_lifts_made_with_another_margin_are_redone_on_the_same_pairs(labelled):
+    out, path = labelled
+    record = read_object_file(path)
+    first = record.dense.outcomes
+    for stale in (replace_margin(first, None), replace_margin(first, 0.005)):  # older files; another margin
+        write_object_file(path, replace(record, dense=replace(record.dense, outcomes=stale)))
+        assert not is_current(read_object_file(path).dense.outcomes)
+        assert add_outcomes(out, 4, progress=False) == 1
+        again = read_object_file(path).dense.outcomes
+        assert is_current(again)
+        np.testing.assert_array_equal(again.pair, first.pair)  # seeded by the object: the same pairs
+        np.testing.assert_array_equal(again.rotation, first.rotation)
+
+
+def replace_margin(outcomes, margin):
+    return outcomes._replace(width_margin=margin)
