@@ -47,9 +47,9 @@ class PairSelection:
         normal: a barrel's rim grasp from above that no arm reaches is reachable tilted
         toward the side. Measured on tuning objects with the cell's filter (`cell eval
         --methods bigraspformer_cell --objects 36 --seed 7|8`, top-1%, mean of the two)
-        and their dry runs (seeds 0-2, of 54 lifted): below 1 pair 65.0 % / 48 (two
-        barrels more than without turns), below 16 67.8 %, below 64 68.3 % / 48, always
-        69.2 % / 46 (turned grasps ranked first that then fail planning).
+        and their dry runs (seeds 0-2, of 54 lifted, with the planner's lower lifts; 46
+        with neither): below 1 pair 65.0 % / 48, below 16 67.8 %, below 64 68.3 % / 48,
+        always 69.2 % / 46 (turned grasps ranked first that then fail planning).
     """
 
     max_grasps: int = 128

@@ -35,7 +35,7 @@ def test_lifts_made_with_another_margin_are_redone_on_the_same_pairs(labelled):
     out, path = labelled
     record = read_object_file(path)
     first = record.dense.outcomes
-    for stale in (replace_margin(first, None), replace_margin(first, 0.005)):  # older files; another margin
+    for stale in (first._replace(width_margin=None), first._replace(width_margin=0.005)):  # older; another margin
         write_object_file(path, replace(record, dense=replace(record.dense, outcomes=stale)))
         assert not is_current(read_object_file(path).dense.outcomes)
         assert add_outcomes(out, 4, progress=False) == 1
@@ -43,7 +43,3 @@ def test_lifts_made_with_another_margin_are_redone_on_the_same_pairs(labelled):
         assert is_current(again)
         np.testing.assert_array_equal(again.pair, first.pair)  # seeded by the object: the same pairs
         np.testing.assert_array_equal(again.rotation, first.rotation)
-
-
-def replace_margin(outcomes, margin):
-    return outcomes._replace(width_margin=margin)
