@@ -33,6 +33,8 @@ the DA2 quality from the cloud alone; `estimate_com` gives the centre of mass it
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -51,6 +53,7 @@ from robots import robotiq_2f140 as gripper
 NORMAL_NEIGHBOURS = 16
 CLEARANCE = 0.010  # [m] each side between a pad and its contact while approaching (the mesh sampler: 5 mm)
 BOX_MARGIN = 0.005  # [m] gripper boxes grown by this for the point test
+FINGER_BOXES = [3, 4]  # the left and right fingers in `gripper_boxes`' order
 TABLE_CLEARANCE = 0.005  # [m] lowest gripper box corner above the table top
 ROTATIONS = 8
 MAX_SEEDS = 2048  # seed points per round at most (a cloud with little graspable surface gives up early)
@@ -129,25 +132,59 @@ def contact_pairs(
     return i[pick], j[pick]
 
 
+@dataclass(frozen=True)
+class FingerClearance:
+    """[m] free space a finger needs beyond its own box: `outward` behind its back (away
+    from the closing region) and `sideways` on both sides along y.
+
+    What no camera saw is missing from a cloud: the strip of a wall in the shadow of a lid's
+    lip or of a rim, the inside of a double wall. A finger that fits in such a gap between
+    the contact and an observed surface behind it has, more often than not, something unseen
+    in its way. Measured on the tuning objects (`cell eval` seeds 7 and 8, the cell's top 16
+    pairs, 1,127 trials): fingers with an observed point within 2 cm behind their backs or
+    5 mm beside them were 123 of the 250 that started inside the object, and 11 of the 750
+    that lifted it.
+    """
+
+    outward: float = 0.0
+    sideways: float = 0.0
+
+    def grown(self, centres: np.ndarray, halves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The gripper boxes (`gripper_boxes`: (G, 5, 3) centres and half extents) with
+        the fingers' (the last two) grown by this clearance."""
+        if self.outward == 0.0 and self.sideways == 0.0:
+            return centres, halves
+        centres, halves = centres.copy(), halves.copy()
+        fingers = centres[:, FINGER_BOXES]
+        fingers[..., 0] += np.sign(fingers[..., 0]) * self.outward / 2
+        centres[:, FINGER_BOXES] = fingers
+        halves[:, FINGER_BOXES, 0] += self.outward / 2
+        halves[:, FINGER_BOXES, 1] += self.sideways
+        return centres, halves
+
+
 def points_in_gripper(
     points: np.ndarray,
     poses: np.ndarray,
     widths: np.ndarray,
     margin: float = BOX_MARGIN,
     tree: cKDTree | None = None,
+    finger_clearance: FingerClearance = FingerClearance(),
 ) -> np.ndarray:
     """(G,) bool: which grippers (poses T_frame_grasp (G, 4, 4), widths (G,) [m]) hold a cloud point.
 
     A point is inside when it lies in one of the gripper's collision boxes grown by
-    `margin` [m] on every side (negative: shrunk). Each box is tested only against the
-    points within its bounding sphere (found with a k-d tree of the cloud).
+    `margin` [m] on every side (negative: shrunk), the two fingers' boxes also by
+    `finger_clearance` (away from the closing region and sideways, never towards the
+    contacts). Each box is tested only against the points within its bounding sphere
+    (found with a k-d tree of the cloud).
     """
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
     hit = np.zeros(len(poses), dtype=bool)
     if len(poses) == 0:
         return hit
     tree = cKDTree(points) if tree is None else tree
-    centres, halves = gripper_boxes(widths)  # (G, 5, 3) grasp frame
+    centres, halves = finger_clearance.grown(*gripper_boxes(widths))  # (G, 5, 3) grasp frame
     halves = np.maximum(halves + margin, 0.0)
     R, t = poses[:, :3, :3], poses[:, :3, 3]
     centres_world = np.einsum("gij,gbj->gbi", R, centres) + t[:, None]

@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from grasping.cloud_sampler import FingerClearance
 from grasping.gripper_collision import grippers_collide
 from grasping.pair_matcher import DEFAULT_MIN_DISTANCE
 
@@ -26,6 +27,10 @@ from grasping.pair_matcher import DEFAULT_MIN_DISTANCE
 # Measured, `cell eval --objects 36 --seed 7|8` (tuning objects, not the test set): top-1%
 # 58 / 58 % at 5 mm, 72 at 7.5, 76 / 68 at 10, 69 at 12.5, 59 at 15.
 DEFAULT_WIDTH_MARGIN = 0.01
+# [m] behind a finger's back and beside it (`FingerClearance`: why, and what was measured).
+# On the tuning objects (the cell's top-1%, seeds 7 and 8): 68.1 % without, 70.0 % with
+# 2 cm / 5 mm (1.5 cm / 5 mm 70.0, 2 cm / 0 70.3, 3 cm / 1 cm 70.6).
+DEFAULT_FINGER_CLEARANCE = FingerClearance(outward=0.02, sideways=0.005)
 
 
 @dataclass(frozen=True)
@@ -40,6 +45,9 @@ class PairSelection:
         at its predicted width is not considered: it would start inside the object (the
         commonest failure of raw proposals in physics: on 12 test objects, dropping them
         raised the top-16 pairs' success from 50 % to 62 %). None: no such check.
+    finger_clearance: with the cloud check, the free space each finger needs behind its
+        back and beside it (`grasping.cloud_sampler.FingerClearance`, which says why and
+        what was measured).
     turns, turn_below_pairs: when the proposals as predicted give fewer than
         `turn_below_pairs` admissible pairs, those that fail the cloud check or the
         caller's arm filter are tried turned about their closing axis in steps of a full
@@ -57,6 +65,7 @@ class PairSelection:
     max_pairs_per_grasp: int = 8
     min_distance: float = DEFAULT_MIN_DISTANCE
     cloud_margin: float | None = 0.0
+    finger_clearance: FingerClearance = DEFAULT_FINGER_CLEARANCE
     turns: int = 8
     turn_below_pairs: int = 64
 

@@ -269,7 +269,9 @@ class GraspPredictor:
         object), then `arm_filter`, which may be costly, on those left."""
         passes = np.ones(len(poses), bool)
         if self.selection.cloud_margin is not None and len(poses):
-            passes = ~points_in_gripper(points, poses, widths, self.selection.cloud_margin)
+            passes = ~points_in_gripper(
+                points, poses, widths, self.selection.cloud_margin, finger_clearance=self.selection.finger_clearance
+            )
         if arm_filter is None:
             return passes, None
         arm_ok = np.zeros((len(poses), 2), bool)

@@ -12,6 +12,9 @@ from spatial import yaw_rotation
 
 XY_OFFSET = 0.08  # [m] largest random shift of the object's footprint centre from the cell centre
 YAW_TRIES = 32
+# [m] kept between the footprint and the workspace's sides: the cell's perception refuses an
+# object within 5 mm of them (cut by the border), and the Kinects' noise spreads its cloud.
+WORKSPACE_CLEARANCE = 0.02
 
 
 def stable_orientations(
@@ -47,8 +50,10 @@ def random_table_pose(
     The object stands upright (as built) with a random yaw; with `tip_probability` it rests
     instead on another stable face (`stable_orientations`, drawn by their probability).
     Its footprint centre lies within `xy_offset` [m] of the cell origin; the yaw is redrawn
-    until the footprint fits the workspace in x and y (the arms' common reach), else the
-    yaw with the most margin is used. The lowest point of the mesh touches z = 0 exactly.
+    until the footprint fits the workspace in x and y (the arms' common reach) with
+    `WORKSPACE_CLEARANCE` to spare, the centre moved as little as that takes (beyond
+    `xy_offset` only where it must); else the yaw with the most margin is used. The lowest point of the mesh
+    touches z = 0 exactly.
     """
     if not 0.0 <= tip_probability <= 1.0:
         raise ObjectError(f"tip_probability must be within [0, 1], got {tip_probability!r}")
@@ -70,11 +75,24 @@ def random_table_pose(
         lo, hi = v.min(axis=0), v.max(axis=0)
         T = np.eye(4)
         T[:3, :3] = R
-        T[:2, 3] = offset - (lo[:2] + hi[:2]) / 2
+        middle = (lo[:2] + hi[:2]) / 2
+        T[:2, 3] = _fitting_centre(offset, lo[:2] - middle, hi[:2] - middle, lo_ws, hi_ws, xy_offset) - middle
         T[2, 3] = -lo[2]
         margin = min(np.min(lo[:2] + T[:2, 3] - lo_ws), np.min(hi_ws - (hi[:2] + T[:2, 3])))
-        if margin >= 0:
+        if margin >= WORKSPACE_CLEARANCE - 1e-12:
             return T
         if margin > best_margin:
             best_T, best_margin = T, margin
     return best_T
+
+
+def _fitting_centre(
+    centre: np.ndarray, lo: np.ndarray, hi: np.ndarray, lo_ws: np.ndarray, hi_ws: np.ndarray, xy_offset: float
+) -> np.ndarray:
+    """The footprint centre (2,) nearest `centre` that keeps the footprint (`lo`, `hi` (2,)
+    about its centre) `WORKSPACE_CLEARANCE` inside the workspace, per axis: within
+    `xy_offset` of the origin where it can be, beyond it where only that fits; midway
+    where the footprint is too wide for the clearance."""
+    low, high = lo_ws + WORKSPACE_CLEARANCE - lo, hi_ws - WORKSPACE_CLEARANCE - hi
+    near = np.clip(np.clip(centre, -xy_offset, xy_offset), np.minimum(low, high), high)
+    return np.where(low <= high, near, (low + high) / 2)

@@ -254,20 +254,27 @@ def test_cell_eval_rejects_unknown_methods(capsys) -> None:
 def test_the_network_rows_keep_off_the_table_and_the_cell_row_within_the_arms() -> None:
     """`bigraspformer` pairs no gripper into the table (the rule every cloud method's sampler
     applies); `bigraspformer_cell` is the cell's own grasp source: only pairs its arms can take."""
+    from dataclasses import replace
+
     from cell.evaluation import MethodContext, build_methods
-    from grasping.cloud_sampler import TABLE_CLEARANCE
+    from grasping.cloud_sampler import TABLE_CLEARANCE, FingerClearance
     from grasping.gripper_collision import lowest_box_z
     from planning.deployability import deployable_pairs
     from robots.cell_config import load_cell_config
 
     cell = load_cell_config()
     raw, cell_row = build_methods(["bigraspformer", "bigraspformer_cell"])
+    # The table rule alone: the finger clearance leaves none of this synthetic board's pairs
+    # (their fingers' backs graze its sides), which says nothing about the table.
+    deployed_selection = raw.predictor.selection  # the two rows share one predictor
+    raw.predictor.selection = replace(deployed_selection, finger_clearance=FingerClearance())
     # a 5 cm board lying flat: a third of the network's own grasps on its rim reach into the table
     _, board, board_normals = _box_cloud((0.0, 0.0, 0.0), size=(0.8, 0.4, 0.05), n=2048)
     pairs = raw.propose(board, MethodContext(board_normals, 64, 0, seed=0))
     assert len(pairs) > 0
     poses, widths = pairs.poses.reshape(-1, 4, 4), pairs.widths.reshape(-1)
     assert np.all(lowest_box_z(poses, widths) >= TABLE_CLEARANCE - 1e-9)
+    raw.predictor.selection = deployed_selection
     _, points, normals = _box_cloud((0.0, 0.0, 0.0), size=(0.7, 0.08, 0.25), n=2048)
     deployed = cell_row.propose(points, MethodContext(normals, 64, 0, seed=0, cell=cell))
     assert len(deployed) > 0 and deployed.source == "bigraspformer"

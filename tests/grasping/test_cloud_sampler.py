@@ -7,6 +7,7 @@ import pytest
 import trimesh
 
 from grasping.cloud_sampler import (
+    FingerClearance,
     estimate_com,
     estimate_normals,
     points_in_gripper,
@@ -74,6 +75,26 @@ def test_a_point_between_the_fingers_is_fine_one_in_a_finger_is_not() -> None:
     in_finger = centre + [width / 2 + gripper.FINGER_THICKNESS / 2, 0.0, 0.0]
     assert not points_in_gripper(centre[None], T[None], np.array([width]))[0]
     assert points_in_gripper(in_finger[None], T[None], np.array([width]))[0]
+
+
+def test_finger_clearance_looks_behind_and_beside_the_fingers_never_between_them() -> None:
+    T = np.eye(4)
+    width = 0.08
+    back = width / 2 + gripper.FINGER_THICKNESS  # the right finger's back face, on +x
+    z = gripper.GRASP_DEPTH
+    behind = np.array([back + 0.015, 0.0, z])
+    beside = np.array([back - 0.006, gripper.PAD_WIDTH / 2 + 0.004, z])
+    between = np.array([width / 2 - 0.004, 0.0, z])  # 4 mm inside the pad: the contact side
+    clearance = FingerClearance(outward=0.02, sideways=0.005)
+    for point, needs_clearance in ((behind, True), (beside, True), (between, False)):
+        for mirrored in (point, point * [-1.0, 1.0, 1.0]):  # the left finger as the right
+            found = points_in_gripper(mirrored[None], T[None], np.array([width]), margin=0.0,
+                                      finger_clearance=clearance)[0]  # fmt: skip
+            assert found == needs_clearance, mirrored
+            assert not points_in_gripper(mirrored[None], T[None], np.array([width]), margin=0.0)[0]
+    # the point 15 mm behind the finger is clear of a 1 cm clearance
+    assert not points_in_gripper(behind[None], T[None], np.array([width]), margin=0.0,
+                                 finger_clearance=FingerClearance(outward=0.01))[0]  # fmt: skip
 
 
 def test_same_seed_same_grasps() -> None:

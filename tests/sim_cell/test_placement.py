@@ -9,7 +9,7 @@ import pytest
 from robots.cell_config import load_cell_config
 from sim_cell.errors import ObjectError
 from sim_cell.objects import make_object
-from sim_cell.placement import XY_OFFSET, random_table_pose, stable_orientations
+from sim_cell.placement import WORKSPACE_CLEARANCE, XY_OFFSET, random_table_pose, stable_orientations
 
 CONFIG = load_cell_config()
 
@@ -28,10 +28,21 @@ def test_upright_pose_rests_on_the_table_near_the_centre(family: str) -> None:
         assert vertices[:, 2].min() == pytest.approx(0.0, abs=1e-9)
         centre = (vertices.min(axis=0) + vertices.max(axis=0))[:2] / 2
         assert np.all(np.abs(centre) <= XY_OFFSET + 1e-9)
-        assert np.all(vertices[:, :2].min(axis=0) >= CONFIG.workspace.min[:2] - 1e-9)
-        assert np.all(vertices[:, :2].max(axis=0) <= CONFIG.workspace.max[:2] + 1e-9)
+        assert np.all(vertices[:, :2].min(axis=0) >= CONFIG.workspace.min[:2] + WORKSPACE_CLEARANCE - 1e-9)
+        assert np.all(vertices[:, :2].max(axis=0) <= CONFIG.workspace.max[:2] - WORKSPACE_CLEARANCE + 1e-9)
         yaws.append(np.arctan2(T[1, 0], T[0, 0]))
     assert np.ptp(yaws) > 0.1
+
+
+def test_a_frame_as_wide_as_the_reach_is_moved_clear_of_the_workspace_border() -> None:
+    # 0.80 m across x, where the workspace is 1.05 m from x = -0.40: about the cell origin
+    # it touches the border the cell's perception refuses; moved by a few cm it is clear.
+    obj = make_object("picture_frame", 1)
+    for seed in range(6):
+        vertices = obj.mesh_in_world(random_table_pose(obj, np.random.default_rng(seed), CONFIG)).vertices
+        lo, hi = vertices[:, :2].min(axis=0), vertices[:, :2].max(axis=0)
+        assert np.all(lo >= CONFIG.workspace.min[:2] + WORKSPACE_CLEARANCE - 1e-9), seed
+        assert np.all(hi <= CONFIG.workspace.max[:2] - WORKSPACE_CLEARANCE + 1e-9), seed
 
 
 def test_same_generator_seed_gives_the_same_pose() -> None:
