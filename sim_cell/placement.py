@@ -52,8 +52,8 @@ def random_table_pose(
     Its footprint centre lies within `xy_offset` [m] of the cell origin; the yaw is redrawn
     until the footprint fits the workspace in x and y (the arms' common reach) with
     `WORKSPACE_CLEARANCE` to spare, the centre moved as little as that takes (beyond
-    `xy_offset` only where it must); else the yaw with the most margin is used. The lowest point of the mesh
-    touches z = 0 exactly.
+    `xy_offset` only where it must); else the yaw with the most margin is used. The
+    lowest point of the mesh touches z = 0 exactly.
     """
     if not 0.0 <= tip_probability <= 1.0:
         raise ObjectError(f"tip_probability must be within [0, 1], got {tip_probability!r}")
@@ -94,5 +94,6 @@ def _fitting_centre(
     `xy_offset` of the origin where it can be, beyond it where only that fits; midway
     where the footprint is too wide for the clearance."""
     low, high = lo_ws + WORKSPACE_CLEARANCE - lo, hi_ws - WORKSPACE_CLEARANCE - hi
-    near = np.clip(np.clip(centre, -xy_offset, xy_offset), np.minimum(low, high), high)
-    return np.where(low <= high, near, (low + high) / 2)
+    fits = low <= high
+    near = np.clip(np.clip(centre, -xy_offset, xy_offset), low, np.where(fits, high, low))
+    return np.where(fits, near, (low + high) / 2)

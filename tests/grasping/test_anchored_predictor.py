@@ -91,8 +91,9 @@ def test_rank_pairs_caps_each_grasp():
 
 
 def test_no_chosen_gripper_starts_with_an_observed_point_inside(cloud):
-    """The cloud check drops every proposal whose gripper boxes (grown by `cloud_margin`)
-    hold an observed point; random weights put most grippers into the board."""
+    """The cloud check drops every proposal whose gripper boxes (grown by `cloud_margin`, the
+    fingers' also by `finger_clearance`) hold an observed point; random weights put most
+    grippers into the board."""
     from dataclasses import replace
 
     from grasping.cloud_sampler import points_in_gripper
@@ -105,11 +106,12 @@ def test_no_chosen_gripper_starts_with_an_observed_point_inside(cloud):
         c = GraspPredictor(model, selection=replace(LOOSE, cloud_margin=check), width_margin=0.0).predict_candidates(
             cloud
         )
-        found[check] = c, points_in_gripper(cloud, c.poses.reshape(-1, 4, 4), c.widths.reshape(-1), margin)
+        poses, widths = c.poses.reshape(-1, 4, 4), c.widths.reshape(-1)
+        found[check] = c, points_in_gripper(cloud, poses, widths, margin, finger_clearance=LOOSE.finger_clearance)
     _, hit = found[None]
     assert hit.mean() > 0.3  # without the check, many chosen grippers start in the board
     checked, hit = found[margin]
-    assert len(checked) > 10 and not hit.any()
+    assert len(checked) > 10 and not hit.any()  # nor has any an observed point behind or beside a finger
 
 
 def test_a_turn_about_the_closing_axis_keeps_the_contacts():
