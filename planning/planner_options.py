@@ -39,6 +39,11 @@ class PlannerOptions:
     # stops lower, in steps of 2 cm, but not below this: a lift of 8 cm still clears the
     # table and shows the grasp holds. Equal to lift_height: all or nothing.
     min_lift_height: float = 0.08
+    # Where no straight-up lift can be followed (the line leaves the reach or crosses a
+    # singularity: a tall object far from the arms), the lift leans towards the arms'
+    # bases by these angles from the vertical, each tried at every height, in order.
+    # (0.0,): straight up only.
+    lift_tilts: tuple[float, ...] = (0.0, 0.5236, 0.7854)  # 0, 30, 45 deg
     hold_time: float = 0.5
     open_margin: float = 0.02  # opening beyond the grasp width during approach (clamped to the stroke)
     grip_force: float = 60.0
@@ -87,6 +92,10 @@ class PlannerOptions:
             raise PlanningError(
                 f"PlannerOptions.min_lift_height must be in (0, lift_height = {self.lift_height!r}], "
                 f"got {self.min_lift_height!r}"
+            )
+        if not self.lift_tilts or not all(0.0 <= t < 1.3 for t in self.lift_tilts):
+            raise PlanningError(
+                f"PlannerOptions.lift_tilts must be angles from the vertical in [0, 1.3) rad, got {self.lift_tilts!r}"
             )
         if not -1.0 <= self.max_approach_z <= 1.0:
             raise PlanningError(

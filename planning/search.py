@@ -14,7 +14,8 @@ typed `Rejection` (stage, code, detail; `planning.rejection`):
    may), gripper-gripper and arm-arm included, for the nearest few IK options per arm;
 4. the straight approach from pre-grasp to grasp on that branch (continuity), densely
    free of collision with both arms moving together;
-5. the coordinated lift (both grasps straight up together, the object carried along)
+5. the coordinated lift (both grasps straight up together, the object carried along;
+   lower, then leaning towards the arms' bases, where the arms cannot follow it)
    on its branches and free of collision;
 6. collision-free transits start -> pre-grasp and pre-grasp -> start (direct, via
    routes, one arm at a time, then OMPL).
@@ -85,6 +86,22 @@ def lift_heights(options: PlannerOptions) -> list[float]:
     top, bottom = options.lift_height, options.min_lift_height
     n = int(np.ceil((top - bottom) / LIFT_HEIGHT_STEP - 1e-9))
     return [max(top - k * LIFT_HEIGHT_STEP, bottom) for k in range(n + 1)]
+
+
+def lift_displacements(
+    options: PlannerOptions, T_world_grasp: np.ndarray, T_world_base: np.ndarray
+) -> list[np.ndarray]:
+    """The lifts tried (3,) [m], the held object's displacement, best first: every height
+    of `lift_heights` straight up, then leaning by each of `lift_tilts` towards the
+    arms' bases (from the grasps' midpoint, horizontally) at every height. The rise is
+    the height whatever the lean."""
+    towards = T_world_base[:, :2, 3].mean(axis=0) - T_world_grasp[:, :2, 3].mean(axis=0)
+    towards = towards / max(float(np.linalg.norm(towards)), 1e-9)
+    return [
+        np.array([*(np.tan(tilt) * height * towards), height])
+        for tilt in options.lift_tilts
+        for height in lift_heights(options)
+    ]
 
 
 def open_width(grasp: Grasp, options: PlannerOptions) -> float:
@@ -274,12 +291,12 @@ class PickLiftSearch:
         return fail or (q_pre, approach, lift)
 
     def _lift(self, q_grasp: np.ndarray, T_world_grasp: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        """Joint knots of the straight lift, as high as the arms follow it
-        (`lift_heights`); raises the first height's `CartesianError` if none works."""
+        """Joint knots of the first straight lift the arms follow (`lift_displacements`);
+        raises the first one's `CartesianError` if none works."""
         first: CartesianError | None = None
-        for height in lift_heights(self.options):
-            up = np.array([0.0, 0.0, height])
-            targets = line_targets(np.stack(T_world_grasp), np.stack([up, up]), self.options.cartesian_step)
+        grasps = np.stack(T_world_grasp)
+        for lift in lift_displacements(self.options, grasps, self.T_world_base):
+            targets = line_targets(grasps, np.stack([lift, lift]), self.options.cartesian_step)
             try:
                 return self.lift_solver.solve(targets, q_grasp).q
             except CartesianError as error:

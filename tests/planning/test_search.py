@@ -1,5 +1,7 @@
 """The first-feasible-pair search and the full pick-lift plan on a box scene."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -15,7 +17,7 @@ from planning import (
     plan_pick_lift,
     validate_plan,
 )
-from planning.example_scenes import BOX_CENTER, BOX_HALF, grasp_pose, side_pair
+from planning.example_scenes import BOX_CENTER, BOX_HALF, box_cloud, grasp_pose, side_pair
 from planning.pick_lift_plan import SEGMENT_NAMES
 from planning.search import lift_heights
 from robots import ur5e
@@ -77,6 +79,24 @@ def test_a_lift_the_arms_cannot_follow_stops_lower_but_not_below_the_minimum(cel
         plan_pick_lift(cell, pair, box_points, q_home, PlannerOptions(lift_height=0.9, min_lift_height=0.9))
     with pytest.raises(PlanningError, match="min_lift_height"):
         PlannerOptions(min_lift_height=0.2)
+
+
+def test_a_lift_out_of_reach_straight_up_leans_towards_the_arms_and_sets_down_where_it_started(cell, q_home):
+    centre = BOX_CENTER + [0.2, 0.0, 0.0]  # 0.75 m in front of the bases: 0.5 m straight up is out of reach
+    points = box_cloud(centre, BOX_HALF, 3000, np.random.default_rng(0))
+    pair = GraspCandidates.from_pairs([side_pair(centre)])
+    upright = PlannerOptions(lift_height=0.5, min_lift_height=0.5, lift_tilts=(0.0,), plan_home=False)
+    with pytest.raises(NoFeasiblePairError, match="lift infeasible"):
+        plan_pick_lift(cell, pair, points, q_home, upright)
+    plan = plan_pick_lift(cell, pair, points, q_home, replace(upright, lift_tilts=(0.0, 0.5236)))
+    lift, set_down = plan.segment("lift"), plan.segment("set_down")
+    start, top, end = (cell.grasp_poses(plan.sample(t))[0][:3, 3] for t in (lift.t0, lift.t1, set_down.t1))
+    assert top[2] - start[2] == pytest.approx(0.5, abs=1e-3)
+    assert start[0] - top[0] == pytest.approx(0.5 * np.tan(0.5236), abs=0.02)  # towards the bases (-x)
+    assert np.allclose(end, start, atol=1e-3)
+    validate_plan(cell, plan, points)
+    with pytest.raises(PlanningError, match="lift_tilts"):
+        PlannerOptions(lift_tilts=())
 
 
 def test_pair_putting_the_grippers_into_each_other_is_rejected_with_that_reason(cell, box_points, q_home):
