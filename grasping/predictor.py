@@ -15,6 +15,9 @@ quality: each turn is a different sample of the learnt grasp distribution (the n
 saw every yaw in training), so the ranking holds more distinct pairs for a planner to
 walk, at the cost of one batched forward pass.
 
+The anchored heads' pairs are then ordered, the best `RERANK_TOP` of them, by the outcome
+ranker trained on the physics outcomes of the network's own pairs (`grasping.outcome_ranker`).
+
 Frames: "caller" is the frame of the input points (z must be the table normal for the
 yaw canonicalisation to mean "turning the object on the table"); "canonical" is the
 normalised, yaw-turned frame the network sees.
@@ -26,7 +29,7 @@ from collections.abc import Callable
 from dataclasses import replace
 from importlib import resources
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 import torch
@@ -41,6 +44,7 @@ from grasping.model.bigraspformer import Network
 from grasping.model.checkpoint import load_checkpoint
 from grasping.model.grasp_geometry import orthonormalize
 from grasping.model.normalization import NormalizedCloud, normalize, subsample
+from grasping.outcome_ranker import RERANK_TOP, OutcomeRanker, companion_ranker, pair_features
 from grasping.pair_selection import DEFAULT_WIDTH_MARGIN, PairSelection, admissible_pairs, candidate_grasps, rank_pairs
 from robots import robotiq_2f140 as gripper
 from spatial import pose, yaw_rotation
@@ -153,10 +157,15 @@ class GraspPredictor:
             the module docstring); False feeds the caller's yaw as is.
         views: DETR heads: yaw turns of the cloud whose predictions are pooled (module
             docstring). The anchored heads take one view: their proposals sit on the
-            cloud's own points whatever the yaw.
+            cloud's own points whatever the yaw (pooling two turns' pairs was tried: with
+            the outcome ranker the cell's top-1 % on the tuning objects fell 79.4 -> 77.0).
         selection: anchored heads: how pairs are chosen among the proposals
             (`grasping.pair_selection`).
         width_margin: anchored heads: [m] opened beyond the predicted width on each side.
+        ranker: anchored heads: the outcome ranker that orders the best `RERANK_TOP` pairs
+            by their chance of lifting (`grasping.outcome_ranker`; `load_model` loads the
+            one trained on the checkpoint's pairs, kept beside it). None: the network's
+            ranking.
     """
 
     def __init__(
@@ -169,6 +178,7 @@ class GraspPredictor:
         views: int = 1,
         selection: PairSelection = PairSelection(),
         width_margin: float = DEFAULT_WIDTH_MARGIN,
+        ranker: OutcomeRanker | None = None,
     ):
         if views < 1:
             raise GraspingError(f"views must be a positive number of yaw turns, got {views}")
@@ -182,6 +192,7 @@ class GraspPredictor:
         self.use_canonical_yaw = use_canonical_yaw
         self.selection = selection
         self.width_margin = float(width_margin)
+        self.ranker = ranker  # orders the best `RERANK_TOP` anchored pairs (None: the network's ranking)
 
     @property
     def n_points(self) -> int:
@@ -321,10 +332,23 @@ class GraspPredictor:
             i, j, ranking, n_pairs or len(i), self.selection.max_pairs_per_grasp, fill=n_pairs is not None
         )
         i, j = i[keep], j[keep]
-        return GraspCandidates(
+        candidates = GraspCandidates(
             np.stack([screening.poses[i], screening.poses[j]], axis=1), np.stack([widths[i], widths[j]], axis=1),
             np.clip(ranking[keep], 0.0, 1.0), "bigraspformer",
         )  # fmt: skip
+        return candidates if self.ranker is None else self._reranked(points, candidates)
+
+    def _reranked(self, points: np.ndarray, candidates: GraspCandidates) -> GraspCandidates:
+        """`candidates` with the best `RERANK_TOP` ordered by the outcome ranker's chance of
+        lifting (their quality becomes it), the rest after them as they were."""
+        head = candidates.top(RERANK_TOP)
+        ranker = cast(OutcomeRanker, self.ranker)
+        chance = ranker.probability(pair_features(points, head.poses, head.widths, head.quality))
+        order = np.argsort(-chance, kind="stable")
+        rest = np.arange(len(head), len(candidates))
+        quality = np.concatenate([chance[order], np.minimum(candidates.quality[rest], chance.min(initial=1.0))])
+        picked = candidates[np.concatenate([order, rest])]
+        return GraspCandidates(picked.poses, picked.widths, quality, picked.source)
 
     @torch.no_grad()
     def predict_arrays(self, points: np.ndarray) -> Prediction:
@@ -415,4 +439,4 @@ def load_model(path: str | Path | None = None, device: str = "cpu", seed: int = 
         )
     loaded = load_checkpoint(path, device)
     meta = {k: v for k, v in loaded.data.items() if k not in ("model", "optimizer")}
-    return GraspPredictor(loaded.model, device, seed, meta, views=views)
+    return GraspPredictor(loaded.model, device, seed, meta, views=views, ranker=companion_ranker(path))

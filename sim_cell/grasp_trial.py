@@ -95,7 +95,8 @@ class TrialObject(Protocol):
     convex pieces need; `mesh` (trimesh, object frame) aims the disturbance cube.
     """
 
-    name: str
+    @property
+    def name(self) -> str: ...
 
     def mjcf_body(self, name: str, T_world_object: np.ndarray, free: bool = True) -> str: ...
 

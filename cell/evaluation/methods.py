@@ -22,7 +22,6 @@ frame, best first.
 
 from __future__ import annotations
 
-import hashlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -39,6 +38,7 @@ from grasping.baselines import analytic_pairs, baseline_pairs
 from grasping.candidates import GraspCandidates
 from grasping.cloud_sampler import TABLE_CLEARANCE, sample_cloud_antipodal
 from grasping.gripper_collision import lowest_box_z
+from grasping.outcome_ranker import ranker_path, weights_fingerprint
 from grasping.refinement import refine_pairs
 from grasping.sampler import sample_antipodal
 from robots.cell_config import CellConfig
@@ -209,14 +209,16 @@ def table_filter(table_z: float) -> Callable[[np.ndarray, np.ndarray], np.ndarra
 
 
 def checkpoint_fingerprint(checkpoint: str | None) -> str:
-    """A short hash of the checkpoint file's bytes, so records of other weights are not resumed."""
+    """A short hash of the checkpoint file's bytes (and of its outcome ranker's, where it has
+    one), so records of other weights or another ranking are not resumed."""
     if checkpoint is None:
         from grasping.predictor import default_checkpoint_path  # only for the network: it imports torch
 
         path = default_checkpoint_path()
     else:
         path = Path(checkpoint)
-    return hashlib.sha1(path.read_bytes()).hexdigest()[:10]
+    ranker = ranker_path(path)
+    return weights_fingerprint(path) + (f"+{weights_fingerprint(ranker)}" if ranker.is_file() else "")
 
 
 def load_predictor(checkpoint: str | None) -> tuple[GraspPredictor, str]:

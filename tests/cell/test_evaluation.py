@@ -281,3 +281,21 @@ def test_the_network_rows_keep_off_the_table_and_the_cell_row_within_the_arms() 
     assert np.all(deployable_pairs(deployed, cell, points).ok)
     with pytest.raises(EvaluationError, match="layout"):
         cell_row.propose(points, MethodContext(normals, 64, 0, seed=0))
+
+
+def test_outcomes_of_the_network_s_own_pairs_are_collected_for_the_ranker(tmp_path) -> None:
+    from cell.evaluation.outcomes import collect, seed_range
+    from grasping.train.outcome_ranker import load_outcomes
+
+    assert seed_range("10-12,15") == [10, 11, 12, 15]
+    out = tmp_path / "s10.npz"
+    collect([10], n_objects=1, top=3, out=out)
+    with np.load(out) as data:
+        assert str(data["condition"]) == "normal" and list(data["labels"]) == ["chair:1010000"]
+        assert sorted(set(data["row"].tolist())) == [0, 1] and data["points"].shape == (1, 2048, 3)
+        assert np.array_equal(data["success"], data["reason"] == "success")
+        for row in (0, 1):
+            ranking = data["ranking"][data["row"] == row]
+            assert len(ranking) == 3 and np.all(np.diff(ranking) <= 0)
+    pairs = load_outcomes([out])
+    assert len(pairs["success"]) == 6 and np.isnan(pairs["disturbance"]).all()

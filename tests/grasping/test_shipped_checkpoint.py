@@ -68,3 +68,8 @@ def test_the_shipped_network_s_best_pairs_lie_on_labelled_grasps():
     assert _median_distance(shipped) <= BOUND
     torch.manual_seed(0)
     assert _median_distance(GraspPredictor(build_model(shipped.model.config))) > 2.5 * BOUND
+
+
+@pytest.mark.skipif(not default_checkpoint_path().is_file(), reason="no shipped checkpoint")
+def test_the_shipped_weights_come_with_the_outcome_ranker_trained_on_their_pairs():
+    assert load_model().ranker is not None  # None if the weights changed and the ranker was not trained again

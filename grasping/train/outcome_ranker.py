@@ -1,0 +1,188 @@
+"""Training the outcome ranker (`grasping.outcome_ranker`) on collected physics outcomes.
+
+    python -m grasping.train.outcome_ranker data/outcomes/*.npz [--checkpoint PATH] [--out PATH]
+
+The files come from `cell.evaluation.outcomes`, run with the same weights (`--checkpoint`,
+the shipped ones by default); the ranker is saved beside them (`ranker_path`), where
+`grasping.load_model` finds it, unless `--out` says otherwise. A share of the objects (`--val`) is held
+out; the MLP is trained with binary cross-entropy (Adam, weight decay) and the epoch
+with the lowest held-out loss is kept. Printed per epoch: the held-out loss, and what
+matters to the cell, the held-out objects' top-5 success among their best `--top` pairs
+ordered by the network and by the ranker. With `--val 0` every object trains and the
+epoch count is `--epochs` (choose it from a run with held-out objects).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from grasping.outcome_ranker import PAIR_FEATURES, OutcomeRanker, pair_features, ranker_path, weights_fingerprint
+from grasping.predictor import default_checkpoint_path
+
+TOP = 5  # the ranks the benchmark's top-1 % of 512 holds
+CONDITIONS = ("normal", "disturbance")  # the trial simulator's (`sim_cell.grasp_trial.CONDITIONS`)
+# The disturbance outcome's share of a pair's target where both were simulated. Measured
+# on 144 held-out objects (top 5 of 64, normal / disturbance): normal outcomes alone
+# 78.5 / 57.0 %, an even mean 76.6 / 62.1 %, the network's own order 71.2 / 51.0 %.
+DISTURBANCE_WEIGHT = 0.25
+
+
+def load_outcomes(paths: list[Path], disturbance_weight: float = DISTURBANCE_WEIGHT) -> dict[str, np.ndarray]:
+    """The files' pairs with their `pair_features`, one row per pair: files of the same
+    objects' pairs under other conditions (`cell.evaluation.outcomes --condition`) are
+    joined on (object, row, rank). `success`, the training target, is a pair's outcomes
+    weighted `1 - disturbance_weight` (normal) and `disturbance_weight` (disturbance) where
+    it was tried in both, its one outcome otherwise; `normal` and `disturbance` each (NaN
+    where not tried); `group` numbers each
+    (object, row) ranking."""
+    index: dict[tuple[str, int, int], int] = {}
+    groups: dict[tuple[str, int], int] = {}
+    objects: dict[str, int] = {}
+    columns: dict[str, list] = {"features": [], "rank": [], "group": [], "object": []}
+    outcomes: dict[str, dict[int, float]] = {condition: {} for condition in CONDITIONS}
+    for path in paths:
+        if not Path(path).is_file():
+            raise SystemExit(f"outcome file {str(path)!r} does not exist")
+        with np.load(path, allow_pickle=False) as data:
+            condition = str(data["condition"]) if "condition" in data.files else "normal"
+            if condition not in outcomes:
+                raise SystemExit(f"{path}: unknown condition {condition!r}")
+            labels = [str(label) for label in data["labels"]]
+            for obj, row in sorted(set(zip(data["object"].tolist(), data["row"].tolist()))):
+                rows = np.flatnonzero((data["object"] == obj) & (data["row"] == row))
+                label = labels[obj]
+                if (label, row) not in groups:
+                    groups[(label, row)] = len(groups)
+                    objects.setdefault(label, len(objects))
+                    cloud = data["points"][obj].astype(np.float64)
+                    features = pair_features(cloud, data["poses"][rows], data["widths"][rows], data["ranking"][rows])
+                    for k, r in enumerate(rows):
+                        index[(label, row, int(data["rank"][r]))] = len(columns["rank"])
+                        columns["features"].append(features[k])
+                        columns["rank"].append(int(data["rank"][r]))
+                        columns["group"].append(groups[(label, row)])
+                        columns["object"].append(objects[label])
+                for r in rows:
+                    at = index.get((label, row, int(data["rank"][r])))
+                    if at is not None:
+                        outcomes[condition][at] = float(data["success"][r])
+    n = len(columns["rank"])
+    out = {k: np.asarray(v) for k, v in columns.items()}
+    out["features"] = np.asarray(columns["features"], np.float32).reshape(n, len(PAIR_FEATURES))
+    for condition, found in outcomes.items():
+        out[condition] = np.full(n, np.nan, np.float32)
+        out[condition][list(found)] = list(found.values())
+    normal, disturbance = out["normal"], out["disturbance"]
+    both = (1 - disturbance_weight) * normal + disturbance_weight * disturbance
+    out["success"] = np.where(np.isnan(disturbance), normal, np.where(np.isnan(normal), disturbance, both))
+    return out
+
+
+def top_success(score: np.ndarray, success: np.ndarray, group: np.ndarray) -> float:
+    """Mean over groups of the success of their `TOP` highest-scored trials [%]."""
+    rates = []
+    for g in np.unique(group):
+        rows = np.flatnonzero(group == g)
+        best = rows[np.argsort(-score[rows], kind="stable")[:TOP]]
+        rates.append(success[best].sum() / TOP)
+    return 100.0 * float(np.mean(rates))
+
+
+def held_out_success(data: dict[str, np.ndarray], val: np.ndarray, score: np.ndarray) -> str:
+    """The held-out rankings' top-`TOP` success by `score`, per condition tried."""
+    rates = []
+    for condition in CONDITIONS:
+        rows = val & np.isfinite(data[condition])
+        if rows.any():
+            rates.append(f"{condition} {top_success(score[rows], data[condition][rows], data['group'][rows]):.1f} %")
+    return ", ".join(rates)
+
+
+def build(n_features: int, hidden: int) -> torch.nn.Sequential:
+    return torch.nn.Sequential(
+        torch.nn.Linear(n_features, hidden),
+        torch.nn.ReLU(),
+        torch.nn.Linear(hidden, hidden),
+        torch.nn.ReLU(),
+        torch.nn.Linear(hidden, 1),
+    )
+
+
+def train(
+    data: dict[str, np.ndarray], val_share: float, epochs: int, hidden: int, seed: int
+) -> tuple[OutcomeRanker, int]:
+    """(the ranker of the best held-out epoch, or of the last without held-out objects; that epoch)."""
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    objects = np.unique(data["object"])
+    held = rng.choice(objects, size=int(round(val_share * len(objects))), replace=False)
+    val = np.isin(data["object"], held)
+    X, y = data["features"].astype(np.float64), data["success"]
+    mean, std = X[~val].mean(axis=0), X[~val].std(axis=0) + 1e-6
+    Xt = torch.as_tensor((X - mean) / std, dtype=torch.float32)
+    yt = torch.as_tensor(y, dtype=torch.float32)
+    net = build(X.shape[1], hidden)
+    optimiser = torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=1e-4)
+    loss_fn = torch.nn.BCEWithLogitsLoss()
+    train_rows = np.flatnonzero(~val)
+    if val.any():
+        base = held_out_success(data, val, -data["rank"].astype(np.float64))
+        print(f"held-out: {len(held)} objects, top-{TOP} success by the network's ranking {base}")
+    best: tuple[float, int, list[tuple[np.ndarray, np.ndarray]]] = (np.inf, 0, [])
+    for epoch in range(1, epochs + 1):
+        net.train()
+        for batch in np.array_split(rng.permutation(train_rows), max(1, len(train_rows) // 256)):
+            optimiser.zero_grad()
+            loss = loss_fn(net(Xt[batch])[:, 0], yt[batch])
+            loss.backward()
+            optimiser.step()
+        net.eval()
+        with torch.no_grad():
+            logits = net(Xt)[:, 0]
+        weights = [
+            (m.weight.detach().numpy().T.astype(np.float64), m.bias.detach().numpy().astype(np.float64))
+            for m in net
+            if isinstance(m, torch.nn.Linear)
+        ]
+        if not val.any():
+            best = (0.0, epoch, weights)
+            continue
+        val_loss = float(loss_fn(logits[val], yt[val]))
+        ranked = held_out_success(data, val, logits.numpy().astype(np.float64))
+        print(f"epoch {epoch:3d}  held-out loss {val_loss:.4f}  top-{TOP} by the ranker {ranked}", flush=True)
+        if val_loss < best[0]:
+            best = (val_loss, epoch, weights)
+    return OutcomeRanker(tuple(best[2]), mean, std), best[1]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("files", nargs="+", type=Path)
+    parser.add_argument("--checkpoint", type=Path, default=None, help="the weights the outcomes came from")
+    parser.add_argument("--out", type=Path, default=None, help="default: beside the checkpoint")
+    parser.add_argument("--val", type=float, default=0.2, help="share of the objects held out (0: none)")
+    parser.add_argument("--epochs", type=int, default=40)
+    parser.add_argument("--hidden", type=int, default=64)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--disturbance-weight", type=float, default=DISTURBANCE_WEIGHT)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    data = load_outcomes(args.files, args.disturbance_weight)
+    print(f"{len(data['success'])} pairs, {100 * data['success'].mean():.1f} % lifted (their targets' mean)")
+    ranker, epoch = train(data, args.val, args.epochs, args.hidden, args.seed)
+    checkpoint = default_checkpoint_path() if args.checkpoint is None else args.checkpoint
+    out = ranker_path(checkpoint) if args.out is None else args.out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    replace(ranker, checkpoint_sha=weights_fingerprint(checkpoint)).save(out)
+    print(f"saved epoch {epoch} to {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
