@@ -34,7 +34,7 @@ class PlannerOptions:
     """
 
     pregrasp_offset: float = 0.10  # back along each grasp's approach axis
-    lift_height: float = 0.15  # straight up, both TCPs together
+    lift_height: float = 0.15  # the rise, both TCPs together (straight up where the arms can follow it)
     # A lift the arms cannot follow that far (a tall object near the top of their reach)
     # stops lower, in steps of 2 cm, but not below this: a lift of 8 cm still clears the
     # table and shows the grasp holds. Equal to lift_height: all or nothing.
