@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 import grasping
+from cell.errors import EvaluationError
 from cell.evaluation.methods import GroundTruth, MethodContext, NetworkMethod
 from cell.evaluation.objects import resolve_objects
 from cell.evaluation.observation import observe
@@ -42,7 +43,9 @@ def seed_range(text: str) -> list[int]:
     """'10-19' or '10,12' -> the seeds."""
     seeds: list[int] = []
     for part in text.split(","):
-        lo, _, hi = part.partition("-")
+        lo, _, hi = part.strip().partition("-")
+        if not lo.isdigit() or not (hi or lo).isdigit() or int(hi or lo) < int(lo):
+            raise EvaluationError(f"--seeds {text!r}: give seeds as '10-19' or '10,12,15'")
         seeds += list(range(int(lo), int(hi or lo) + 1))
     return seeds
 
@@ -122,7 +125,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--condition", default="normal", choices=CONDITIONS)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
-    collect(seed_range(args.seeds), args.objects, args.top, args.out, args.workers, args.checkpoint, args.condition)
+    try:
+        seeds = seed_range(args.seeds)
+    except EvaluationError as error:
+        parser.error(str(error))
+    try:
+        collect(seeds, args.objects, args.top, args.out, args.workers, args.checkpoint, args.condition)
+    except (EvaluationError, GraspingError, SimCellError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     return 0
 
 

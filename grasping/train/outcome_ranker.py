@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from grasping.errors import DatasetError, GraspingError
 from grasping.outcome_ranker import PAIR_FEATURES, OutcomeRanker, pair_features, ranker_path, weights_fingerprint
 from grasping.predictor import default_checkpoint_path
 
@@ -48,11 +49,11 @@ def load_outcomes(paths: list[Path], disturbance_weight: float = DISTURBANCE_WEI
     outcomes: dict[str, dict[int, float]] = {condition: {} for condition in CONDITIONS}
     for path in paths:
         if not Path(path).is_file():
-            raise SystemExit(f"outcome file {str(path)!r} does not exist")
+            raise DatasetError(f"outcome file {str(path)!r} does not exist")
         with np.load(path, allow_pickle=False) as data:
             condition = str(data["condition"]) if "condition" in data.files else "normal"
             if condition not in outcomes:
-                raise SystemExit(f"{path}: unknown condition {condition!r}")
+                raise DatasetError(f"{path}: unknown condition {condition!r}. Available: {list(CONDITIONS)}")
             labels = [str(label) for label in data["labels"]]
             for obj, row in sorted(set(zip(data["object"].tolist(), data["row"].tolist()))):
                 rows = np.flatnonzero((data["object"] == obj) & (data["row"] == row))
@@ -173,7 +174,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--disturbance-weight", type=float, default=DISTURBANCE_WEIGHT)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    data = load_outcomes(args.files, args.disturbance_weight)
+    try:
+        data = load_outcomes(args.files, args.disturbance_weight)
+    except GraspingError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     print(f"{len(data['success'])} pairs, {100 * data['success'].mean():.1f} % lifted (their targets' mean)")
     ranker, epoch = train(data, args.val, args.epochs, args.hidden, args.seed)
     checkpoint = default_checkpoint_path() if args.checkpoint is None else args.checkpoint

@@ -288,6 +288,8 @@ def test_outcomes_of_the_network_s_own_pairs_are_collected_for_the_ranker(tmp_pa
     from grasping.train.outcome_ranker import load_outcomes
 
     assert seed_range("10-12,15") == [10, 11, 12, 15]
+    with pytest.raises(EvaluationError, match="--seeds"):
+        seed_range("ten")
     out = tmp_path / "s10.npz"
     collect([10], n_objects=1, top=3, out=out)
     with np.load(out) as data:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from grasping.errors import CheckpointError
+from grasping.errors import CheckpointError, GraspingError
 from grasping.model import build_model
 from grasping.outcome_ranker import (
     GRASP_FEATURES,
@@ -154,5 +154,5 @@ def test_outcomes_of_one_pair_under_both_conditions_are_joined(tmp_path):
     np.testing.assert_allclose(data["success"], [1.0, 0.75, 0.0])
     np.testing.assert_allclose(data["disturbance"], [1.0, 0.0, 0.0])
     assert data["features"].shape == (3, len(PAIR_FEATURES)) and len(np.unique(data["group"])) == 1
-    with pytest.raises(SystemExit, match="does not exist"):
+    with pytest.raises(GraspingError, match="does not exist"):
         load_outcomes([tmp_path / "missing.npz"])
