@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
+from grasping.cloud_sampler import FINGER_BOXES
 from grasping.errors import CheckpointError
 from grasping.gripper_collision import gripper_boxes
 
@@ -40,7 +41,8 @@ NEIGHBOURHOOD = 0.16  # [m] cloud points this near a grasp's origin are looked a
 BACK_BANDS = (0.02, 0.04)  # [m] behind a finger's back: the bands [0, 2 cm) and [2, 4 cm)
 PAD_BAND = 0.01  # [m] the slice of the closing region next to each pad
 TIP_BAND = 0.03  # [m] beyond the fingertips along the approach
-LEFT_FINGER, RIGHT_FINGER = 3, 4  # in `gripper_boxes`' order
+BACK_SIDEWAYS = 0.005  # [m] the bands behind a finger reach this far beyond its sides
+FINGER = FINGER_BOXES[1]  # the right finger's box: both fingers' boxes mirror each other
 
 GRASP_FEATURES: tuple[str, ...] = (
     "between",  # log(1 + points in the closing region)
@@ -73,26 +75,22 @@ PAIR_FEATURES: tuple[str, ...] = (
 )
 
 
-def grasp_features(
-    points: np.ndarray, poses: np.ndarray, widths: np.ndarray, tree: cKDTree | None = None
-) -> np.ndarray:
+def grasp_features(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
     """(G, len(GRASP_FEATURES)) what the cloud `points` (N, 3) shows around grippers at
     poses T_frame_grasp (G, 4, 4) and widths (G,) [m]."""
     poses = np.asarray(poses, np.float64).reshape(-1, 4, 4)
     widths = np.asarray(widths, np.float64).reshape(-1)
     G = len(poses)
-    out = np.zeros((G, len(GRASP_FEATURES)))
     if G == 0:
-        return out
-    tree = cKDTree(points) if tree is None else tree
+        return np.zeros((0, len(GRASP_FEATURES)))
     centres, halves = gripper_boxes(widths)
-    finger_lo = centres[:, RIGHT_FINGER, 2] - halves[:, RIGHT_FINGER, 2]  # (G,) approach range of the fingers
-    finger_hi = centres[:, RIGHT_FINGER, 2] + halves[:, RIGHT_FINGER, 2]
-    inner = centres[:, RIGHT_FINGER, 0] - halves[:, RIGHT_FINGER, 0]  # a pad's distance from the axis
-    outer = centres[:, RIGHT_FINGER, 0] + halves[:, RIGHT_FINGER, 0]
-    half_y = halves[:, RIGHT_FINGER, 1]
+    finger_lo = centres[:, FINGER, 2] - halves[:, FINGER, 2]  # (G,) approach range of the fingers
+    finger_hi = centres[:, FINGER, 2] + halves[:, FINGER, 2]
+    inner = centres[:, FINGER, 0] - halves[:, FINGER, 0]  # a pad's distance from the axis
+    outer = centres[:, FINGER, 0] + halves[:, FINGER, 0]
+    half_y = halves[:, FINGER, 1]
     R, t = poses[:, :3, :3], poses[:, :3, 3]
-    near = cKDTree(t).sparse_distance_matrix(tree, NEIGHBOURHOOD, output_type="ndarray")
+    near = cKDTree(t).sparse_distance_matrix(cKDTree(points), NEIGHBOURHOOD, output_type="ndarray")
     g, n = near["i"].astype(np.int64), near["j"].astype(np.int64)
     local = np.einsum("qi,qij->qj", points[n] - t[g], R[g])  # grasp frame
     x, y, z = local[:, 0], local[:, 1], local[:, 2]
@@ -109,28 +107,29 @@ def grasp_features(
         return np.minimum(left, right), np.maximum(left, right)
 
     pads = between & (ax >= inner[g] - PAD_BAND)
-    behind = along & (np.abs(y) <= half_y[g] + 0.005) & (ax > outer[g])
+    behind = along & (np.abs(y) <= half_y[g] + BACK_SIDEWAYS) & (ax > outer[g])
     near_band = behind & (ax <= outer[g] + BACK_BANDS[0])
     far_band = behind & (ax > outer[g] + BACK_BANDS[0]) & (ax <= outer[g] + BACK_BANDS[1])
     tips = across & (ax < outer[g]) & (z > finger_hi[g]) & (z <= finger_hi[g] + TIP_BAND)
-    out[:, 0] = count(between)
-    out[:, 1], out[:, 2] = sides(pads)
-    out[:, 3], out[:, 4] = sides(near_band)
-    out[:, 5], out[:, 6] = sides(far_band)
-    out[:, 7] = count(tips)
-    held = np.bincount(g[between], minlength=G).astype(np.float64)
-    some = np.maximum(held, 1.0)
-    length = finger_hi - finger_lo
-    out[:, 8] = np.bincount(g[between], (z[between] - finger_lo[g[between]]), minlength=G) / some / length
-    out[:, 9] = np.abs(np.bincount(g[between], x[between], minlength=G)) / some / np.maximum(inner, 1e-3)
-    out[:, 10] = np.sqrt(np.bincount(g[between], y[between] ** 2, minlength=G) / some) / half_y
-    out[:, 11] = R[:, 2, 2]
-    out[:, 12] = np.abs(R[:, 2, 0])
-    out[:, 13] = widths
+    held = np.maximum(np.bincount(g[between], minlength=G).astype(np.float64), 1.0)
+
+    def mean(values: np.ndarray) -> np.ndarray:  # over each gripper's closing region (0 if empty)
+        return np.bincount(g[between], values[between], minlength=G) / held
+
     low, high = float(points[:, 2].min()), float(points[:, 2].max())
     grasp_centre = t + R[:, :, 2] * ((finger_lo + finger_hi) / 2)[:, None]
-    out[:, 14] = (grasp_centre[:, 2] - low) / max(high - low, 1e-3)
-    return out
+    columns = {"between": count(between), "beyond_tips": count(tips)}
+    columns["pad_min"], columns["pad_max"] = sides(pads)
+    columns["back_near_min"], columns["back_near_max"] = sides(near_band)
+    columns["back_far_min"], columns["back_far_max"] = sides(far_band)
+    columns["depth"] = mean(z - finger_lo[g]) / (finger_hi - finger_lo)
+    columns["offset"] = np.abs(mean(x)) / np.maximum(inner, 1e-3)
+    columns["spread"] = np.sqrt(mean(y**2)) / half_y
+    columns["approach_z"] = R[:, 2, 2]
+    columns["closing_z"] = np.abs(R[:, 2, 0])
+    columns["width"] = widths
+    columns["height"] = (grasp_centre[:, 2] - low) / max(high - low, 1e-3)
+    return np.column_stack([columns[name] for name in GRASP_FEATURES])
 
 
 def pair_features(points: np.ndarray, poses: np.ndarray, widths: np.ndarray, ranking: np.ndarray) -> np.ndarray:
