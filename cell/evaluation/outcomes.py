@@ -27,7 +27,7 @@ import numpy as np
 
 import grasping
 from cell.errors import EvaluationError
-from cell.evaluation.methods import GroundTruth, MethodContext, NetworkMethod
+from cell.evaluation.methods import MethodContext, NetworkMethod
 from cell.evaluation.objects import resolve_objects
 from cell.evaluation.observation import observe
 from cell.evaluation.run import EVAL_PARAMS, EvalSettings, object_seed
@@ -79,8 +79,7 @@ def collect(
                     print(f"{label}: skipped ({error})", file=sys.stderr)
                     continue
                 T = cloud.T_world_object
-                truth = GroundTruth(obj.mesh_in_world(T), T[:3, :3] @ obj.com + T[:3, 3])
-                context = MethodContext(cloud.normals, top, settings.n_single, seed, 0.0, truth, cell_config)
+                context = MethodContext(cloud.normals, top, settings.n_single, seed, cell=cell_config)
                 labels.append(label)
                 n_before = len(rows["success"])
                 clouds.append(cloud.points.astype(np.float32))

@@ -7,8 +7,8 @@ the shipped ones by default); the ranker is saved beside them (`ranker_path`), w
 `grasping.load_model` finds it, unless `--out` says otherwise. A share of the objects (`--val`) is held
 out; the MLP is trained with binary cross-entropy (Adam, weight decay) and the epoch
 with the lowest held-out loss is kept. Printed per epoch: the held-out loss, and what
-matters to the cell, the held-out objects' top-5 success among their best `--top` pairs
-ordered by the network and by the ranker. With `--val 0` every object trains and the
+matters to the cell, the held-out rankings' top-5 success among the pairs collected for
+them (each row's best 64), ordered by the network and by the ranker, per condition. With `--val 0` every object trains and the
 epoch count is `--epochs` (choose it from a run with held-out objects).
 """
 
@@ -30,7 +30,8 @@ TOP = 5  # the ranks the benchmark's top-1 % of 512 holds
 CONDITIONS = ("normal", "disturbance")  # the trial simulator's (`sim_cell.grasp_trial.CONDITIONS`)
 # The disturbance outcome's share of a pair's target where both were simulated. Measured
 # on 144 held-out objects (top 5 of 64, normal / disturbance): normal outcomes alone
-# 78.5 / 57.0 %, an even mean 76.6 / 62.1 %, the network's own order 71.2 / 51.0 %.
+# 78.5 / 57.0 %, this weight 78.7 / 61.4 %, an even mean 76.6 / 62.1 %, the network's own
+# order 71.2 / 51.0 %.
 DISTURBANCE_WEIGHT = 0.25
 
 
@@ -40,8 +41,9 @@ def load_outcomes(paths: list[Path], disturbance_weight: float = DISTURBANCE_WEI
     joined on (object, row, rank). `success`, the training target, is a pair's outcomes
     weighted `1 - disturbance_weight` (normal) and `disturbance_weight` (disturbance) where
     it was tried in both, its one outcome otherwise; `normal` and `disturbance` each (NaN
-    where not tried); `group` numbers each
-    (object, row) ranking."""
+    where not tried); `group` numbers each (object, row) ranking."""
+    if not 0.0 <= disturbance_weight <= 1.0:
+        raise DatasetError(f"the disturbance weight must be in [0, 1], got {disturbance_weight!r}")
     index: dict[tuple[str, int, int], int] = {}
     groups: dict[tuple[str, int], int] = {}
     objects: dict[str, int] = {}

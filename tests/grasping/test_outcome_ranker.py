@@ -156,3 +156,5 @@ def test_outcomes_of_one_pair_under_both_conditions_are_joined(tmp_path):
     assert data["features"].shape == (3, len(PAIR_FEATURES)) and len(np.unique(data["group"])) == 1
     with pytest.raises(GraspingError, match="does not exist"):
         load_outcomes([tmp_path / "missing.npz"])
+    with pytest.raises(GraspingError, match="disturbance weight"):
+        load_outcomes([tmp_path / "n.npz"], disturbance_weight=1.5)
