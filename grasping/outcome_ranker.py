@@ -4,18 +4,21 @@ The network's ranking (its pair quality x the two grasps' scores) was learned fr
 labelled grasps on true meshes, none of which starts inside the object. Its own top
 pairs do, at times: a finger in a strip no camera saw (under a lid's lip, behind a
 closed carcass's back), a pad on a corner that slips. The outcome ranker is a small
-MLP trained on the physics outcomes of the network's own top pairs (the trial
+network trained on the physics outcomes of the network's own top pairs (the trial
 simulator, normal and with the disturbance cube, on objects of seeds no benchmark uses;
 `cell.evaluation.outcomes` collects them, `grasping.train.outcome_ranker` trains it). It
-sees what the cloud says around each gripper (`pair_features`) and the network's
-ranking, and gives each pair a chance of lifting; the predictor orders its best
-`RERANK_TOP` pairs by it (beyond the paper, whose ranking is the DA2 quality alone).
+sees what the cloud says around each gripper, twice: as counts and moments in the
+gripper's regions (`pair_features`, with the network's ranking) and as the points
+themselves in the gripper's frame (`gripper_patches`, read by a PointNet, as learned
+grasp evaluators such as PointNetGPD read them), and gives each pair a chance of lifting;
+the predictor orders its best `RERANK_TOP` pairs by it (beyond the paper, whose ranking
+is the DA2 quality alone).
 
 Measured (the shipped ranker, `grasping/checkpoints/TRAINING.md`): on 144 held-out
-objects the top 5 of each ranking's 64 lift 78.7 % (normal) and 61.4 % (disturbance)
-against 71.2 / 51.0 % in the network's order; what it leans on most is how far the pair's
-midpoint is from the cloud's centroid and how off-centre the material between the pads
-sits.
+objects the top 5 of each ranking's 64 lift 79.4 % (normal) and 62.0 % (disturbance),
+against 78.7 / 61.4 % for the features alone and 71.2 / 51.0 % in the network's order; on
+216 objects of seeds no training used (7, 8, 40-43; 5 trials each) the network's top-1 %
+is 85.3 % with it and 83.9 % with the features alone, the cell's 79.3 and 78.1 %.
 
 Everything is in the cell frame (z up, the table top below the object), as the
 predictor's arm filter is.
@@ -27,6 +30,7 @@ import hashlib
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -43,6 +47,12 @@ PAD_BAND = 0.01  # [m] the slice of the closing region next to each pad
 TIP_BAND = 0.03  # [m] beyond the fingertips along the approach
 BACK_SIDEWAYS = 0.005  # [m] the bands behind a finger reach this far beyond its sides
 FINGER = FINGER_BOXES[1]  # the right finger's box: both fingers' boxes mirror each other
+PATCH_POINTS = 128  # cloud points a gripper's patch keeps at most
+PATCH_HALF_X = 0.12  # [m] the patch box in the grasp frame: across the closing axis, both sides
+PATCH_HALF_Y = 0.06  # [m] across the fingers' faces
+PATCH_Z = (-0.06, 0.26)  # [m] along the approach: behind the knuckles to beyond the fingertips
+PATCH_SCALE = 0.1  # [m] a patch's coordinates are in units of this
+PATCH_GEOMETRY = np.array([PATCH_POINTS, PATCH_HALF_X, PATCH_HALF_Y, *PATCH_Z, PATCH_SCALE])  # kept in the file
 
 GRASP_FEATURES: tuple[str, ...] = (
     "between",  # log(1 + points in the closing region)
@@ -164,6 +174,44 @@ def pair_features(points: np.ndarray, poses: np.ndarray, widths: np.ndarray, ran
     return np.concatenate([per_grasp, pair], axis=1).astype(np.float32)
 
 
+def gripper_patches(points: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cloud around grippers at poses T_frame_grasp (G, 4, 4), in each grasp frame.
+
+    Returns (local (G, PATCH_POINTS, 3) float32, in units of `PATCH_SCALE`; valid
+    (G, PATCH_POINTS) bool): the points of `points` (N, 3) inside the patch box
+    (`PATCH_HALF_X`, `PATCH_HALF_Y`, `PATCH_Z`), at most `PATCH_POINTS` of them, chosen
+    by a fixed per-point key so the same cloud gives the same patch; unused rows are zero
+    and not valid.
+    """
+    points = np.asarray(points, np.float64)
+    poses = np.asarray(poses, np.float64).reshape(-1, 4, 4)
+    G = len(poses)
+    local_out = np.zeros((G, PATCH_POINTS, 3), np.float32)
+    valid = np.zeros((G, PATCH_POINTS), bool)
+    if G == 0 or len(points) == 0:
+        return local_out, valid
+    R, t = poses[:, :3, :3], poses[:, :3, 3]
+    middle = (PATCH_Z[0] + PATCH_Z[1]) / 2
+    reach = float(np.linalg.norm([PATCH_HALF_X, PATCH_HALF_Y, (PATCH_Z[1] - PATCH_Z[0]) / 2]))
+    box_centres = t + R[:, :, 2] * middle
+    near = cKDTree(box_centres).sparse_distance_matrix(cKDTree(points), reach, output_type="ndarray")
+    g, n = near["i"].astype(np.int64), near["j"].astype(np.int64)
+    local = np.einsum("qi,qij->qj", points[n] - t[g], R[g])
+    inside = (
+        (np.abs(local[:, 0]) <= PATCH_HALF_X) & (np.abs(local[:, 1]) <= PATCH_HALF_Y)
+        & (local[:, 2] >= PATCH_Z[0]) & (local[:, 2] <= PATCH_Z[1])
+    )  # fmt: skip
+    g, n, local = g[inside], n[inside], local[inside]
+    key = np.random.default_rng(0).permutation(len(points))[n]  # which points a crowded patch keeps
+    order = np.lexsort((key, g))
+    g, local = g[order], local[order]
+    slot = np.arange(len(g)) - np.searchsorted(g, g)  # each point's place within its gripper's patch
+    kept = slot < PATCH_POINTS
+    local_out[g[kept], slot[kept]] = local[kept] / PATCH_SCALE
+    valid[g[kept], slot[kept]] = True
+    return local_out, valid
+
+
 def cloud_extents(points: np.ndarray) -> np.ndarray:
     """(3,) [m] a cloud's length and breadth (along the principal axes of its horizontal
     spread, so a turn about z changes neither) and its height."""
@@ -173,39 +221,94 @@ def cloud_extents(points: np.ndarray) -> np.ndarray:
     return np.array([along.max(), along.min(), np.ptp(points[:, 2])])
 
 
+Layers = tuple[tuple[np.ndarray, np.ndarray], ...]  # [(W (in, out), b (out,)), ...]
+
+
 @dataclass(frozen=True)
 class OutcomeRanker:
-    """An MLP (ReLU between layers, a sigmoid at the end) on standardised `PAIR_FEATURES`.
+    """An MLP (ReLU between layers, a sigmoid at the end) on standardised `PAIR_FEATURES`,
+    and, where it has `point_layers`, on the pair's two gripper patches.
 
-    layers: [(W (in, out), b (out,)), ...]; mean, std: (F,) of the training features.
-    checkpoint_sha: the fingerprint of the network weights whose pairs it was trained on
-    (its `ranking` feature is theirs).
+    layers: the head's; mean, std: (F,) of the training features. point_layers: a
+    PointNet's per-point MLP (ReLU between layers), max-pooled over a patch's valid
+    points (zeros for an empty patch); the head then reads [e_1 + e_2, |e_1 - e_2|,
+    features], so the pair has no order. checkpoint_sha: the fingerprint of the network
+    weights whose pairs it was trained on (its `ranking` feature is theirs).
     """
 
-    layers: tuple[tuple[np.ndarray, np.ndarray], ...]
+    layers: Layers
     mean: np.ndarray
     std: np.ndarray
     checkpoint_sha: str = ""
+    point_layers: Layers = ()
 
-    def probability(self, features: np.ndarray) -> np.ndarray:
-        """(M,) the chance each pair lifts the object, from its features (M, F)."""
+    @property
+    def reads_patches(self) -> bool:
+        return bool(self.point_layers)
+
+    def probability(self, features: np.ndarray, patches: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """(M,) the chance each pair lifts the object, from its features (M, F) and, for a
+        ranker that `reads_patches`, its grippers' patches (`pair_patches`: local
+        (M, 2, K, 3), valid (M, 2, K))."""
         h = (np.asarray(features, np.float64) - self.mean) / self.std
-        for k, (W, b) in enumerate(self.layers):
-            h = h @ W + b
-            if k < len(self.layers) - 1:
-                h = np.maximum(h, 0.0)
-        return 1.0 / (1.0 + np.exp(-h[:, 0]))
+        if self.reads_patches:
+            if patches is None:
+                raise ValueError("this outcome ranker reads the grippers' patches: pass pair_patches(...)")
+            e = self.patch_embedding(*patches)
+            h = np.concatenate([e[:, 0] + e[:, 1], np.abs(e[:, 0] - e[:, 1]), h], axis=1)
+        return 1.0 / (1.0 + np.exp(-_mlp(h, self.layers)[:, 0]))
+
+    def patch_embedding(self, local: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        """(..., E) the PointNet's embedding of patches local (..., K, 3), valid (..., K)."""
+        local, valid = np.asarray(local, np.float32), np.asarray(valid, bool)
+        batch = valid.shape[:-1]
+        local, valid = local.reshape(-1, PATCH_POINTS, 3), valid.reshape(-1, PATCH_POINTS)
+        # A grasp sits in several of a ranking's pairs: each distinct patch is embedded once.
+        rows = np.concatenate([local.reshape(len(local), -1), valid], axis=1)
+        _, first, again = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+        local, valid = local[first], valid[first]
+        counts = valid.sum(axis=-1)
+        width = self.point_layers[-1][0].shape[1]
+        out = np.zeros((len(counts), width))
+        if counts.any():  # the valid points alone, as one 2-D batch (BLAS), then each patch's max
+            h = _mlp(np.asarray(local, np.float32)[valid], self.point_layers)
+            filled = counts > 0
+            starts = np.concatenate([[0], np.cumsum(counts[filled])[:-1]])
+            out[filled] = np.maximum.reduceat(h, starts, axis=0)
+        return out[again.reshape(-1)].reshape(*batch, width)
 
     def save(self, path: str | Path) -> None:
-        arrays = {
+        arrays: dict[str, Any] = {
             "mean": self.mean,
             "std": self.std,
             "features": np.array(PAIR_FEATURES),
             "checkpoint_sha": np.array(self.checkpoint_sha),
         }
+        if self.reads_patches:
+            arrays["patch"] = PATCH_GEOMETRY
         for k, (W, b) in enumerate(self.layers):
             arrays[f"W{k}"], arrays[f"b{k}"] = W, b
+        for k, (W, b) in enumerate(self.point_layers):
+            arrays[f"P{k}"], arrays[f"p{k}"] = W, b
         np.savez(path, **arrays)
+
+
+def _mlp(h: np.ndarray, layers: Layers) -> np.ndarray:
+    """`h` through linear `layers`, ReLU between them."""
+    for k, (W, b) in enumerate(layers):
+        h = h @ W + b
+        if k < len(layers) - 1:
+            h = np.maximum(h, 0.0)
+    return h
+
+
+def pair_patches(points: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`gripper_patches` of M pairs (poses (M, 2, 4, 4)): local (M, 2, K, 3), valid (M, 2, K)."""
+    poses = np.asarray(poses, np.float64).reshape(-1, 2, 4, 4)
+    distinct, again = np.unique(poses.reshape(-1, 16), axis=0, return_inverse=True)  # grasps shared by pairs
+    local, valid = gripper_patches(points, distinct.reshape(-1, 4, 4))
+    again = again.reshape(-1)
+    return local[again].reshape(len(poses), 2, PATCH_POINTS, 3), valid[again].reshape(len(poses), 2, PATCH_POINTS)
 
 
 def load_ranker(path: str | Path) -> OutcomeRanker:
@@ -217,10 +320,16 @@ def load_ranker(path: str | Path) -> OutcomeRanker:
         raise CheckpointError(f"outcome ranker {str(path)!r} cannot be read ({error})") from None
     if tuple(str(f) for f in arrays.get("features", ())) != PAIR_FEATURES:
         raise CheckpointError(f"outcome ranker {str(path)!r} was trained on other features than these")
-    n = sum(1 for k in arrays if k.startswith("W"))
-    layers = tuple((arrays[f"W{k}"].astype(np.float64), arrays[f"b{k}"].astype(np.float64)) for k in range(n))
+    if any(k.startswith("P") for k in arrays) and not np.array_equal(arrays.get("patch", ()), PATCH_GEOMETRY):
+        raise CheckpointError(f"outcome ranker {str(path)!r} was trained on other gripper patches than these")
     sha = str(arrays["checkpoint_sha"]) if "checkpoint_sha" in arrays else ""
-    return OutcomeRanker(layers, arrays["mean"].astype(np.float64), arrays["std"].astype(np.float64), sha)
+    head, point = _layers(arrays, "W", "b", np.float64), _layers(arrays, "P", "p", np.float32)
+    return OutcomeRanker(head, arrays["mean"].astype(np.float64), arrays["std"].astype(np.float64), sha, point)
+
+
+def _layers(arrays: dict[str, np.ndarray], weight: str, bias: str, dtype: type) -> Layers:
+    n = sum(1 for k in arrays if k.startswith(weight) and k[len(weight) :].isdigit())
+    return tuple((arrays[f"{weight}{k}"].astype(dtype), arrays[f"{bias}{k}"].astype(dtype)) for k in range(n))
 
 
 def weights_fingerprint(path: str | Path) -> str:

@@ -44,7 +44,7 @@ from grasping.model.bigraspformer import Network
 from grasping.model.checkpoint import load_checkpoint
 from grasping.model.grasp_geometry import orthonormalize
 from grasping.model.normalization import NormalizedCloud, normalize, subsample
-from grasping.outcome_ranker import RERANK_TOP, OutcomeRanker, companion_ranker, pair_features
+from grasping.outcome_ranker import RERANK_TOP, OutcomeRanker, companion_ranker, pair_features, pair_patches
 from grasping.pair_selection import DEFAULT_WIDTH_MARGIN, PairSelection, admissible_pairs, candidate_grasps, rank_pairs
 from robots import robotiq_2f140 as gripper
 from spatial import pose, yaw_rotation
@@ -343,7 +343,8 @@ class GraspPredictor:
         lifting (their quality becomes it), the rest after them as they were."""
         head = candidates.top(RERANK_TOP)
         ranker = cast(OutcomeRanker, self.ranker)
-        chance = ranker.probability(pair_features(points, head.poses, head.widths, head.quality))
+        patches = pair_patches(points, head.poses) if ranker.reads_patches else None
+        chance = ranker.probability(pair_features(points, head.poses, head.widths, head.quality), patches)
         order = np.argsort(-chance, kind="stable")
         rest = np.arange(len(head), len(candidates))
         quality = np.concatenate([chance[order], np.minimum(candidates.quality[rest], chance.min(initial=1.0))])

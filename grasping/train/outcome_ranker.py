@@ -23,7 +23,14 @@ import numpy as np
 import torch
 
 from grasping.errors import DatasetError, GraspingError
-from grasping.outcome_ranker import PAIR_FEATURES, OutcomeRanker, pair_features, ranker_path, weights_fingerprint
+from grasping.outcome_ranker import (
+    PAIR_FEATURES,
+    OutcomeRanker,
+    pair_features,
+    pair_patches,
+    ranker_path,
+    weights_fingerprint,
+)
 from grasping.predictor import default_checkpoint_path
 
 TOP = 5  # the ranks the benchmark's top-1 % of 512 holds
@@ -33,10 +40,14 @@ CONDITIONS = ("normal", "disturbance")  # the trial simulator's (`sim_cell.grasp
 # 78.5 / 57.0 %, this weight 78.7 / 61.4 %, an even mean 76.6 / 62.1 %, the network's own
 # order 71.2 / 51.0 %.
 DISTURBANCE_WEIGHT = 0.25
+POINT_WIDTHS = (64, 128, 128)  # the PointNet's per-point layers
 
 
-def load_outcomes(paths: list[Path], disturbance_weight: float = DISTURBANCE_WEIGHT) -> dict[str, np.ndarray]:
-    """The files' pairs with their `pair_features`, one row per pair: files of the same
+def load_outcomes(
+    paths: list[Path], disturbance_weight: float = DISTURBANCE_WEIGHT, patches: bool = True
+) -> dict[str, np.ndarray]:
+    """The files' pairs with their `pair_features` (and, with `patches`, their `pair_patches`
+    as `patch_local` and `patch_valid`), one row per pair: files of the same
     objects' pairs under other conditions (`cell.evaluation.outcomes --condition`) are
     joined on (object, row, rank). `success`, the training target, is a pair's outcomes
     weighted `1 - disturbance_weight` (normal) and `disturbance_weight` (disturbance) where
@@ -47,7 +58,7 @@ def load_outcomes(paths: list[Path], disturbance_weight: float = DISTURBANCE_WEI
     index: dict[tuple[str, int, int], int] = {}
     groups: dict[tuple[str, int], int] = {}
     objects: dict[str, int] = {}
-    columns: dict[str, list] = {"features": [], "rank": [], "group": [], "object": []}
+    columns: dict[str, list] = {"features": [], "rank": [], "group": [], "object": [], "local": [], "valid": []}
     outcomes: dict[str, dict[int, float]] = {condition: {} for condition in CONDITIONS}
     for path in paths:
         if not Path(path).is_file():
@@ -65,6 +76,10 @@ def load_outcomes(paths: list[Path], disturbance_weight: float = DISTURBANCE_WEI
                     objects.setdefault(label, len(objects))
                     cloud = data["points"][obj].astype(np.float64)
                     features = pair_features(cloud, data["poses"][rows], data["widths"][rows], data["ranking"][rows])
+                    if patches:
+                        local, valid = pair_patches(cloud, data["poses"][rows])
+                        columns["local"].extend(local)
+                        columns["valid"].extend(valid)
                     for k, r in enumerate(rows):
                         index[(label, row, int(data["rank"][r]))] = len(columns["rank"])
                         columns["features"].append(features[k])
@@ -76,7 +91,10 @@ def load_outcomes(paths: list[Path], disturbance_weight: float = DISTURBANCE_WEI
                     if at is not None:
                         outcomes[condition][at] = float(data["success"][r])
     n = len(columns["rank"])
+    patch_local, patch_valid = columns.pop("local"), columns.pop("valid")
     out = {k: np.asarray(v) for k, v in columns.items()}
+    if patches:
+        out["patch_local"], out["patch_valid"] = np.asarray(patch_local, np.float32), np.asarray(patch_valid, bool)
     out["features"] = np.asarray(columns["features"], np.float32).reshape(n, len(PAIR_FEATURES))
     for condition, found in outcomes.items():
         out[condition] = np.full(n, np.nan, np.float32)
@@ -107,20 +125,47 @@ def held_out_success(data: dict[str, np.ndarray], val: np.ndarray, score: np.nda
     return ", ".join(rates)
 
 
-def build(n_features: int, hidden: int) -> torch.nn.Sequential:
-    return torch.nn.Sequential(
-        torch.nn.Linear(n_features, hidden),
-        torch.nn.ReLU(),
-        torch.nn.Linear(hidden, hidden),
-        torch.nn.ReLU(),
-        torch.nn.Linear(hidden, 1),
-    )
+def mlp(widths: list[int]) -> torch.nn.Sequential:
+    """Linear layers of these widths, ReLU between them."""
+    layers: list[torch.nn.Module] = []
+    for k in range(len(widths) - 1):
+        layers += [torch.nn.Linear(widths[k], widths[k + 1]), torch.nn.ReLU()]
+    return torch.nn.Sequential(*layers[:-1])
+
+
+class RankerNet(torch.nn.Module):
+    """`OutcomeRanker`'s network in torch: a PointNet over the two patches (none without
+    `point_widths`) and the head over [e_1 + e_2, |e_1 - e_2|, features]."""
+
+    def __init__(self, n_features: int, hidden: int, point_widths: tuple[int, ...] = ()) -> None:
+        super().__init__()
+        self.point = mlp([3, *point_widths]) if point_widths else None
+        width = n_features + (2 * point_widths[-1] if point_widths else 0)
+        self.head = mlp([width, 2 * hidden, hidden, 1] if point_widths else [width, hidden, hidden, 1])
+
+    def forward(self, features: torch.Tensor, local: torch.Tensor | None, valid: torch.Tensor | None) -> torch.Tensor:
+        h = features
+        if self.point is not None and local is not None and valid is not None:
+            e = self.point(local).masked_fill(~valid[..., None], -1e9).amax(dim=-2)  # (B, 2, E)
+            e = torch.where(valid.any(dim=-1, keepdim=True), e, torch.zeros_like(e))
+            h = torch.cat([e[:, 0] + e[:, 1], (e[:, 0] - e[:, 1]).abs(), features], dim=1)
+        return self.head(h)[:, 0]
+
+    def export(self, mean: np.ndarray, std: np.ndarray) -> OutcomeRanker:
+        def layers(seq: torch.nn.Sequential | None, dtype: type) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+            linear = [m for m in (seq or []) if isinstance(m, torch.nn.Linear)]
+            return tuple(
+                (m.weight.detach().numpy().T.astype(dtype), m.bias.detach().numpy().astype(dtype)) for m in linear
+            )
+
+        return OutcomeRanker(layers(self.head, np.float64), mean, std, point_layers=layers(self.point, np.float32))
 
 
 def train(
     data: dict[str, np.ndarray], val_share: float, epochs: int, hidden: int, seed: int
 ) -> tuple[OutcomeRanker, int]:
-    """(the ranker of the best held-out epoch, or of the last without held-out objects; that epoch)."""
+    """(the ranker of the best held-out epoch, or of the last without held-out objects; that
+    epoch). It reads the patches where `data` has them (`load_outcomes(patches=True)`)."""
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
     objects = np.unique(data["object"])
@@ -130,38 +175,41 @@ def train(
     mean, std = X[~val].mean(axis=0), X[~val].std(axis=0) + 1e-6
     Xt = torch.as_tensor((X - mean) / std, dtype=torch.float32)
     yt = torch.as_tensor(y, dtype=torch.float32)
-    net = build(X.shape[1], hidden)
+    with_patches = "patch_local" in data
+    local = torch.as_tensor(data["patch_local"]) if with_patches else None
+    valid = torch.as_tensor(data["patch_valid"]) if with_patches else None
+    net = RankerNet(X.shape[1], hidden, POINT_WIDTHS if with_patches else ())
+
+    def logits_of(rows: np.ndarray) -> torch.Tensor:
+        return net(Xt[rows], None if local is None else local[rows], None if valid is None else valid[rows])
+
     optimiser = torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=1e-4)
     loss_fn = torch.nn.BCEWithLogitsLoss()
     train_rows = np.flatnonzero(~val)
     if val.any():
         base = held_out_success(data, val, -data["rank"].astype(np.float64))
         print(f"held-out: {len(held)} objects, top-{TOP} success by the network's ranking {base}")
-    best: tuple[float, int, list[tuple[np.ndarray, np.ndarray]]] = (np.inf, 0, [])
+    best: tuple[float, int, OutcomeRanker | None] = (np.inf, 0, None)
     for epoch in range(1, epochs + 1):
         net.train()
         for batch in np.array_split(rng.permutation(train_rows), max(1, len(train_rows) // 256)):
             optimiser.zero_grad()
-            loss = loss_fn(net(Xt[batch])[:, 0], yt[batch])
+            loss = loss_fn(logits_of(batch), yt[batch])
             loss.backward()
             optimiser.step()
         net.eval()
-        with torch.no_grad():
-            logits = net(Xt)[:, 0]
-        weights = [
-            (m.weight.detach().numpy().T.astype(np.float64), m.bias.detach().numpy().astype(np.float64))
-            for m in net
-            if isinstance(m, torch.nn.Linear)
-        ]
         if not val.any():
-            best = (0.0, epoch, weights)
+            best = (0.0, epoch, net.export(mean, std))
             continue
+        with torch.no_grad():
+            logits = torch.cat([logits_of(rows) for rows in np.array_split(np.arange(len(y)), max(1, len(y) // 2048))])
         val_loss = float(loss_fn(logits[val], yt[val]))
         ranked = held_out_success(data, val, logits.numpy().astype(np.float64))
         print(f"epoch {epoch:3d}  held-out loss {val_loss:.4f}  top-{TOP} by the ranker {ranked}", flush=True)
         if val_loss < best[0]:
-            best = (val_loss, epoch, weights)
-    return OutcomeRanker(tuple(best[2]), mean, std), best[1]
+            best = (val_loss, epoch, net.export(mean, std))
+    assert best[2] is not None  # epochs >= 1
+    return best[2], best[1]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -174,10 +222,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--hidden", type=int, default=64)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--disturbance-weight", type=float, default=DISTURBANCE_WEIGHT)
+    parser.add_argument("--no-patches", action="store_true", help="the MLP on the pair features alone")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (1 leaves the other core free)")
     args = parser.parse_args(argv)
-    torch.set_num_threads(1)
+    if args.epochs < 1 or args.threads < 1:
+        print("error: --epochs and --threads must be positive numbers", file=sys.stderr)
+        return 2
+    torch.set_num_threads(args.threads)
     try:
-        data = load_outcomes(args.files, args.disturbance_weight)
+        data = load_outcomes(args.files, args.disturbance_weight, patches=not args.no_patches)
     except GraspingError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

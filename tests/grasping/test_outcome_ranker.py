@@ -1,5 +1,6 @@
-"""The outcome ranker: its features read the cloud around each gripper, its file is plain
-arrays tied to the weights it was trained on, and the predictor orders its best pairs by it."""
+"""The outcome ranker: its features and patches read the cloud around each gripper, its file
+is plain arrays tied to the weights it was trained on, and the predictor orders its best
+pairs by it."""
 
 from __future__ import annotations
 
@@ -12,17 +13,21 @@ from grasping.model import build_model
 from grasping.outcome_ranker import (
     GRASP_FEATURES,
     PAIR_FEATURES,
+    PATCH_POINTS,
+    PATCH_SCALE,
     RERANK_TOP,
     OutcomeRanker,
     companion_ranker,
     grasp_features,
+    gripper_patches,
     load_ranker,
     pair_features,
+    pair_patches,
     ranker_path,
     weights_fingerprint,
 )
 from grasping.predictor import GraspPredictor
-from grasping.train.outcome_ranker import load_outcomes, top_success, train
+from grasping.train.outcome_ranker import POINT_WIDTHS, RankerNet, load_outcomes, top_success, train
 from spatial import pose, yaw_rotation
 from tests.grasping.synthetic_board import SIZE, board_object, top_edge_grasps
 from tests.grasping.test_anchored_predictor import LOOSE, TINY
@@ -73,6 +78,74 @@ def _width_ranker(sha: str = "") -> OutcomeRanker:
     W = np.zeros((len(PAIR_FEATURES), 1))
     W[PAIR_FEATURES.index("width_hi"), 0] = 50.0
     return OutcomeRanker(((W, np.array([-4.0])),), np.zeros(len(PAIR_FEATURES)), np.ones(len(PAIR_FEATURES)), sha)
+
+
+def test_a_patch_holds_the_cloud_near_the_gripper_in_its_frame_and_moves_with_it(board):
+    cloud, poses, _ = board
+    T = poses[0, 0]
+    between = T[:3, :3] @ [0.01, 0.0, 0.05] + T[:3, 3]  # 5 cm along the approach, 1 cm off the axis
+    far = T[:3, :3] @ [0.0, 0.0, 0.40] + T[:3, 3]  # beyond the patch
+    local, valid = gripper_patches(np.vstack([between, far]), T[None])
+    assert valid[0].sum() == 1
+    np.testing.assert_allclose(local[0, 0], np.array([0.01, 0.0, 0.05]) / PATCH_SCALE, atol=1e-5)
+    crowded, crowded_valid = gripper_patches(cloud, poses[0])
+    assert crowded_valid.sum(axis=1).tolist() == [PATCH_POINTS, PATCH_POINTS]  # the board has more to offer
+    M = pose(yaw_rotation(0.9), [0.3, -0.2, 0.1])
+    moved, moved_valid = gripper_patches(cloud @ M[:3, :3].T + M[:3, 3], M @ poses[0])
+    np.testing.assert_array_equal(moved_valid, crowded_valid)
+    np.testing.assert_allclose(moved, crowded, atol=1e-4)  # the same points, in the same grasp frame
+
+
+def _patch_ranker(sha: str = "") -> OutcomeRanker:
+    torch.manual_seed(0)
+    net = RankerNet(len(PAIR_FEATURES), 8, POINT_WIDTHS)
+    return net.export(np.zeros(len(PAIR_FEATURES)), np.ones(len(PAIR_FEATURES)))
+
+
+def test_a_ranker_reading_patches_gives_its_network_s_chance_and_keeps_it_in_its_file(tmp_path, board):
+    cloud, poses, widths = board
+    features = pair_features(cloud, poses, widths, np.array([0.5]))
+    patches = pair_patches(cloud, poses)
+    ranker = _patch_ranker()
+    torch.manual_seed(0)
+    net = RankerNet(len(PAIR_FEATURES), 8, POINT_WIDTHS)  # the same weights as the ranker's
+    with torch.no_grad():
+        logit = net(torch.as_tensor(features), *(torch.as_tensor(p) for p in patches))
+    np.testing.assert_allclose(ranker.probability(features, patches), torch.sigmoid(logit).numpy(), rtol=1e-4)
+    emptied = (patches[0], np.zeros_like(patches[1]))
+    assert ranker.probability(features, emptied) != pytest.approx(ranker.probability(features, patches)[0])
+    ranker.save(tmp_path / "r.ranker.npz")
+    loaded = load_ranker(tmp_path / "r.ranker.npz")
+    assert loaded.reads_patches
+    np.testing.assert_allclose(loaded.probability(features, patches), ranker.probability(features, patches))
+    with pytest.raises(ValueError, match="patches"):
+        ranker.probability(features)
+    arrays = dict(np.load(tmp_path / "r.ranker.npz"))
+    arrays["patch"] = arrays["patch"] * 2  # another patch geometry than this code's
+    np.savez(tmp_path / "other.ranker.npz", **arrays)
+    with pytest.raises(CheckpointError, match="patches"):
+        load_ranker(tmp_path / "other.ranker.npz")
+
+
+def test_training_learns_what_a_patch_shows():
+    rng = np.random.default_rng(0)
+    n_groups, per_group = 40, 16
+    n = n_groups * per_group
+    local = rng.uniform(-1.0, 1.0, size=(n, 2, PATCH_POINTS, 3)).astype(np.float32)
+    valid = rng.random((n, 2, PATCH_POINTS)) < 0.5
+    lifted = rng.random(n) < 0.5
+    local[lifted, :, :, 2] = np.abs(local[lifted, :, :, 2]) + 0.5  # what lifts: no point behind the knuckles
+    group = np.repeat(np.arange(n_groups), per_group)
+    rank = np.tile(np.arange(per_group), n_groups)
+    features = rng.normal(size=(n, len(PAIR_FEATURES))).astype(np.float32)  # no help
+    untried = np.full(n, np.nan, np.float32)
+    target = lifted.astype(np.float32)
+    data = {"features": features, "success": target, "normal": target, "disturbance": untried, "rank": rank}
+    data |= {"group": group, "object": group, "patch_local": local, "patch_valid": valid}
+    ranker, _ = train(data, val_share=0.25, epochs=15, hidden=16, seed=0)
+    assert ranker.reads_patches
+    chance = ranker.probability(features, (local, valid))
+    assert top_success(chance, target, group) > top_success(-rank.astype(float), target, group) + 30
 
 
 def test_the_ranker_file_is_plain_arrays_tied_to_its_weights(tmp_path, board):
