@@ -271,7 +271,7 @@ class OutcomeRanker:
         width = self.point_layers[-1][0].shape[1]
         out = np.zeros((len(counts), width))
         if counts.any():  # the valid points alone, as one 2-D batch (BLAS), then each patch's max
-            h = _mlp(np.asarray(local, np.float32)[valid], self.point_layers)
+            h = _mlp(local[valid], self.point_layers)
             filled = counts > 0
             starts = np.concatenate([[0], np.cumsum(counts[filled])[:-1]])
             out[filled] = np.maximum.reduceat(h, starts, axis=0)
