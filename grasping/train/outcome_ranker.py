@@ -4,12 +4,15 @@
 
 The files come from `cell.evaluation.outcomes`, run with the same weights (`--checkpoint`,
 the shipped ones by default); the ranker is saved beside them (`ranker_path`), where
-`grasping.load_model` finds it, unless `--out` says otherwise. A share of the objects (`--val`) is held
-out; the MLP is trained with binary cross-entropy (Adam, weight decay) and the epoch
-with the lowest held-out loss is kept. Printed per epoch: the held-out loss, and what
-matters to the cell, the held-out rankings' top-5 success among the pairs collected for
-them (each row's best 64), ordered by the network and by the ranker, per condition. With `--val 0` every object trains and the
-epoch count is `--epochs` (choose it from a run with held-out objects).
+`grasping.load_model` finds it, unless `--out` says otherwise. A share of the objects
+(`--val`) is held out; the ranker (a PointNet over the two grippers' patches and an MLP
+head over its embeddings and the pair features; `--no-patches`: the MLP on the features
+alone) is trained with binary cross-entropy (Adam, weight decay) and the epoch with the
+lowest held-out loss is kept. Printed per epoch: the held-out loss, and what matters to
+the cell, the held-out rankings' top-5 success among the pairs collected for them (each
+row's best 64), ordered by the network and by the ranker, per condition. With `--val 0`
+every object trains and the epoch count is `--epochs` (choose it from a run with
+held-out objects).
 """
 
 from __future__ import annotations
