@@ -67,6 +67,33 @@ def hold_monitor(hardware: BimanualCell, stage: Stage) -> Callable[[], str | Non
     return monitor
 
 
+class SetDownMonitor:
+    """Polled while the arms lower the object: a gripper that lets go stops both, and so do
+    arms pushed more than `max_following_error` [rad] off where they are driven.
+
+    The second is the object meeting the table before its set-down pose (it slid down in
+    the grasp, or tilted): lowering on would push the arms against the table (the UR's
+    own tool-contact detection reads the same deviation). `met_resistance` says which
+    stopped the arms.
+    """
+
+    def __init__(self, hardware: BimanualCell, max_following_error: float) -> None:
+        self.hardware = hardware
+        self.max_following_error = max_following_error
+        self.met_resistance = False
+        self._held = hold_monitor(hardware, Stage.SET_DOWN)
+
+    def __call__(self) -> str | None:
+        lost = self._held()
+        if lost is not None:
+            return lost
+        error = self.hardware.following_error()
+        if error is not None and error > self.max_following_error:
+            self.met_resistance = True
+            return f"the arms were pushed {error:.3f} rad off their path during set down"
+        return None
+
+
 def open_both(hardware: BimanualCell, plan: PickLiftPlan, options: PickLiftOptions) -> None:
     """Open both grippers to the plan's release widths; a gripper fault aborts `open`."""
     widths = {c.arm: c.width for c in plan.gripper_commands if c.action == "open"}

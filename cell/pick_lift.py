@@ -27,6 +27,11 @@ Whatever goes wrong stops the routine in a safe state and says so in the `Report
 - the object slips during lift or hold (a gripper stops detecting it, or - where it
   can be measured - it does not rise with the grippers): both arms are stopped at once
   by the lift monitor, both grippers open, stop.
+- the set-down: a gripper letting go in its last `set_down_release_height` is the table
+  taking the object (the arms lower on), higher up a drop (both arms stop, grippers
+  open); arms pushed off their path (`set_down_max_following_error`: the object met
+  the table early, having slid or turned in the grasp) stop there, and the grippers
+  open and retreat from where they are.
 """
 
 from __future__ import annotations
@@ -50,7 +55,7 @@ from cell.errors import (
     RoutineError,
     TrajectoryError,
 )
-from cell.gripper_steps import check_held, close_both, hold_monitor, open_both, pre_open
+from cell.gripper_steps import SetDownMonitor, check_held, close_both, hold_monitor, open_both, pre_open
 from cell.hardware.bimanual_cell import BimanualCell, BimanualExecution
 from cell.hardware.gripper import GripResult
 from cell.homing import at_home, plan_homing
@@ -58,7 +63,7 @@ from cell.motion_request import Confirm, MotionRequest
 from cell.operator_requests import homing_request, plan_request
 from cell.pick_lift_options import PickLiftOptions
 from cell.plan_heights import planned_lift, tool_height
-from cell.plan_piece import blend_into, grasp_configuration, plan_piece
+from cell.plan_piece import blend_into, configuration_at, grasp_configuration, plan_piece
 from cell.recovery import recover
 from cell.report import Artifacts, AttemptRecord, Report, StageRecord
 from cell.retry_exclusion import exclude_near
@@ -359,33 +364,38 @@ class PickLiftRoutine:
         monitor: Callable[[], str | None] | None = None,
         t_from: float | None = None,
         settle: bool = False,
+        left_at: float | None = None,
     ) -> None:
         """Execute the plan's segments `names` (consecutive) as one arm motion (from plan time `t_from`).
 
         With `settle`, arms that ended up to `max_settle` [rad] away from where the motion
         starts (pushed by the grip, or while setting the object down) start from where
         they are and blend into the planned motion over its first `settle_time` [s],
-        instead of first pushing back to the planned start. The blended motion is new, so
-        it is validated before it is sent.
+        instead of first pushing back to the planned start. `left_at`: the plan time the
+        previous motion was stopped at on purpose (a set-down the table ended early); the
+        arms are held to `max_settle` from there, and blend from where they are. The
+        blended motion is new, so it is validated before it is sent.
         """
         piece = plan_piece(plan, names, t_from)
         if piece.t.size < 2:
             return
+        planned_span = float(piece.t[-1])
         if settle:
-            offset = self.hardware.joint_positions() - piece.q[0]
-            if float(np.max(np.abs(offset))) > self.options.max_settle:
-                raise StageAbort(
-                    stage,
-                    Fault.TRAJECTORY_REJECTED,
-                    f"the arms are {np.max(np.abs(offset)):.3f} rad away from where {stage} starts",
-                )
+            q = self.hardware.joint_positions()
+            expected = piece.q[0] if left_at is None else configuration_at(plan, left_at)
+            off_plan = float(np.max(np.abs(q - expected)))
+            if off_plan > self.options.max_settle:
+                where = f"where {stage} starts" if left_at is None else "where the last motion stopped"
+                raise StageAbort(stage, Fault.TRAJECTORY_REJECTED, f"the arms are {off_plan:.3f} rad away from {where}")
+            offset = q - piece.q[0]
             if np.any(offset != 0.0):
                 piece = blend_into(piece, offset, self.options.settle_time)
                 self._check_sent(stage, piece, self._points, carry_from=grasp_configuration(plan))
         result = self._execute(stage, piece.t, piece.q, monitor)
         if result.aborted is not None:
             t0 = plan.segment(names[0]).t0 if t_from is None else t_from
-            t_abort = t0 + max(r.t_end for r in result.results.values())
+            slowed = float(piece.t[-1]) / planned_span if planned_span > 0 else 1.0  # a blend stretches time
+            t_abort = t0 + max(r.t_end for r in result.results.values()) / slowed
             raise StageAbort(stage, Fault.OBJECT_SLIPPED, result.aborted, t_abort)
 
     def _execute(
@@ -405,21 +415,32 @@ class PickLiftRoutine:
             raise StageAbort(stage, Fault.ARM_STOPPED, result.describe())
         return result
 
-    def _set_down(self, plan: PickLiftPlan) -> None:
-        """Lower the object; a gripper letting go in the last `set_down_release_height` is the table taking it."""
+    def _set_down(self, plan: PickLiftPlan) -> float | None:
+        """Lower the object until the table takes it.
+
+        The table taking it shows as the arms pushed off their path (the object met the
+        table early: it slid or turned in the grasp), where the arms stop and the rest is
+        left out, or as a gripper letting go in the last `set_down_release_height`, after
+        which the arms lower on. A gripper letting go higher up is a drop. Returns the plan
+        time the arms were stopped at (None: the set-down's end).
+        """
+        monitor = SetDownMonitor(self.hardware, self.options.set_down_max_following_error)
         try:
             # Holding the object's weight the arms sag a little: the set-down starts where they are.
-            self._move(Stage.SET_DOWN, plan, ("set_down",), hold_monitor(self.hardware, Stage.SET_DOWN), settle=True)
+            self._move(Stage.SET_DOWN, plan, ("set_down",), monitor, settle=True)
         except StageAbort as abort:
             if abort.fault is not Fault.OBJECT_SLIPPED or abort.t_plan is None:
                 raise
-            seg = plan.segment("set_down")
-            above = tool_height(self.cell, plan, abort.t_plan)
-            final = tool_height(self.cell, plan, seg.t1)
-            if above - final > self.options.set_down_release_height:
+            height = tool_height(self.cell, plan, abort.t_plan) - tool_height(
+                self.cell, plan, plan.segment("set_down").t1
+            )
+            if not monitor.met_resistance and height > self.options.set_down_release_height:
                 raise  # it fell from a height: a drop
-            self._event(f"{abort.reason} {100 * (above - final):.1f} cm above the set-down pose: the table holds it")
+            self._event(f"{abort.reason} {100 * height:.1f} cm above the set-down pose: the table holds it")
+            if monitor.met_resistance:
+                return abort.t_plan
             self._move(Stage.SET_DOWN, plan, ("set_down",), t_from=abort.t_plan, settle=True)
+        return None
 
     def _close(self, plan: PickLiftPlan) -> dict[str, GripResult]:
         results = close_both(self.hardware, plan, self.options)
@@ -535,9 +556,11 @@ class PickLiftRoutine:
             self._check_rise(cast(float, a.planned_lift), a.object_lift)
 
         self._stage(Stage.HOLD_CHECK, hold_check)
-        self._stage(Stage.SET_DOWN, lambda: self._set_down(plan))
+        set_down_stop = self._stage(Stage.SET_DOWN, lambda: self._set_down(plan))
         self._stage(Stage.OPEN, lambda: open_both(self.hardware, plan, self.options))
-        self._stage(Stage.RETREAT, lambda: self._move(Stage.RETREAT, plan, ("retreat",), settle=True))
+        self._stage(
+            Stage.RETREAT, lambda: self._move(Stage.RETREAT, plan, ("retreat",), settle=True, left_at=set_down_stop)
+        )
         self._stage(Stage.HOME_RETURN, lambda: self._move(Stage.HOME_RETURN, plan, ("home",), settle=True))
 
     def _report(

@@ -38,6 +38,7 @@ class PickLiftOptions:
     set_down_release_height: float = (
         0.05  # [m] a grip lost this close above the set-down pose is the table taking the object
     )
+    set_down_max_following_error: float = 0.08  # [rad] arms pushed this far off their path have set the object down
     accept_drift: bool = False  # go on from a capture that reports calibration_drift (default: stop there)
 
     def __post_init__(self) -> None:
@@ -46,5 +47,7 @@ class PickLiftOptions:
         lo, hi = robotiq_2f140.GRIP_FORCE_RANGE
         if self.grip_force is not None and not lo <= self.grip_force <= hi:
             raise RoutineError(f"grip_force {self.grip_force} N is outside the 2F-140's range [{lo}, {hi}] N")
+        if not self.set_down_max_following_error > 0.0:
+            raise RoutineError(f"set_down_max_following_error must be > 0 rad, got {self.set_down_max_following_error}")
         if not 0.0 < self.min_lift_fraction <= 1.0:
             raise RoutineError(f"min_lift_fraction must be in (0, 1], got {self.min_lift_fraction}")

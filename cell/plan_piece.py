@@ -32,13 +32,18 @@ def _at(plan: PickLiftPlan, values: np.ndarray, t0: float, inside: np.ndarray) -
     return np.concatenate([_interpolated(plan, values, t0)[None], values[inside]])
 
 
+def configuration_at(plan: PickLiftPlan, t: float) -> np.ndarray:
+    """(12,) both arms' joints at plan time t [s] (interpolated)."""
+    return _interpolated(plan, plan.q, t)
+
+
 def grasp_configuration(plan: PickLiftPlan) -> np.ndarray | None:
     """(12,) both arms' joints where the plan's lift starts: at the grasp, where the object
     still stands as it was seen (None: the plan has no lift)."""
     lift = next((s for s in plan.segments if s.name == "lift"), None)
     if lift is None:
         return None
-    return _interpolated(plan, plan.q, lift.t0)
+    return configuration_at(plan, lift.t0)
 
 
 def plan_piece(plan: PickLiftPlan, names: tuple[str, ...], t_from: float | None = None) -> PickLiftPlan:

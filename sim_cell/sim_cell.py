@@ -251,6 +251,10 @@ class SimCell:
         """Measured joints (6,) [rad]."""
         return self.data.qpos[self.arms[side].qpos].copy()
 
+    def arm_q_target(self, side: str) -> np.ndarray:
+        """The joint servos' targets (6,) [rad]: where the arm is being driven now."""
+        return self.data.ctrl[self.arms[side].actuators].copy()
+
     def arm_qd(self, side: str) -> np.ndarray:
         """Measured joint velocities (6,) [rad/s]."""
         return self.data.qvel[self.arms[side].dof].copy()

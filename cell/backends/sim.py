@@ -60,7 +60,12 @@ class SimArm(Arm):
 
     def _read_state(self) -> ArmState:
         protective = self.world.is_protective_stopped(self.side)
-        return ArmState(self.world.arm_q(self.side), self.world.arm_qd(self.side), protective_stop=protective)
+        return ArmState(
+            self.world.arm_q(self.side),
+            self.world.arm_qd(self.side),
+            protective_stop=protective,
+            q_target=self.world.arm_q_target(self.side),
+        )
 
     def _start(self, command: ClampedTrajectory) -> None:
         self._sent = command

@@ -178,6 +178,7 @@ class URRTDEArm(Arm):
             qd=np.asarray(self._receive.getActualQd(), dtype=np.float64),
             protective_stop=protective,
             fault=fault,
+            q_target=np.asarray(self._receive.getTargetQ(), dtype=np.float64),
         )
 
     # -- motion -------------------------------------------------------------------------

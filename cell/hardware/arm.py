@@ -31,13 +31,16 @@ class ArmState:
 
     q: (6,) [rad]; qd: (6,) [rad/s]; protective_stop: the controller has stopped the arm
     (collision, limit) and needs to be unlocked; fault: any other stop (emergency stop,
-    violation, fault) as text, or None.
+    violation, fault) as text, or None. q_target: (6,) [rad] where the controller is
+    driving the joints now (the UR's RTDE `target_q`), or None where the backend cannot
+    tell; q_target - q is what a load pushing against the arm shows first.
     """
 
     q: np.ndarray
     qd: np.ndarray
     protective_stop: bool = False
     fault: str | None = None
+    q_target: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:

@@ -188,6 +188,17 @@ class BimanualCell:
         """(12,) [rad], left then right."""
         return join_joints({s: self.arms[s].joint_positions() for s in SIDES})
 
+    def following_error(self) -> float | None:
+        """[rad] the largest joint's distance from where its controller drives it, both arms
+        (None: an arm cannot tell where it is driven)."""
+        errors = []
+        for side in SIDES:
+            state = self.arms[side].state()
+            if state.q_target is None:
+                return None
+            errors.append(float(np.max(np.abs(state.q_target - state.q))))
+        return max(errors)
+
     def faults(self) -> dict[str, str]:
         """Arms that cannot move now, with why."""
         out = {}

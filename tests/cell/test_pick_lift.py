@@ -198,3 +198,44 @@ def test_a_grasp_source_must_hand_over_grasp_candidates(cell):
                               options=PickLiftOptions(execute=False))  # fmt: skip
     with pytest.raises(RoutineError, match="GraspCandidates"):
         routine.run()
+
+
+def test_arms_pushed_off_their_path_in_the_set_down_are_the_table_taking_the_object(cell):
+    """The object meets the table early (it turned in the grasp): the arms, pushed off
+    their path, stop there and the set-down ends; the grippers open and the retreat
+    starts from where the arms stopped, not from the set-down's end."""
+    world = SimCell(cell, bar_object(), np.eye(4))
+    world.advance(0.2)
+    hardware = sim_bimanual_cell(world, camera_noise=False)
+    measured = hardware.following_error
+    pushed = {"at_lift": None}
+
+    def following_error() -> float | None:
+        if world.object_lift() < 0.6 * LIFT:  # as if the table pushed back from here on
+            pushed["at_lift"] = pushed["at_lift"] or world.object_lift()
+            return 0.2
+        return measured()
+
+    hardware.following_error = following_error  # type: ignore[method-assign]
+    # max_settle well under the 6 cm between where the arms stop and the set-down's end
+    routine = PickLiftRoutine(hardware, cell, bar_candidates, planner=scripted_plan, validate=lambda *a, **k: None,
+                              lift_probe=world.object_lift, options=PickLiftOptions(max_settle=0.03))  # fmt: skip
+    hardware.connect()
+    report = routine.run()
+    assert report.success, report.summary()
+    assert any("pushed 0.200 rad off their path" in e and "the table holds it" in e for e in report.events)
+    assert pushed["at_lift"] == pytest.approx(0.6 * LIFT, abs=0.01)
+    np.testing.assert_allclose(hardware.joint_positions(), cell.q_home, atol=5e-3)
+    assert not any(hardware.holding().values())
+
+
+def test_the_sim_arm_reports_where_it_is_driven(cell):
+    world = SimCell(cell, bar_object(), np.eye(4))
+    world.advance(0.2)
+    hardware = sim_bimanual_cell(world, camera_noise=False)
+    hardware.connect()
+    assert hardware.following_error() == pytest.approx(0.0, abs=1e-3)  # at rest where it is driven
+    target = world.q() + 0.05
+    for k, side in enumerate(("left", "right")):
+        world.data.ctrl[world.arms[side].actuators] = target[6 * k : 6 * k + 6]
+    assert hardware.following_error() == pytest.approx(0.05, abs=1e-6)  # driven away, not there yet

@@ -19,19 +19,24 @@ HOME = np.array([0.0, -2.0, 1.9, -1.47, -1.5708, 0.0])
 
 
 class FakeReceive:
-    """Reports the last servoJ target as the actual position; can trip a protective stop."""
+    """Reports the last servoJ target as the target position and, `pushed` off it, as the
+    actual position; can trip a protective stop."""
 
     def __init__(self, control: FakeControl) -> None:
         self.control = control
         self.protective_after: int | None = None  # protective stop once this many servoJ were sent
         self.safety_mode = 1
         self.disconnected = False
+        self.pushed = np.zeros(6)  # [rad] how far a load holds the joints off their target
 
     def getActualQ(self):
-        return list(self.control.q)
+        return list(self.control.q + self.pushed)
 
     def getActualQd(self):
         return [0.0] * 6
+
+    def getTargetQ(self):
+        return list(self.control.q)
 
     def isProtectiveStopped(self) -> bool:
         return self.protective_after is not None and len(self.control.servo) >= self.protective_after
@@ -137,6 +142,15 @@ def test_streams_the_trajectory_at_500_hz_with_initperiod_waitperiod():
     assert cycle == ["initPeriod", "servoJ", "waitPeriod"] * len(control.servo)
     assert control.calls[3 * len(control.servo)] == "servoStop 10.0"
     assert control.calls[-1] == "disconnect"
+
+
+def test_the_state_reports_where_the_controller_drives_the_joints():
+    arm, _control, receive = _arm()
+    receive.pushed[3] = 0.1
+    with arm:
+        state = arm.state()
+    np.testing.assert_allclose(state.q_target, HOME)
+    np.testing.assert_allclose(state.q_target - state.q, [0, 0, 0, -0.1, 0, 0], atol=1e-12)
 
 
 def test_protective_stop_ends_streaming_at_once():
