@@ -8,9 +8,10 @@ the shipped ones by default); the ranker is saved beside them (`ranker_path`), w
 (`--val`) is held out; the ranker (a PointNet over the two grippers' patches and an MLP
 head over its embeddings and the pair features; `--no-patches`: the MLP on the features
 alone) is trained with binary cross-entropy (Adam, weight decay) and the epoch with the
-lowest held-out loss is kept. Printed per epoch: the held-out loss, and what matters to
-the cell, the held-out rankings' top-5 success among the pairs collected for them (each
-row's best 64), ordered by the network and by the ranker, per condition. With `--val 0`
+best held-out top-5 success is kept (`--select loss`: the lowest held-out loss). Printed
+per epoch: the held-out loss, and what matters to the cell, the held-out rankings' top-5
+success among the pairs collected for them (each row's best 64), ordered by the network
+and by the ranker, per condition. With `--val 0`
 every object trains and the epoch count is `--epochs` (choose it from a run with
 held-out objects).
 """
@@ -43,6 +44,10 @@ CONDITIONS = ("normal", "disturbance")  # the trial simulator's (`sim_cell.grasp
 # 78.5 / 57.0 %, this weight 78.7 / 61.4 %, an even mean 76.6 / 62.1 %, the network's own
 # order 71.2 / 51.0 %.
 DISTURBANCE_WEIGHT = 0.25
+# What picks the epoch kept. The held-out loss bottoms out early while the top-5 success
+# still climbs (180 held-out objects, seeds 14-18: loss best at epoch 3, 76.9 / 60.6 %;
+# epoch 8 79.7 / 65.9 %): the ranking is what the cell uses, not the calibration.
+SELECTIONS = ("success", "loss")
 POINT_WIDTHS = (64, 128, 128)  # the PointNet's per-point layers
 
 
@@ -118,14 +123,26 @@ def top_success(score: np.ndarray, success: np.ndarray, group: np.ndarray) -> fl
     return 100.0 * float(np.mean(rates))
 
 
-def held_out_success(data: dict[str, np.ndarray], val: np.ndarray, score: np.ndarray) -> str:
-    """The held-out rankings' top-`TOP` success by `score`, per condition tried."""
-    rates = []
+def held_out_rates(data: dict[str, np.ndarray], val: np.ndarray, score: np.ndarray) -> dict[str, float]:
+    """The held-out rankings' top-`TOP` success [%] by `score`, per condition tried."""
+    rates = {}
     for condition in CONDITIONS:
         rows = val & np.isfinite(data[condition])
         if rows.any():
-            rates.append(f"{condition} {top_success(score[rows], data[condition][rows], data['group'][rows]):.1f} %")
-    return ", ".join(rates)
+            rates[condition] = top_success(score[rows], data[condition][rows], data["group"][rows])
+    return rates
+
+
+def held_out_success(data: dict[str, np.ndarray], val: np.ndarray, score: np.ndarray) -> str:
+    """`held_out_rates` as text."""
+    return ", ".join(f"{condition} {rate:.1f} %" for condition, rate in held_out_rates(data, val, score).items())
+
+
+def selection_score(rates: dict[str, float], disturbance_weight: float) -> float:
+    """One figure to pick an epoch by: the conditions' top-`TOP` success weighted as the target is."""
+    weights = {"normal": 1.0 - disturbance_weight, "disturbance": disturbance_weight}
+    total = sum(weights[c] for c in rates)
+    return sum(weights[c] * rate for c, rate in rates.items()) / total if total > 0 else 0.0
 
 
 def mlp(widths: list[int]) -> torch.nn.Sequential:
@@ -165,10 +182,15 @@ class RankerNet(torch.nn.Module):
 
 
 def train(
-    data: dict[str, np.ndarray], val_share: float, epochs: int, hidden: int, seed: int
-) -> tuple[OutcomeRanker, int]:
+    data: dict[str, np.ndarray], val_share: float, epochs: int, hidden: int, seed: int,
+    select: str = "success", disturbance_weight: float = DISTURBANCE_WEIGHT,
+) -> tuple[OutcomeRanker, int]:  # fmt: skip
     """(the ranker of the best held-out epoch, or of the last without held-out objects; that
-    epoch). It reads the patches where `data` has them (`load_outcomes(patches=True)`)."""
+    epoch). Best: the highest held-out top-`TOP` success (`selection_score`), or with
+    `select="loss"` the lowest held-out loss. It reads the patches where `data` has them
+    (`load_outcomes(patches=True)`)."""
+    if select not in SELECTIONS:
+        raise DatasetError(f"select {select!r}: choose one of {list(SELECTIONS)}")
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
     objects = np.unique(data["object"])
@@ -207,10 +229,12 @@ def train(
         with torch.no_grad():
             logits = torch.cat([logits_of(rows) for rows in np.array_split(np.arange(len(y)), max(1, len(y) // 2048))])
         val_loss = float(loss_fn(logits[val], yt[val]))
-        ranked = held_out_success(data, val, logits.numpy().astype(np.float64))
+        rates = held_out_rates(data, val, logits.numpy().astype(np.float64))
+        ranked = ", ".join(f"{condition} {rate:.1f} %" for condition, rate in rates.items())
         print(f"epoch {epoch:3d}  held-out loss {val_loss:.4f}  top-{TOP} by the ranker {ranked}", flush=True)
-        if val_loss < best[0]:
-            best = (val_loss, epoch, net.export(mean, std))
+        worse = val_loss if select == "loss" else -selection_score(rates, disturbance_weight)
+        if worse < best[0]:
+            best = (worse, epoch, net.export(mean, std))
     assert best[2] is not None  # epochs >= 1
     return best[2], best[1]
 
@@ -226,6 +250,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--disturbance-weight", type=float, default=DISTURBANCE_WEIGHT)
     parser.add_argument("--no-patches", action="store_true", help="the MLP on the pair features alone")
+    parser.add_argument("--select", default="success", choices=SELECTIONS,
+                        help="keep the epoch of the best held-out top-5 success (default) or loss")  # fmt: skip
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 leaves the other core free)")
     args = parser.parse_args(argv)
     if args.epochs < 1 or args.threads < 1:
@@ -238,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     print(f"{len(data['success'])} pairs, {100 * data['success'].mean():.1f} % lifted (their targets' mean)")
-    ranker, epoch = train(data, args.val, args.epochs, args.hidden, args.seed)
+    ranker, epoch = train(data, args.val, args.epochs, args.hidden, args.seed, args.select, args.disturbance_weight)
     checkpoint = default_checkpoint_path() if args.checkpoint is None else args.checkpoint
     out = ranker_path(checkpoint) if args.out is None else args.out
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -27,7 +27,14 @@ from grasping.outcome_ranker import (
     weights_fingerprint,
 )
 from grasping.predictor import GraspPredictor
-from grasping.train.outcome_ranker import POINT_WIDTHS, RankerNet, load_outcomes, top_success, train
+from grasping.train.outcome_ranker import (
+    POINT_WIDTHS,
+    RankerNet,
+    load_outcomes,
+    selection_score,
+    top_success,
+    train,
+)
 from spatial import pose, yaw_rotation
 from tests.grasping.synthetic_board import SIZE, board_object, top_edge_grasps
 from tests.grasping.test_anchored_predictor import LOOSE, TINY
@@ -198,6 +205,14 @@ def test_training_learns_which_pairs_lift():
     by_ranker = top_success(ranker.probability(X), lifted, group)
     by_rank = top_success(-rank.astype(float), lifted, group)
     assert by_ranker > by_rank + 30
+
+
+def test_the_epoch_is_picked_by_the_conditions_success_weighted_as_the_target():
+    assert selection_score({"normal": 80.0, "disturbance": 60.0}, disturbance_weight=0.25) == pytest.approx(75.0)
+    assert selection_score({"normal": 80.0}, disturbance_weight=0.25) == pytest.approx(80.0)  # one condition tried
+    data = {"features": np.zeros((4, len(PAIR_FEATURES)), np.float32), "success": np.zeros(4, np.float32)}
+    with pytest.raises(GraspingError, match="select"):
+        train(data, val_share=0.25, epochs=1, hidden=4, seed=0, select="luck")
 
 
 def _outcome_file(path, condition: str, success: list[bool], labels=("board:1",)) -> None:
