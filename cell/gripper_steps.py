@@ -72,9 +72,10 @@ class SetDownMonitor:
     arms pushed more than `max_following_error` [rad] off where they are driven.
 
     The second is the object meeting the table before its set-down pose (it slid down in
-    the grasp, or tilted): lowering on would push the arms against the table (the UR's
-    own tool-contact detection reads the same deviation). `met_resistance` says which
-    stopped the arms.
+    the grasp, or tilted): lowering on would push the arms against the table. The
+    simulated servos yield visibly (several degrees) before a gripper lets go; a stiff
+    real UR may show such a push as force first and stop itself (a protective stop, which
+    stops both arms as any arm fault does). `met_resistance` says which stopped the arms.
     """
 
     def __init__(self, hardware: BimanualCell, max_following_error: float) -> None:
