@@ -98,15 +98,16 @@ def _closed_form(T: np.ndarray, q6_default: np.ndarray) -> tuple[np.ndarray, np.
     c5 = (p06[..., 0] * s1 - p06[..., 1] * c1 - d4) / d6
     exists &= np.abs(c5) <= 1.0 + 1e-9
     th5 = wrist[None] * np.arccos(np.clip(c5, -1.0, 1.0))
-    s5 = np.sin(th5)
 
     # Wrist 3 from the base x/y axes seen from the tool (undefined at the wrist singularity).
     R = T[:, None, :3, :3]
     xx, xy, yx, yy = R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1]
-    singular = np.abs(s5) < _SINGULAR_EPS
-    s5_safe = np.where(singular, 1.0, s5)
-    th6 = np.arctan2((-xy * s1 + yy * c1) / s5_safe, (xx * s1 - yx * c1) / s5_safe)
-    th6 = np.where(singular, q6_default[:, None], th6)
+    # Both terms are s5 times a unit vector's components: with s5's sign (the wrist
+    # branch's) in place of dividing by s5, th6 stays exact while they exceed round-off,
+    # also where c5 was clipped to 1 and th5 came out exactly 0.
+    y6, x6 = wrist[None] * (-xy * s1 + yy * c1), wrist[None] * (xx * s1 - yx * c1)
+    singular = np.hypot(y6, x6) < _SINGULAR_EPS  # |s5|
+    th6 = np.where(singular, q6_default[:, None], np.arctan2(y6, x6))
 
     # Planar 3R (joints 2-4): the wrist-1 origin seen from frame 1.
     T01 = dh.transform(0, th1)
