@@ -63,7 +63,7 @@ from cell.motion_request import Confirm, MotionRequest
 from cell.operator_requests import homing_request, plan_request
 from cell.pick_lift_options import PickLiftOptions
 from cell.plan_heights import planned_lift, tool_height
-from cell.plan_piece import blend_into, configuration_at, grasp_configuration, plan_piece
+from cell.plan_piece import blend_into, configuration_at, grasp_configuration, plan_piece, plan_time_of
 from cell.recovery import recover
 from cell.report import Artifacts, AttemptRecord, Report, StageRecord
 from cell.retry_exclusion import exclude_near
@@ -394,8 +394,7 @@ class PickLiftRoutine:
         result = self._execute(stage, piece.t, piece.q, monitor)
         if result.aborted is not None:
             t0 = plan.segment(names[0]).t0 if t_from is None else t_from
-            slowed = float(piece.t[-1]) / planned_span if planned_span > 0 else 1.0  # a blend stretches time
-            t_abort = t0 + max(r.t_end for r in result.results.values()) / slowed
+            t_abort = plan_time_of(piece, max(r.t_end for r in result.results.values()), t0, planned_span)
             raise StageAbort(stage, Fault.OBJECT_SLIPPED, result.aborted, t_abort)
 
     def _execute(

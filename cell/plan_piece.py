@@ -7,7 +7,8 @@ makes the arms start `offset` (12,) [rad] away from the piece's start and fade t
 offset out with a minimum-jerk law over `settle_time` [s]; the blended piece is a new
 motion, so it is slowed down just enough (a uniform time stretch, which keeps the path)
 that it stays within the joint velocity and acceleration limits, and the routine
-validates it like a plan before it is sent.
+validates it like a plan before it is sent. `plan_time_of(piece, t, t0, planned_span)` maps
+a time along a sent (perhaps stretched) piece back to the plan's clock.
 """
 
 from __future__ import annotations
@@ -90,6 +91,15 @@ def blend_into(piece: PickLiftPlan, offset: np.ndarray, settle_time: float) -> P
     stretch = _stretch_for_limits(t, q, qd, qdd)
     segments = tuple(dataclasses.replace(g, t0=g.t0 * stretch, t1=g.t1 * stretch) for g in piece.segments)
     return dataclasses.replace(piece, t=t * stretch, q=q, qd=qd / stretch, qdd=qdd / stretch**2, segments=segments)
+
+
+def plan_time_of(piece: PickLiftPlan, t_sent: float, t0: float, planned_span: float) -> float:
+    """The plan time [s] the arms were driven to `t_sent` [s] into `piece`, a part of the plan
+    that starts at plan time `t0` and lasted `planned_span` [s] before a blend
+    (`blend_into`) stretched it: its clock runs slower by that stretch throughout."""
+    sent_span = float(piece.t[-1])
+    stretch = sent_span / planned_span if planned_span > 0 and sent_span > 0 else 1.0
+    return float(t0) + float(t_sent) / stretch
 
 
 def _stretch_for_limits(t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> float:

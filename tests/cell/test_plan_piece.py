@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import robots
-from cell.plan_piece import blend_into, grasp_configuration, plan_piece
+from cell.plan_piece import blend_into, configuration_at, grasp_configuration, plan_piece, plan_time_of
 from planning import PlanValidationError, validate_plan
 from planning.validation import check_limits
 from tests.cell.scripted_plan import LIFT, bar_candidates, bar_pair, scripted_plan
@@ -57,3 +57,22 @@ def test_a_blend_stays_within_the_joint_limits_jerk_included(bar_plan, offset, s
     blended = blend_into(set_down, np.full(12, offset) * np.sign(np.arange(12) % 2 - 0.5), settle_time)
     check_limits(blended)
     assert blended.t[-1] >= set_down.t[-1]
+
+
+def test_a_time_along_a_stretched_blend_maps_back_to_where_the_plan_drove_the_arms(bar_plan) -> None:
+    # An abort inside a blended set-down: the plan time it is mapped to must be the plan's
+    # point the arms were sent to, or a grip lost high up reads as one lost near the table.
+    t0, t1 = bar_plan.segment("set_down").t0, bar_plan.segment("set_down").t1
+    set_down = plan_piece(bar_plan, ("set_down",))
+    settle_time = 0.2
+    blended = blend_into(set_down, np.full(12, 0.05) * np.sign(np.arange(12) % 2 - 0.5), settle_time)
+    stretch = blended.t[-1] / set_down.t[-1]
+    assert stretch > 1.5  # slowed down enough that ignoring it would misplace the abort
+    for fraction in (0.4, 0.6, 0.9):
+        t_sent = fraction * blended.t[-1]  # past the fade: the offset is gone
+        assert t_sent > settle_time * stretch
+        sent_q = np.array([np.interp(t_sent, blended.t, blended.q[:, j]) for j in range(12)])
+        t_plan = plan_time_of(blended, t_sent, t0, set_down.t[-1])
+        assert t0 < t_plan < t1
+        np.testing.assert_allclose(configuration_at(bar_plan, t_plan), sent_q, atol=1e-3)
+    assert plan_time_of(set_down, 0.5, t0, set_down.t[-1]) == pytest.approx(t0 + 0.5)  # unblended: the same clock
