@@ -51,13 +51,17 @@ class PairSelection:
     turns, turn_below_pairs: when the proposals as predicted give fewer than
         `turn_below_pairs` admissible pairs, those that fail the cloud check or the
         caller's arm filter are tried turned about their closing axis in steps of a full
-        turn / `turns` (1: never), as the dense labels' 8 rotations about the contact
-        normal: a barrel's rim grasp from above that no arm reaches is reachable tilted
-        toward the side. Measured on tuning objects with the cell's filter (`cell eval
-        --methods bigraspformer_cell --objects 36 --seed 7|8`, top-1%, mean of the two)
-        and their dry runs (seeds 0-2, of 54 lifted, with the planner's lower lifts; 46
-        with neither): below 1 pair 65.0 % / 48, below 16 67.8 %, below 64 68.3 % / 48,
-        always 69.2 % / 46 (turned grasps ranked first that then fail planning).
+        turn / `turns` (1: never): a barrel's rim grasp from above that no arm reaches
+        is reachable tilted toward the side. Measured on tuning objects with the cell's
+        filter (`cell eval --methods bigraspformer_cell --objects 36 --seed 7|8`, top-1%,
+        mean of the two) and their dry runs (seeds 0-2, of 54 lifted, with the planner's
+        lower lifts; 46 with neither), with 8 turns: below 1 pair 65.0 % / 48, below 16
+        67.8 %, below 64 68.3 % / 48, always 69.2 % / 46 (turned grasps ranked first that
+        then fail planning). Finer turns find a smaller tilt an arm can take, nearer the
+        grasp the network proposed (the nearest turn that passes is kept): top-1 % on 216
+        objects (seeds 7, 8, 40-43) and on 144 others (seeds 44-47), 8 turns 79.6 / 78.8 %,
+        16 turns 80.7 / 81.5 %, 32 turns 81.1 / 81.8 %; on a barrel that turns, the grasp
+        source takes 182 ms with 16 and 243 ms with 32, against 125 ms with 8.
     """
 
     max_grasps: int = 128
@@ -66,7 +70,7 @@ class PairSelection:
     min_distance: float = DEFAULT_MIN_DISTANCE
     cloud_margin: float | None = 0.0
     finger_clearance: FingerClearance = DEFAULT_FINGER_CLEARANCE
-    turns: int = 8
+    turns: int = 16
     turn_below_pairs: int = 64
 
 

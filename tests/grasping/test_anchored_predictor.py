@@ -156,3 +156,37 @@ def test_proposals_an_arm_filter_refuses_are_tried_turned(cloud):
     as_predicted = GraspPredictor(model, selection=replace(LOOSE, turns=1), width_margin=0.0)
     unfiltered = predictor.predict_candidates(cloud)
     assert len(unfiltered) and np.array_equal(unfiltered.poses, as_predicted.predict_candidates(cloud).poses)
+
+
+def test_a_refused_proposal_keeps_the_nearest_turn_that_passes(cloud):
+    """Each grasp a turn rescued is its proposal turned by the smallest of the default turns
+    the arm filter takes (the same contacts, the least change of approach)."""
+    from dataclasses import replace
+
+    from grasping.predictor import turn_angles, turned_about_closing
+    from robots import robotiq_2f140 as gripper
+
+    def from_above(poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
+        return np.repeat((poses[:, 2, 2] < -0.9)[:, None], 2, axis=1)
+
+    torch.manual_seed(0)
+    model = build_model(TINY)
+    selection = replace(LOOSE, turn_below_pairs=10**9)
+    predictor = GraspPredictor(model, selection=selection, width_margin=0.0)
+    proposals = predictor.predict_arrays(cloud).single_poses
+    kept = predictor.predict_candidates(cloud, arm_filter=from_above).poses.reshape(-1, 4, 4)
+    angles = turn_angles(selection.turns)
+    assert np.rad2deg(np.abs(angles)).min() < 45  # finer than the labels' eight turns
+    rescued = 0
+    for T in kept:
+        same_contacts = np.abs(proposals[:, :3, 0] - T[:3, 0]).max(axis=1) < 1e-6
+        centres = proposals[:, :3, 3] + gripper.GRASP_DEPTH * proposals[:, :3, 2]
+        same_contacts &= np.linalg.norm(centres - (T[:3, 3] + gripper.GRASP_DEPTH * T[:3, 2]), axis=1) < 1e-6
+        proposal = proposals[np.flatnonzero(same_contacts)[0]]
+        if np.allclose(proposal, T, atol=1e-6):
+            continue
+        rescued += 1
+        turns = turned_about_closing(proposal[None], angles)[0]
+        first_passing = np.flatnonzero(turns[:, 2, 2] < -0.9)[0]
+        np.testing.assert_allclose(T, turns[first_passing], atol=1e-6)
+    assert rescued > 0
