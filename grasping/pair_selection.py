@@ -61,7 +61,10 @@ class PairSelection:
         grasp the network proposed (the nearest turn that passes is kept): top-1 % on 216
         objects (seeds 7, 8, 40-43) and on 144 others (seeds 44-47), 8 turns 79.6 / 78.8 %,
         16 turns 80.7 / 81.5 %, 32 turns 81.1 / 81.8 %; on a barrel that turns, the grasp
-        source takes 182 ms with 16 and 243 ms with 32, against 125 ms with 8.
+        source takes 182 ms with 16 and 243 ms with 32, against 125 ms with 8. With 16
+        turns, on those 360 objects: below 64 pairs 81.1 %, below 512 81.8 %, below 512
+        with `MAX_TURNED` 128 (not 64) 82.1 %, tuning and held-out dry runs 50 / 54 each in
+        all three (the cell asks for every pair: below 512 is "unless pairs abound").
     """
 
     max_grasps: int = 128
@@ -71,7 +74,7 @@ class PairSelection:
     cloud_margin: float | None = 0.0
     finger_clearance: FingerClearance = DEFAULT_FINGER_CLEARANCE
     turns: int = 16
-    turn_below_pairs: int = 64
+    turn_below_pairs: int = 512
 
 
 class ChosenPairs(NamedTuple):

@@ -55,7 +55,7 @@ can take each grasp (the planner's cheap per-grasp checks: reach, approach, tabl
 
 DEFAULT_CHECKPOINT = "bigraspformer_small.pt"
 SCREEN_POOL = 2  # proposals screened before pairing: this many times `max_grasps`, best scores first
-MAX_TURNED = 64  # of those failing the screen, the best-scored this many are tried turned about their closing axis
+MAX_TURNED = 128  # of those failing the screen, the best-scored this many are tried turned about their closing axis
 EXTENT_RANGE = (0.1, 3.0)  # [m], largest side of the bounding box (see check_cloud)
 
 
