@@ -177,10 +177,10 @@ def test_a_refused_proposal_keeps_the_nearest_turn_that_passes(cloud):
     kept = predictor.predict_candidates(cloud, arm_filter=from_above).poses.reshape(-1, 4, 4)
     angles = turn_angles(selection.turns)
     assert np.rad2deg(np.abs(angles)).min() < 45  # finer than the labels' eight turns
+    centres = proposals[:, :3, 3] + gripper.GRASP_DEPTH * proposals[:, :3, 2]
     rescued = 0
     for T in kept:
         same_contacts = np.abs(proposals[:, :3, 0] - T[:3, 0]).max(axis=1) < 1e-6
-        centres = proposals[:, :3, 3] + gripper.GRASP_DEPTH * proposals[:, :3, 2]
         same_contacts &= np.linalg.norm(centres - (T[:3, 3] + gripper.GRASP_DEPTH * T[:3, 2]), axis=1) < 1e-6
         proposal = proposals[np.flatnonzero(same_contacts)[0]]
         if np.allclose(proposal, T, atol=1e-6):
