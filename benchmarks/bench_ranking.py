@@ -43,7 +43,7 @@ def main() -> int:
         for factory in resolve_objects(str(args.objects), args.seed):
             obj = factory()
             cloud = observe(obj, object_seed(factory.label, args.seed), cell, 2048)
-            candidates = predictor.predict_candidates(cloud.points, args.top)
+            candidates = predictor.predict_candidates(cloud.points, args.top, viewpoints=cloud.viewpoints)
             results = runner.run(obj, cloud.T_world_object, candidates, "normal", EVAL_PARAMS)
             success = np.array([r.success for r in results], dtype=float)
             rho = _spearman(candidates.quality, success)

@@ -52,6 +52,11 @@ non_negative_int = int_at_least(0)
 seed = int_at_least(0)  # numpy's generators take non-negative seeds only
 
 
+def finite_float(text: str) -> float:
+    """Any finite number."""
+    return _real(text)
+
+
 def positive_float(text: str) -> float:
     """A finite number > 0."""
     value = _real(text)

@@ -83,7 +83,7 @@ class ModelGraspSource:
     def propose(self, points: np.ndarray, top_k: int | None) -> GraspCandidates:
         """The ranked pairs for `points` (N, 3) [m, world], at most `top_k` (None: all)."""
         predictor = cast("GraspPredictor", self.predictor)
-        candidates = predictor.predict_candidates(points, top_k, self._arm_filter(points))
+        candidates = predictor.predict_candidates(points, top_k, self._arm_filter(points), self._viewpoints())
         if self.cell is not None:  # the snap moves a grasp a few cm at most: reach first, the rest after
             candidates = self._deployable(candidates, points, self._single_rules())
         if not self.refine:
@@ -95,6 +95,10 @@ class ModelGraspSource:
         )
         candidates = GraspCandidates.from_pairs(refined, "bigraspformer_refined")
         return self._deployable(candidates, points).top(self.max_refined_pairs)
+
+    def _viewpoints(self) -> np.ndarray | None:
+        """(2, 3) [m] where the cell's cameras stand (None without a cell)."""
+        return None if self.cell is None else self.cell.camera_positions()
 
     def _single_rules(self) -> tuple[RejectionCode, ...]:
         """The rules the raw proposals must pass: all of them, or with refinement only the

@@ -10,15 +10,18 @@ simulator, normal and with the disturbance cube, on objects of seeds no benchmar
 sees what the cloud says around each gripper, twice: as counts and moments in the
 gripper's regions (`pair_features`, with the network's ranking) and as the points
 themselves in the gripper's frame (`gripper_patches`, read by a PointNet, as learned
-grasp evaluators such as PointNetGPD read them), and gives each pair a chance of lifting;
+grasp evaluators such as PointNetGPD read them). It also sees what the cloud cannot say:
+how deep each finger lies where no camera saw (`finger_shadow`; a cloud has no points
+inside a closed carcass, so only the cameras' rays tell that a finger there may start in
+the object). It gives each pair a chance of lifting;
 the predictor orders its best `RERANK_TOP` pairs by it (beyond the paper, whose ranking
 is the DA2 quality alone).
 
-Measured (the shipped ranker, `grasping/checkpoints/TRAINING.md`): on 144 held-out
-objects the top 5 of each ranking's 64 lift 79.4 % (normal) and 62.0 % (disturbance),
-against 78.7 / 61.4 % for the features alone and 71.2 / 51.0 % in the network's order; on
-216 objects of seeds no training used (7, 8, 40-43; 5 trials each) the network's top-1 %
-is 85.3 % with it and 83.9 % with the features alone, the cell's 79.3 and 78.1 %.
+Measured (the shipped ranker, `grasping/checkpoints/TRAINING.md`, eleventh session): on
+180 held-out objects the top 5 of each ranking's 64 lift 86.2 % (normal) and 72.8 %
+(disturbance), against 76.1 / 57.0 % in the network's order; on 360 objects of seeds no
+training used (7, 8, 40-47; 5 trials each) the cell's top-1 % is 82.7 % with it and 82.1 %
+with the ranker before it (trained on pairs from before the tenth session's turns).
 
 Everything is in the cell frame (z up, the table top below the object), as the
 predictor's arm filter is.
@@ -38,6 +41,7 @@ from scipy.spatial import cKDTree
 from grasping.cloud_sampler import FINGER_BOXES
 from grasping.errors import CheckpointError
 from grasping.gripper_collision import gripper_boxes
+from grasping.visibility import shadow_depth
 
 RANKER_SUFFIX = ".ranker.npz"  # a checkpoint's ranker lies beside it: <checkpoint stem>.ranker.npz
 RERANK_TOP = 64  # the network's best pairs the ranker orders (it was trained on such pairs)
@@ -52,6 +56,10 @@ PATCH_HALF_X = 0.12  # [m] the patch box in the grasp frame: across the closing 
 PATCH_HALF_Y = 0.06  # [m] across the fingers' faces
 PATCH_Z = (-0.06, 0.26)  # [m] along the approach: behind the knuckles to beyond the fingertips
 PATCH_SCALE = 0.1  # [m] a patch's coordinates are in units of this
+# A finger's shadow depth is sampled on its mid-plane, along the approach and across the
+# finger (in its box's half extents): the knuckle end to near the tip, both edges.
+SHADOW_GRID = (np.linspace(-0.75, 0.75, 4), np.array([-0.6, 0.6]))
+SHADOW_CAP = 0.2  # [m] deeper is as unknown: inside a cabinet or behind a whole box
 PATCH_GEOMETRY = np.array([PATCH_POINTS, PATCH_HALF_X, PATCH_HALF_Y, *PATCH_Z, PATCH_SCALE])  # kept in the file
 
 GRASP_FEATURES: tuple[str, ...] = (
@@ -70,6 +78,8 @@ GRASP_FEATURES: tuple[str, ...] = (
     "closing_z",  # |the closing axis's z component|
     "width",  # [m]
     "height",  # the grasp centre's height above the cloud's lowest point / the cloud's height
+    "hidden_min",  # [m] a finger's mean depth in the cloud's shadow (`finger_shadow`), the less hidden finger
+    "hidden_max",
 )
 PAIR_FEATURES: tuple[str, ...] = (
     *(f"{name}_{end}" for name in GRASP_FEATURES for end in ("lo", "hi")),
@@ -85,9 +95,10 @@ PAIR_FEATURES: tuple[str, ...] = (
 )
 
 
-def grasp_features(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
-    """(G, len(GRASP_FEATURES)) what the cloud `points` (N, 3) shows around grippers at
-    poses T_frame_grasp (G, 4, 4) and widths (G,) [m]."""
+def grasp_features(points: np.ndarray, poses: np.ndarray, widths: np.ndarray, viewpoints: np.ndarray) -> np.ndarray:
+    """(G, len(GRASP_FEATURES)) what the cloud `points` (N, 3), seen from the cameras at
+    `viewpoints` (C, 3), shows around grippers at poses T_frame_grasp (G, 4, 4) and widths
+    (G,) [m]."""
     poses = np.asarray(poses, np.float64).reshape(-1, 4, 4)
     widths = np.asarray(widths, np.float64).reshape(-1)
     G = len(poses)
@@ -139,19 +150,25 @@ def grasp_features(points: np.ndarray, poses: np.ndarray, widths: np.ndarray) ->
     columns["closing_z"] = np.abs(R[:, 2, 0])
     columns["width"] = widths
     columns["height"] = (grasp_centre[:, 2] - low) / max(high - low, 1e-3)
+    hidden = finger_shadow(points, poses, widths, viewpoints)
+    columns["hidden_min"], columns["hidden_max"] = hidden.min(axis=1), hidden.max(axis=1)
     return np.column_stack([columns[name] for name in GRASP_FEATURES])
 
 
-def pair_features(points: np.ndarray, poses: np.ndarray, widths: np.ndarray, ranking: np.ndarray) -> np.ndarray:
+def pair_features(
+    points: np.ndarray, poses: np.ndarray, widths: np.ndarray, ranking: np.ndarray, viewpoints: np.ndarray
+) -> np.ndarray:
     """(M, len(PAIR_FEATURES)) float32 features of M pairs (poses (M, 2, 4, 4), widths (M, 2),
-    the network's ranking (M,)) on the cloud `points` (N, 3): each grasp feature as the
-    pair's lower and higher value (the pair has no order), then the pair's own."""
+    the network's ranking (M,)) on the cloud `points` (N, 3) seen from `viewpoints` (C, 3):
+    each grasp feature as the pair's lower and higher value (the pair has no order), then
+    the pair's own."""
     points = np.asarray(points, np.float64)
     poses = np.asarray(poses, np.float64).reshape(-1, 2, 4, 4)
     M = len(poses)
     if M == 0:
         return np.zeros((0, len(PAIR_FEATURES)), np.float32)
-    single = grasp_features(points, poses.reshape(-1, 4, 4), np.asarray(widths).reshape(-1)).reshape(M, 2, -1)
+    single = grasp_features(points, poses.reshape(-1, 4, 4), np.asarray(widths).reshape(-1), viewpoints)
+    single = single.reshape(M, 2, -1)
     lo, hi = single.min(axis=1), single.max(axis=1)
     per_grasp = np.stack([lo, hi], axis=2).reshape(M, -1)
     extents = cloud_extents(points)
@@ -172,6 +189,24 @@ def pair_features(points: np.ndarray, poses: np.ndarray, widths: np.ndarray, ran
         ]
     )
     return np.concatenate([per_grasp, pair], axis=1).astype(np.float32)
+
+
+def finger_shadow(points: np.ndarray, poses: np.ndarray, widths: np.ndarray, viewpoints: np.ndarray) -> np.ndarray:
+    """(G, 2) [m] each finger's mean depth in the shadow of the cloud `points` (N, 3) seen
+    from `viewpoints` (C, 3) (`grasping.visibility.shadow_depth`, at most `SHADOW_CAP`),
+    over a grid on the finger's mid-plane, for grippers at poses T_frame_grasp (G, 4, 4)
+    and widths (G,) [m]. A finger deep in the shadow may start inside the object. No
+    cameras (C = 0): none is known hidden (0)."""
+    poses = np.asarray(poses, np.float64).reshape(-1, 4, 4)
+    if len(viewpoints) == 0:
+        return np.zeros((len(poses), 2))
+    centres, halves = gripper_boxes(np.asarray(widths, np.float64).reshape(-1))
+    along, across = np.meshgrid(SHADOW_GRID[0], SHADOW_GRID[1], indexing="ij")
+    grid = np.stack([np.zeros(along.size), across.ravel(), along.ravel()], axis=1)  # in half extents
+    fingers = centres[:, FINGER_BOXES, None] + grid[None, None] * halves[:, FINGER_BOXES, None]  # (G, 2, S, 3)
+    world = np.einsum("gij,gfsj->gfsi", poses[:, :3, :3], fingers) + poses[:, None, None, :3, 3]
+    depth = np.minimum(shadow_depth(points, viewpoints, world.reshape(-1, 3)), SHADOW_CAP)
+    return depth.reshape(world.shape[:3]).mean(axis=2)
 
 
 def gripper_patches(points: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -65,6 +65,18 @@ class PairSelection:
         turns, on those 360 objects: below 64 pairs 81.1 %, below 512 81.8 %, below 512
         with `MAX_TURNED` 128 (not 64) 82.1 %, tuning and held-out dry runs 50 / 54 each in
         all three (the cell asks for every pair: below 512 is "unless pairs abound").
+    copy_below_pairs: when, after the turns, fewer admissible pairs remain than this, every
+        turn of each chosen usable proposal that passes the same checks is added as a grasp
+        of its own (a copy: the proposal's contacts, score and pair features, another
+        approach), and pairs of copies are ranked with the rest. The per-grasp cap counts a
+        copy as its proposal, and all the pairs are kept. Where few pairs pass (closed
+        cabinets, barrels, suitcases), the outcome ranker and the planner then have more
+        than one arm pose to try for the same contacts. Measured with the eleventh
+        session's outcome ranker (`grasping/checkpoints/TRAINING.md`): on the 360 objects
+        above, 82.7 % without copies, 84.3 % with them below 64 pairs; the tuning and
+        held-out dry runs 50 / 54 and 50 / 54 without, 51 / 54 and 50 / 54 with them
+        (without keeping every pair, 52 / 54 and 49 / 54: a cabinet's 8 pairs left after
+        the cap had no IK). 0: never.
     """
 
     max_grasps: int = 128
@@ -75,6 +87,7 @@ class PairSelection:
     finger_clearance: FingerClearance = DEFAULT_FINGER_CLEARANCE
     turns: int = 16
     turn_below_pairs: int = 512
+    copy_below_pairs: int = 64
 
 
 class ChosenPairs(NamedTuple):

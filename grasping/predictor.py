@@ -60,14 +60,17 @@ EXTENT_RANGE = (0.1, 3.0)  # [m], largest side of the bounding box (see check_cl
 
 
 class Screening(NamedTuple):
-    """Anchored proposals as judged for pairing: poses (A, 4, 4) (some maybe turned),
-    usable (A,), arm_ok (A, 2) or None (no arm filter), failed (R,) the indices of the
-    best-scored proposals that failed, at most `MAX_TURNED` (those worth turning)."""
+    """Grasps as judged for pairing: the A anchored proposals (some maybe turned), then any
+    turned copies of them. poses (G, 4, 4), usable (G,), arm_ok (G, 2) or None (no arm
+    filter), failed (R,) the indices of the best-scored proposals that failed, at most
+    `MAX_TURNED` (those worth turning), source (G,) the proposal each grasp is (itself for
+    the first A, the one it was turned from for a copy)."""
 
     poses: np.ndarray
     usable: np.ndarray
     arm_ok: np.ndarray | None
     failed: np.ndarray
+    source: np.ndarray
 
 
 class Prediction(NamedTuple):
@@ -210,19 +213,27 @@ class GraspPredictor:
 
     @torch.no_grad()
     def predict_candidates(
-        self, points: np.ndarray, n_pairs: int | None = None, arm_filter: ArmFilter | None = None
-    ) -> GraspCandidates:
+        self, points: np.ndarray, n_pairs: int | None = None, arm_filter: ArmFilter | None = None,
+        viewpoints: np.ndarray | None = None,
+    ) -> GraspCandidates:  # fmt: skip
         """Ranked bimanual pairs for one (N, 3) cloud [m] in any frame, in that frame.
 
         Args:
             n_pairs: at most this many pairs (None: all the network ranks).
             arm_filter: anchored heads: which arm can take each proposal (`ArmFilter`);
                 pairs no arm assignment can execute are not ranked. None: no filter.
+            viewpoints: (C, 3) [m] where the cameras that saw the cloud stand, in its frame:
+                the outcome ranker reads which fingers lie where no camera saw
+                (`grasping.visibility`). None: none is known hidden.
         """
         if n_pairs is not None and n_pairs < 1:
             raise InvalidCloudError(f"n_pairs must be a positive number of pairs or None, got {n_pairs}")
+        if viewpoints is not None:
+            viewpoints = np.asarray(viewpoints, np.float64)
+            if viewpoints.ndim != 2 or viewpoints.shape[1] != 3 or not np.all(np.isfinite(viewpoints)):
+                raise InvalidCloudError(f"viewpoints must be finite camera positions (C, 3), got {viewpoints.shape}")
         if self.anchored:
-            return self._anchored_candidates(points, n_pairs, arm_filter)
+            return self._anchored_candidates(points, n_pairs, arm_filter, viewpoints)
         p = self.predict_arrays(points)
         return GraspCandidates(p.pair_poses, p.pair_widths, np.clip(p.quality, 0.0, 1.0), "bigraspformer").top(n_pairs)
 
@@ -243,7 +254,7 @@ class GraspPredictor:
         usable[pool] = passed
         if arm_ok is not None:
             arm_ok[pool] = pool_arm_ok
-        return Screening(poses, usable, arm_ok, pool[~passed][:MAX_TURNED])
+        return Screening(poses, usable, arm_ok, pool[~passed][:MAX_TURNED], np.arange(len(score)))
 
     def _turned(
         self, points: np.ndarray, screening: Screening, widths: np.ndarray, arm_filter: ArmFilter | None
@@ -270,7 +281,31 @@ class GraspPredictor:
         if arm_ok is not None and turned_arm_ok is not None:
             arm_ok = arm_ok.copy()
             arm_ok[rescued] = turned_arm_ok.reshape(len(retry), len(angles), 2)[found, first]
-        return Screening(poses, usable, arm_ok, retry[~found])
+        return Screening(poses, usable, arm_ok, retry[~found], screening.source)
+
+    def _with_turned_copies(
+        self, points: np.ndarray, screening: Screening, widths: np.ndarray, score: np.ndarray,
+        arm_filter: ArmFilter | None,
+    ) -> Screening:  # fmt: skip
+        """`screening` with every turn about the closing axis (`PairSelection.turns`) of each
+        proposal pairing would choose (`candidate_grasps`) that passes `_judge` appended as
+        a grasp of its own: the proposal's two contacts, its score and its pair features,
+        another approach. Each copy is another way to take the same contacts, so the
+        outcome ranker and the planner get more than one arm pose to try where few pairs pass."""
+        chosen = candidate_grasps(score, screening.usable, self.selection)
+        angles = turn_angles(self.selection.turns)
+        if len(chosen) == 0 or len(angles) == 0:
+            return screening
+        turned = turned_about_closing(screening.poses[chosen], angles).reshape(-1, 4, 4)
+        source = np.repeat(chosen, len(angles))
+        ok, turned_arm_ok = self._judge(points, turned, widths[source], arm_filter)
+        arm_ok = screening.arm_ok
+        if arm_ok is not None and turned_arm_ok is not None:
+            arm_ok = np.concatenate([arm_ok, turned_arm_ok[ok]])
+        return Screening(
+            np.concatenate([screening.poses, turned[ok]]), np.concatenate([screening.usable, np.ones(int(ok.sum()), bool)]),
+            arm_ok, screening.failed, np.concatenate([screening.source, source[ok]]),
+        )  # fmt: skip
 
     def _judge(
         self, points: np.ndarray, poses: np.ndarray, widths: np.ndarray, arm_filter: ArmFilter | None
@@ -294,15 +329,23 @@ class GraspPredictor:
     def _pairs(
         self, screening: Screening, widths: np.ndarray, centres: np.ndarray, score: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(i (P,), j (P,)): the admissible pairs of the usable proposals, unranked."""
-        chosen = candidate_grasps(score, screening.usable, self.selection)
+        """(i (P,), j (P,)): the admissible pairs of the usable grasps (rows of `screening`),
+        unranked: the proposals `candidate_grasps` chooses and the turned copies of those.
+        widths, centres and score are the A proposals'."""
+        n_proposals = len(score)
+        chosen = candidate_grasps(score, screening.usable[:n_proposals], self.selection)
+        copies = n_proposals + np.flatnonzero(np.isin(screening.source[n_proposals:], chosen))
+        chosen = np.concatenate([chosen, copies])
         ii, jj = np.triu_indices(len(chosen), k=1)
         i, j = chosen[ii], chosen[jj]
-        ok = admissible_pairs(screening.poses, widths, centres, i, j, screening.arm_ok, self.selection.min_distance)
+        source = screening.source
+        ok = admissible_pairs(
+            screening.poses, widths[source], centres[source], i, j, screening.arm_ok, self.selection.min_distance
+        )
         return i[ok], j[ok]
 
     def _anchored_candidates(
-        self, points: np.ndarray, n_pairs: int | None, arm_filter: ArmFilter | None
+        self, points: np.ndarray, n_pairs: int | None, arm_filter: ArmFilter | None, viewpoints: np.ndarray | None
     ) -> GraspCandidates:
         cloud, yaw = self._canonical(points)
         R = yaw_rotation(yaw)
@@ -320,31 +363,42 @@ class GraspPredictor:
         if len(i) < self.selection.turn_below_pairs and self.selection.turns > 1:
             screening = self._turned(points, screening, widths, arm_filter)
             i, j = self._pairs(screening, widths, centres, score)
+        if len(i) < self.selection.copy_below_pairs and self.selection.turns > 1:
+            screening = self._with_turned_copies(points, screening, widths, score, arm_filter)
+            i, j = self._pairs(screening, widths, centres, score)
         if len(i) == 0:
             return GraspCandidates.empty("bigraspformer")
-        pair_index = [torch.as_tensor(v[None], dtype=torch.long, device=self.device) for v in (i, j)]
+        a, b = screening.source[i], screening.source[j]  # the proposals: a copy has its proposal's features
+        pair_index = [torch.as_tensor(v[None], dtype=torch.long, device=self.device) for v in (a, b)]
         logits = self.model.pair_logits(out, *pair_index, scale)[0]  # (P, 2): quality, lift
         quality = torch.sigmoid(logits[:, PAIR_OUTPUTS.index(self.model.config.ranking)]).double().cpu().numpy()
-        ranking = quality * score[i] * score[j]
+        ranking = quality * score[a] * score[b]
         # Asked for n_pairs, the caller gets them all if there are that many admissible; asked
-        # for all, only those the per-grasp cap lets through (thousands otherwise).
+        # for all, only those the per-grasp cap lets through (thousands otherwise), unless there
+        # are copies: then few pairs passed, and every one is worth a planner's try. The cap
+        # counts a copy as its proposal, so that one proposal's turns do not fill the ranks.
+        copied = len(screening.source) > len(score)
         keep = rank_pairs(
-            i, j, ranking, n_pairs or len(i), self.selection.max_pairs_per_grasp, fill=n_pairs is not None
+            a, b, ranking, n_pairs or len(i), self.selection.max_pairs_per_grasp, fill=n_pairs is not None or copied
         )
         i, j = i[keep], j[keep]
         candidates = GraspCandidates(
-            np.stack([screening.poses[i], screening.poses[j]], axis=1), np.stack([widths[i], widths[j]], axis=1),
+            np.stack([screening.poses[i], screening.poses[j]], axis=1),
+            np.stack([widths[screening.source[i]], widths[screening.source[j]]], axis=1),
             np.clip(ranking[keep], 0.0, 1.0), "bigraspformer",
         )  # fmt: skip
-        return candidates if self.ranker is None else self._reranked(points, candidates)
+        return candidates if self.ranker is None else self._reranked(points, candidates, viewpoints)
 
-    def _reranked(self, points: np.ndarray, candidates: GraspCandidates) -> GraspCandidates:
+    def _reranked(
+        self, points: np.ndarray, candidates: GraspCandidates, viewpoints: np.ndarray | None
+    ) -> GraspCandidates:
         """`candidates` with the best `RERANK_TOP` ordered by the outcome ranker's chance of
         lifting (their quality becomes it), the rest after them as they were."""
         head = candidates.top(RERANK_TOP)
         ranker = cast(OutcomeRanker, self.ranker)
         patches = pair_patches(points, head.poses) if ranker.reads_patches else None
-        chance = ranker.probability(pair_features(points, head.poses, head.widths, head.quality), patches)
+        cameras = np.zeros((0, 3)) if viewpoints is None else viewpoints
+        chance = ranker.probability(pair_features(points, head.poses, head.widths, head.quality, cameras), patches)
         order = np.argsort(-chance, kind="stable")
         rest = np.arange(len(head), len(candidates))
         quality = np.concatenate([chance[order], np.minimum(candidates.quality[rest], chance.min(initial=1.0))])
@@ -372,7 +426,7 @@ class GraspPredictor:
         )
 
     def _anchored_arrays(self, points: np.ndarray) -> Prediction:
-        pairs = self._anchored_candidates(points, None, None)
+        pairs = self._anchored_candidates(points, None, None, None)
         cloud, yaw = self._canonical(points)
         R = yaw_rotation(yaw)
         x = torch.as_tensor((cloud.points @ R)[None], dtype=torch.float32, device=self.device)
@@ -390,18 +444,21 @@ class GraspPredictor:
             single_widths=self._widths(out["single_width"][k]),
         )
 
-    def predict(self, points: np.ndarray, top_k: int | None = None) -> list[BimanualGrasp]:
+    def predict(
+        self, points: np.ndarray, top_k: int | None = None, viewpoints: np.ndarray | None = None
+    ) -> list[BimanualGrasp]:
         """Bimanual grasps for an (N, 3) cloud, best predicted quality first.
 
         Args:
             points: (N, 3) object points [m] in the caller's frame (e.g. world).
             top_k: keep only the best k (None: all the network ranks).
+            viewpoints: (C, 3) [m] the cameras' positions in that frame (`predict_candidates`).
         Returns:
             `BimanualGrasp`s with poses T_frame_grasp in the caller's frame.
         """
         if top_k is not None and top_k < 1:
             raise InvalidCloudError(f"top_k must be a positive number of pairs or None, got {top_k}")
-        return self.predict_candidates(points, top_k).to_pairs()
+        return self.predict_candidates(points, top_k, viewpoints=viewpoints).to_pairs()
 
     @staticmethod
     def _poses(

@@ -147,6 +147,10 @@ class CellConfig:
                 return camera
         raise CellConfigError(f"camera {name!r} does not exist. Available cameras: {[c.name for c in self.cameras]}")
 
+    def camera_positions(self) -> np.ndarray:
+        """(C, 3) [m] where the cameras stand, in the cell frame."""
+        return np.array([camera.T_world_camera[:3, 3] for camera in self.cameras])
+
 
 def _check_keys(where: str, table: Any, allowed: set[str], required: set[str]) -> None:
     if not isinstance(table, dict):

@@ -7,6 +7,8 @@ import json
 import time
 from typing import Any
 
+import numpy as np
+
 import grasping
 from cell import arguments
 from cell.torch_device import check_device
@@ -45,6 +47,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--threads", type=arguments.positive_int, default=None, help="torch CPU threads (default: torch's choice)"
     )
+    parser.add_argument(
+        "--viewpoint",
+        action="append",
+        nargs=3,
+        type=arguments.finite_float,
+        default=None,
+        metavar=("X", "Y", "Z"),
+        help="where a camera that saw the cloud stood, in its frame [m]; once per camera. The ranking then "
+        "knows which fingers would lie where no camera saw (default: none known)",
+    )
     parser.add_argument("--json", action="store_true", help="print the pairs as JSON")
 
 
@@ -62,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
     points = read_cloud_file(args.cloud)
     predictor = grasping.load_model(args.checkpoint, device=args.device, views=args.views)
     start = time.perf_counter()
-    pairs = predictor.predict(points, top_k=args.top)
+    viewpoints = None if args.viewpoint is None else np.array(args.viewpoint, dtype=np.float64)
+    pairs = predictor.predict(points, top_k=args.top, viewpoints=viewpoints)
     seconds = time.perf_counter() - start
     if args.json:
         print(

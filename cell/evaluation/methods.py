@@ -188,7 +188,9 @@ class NetworkMethod:
             pairs = refine_pairs(self.predictor.predict(cloud_world, top_k=context.n_pairs), cloud_world)
             return GraspCandidates.from_pairs(pairs, self.name).top(context.n_pairs)
         above_table = table_filter(context.table_z)
-        return self.predictor.predict_candidates(cloud_world, context.n_pairs, above_table).top(context.n_pairs)
+        viewpoints = None if context.cell is None else context.cell.camera_positions()
+        candidates = self.predictor.predict_candidates(cloud_world, context.n_pairs, above_table, viewpoints)
+        return candidates.top(context.n_pairs)
 
 
 def clear_of_table(poses: np.ndarray, widths: np.ndarray, table_z: float) -> np.ndarray:

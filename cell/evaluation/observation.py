@@ -54,7 +54,7 @@ def observe(obj: SimObject, seed: int, cell_config: CellConfig, n_points: int) -
     rng = np.random.default_rng(seed)
     T_world_object = random_table_pose(obj, rng, cell_config)
     frames = render_object_views(obj, T_world_object, cell_config, rng)
-    viewpoints = np.array([camera.T_world_camera[:3, 3] for camera in cell_config.cameras])
+    viewpoints = cell_config.camera_positions()
     workspace = cell_config.workspace
     try:
         cloud = register_object(

@@ -9,7 +9,8 @@ network's two rows (`bigraspformer`: every pair clear of the table; `bigraspform
 those the cell's arms can take) propose their best `--top` pairs with the outcome ranker
 off, and each pair is tried in the trial simulator (`--condition`: normal, or
 disturbance, where a cube drops on the held object). The file holds
-each object's cloud (`points`, (O, N, 3)) and one row per trial: the pair (`poses`,
+each object's cloud (`points`, (O, N, 3)), the cameras it was seen from (`viewpoints`,
+(O, C, 3)) and one row per trial: the pair (`poses`,
 `widths`), the network's `ranking`, whether it lifted, why not, its rank, its row and
 its object, so that the ranker's features (`grasping.outcome_ranker.pair_features`) are
 computed when it is trained.
@@ -65,6 +66,7 @@ def collect(
         k: [] for k in ("poses", "widths", "ranking", "success", "rank", "row", "object")
     }
     clouds: list[np.ndarray] = []
+    viewpoints: list[np.ndarray] = []
     reasons: list[str] = []
     labels: list[str] = []
     with TrialRunner(workers) as runner:
@@ -83,6 +85,7 @@ def collect(
                 labels.append(label)
                 n_before = len(rows["success"])
                 clouds.append(cloud.points.astype(np.float32))
+                viewpoints.append(cloud.viewpoints.astype(np.float32))
                 for row, method in enumerate(methods):
                     try:
                         candidates = method.propose(cloud.points, context).top(top)
@@ -110,6 +113,7 @@ def collect(
     out.parent.mkdir(parents=True, exist_ok=True)
     arrays: dict[str, Any] = {k: np.concatenate(v) for k, v in rows.items()}
     arrays.update(reason=np.array(reasons), labels=np.array(labels), points=np.stack(clouds), seeds=np.array(seeds))
+    arrays["viewpoints"] = np.stack(viewpoints)
     arrays["condition"] = np.array(condition)
     np.savez_compressed(out, **arrays)
 

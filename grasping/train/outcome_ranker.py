@@ -76,6 +76,9 @@ def load_outcomes(
             if condition not in outcomes:
                 raise DatasetError(f"{path}: unknown condition {condition!r}. Available: {list(CONDITIONS)}")
             labels = [str(label) for label in data["labels"]]
+            if "viewpoints" not in data.files:
+                raise DatasetError(f"{path} has no camera positions (`viewpoints`): collect it again")
+            viewpoints = data["viewpoints"].astype(np.float64)
             for obj, row in sorted(set(zip(data["object"].tolist(), data["row"].tolist()))):
                 rows = np.flatnonzero((data["object"] == obj) & (data["row"] == row))
                 label = labels[obj]
@@ -83,7 +86,9 @@ def load_outcomes(
                     groups[(label, row)] = len(groups)
                     objects.setdefault(label, len(objects))
                     cloud = data["points"][obj].astype(np.float64)
-                    features = pair_features(cloud, data["poses"][rows], data["widths"][rows], data["ranking"][rows])
+                    features = pair_features(
+                        cloud, data["poses"][rows], data["widths"][rows], data["ranking"][rows], viewpoints[obj]
+                    )
                     if patches:
                         local, valid = pair_patches(cloud, data["poses"][rows])
                         columns["local"].extend(local)

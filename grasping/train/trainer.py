@@ -136,7 +136,7 @@ def _seconds_left(start: float, minutes: float | None) -> float:
 
 def default_camera_positions() -> np.ndarray:
     """(C, 3) [m] the default cell's cameras (where the dataset's clouds were seen from)."""
-    return np.array([camera.T_world_camera[:3, 3] for camera in load_cell_config().cameras])
+    return load_cell_config().camera_positions()
 
 
 def make_task(

@@ -18,7 +18,8 @@ class FixedPredictor:
         self.candidates = candidates
 
     def predict_candidates(self, points: np.ndarray, n_pairs: int | None = None,
-                           arm_filter: ArmFilter | None = None) -> GraspCandidates:  # fmt: skip
+                           arm_filter: ArmFilter | None = None,
+                           viewpoints: np.ndarray | None = None) -> GraspCandidates:  # fmt: skip
         c = self.candidates
         if arm_filter is not None and len(c):
             ok = np.asarray(arm_filter(c.poses.reshape(-1, 4, 4), c.widths.reshape(-1))).reshape(

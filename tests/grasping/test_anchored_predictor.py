@@ -190,3 +190,37 @@ def test_a_refused_proposal_keeps_the_nearest_turn_that_passes(cloud):
         first_passing = np.flatnonzero(turns[:, 2, 2] < -0.9)[0]
         np.testing.assert_allclose(T, turns[first_passing], atol=1e-6)
     assert rescued > 0
+
+
+def test_where_few_pairs_pass_the_usable_proposals_also_come_turned_as_copies(cloud):
+    """A copy keeps its proposal's contacts and comes from another approach the filter takes;
+    without copies every kept grasp is a proposal or the turn of a refused one."""
+    from dataclasses import replace
+
+    from robots import robotiq_2f140 as gripper
+
+    torch.manual_seed(0)
+    model = build_model(TINY)
+    proposals = GraspPredictor(model, selection=LOOSE, width_margin=0.0).predict_arrays(cloud).single_poses
+    centres = proposals[:, :3, 3] + gripper.GRASP_DEPTH * proposals[:, :3, 2]
+    lowest = np.median(proposals[:, 2, 2])  # half the proposals pass as predicted
+
+    def steep(poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
+        return np.repeat((poses[:, 2, 2] < lowest)[:, None], 2, axis=1)
+
+    def copies(selection: PairSelection) -> tuple[int, int]:
+        predictor = GraspPredictor(model, selection=selection, width_margin=0.0)
+        kept = predictor.predict_candidates(cloud, arm_filter=steep).poses.reshape(-1, 4, 4)
+        n_copies = 0
+        for T in kept:
+            same_contacts = np.abs(proposals[:, :3, 0] - T[:3, 0]).max(axis=1) < 1e-6
+            same_contacts &= np.linalg.norm(centres - (T[:3, 3] + gripper.GRASP_DEPTH * T[:3, 2]), axis=1) < 1e-6
+            proposal = proposals[np.flatnonzero(same_contacts)[0]]
+            assert T[2, 2] < lowest
+            n_copies += proposal[2, 2] < lowest and not np.allclose(proposal, T, atol=1e-6)
+        return n_copies, len(kept) // 2
+
+    with_copies, n_pairs = copies(replace(LOOSE, copy_below_pairs=10**9))
+    assert with_copies > 0
+    without, fewer_pairs = copies(replace(LOOSE, copy_below_pairs=0))
+    assert without == 0 and fewer_pairs < n_pairs

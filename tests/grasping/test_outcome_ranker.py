@@ -16,8 +16,10 @@ from grasping.outcome_ranker import (
     PATCH_POINTS,
     PATCH_SCALE,
     RERANK_TOP,
+    SHADOW_CAP,
     OutcomeRanker,
     companion_ranker,
+    finger_shadow,
     grasp_features,
     gripper_patches,
     load_ranker,
@@ -48,6 +50,10 @@ def board() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return obj.cloud, (obj.T_world_object @ poses)[None], widths[None]
 
 
+# Cameras in front of either face of the board (world frame; the board stands along x).
+CAMERAS = np.array([[0.0, -1.5, 0.6], [0.0, 1.5, 0.6]])
+
+
 def feature(name: str, values: np.ndarray) -> np.ndarray:
     return values[..., GRASP_FEATURES.index(name)]
 
@@ -55,29 +61,45 @@ def feature(name: str, values: np.ndarray) -> np.ndarray:
 def test_a_point_behind_a_finger_s_back_shows_on_that_side_only(board):
     cloud, poses, widths = board
     T, w = poses[0, 0], widths[0, 0]
-    clean = grasp_features(cloud, T[None], [w])[0]
+    clean = grasp_features(cloud, T[None], [w], CAMERAS)[0]
     behind = T[:3, :3] @ [w / 2 + 0.012 + 0.01, 0.0, 0.03] + T[:3, 3]  # 1 cm behind the right finger's back
-    marked = grasp_features(np.vstack([cloud, behind]), T[None], [w])[0]
+    marked = grasp_features(np.vstack([cloud, behind]), T[None], [w], CAMERAS)[0]
     assert feature("back_near_max", marked) > feature("back_near_max", clean)
     assert feature("back_near_min", marked) == feature("back_near_min", clean)
     assert feature("between", clean) > 0  # the board's 4 cm edge between the pads, 2 cm from each at 8 cm
     assert feature("pad_min", clean) == 0
-    snug = grasp_features(cloud, T[None], [0.05])[0]
+    snug = grasp_features(cloud, T[None], [0.05], CAMERAS)[0]
     assert feature("pad_min", snug) > 0 and feature("offset", snug) < 0.2
 
 
 def test_pair_features_ignore_the_pair_s_order_and_a_turned_moved_cloud(board):
     cloud, poses, widths = board
-    a = pair_features(cloud, poses, widths, np.array([0.7]))
-    b = pair_features(cloud, poses[:, ::-1], widths[:, ::-1], np.array([0.7]))
+    a = pair_features(cloud, poses, widths, np.array([0.7]), CAMERAS[:1])
+    b = pair_features(cloud, poses[:, ::-1], widths[:, ::-1], np.array([0.7]), CAMERAS[:1])
     T = pose(yaw_rotation(0.9), [0.3, -0.2, 0.1])
-    c = pair_features(cloud @ T[:3, :3].T + T[:3, 3], T @ poses, widths, np.array([0.7]))
+    c = pair_features(
+        cloud @ T[:3, :3].T + T[:3, 3], T @ poses, widths, np.array([0.7]), CAMERAS[:1] @ T[:3, :3].T + T[:3, 3]
+    )
     assert a.shape == (1, len(PAIR_FEATURES))
+    assert a[0, PAIR_FEATURES.index("hidden_max_hi")] > 0  # one camera: the far finger is hidden
     np.testing.assert_allclose(a, b)
     np.testing.assert_allclose(a, c, atol=1e-4)
     length, breadth, height = a[0, -3:]
     assert length == pytest.approx(SIZE[0], abs=0.03) and breadth == pytest.approx(SIZE[1], abs=0.01)
     assert height == pytest.approx(SIZE[2], abs=0.02)
+
+
+def test_a_finger_behind_the_board_from_the_only_camera_is_in_its_shadow(board):
+    _, poses, widths = board
+    one_camera = finger_shadow(board[0], poses[0], widths[0], CAMERAS[:1])  # (2 grasps, 2 fingers)
+    # The camera on -y sees the board's -y face: the finger on +y is behind the whole board
+    # (4 cm, then the gap to its pad) below the top edge; the one on -y is in plain view.
+    finger_y = poses[0, :, 1, 3][:, None] + np.array([-1.0, 1.0]) * poses[0, :, 1, 0][:, None]  # left at -x
+    far = np.argmax(finger_y, axis=1)
+    assert np.all(one_camera[np.arange(2), far] > 0.02) and np.all(one_camera <= SHADOW_CAP)
+    assert np.all(one_camera[np.arange(2), 1 - far] < 0.005)
+    np.testing.assert_array_equal(finger_shadow(board[0], poses[0], widths[0], CAMERAS), 0.0)  # both faces seen
+    np.testing.assert_array_equal(finger_shadow(board[0], poses[0], widths[0], np.zeros((0, 3))), 0.0)
 
 
 def _width_ranker(sha: str = "") -> OutcomeRanker:
@@ -111,7 +133,7 @@ def _patch_ranker(sha: str = "") -> OutcomeRanker:
 
 def test_a_ranker_reading_patches_gives_its_network_s_chance_and_keeps_it_in_its_file(tmp_path, board):
     cloud, poses, widths = board
-    features = pair_features(cloud, poses, widths, np.array([0.5]))
+    features = pair_features(cloud, poses, widths, np.array([0.5]), CAMERAS)
     patches = pair_patches(cloud, poses)
     ranker = _patch_ranker()
     torch.manual_seed(0)
@@ -161,7 +183,7 @@ def test_the_ranker_file_is_plain_arrays_tied_to_its_weights(tmp_path, board):
     ranker = _width_ranker(weights_fingerprint(checkpoint))
     ranker.save(ranker_path(checkpoint))
     assert ranker_path(checkpoint).name == "net.ranker.npz"
-    features = pair_features(*board, np.array([0.5]))
+    features = pair_features(*board, np.array([0.5]), CAMERAS)
     loaded = companion_ranker(checkpoint)
     assert loaded is not None
     np.testing.assert_allclose(loaded.probability(features), ranker.probability(features))
@@ -189,6 +211,25 @@ def test_the_predictor_orders_its_best_pairs_by_the_ranker_and_keeps_the_rest():
     key = lambda c: sorted(map(tuple, np.round(c.poses[:head].reshape(head, -1), 6)))  # noqa: E731
     assert key(a) == key(b)  # the same pairs, reordered
     np.testing.assert_allclose(a.poses[head:], b.poses[head:])
+
+
+def test_the_predictor_tells_the_ranker_where_the_cameras_stand():
+    cloud = board_object(0).cloud
+    torch.manual_seed(0)
+    W = np.zeros((len(PAIR_FEATURES), 1))
+    W[PAIR_FEATURES.index("hidden_max_hi"), 0] = -50.0  # the deeper the hidden finger, the less chance
+    wary = OutcomeRanker(((W, np.zeros(1)),), np.zeros(len(PAIR_FEATURES)), np.ones(len(PAIR_FEATURES)))
+    predictor = GraspPredictor(build_model(TINY), selection=LOOSE, width_margin=0.0, ranker=wary)
+    seen = predictor.predict_candidates(cloud, viewpoints=CAMERAS[:1])
+    head = min(RERANK_TOP, len(seen))
+    hidden = pair_features(cloud, seen.poses[:head], seen.widths[:head], seen.quality[:head], CAMERAS[:1])
+    hidden = hidden[:, PAIR_FEATURES.index("hidden_max_hi")]
+    assert hidden.max() > 0.02 and np.all(np.diff(hidden) >= -1e-6)  # the least hidden first
+    unseen = predictor.predict_candidates(cloud)  # no cameras: none is known hidden, every chance alike
+    np.testing.assert_allclose(unseen.quality[:head], unseen.quality[0])
+    for bad in (np.array([0.0, 1.0, 2.0]), np.array([[0.0, np.nan, 1.0]])):
+        with pytest.raises(GraspingError, match="viewpoints"):
+            predictor.predict_candidates(cloud, viewpoints=bad)
 
 
 def test_training_learns_which_pairs_lift():
@@ -231,6 +272,7 @@ def _outcome_file(path, condition: str, success: list[bool], labels=("board:1",)
         reason=np.array(["success" if s else "slipped" for s in success]),
         labels=np.array(labels),
         points=obj.cloud[None].astype(np.float32),
+        viewpoints=CAMERAS[None].astype(np.float32),
         condition=np.array(condition),
     )
 

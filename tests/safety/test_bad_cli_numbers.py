@@ -44,6 +44,8 @@ BAD = [
     ("grasp --cloud CLOUD --views 0", "--views"),
     ("grasp --cloud CLOUD --checkpoint MISSING", "--checkpoint: file"),
     ("grasp --cloud DIR", "--cloud"),
+    ("grasp --cloud CLOUD --viewpoint 0 nan 1", "--viewpoint: 'nan' is not a finite number"),
+    ("grasp --cloud CLOUD --viewpoint 0 1", "--viewpoint: expected 3 arguments"),
     ("train --data EMPTY --out CKPT --batch-size 0", "--batch-size"),
     ("train --data EMPTY --out CKPT --lr nan", "--lr: 'nan' is not a finite number"),
     ("train --data EMPTY --out CKPT --lr -0.1", "--lr: must be a positive number"),
