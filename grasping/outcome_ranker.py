@@ -167,7 +167,10 @@ def pair_features(
     M = len(poses)
     if M == 0:
         return np.zeros((0, len(PAIR_FEATURES)), np.float32)
-    single = grasp_features(points, poses.reshape(-1, 4, 4), np.asarray(widths).reshape(-1), viewpoints)
+    grasps, grasp_widths = poses.reshape(-1, 4, 4), np.asarray(widths, np.float64).reshape(-1)
+    rows = np.concatenate([grasps.reshape(-1, 16), grasp_widths[:, None]], axis=1)
+    _, first, again = np.unique(rows, axis=0, return_index=True, return_inverse=True)  # grasps shared by pairs
+    single = grasp_features(points, grasps[first], grasp_widths[first], viewpoints)[again.reshape(-1)]
     single = single.reshape(M, 2, -1)
     lo, hi = single.min(axis=1), single.max(axis=1)
     per_grasp = np.stack([lo, hi], axis=2).reshape(M, -1)
