@@ -169,8 +169,8 @@ def pair_features(
         return np.zeros((0, len(PAIR_FEATURES)), np.float32)
     grasps, grasp_widths = poses.reshape(-1, 4, 4), np.asarray(widths, np.float64).reshape(-1)
     rows = np.concatenate([grasps.reshape(-1, 16), grasp_widths[:, None]], axis=1)
-    _, first, again = np.unique(rows, axis=0, return_index=True, return_inverse=True)  # grasps shared by pairs
-    single = grasp_features(points, grasps[first], grasp_widths[first], viewpoints)[again.reshape(-1)]
+    first, again = distinct_rows(rows)  # grasps shared by pairs
+    single = grasp_features(points, grasps[first], grasp_widths[first], viewpoints)[again]
     single = single.reshape(M, 2, -1)
     lo, hi = single.min(axis=1), single.max(axis=1)
     per_grasp = np.stack([lo, hi], axis=2).reshape(M, -1)
@@ -302,8 +302,8 @@ class OutcomeRanker:
         batch = valid.shape[:-1]
         local, valid = local.reshape(-1, PATCH_POINTS, 3), valid.reshape(-1, PATCH_POINTS)
         # A grasp sits in several of a ranking's pairs: each distinct patch is embedded once.
-        rows = np.concatenate([local.reshape(len(local), -1), valid], axis=1)
-        _, first, again = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+        as_bytes = [np.ascontiguousarray(local).reshape(len(local), -1).view(np.uint8), valid.view(np.uint8)]
+        first, again = distinct_rows(np.concatenate(as_bytes, axis=1))
         local, valid = local[first], valid[first]
         counts = valid.sum(axis=-1)
         width = self.point_layers[-1][0].shape[1]
@@ -313,7 +313,7 @@ class OutcomeRanker:
             filled = counts > 0
             starts = np.concatenate([[0], np.cumsum(counts[filled])[:-1]])
             out[filled] = np.maximum.reduceat(h, starts, axis=0)
-        return out[again.reshape(-1)].reshape(*batch, width)
+        return out[again].reshape(*batch, width)
 
     def save(self, path: str | Path) -> None:
         arrays: dict[str, Any] = {
@@ -340,12 +340,23 @@ def _mlp(h: np.ndarray, layers: Layers) -> np.ndarray:
     return h
 
 
+def distinct_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(first (D,), again (N,)) for the N rows of a 2-D array: a row of each distinct one,
+    and which of those each row is (`rows[first][again]` is `rows`). Rows are alike when
+    their bytes are (a -0.0 and a 0.0 stay apart, harmlessly): ten times faster than
+    `np.unique(axis=0)`, which compares them field by field."""
+    rows = np.ascontiguousarray(rows)
+    keys = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
+    _, first, again = np.unique(keys, return_index=True, return_inverse=True)
+    return first, again.reshape(-1)
+
+
 def pair_patches(points: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """`gripper_patches` of M pairs (poses (M, 2, 4, 4)): local (M, 2, K, 3), valid (M, 2, K)."""
     poses = np.asarray(poses, np.float64).reshape(-1, 2, 4, 4)
-    distinct, again = np.unique(poses.reshape(-1, 16), axis=0, return_inverse=True)  # grasps shared by pairs
-    local, valid = gripper_patches(points, distinct.reshape(-1, 4, 4))
-    again = again.reshape(-1)
+    grasps = poses.reshape(-1, 4, 4)
+    first, again = distinct_rows(grasps.reshape(-1, 16))  # grasps shared by pairs
+    local, valid = gripper_patches(points, grasps[first])
     return local[again].reshape(len(poses), 2, PATCH_POINTS, 3), valid[again].reshape(len(poses), 2, PATCH_POINTS)
 
 

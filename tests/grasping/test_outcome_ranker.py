@@ -19,6 +19,7 @@ from grasping.outcome_ranker import (
     SHADOW_CAP,
     OutcomeRanker,
     companion_ranker,
+    distinct_rows,
     finger_shadow,
     grasp_features,
     gripper_patches,
@@ -175,6 +176,14 @@ def test_training_learns_what_a_patch_shows():
     assert ranker.reads_patches
     chance = ranker.probability(features, (local, valid))
     assert top_success(chance, target, group) > top_success(-rank.astype(float), target, group) + 30
+
+
+def test_distinct_rows_finds_each_repeated_row_once():
+    rows = np.array([[0.5, 1.0], [0.25, 2.0], [0.5, 1.0], [0.5, 1.0 + 1e-12], [0.25, 2.0]])
+    first, again = distinct_rows(rows)
+    assert len(first) == 3  # a row a hair apart stays apart
+    np.testing.assert_array_equal(rows[first][again], rows)
+    assert again[0] == again[2] and again[1] == again[4] and again[0] != again[3]
 
 
 def test_the_ranker_file_is_plain_arrays_tied_to_its_weights(tmp_path, board):
