@@ -107,9 +107,10 @@ def _revolve(profile: list[tuple[float, float]], sections: int = 64) -> trimesh.
 # -- the meshes ---------------------------------------------------------------------------
 
 
-def crate_open_top() -> list[trimesh.Trimesh]:
-    """A 0.6 x 0.4 x 0.35 m crate modelled as five single-sided faces (its top face removed)."""
-    box = _box((-0.3, -0.2, 0.0), (0.3, 0.2, 0.35))
+def crate_open_top(size: tuple[float, float, float] = (0.6, 0.4, 0.35)) -> list[trimesh.Trimesh]:
+    """A crate (default 0.6 x 0.4 x 0.35 m) modelled as five single-sided faces (its top face removed)."""
+    x, y, z = size
+    box = _box((-x / 2, -y / 2, 0.0), (x / 2, y / 2, z))
     box.update_faces(box.face_normals[:, 2] < 0.5)
     box.remove_unreferenced_vertices()
     return [box.subdivide_to_size(0.04)]
@@ -139,9 +140,11 @@ def _cut_holes(mesh: trimesh.Trimesh, centres: np.ndarray, radius: float) -> tri
     return mesh
 
 
-def scan_missing_bottom() -> list[trimesh.Trimesh]:
-    """A 0.6 m lumpy log scanned where it lay: its underside never seen, plus two small holes."""
-    blob = _lumpy_blob((0.3, 0.065, 0.055), seed=3)
+def scan_missing_bottom(
+    radii: tuple[float, float, float] = (0.3, 0.065, 0.055), seed: int = 3
+) -> list[trimesh.Trimesh]:
+    """A lumpy log (default 0.6 m) scanned where it lay: its underside never seen, plus two small holes."""
+    blob = _lumpy_blob(radii, seed=seed)
     height = blob.extents[2]
     blob.update_faces(blob.triangles_center[:, 2] > 0.05 * height)
     blob.remove_unreferenced_vertices()
@@ -149,25 +152,35 @@ def scan_missing_bottom() -> list[trimesh.Trimesh]:
     return [_cut_holes(blob, top[[0, 120]], 0.025)]
 
 
-def blob_with_holes() -> list[trimesh.Trimesh]:
-    """A 0.5 m lumpy bolster scan with four small holes (3-5 cm) where the scanner saw nothing."""
-    blob = _lumpy_blob((0.25, 0.07, 0.06), seed=7)
-    rng = np.random.default_rng(11)
+def blob_with_holes(
+    radii: tuple[float, float, float] = (0.25, 0.07, 0.06), seed: int = 7, hole_seed: int = 11
+) -> list[trimesh.Trimesh]:
+    """A lumpy bolster scan (default 0.5 m) with four small holes (3-5 cm) where the scanner saw nothing."""
+    blob = _lumpy_blob(radii, seed=seed)
+    rng = np.random.default_rng(hole_seed)
     centres = blob.vertices[rng.choice(len(blob.vertices), size=4, replace=False)]
     return [_cut_holes(blob, centres, 0.02)]
 
 
-def chair_of_boxes() -> list[trimesh.Trimesh]:
-    """A 0.9 m chair of seven separate boxes that overlap where they join (no boolean union)."""
-    seat = _box((-0.23, -0.23, 0.43), (0.23, 0.23, 0.47))
-    legs = [_box((x - 0.02, y - 0.02, 0.0), (x + 0.02, y + 0.02, 0.45)) for x in (-0.2, 0.2) for y in (-0.2, 0.2)]
-    posts = [_box((x - 0.02, 0.18, 0.44), (x + 0.02, 0.22, 0.9)) for x in (-0.2, 0.2)]
-    back = _box((-0.23, 0.185, 0.62), (0.23, 0.215, 0.86))
+def chair_of_boxes(half_width: float = 0.23, seat_z: float = 0.45, height: float = 0.9) -> list[trimesh.Trimesh]:
+    """A chair (default 0.46 m wide, 0.9 m tall) of seven separate boxes that overlap where they
+    join (no boolean union): seat, four 4 cm legs, two back posts and a back rest."""
+    w, leg = half_width, half_width - 0.03
+    seat = _box((-w, -w, seat_z - 0.02), (w, w, seat_z + 0.02))
+    legs = [_box((x - 0.02, y - 0.02, 0.0), (x + 0.02, y + 0.02, seat_z)) for x in (-leg, leg) for y in (-leg, leg)]
+    posts = [_box((x - 0.02, leg - 0.02, seat_z - 0.01), (x + 0.02, leg + 0.02, height)) for x in (-leg, leg)]
+    back = _box((-w, leg - 0.015, seat_z + 0.17), (w, leg + 0.015, height - 0.04))
     return [seat, *legs, *posts, back]
 
 
-def teddy_of_hulls() -> list[trimesh.Trimesh]:
-    """A 0.7 m teddy made of ten overlapping convex hulls (body, head, snout, ears, arms, legs)."""
+def teddy_of_hulls(stretch: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> list[trimesh.Trimesh]:
+    """A teddy (0.7 m tall unstretched) of ten overlapping convex hulls (body, head, snout, ears,
+    arms, legs, tail), its parts' centres and radii scaled by `stretch` along x, y, z."""
+    scale = np.asarray(stretch, dtype=np.float64)
+    return [hull.apply_scale(scale) for hull in _teddy_parts()]
+
+
+def _teddy_parts() -> list[trimesh.Trimesh]:
     return [
         _ellipsoid((0.0, 0.0, 0.27), (0.17, 0.14, 0.21)),
         _ellipsoid((0.0, 0.0, 0.56), (0.13, 0.12, 0.12)),
@@ -182,23 +195,25 @@ def teddy_of_hulls() -> list[trimesh.Trimesh]:
     ]
 
 
-def tray_thin() -> list[trimesh.Trimesh]:
-    """A 0.6 x 0.4 x 0.06 m tray with 6 mm floor and walls: one closed but thin solid."""
-    t = 0.006
+def tray_thin(size: tuple[float, float, float] = (0.6, 0.4, 0.06), wall: float = 0.006) -> list[trimesh.Trimesh]:
+    """A tray (default 0.6 x 0.4 x 0.06 m) with thin (default 6 mm) floor and walls: one closed but thin solid."""
+    x, y, h = size[0] / 2, size[1] / 2, size[2]
+    t = wall
     parts = [
-        _box((-0.3, -0.2, 0.0), (0.3, 0.2, t)),
-        _box((-0.3, -0.2, 0.0), (-0.3 + t, 0.2, 0.06)),
-        _box((0.3 - t, -0.2, 0.0), (0.3, 0.2, 0.06)),
-        _box((-0.3, -0.2, 0.0), (0.3, -0.2 + t, 0.06)),
-        _box((-0.3, 0.2 - t, 0.0), (0.3, 0.2, 0.06)),
+        _box((-x, -y, 0.0), (x, y, t)),
+        _box((-x, -y, 0.0), (-x + t, y, h)),
+        _box((x - t, -y, 0.0), (x, y, h)),
+        _box((-x, -y, 0.0), (x, -y + t, h)),
+        _box((-x, y - t, 0.0), (x, y, h)),
     ]
     return [trimesh.boolean.union(parts, engine="manifold")]
 
 
-def frame_flat() -> list[trimesh.Trimesh]:
-    """A 0.7 x 0.5 m picture frame drawn as one flat, zero-thickness sheet with a window."""
-    outer = np.array([[-0.35, -0.25], [0.35, -0.25], [0.35, 0.25], [-0.35, 0.25]])
-    inner = np.array([[-0.27, -0.17], [0.27, -0.17], [0.27, 0.17], [-0.27, 0.17]])
+def frame_flat(size: tuple[float, float] = (0.7, 0.5), border: float = 0.08) -> list[trimesh.Trimesh]:
+    """A picture frame (default 0.7 x 0.5 m, 8 cm border) drawn as one flat, zero-thickness sheet with a window."""
+    corners = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    half = np.asarray(size, dtype=np.float64) / 2
+    outer, inner = corners * half, corners * (half - border)
     vertices = np.column_stack([np.concatenate([outer, inner]), np.zeros(8)])
     faces = []
     for i in range(4):
@@ -208,23 +223,28 @@ def frame_flat() -> list[trimesh.Trimesh]:
     return [sheet.subdivide_to_size(0.05)]
 
 
-def pail_with_handle() -> list[trimesh.Trimesh]:
-    """A 0.45 m mug-like pail: 12 mm tapered walls and a C-shaped side handle (a second shell)."""
-    r_bottom, r_top, height, wall = 0.15, 0.19, 0.4, 0.012
+def pail_with_handle(
+    r_bottom: float = 0.15, r_top: float = 0.19, height: float = 0.4, wall: float = 0.012
+) -> list[trimesh.Trimesh]:
+    """A mug-like pail (default 0.4 m tall, 0.38 m rim): tapered walls and a C-shaped side handle (a second shell)."""
     pail = _revolve([(0.0, 0.0), (r_bottom, 0.0), (r_top, height), (r_top - wall, height),
                      (r_bottom - wall, wall), (0.0, wall)])  # fmt: skip
 
     def wall_middle(z: float) -> float:
         return r_bottom + (r_top - r_bottom) * z / height - wall / 2
 
-    start, end = np.array([wall_middle(0.1), 0.0, 0.1]), np.array([wall_middle(0.32), 0.0, 0.32])
+    z_low, z_high = 0.25 * height, 0.8 * height
+    start, end = np.array([wall_middle(z_low), 0.0, z_low]), np.array([wall_middle(z_high), 0.0, z_high])
     handle = _tube(_arc(start, end, (0.09, 0.0, 0.0)), 0.014)
     return [pail, handle]
 
 
-def basket_with_handles() -> list[trimesh.Trimesh]:
-    """A 0.55 m basket: floor and four walls as overlapping boxes, and two loop handles on its ends."""
-    x, y, h, t = 0.26, 0.18, 0.28, 0.015
+def basket_with_handles(
+    size: tuple[float, float, float] = (0.52, 0.36, 0.28), wall: float = 0.015
+) -> list[trimesh.Trimesh]:
+    """A basket (default 0.52 x 0.36 x 0.28 m): floor and four walls as overlapping boxes, and two
+    loop handles on its ends."""
+    x, y, h, t = size[0] / 2, size[1] / 2, size[2], wall
     walls = [
         _box((-x, -y, 0.0), (x, y, t)),
         _box((-x, -y, 0.0), (-x + t, y, h)),
@@ -242,12 +262,13 @@ def basket_with_handles() -> list[trimesh.Trimesh]:
     return walls + handles
 
 
-def bowl() -> list[trimesh.Trimesh]:
-    """A 0.5 m wide, 0.17 m deep bowl with 15 mm walls."""
+def bowl(foot: float = 0.1, flare: float = 0.15, depth: float = 0.17, wall: float = 0.015) -> list[trimesh.Trimesh]:
+    """A bowl (default 0.5 m wide, 0.17 m deep, 15 mm walls): a flat foot of radius `foot`, the
+    wall curving out by `flare` [m]."""
     angles = np.linspace(0.0, np.pi / 2, 16)
-    outer = [(0.1 + 0.15 * np.sin(a), 0.17 * (1 - np.cos(a))) for a in angles]
-    inner = [(0.085 + 0.15 * np.sin(a), 0.015 + 0.155 * (1 - np.cos(a))) for a in angles[::-1]]
-    return [_revolve([(0.0, 0.0), *outer, *inner, (0.0, 0.015)])]
+    outer = [(foot + flare * np.sin(a), depth * (1 - np.cos(a))) for a in angles]
+    inner = [(foot - wall + flare * np.sin(a), wall + (depth - wall) * (1 - np.cos(a))) for a in angles[::-1]]
+    return [_revolve([(0.0, 0.0), *outer, *inner, (0.0, wall)])]
 
 
 USER_MESHES: tuple[UserMesh, ...] = (
@@ -283,14 +304,18 @@ USER_MESHES: tuple[UserMesh, ...] = (
 # -- files --------------------------------------------------------------------------------
 
 
-def _export(shells: list[trimesh.Trimesh], path: Path, fmt: str) -> None:
+def write_shells(shells: list[trimesh.Trimesh], path: Path, fmt: str, unit: str) -> None:
+    """Write `shells` [m] to `path` as format `fmt` with coordinates in `unit` (a key of `UNIT_PER_METRE`)."""
+    scaled = [shell.copy() for shell in shells]
+    for shell in scaled:
+        shell.apply_scale(UNIT_PER_METRE[unit])
     if fmt == "glb":  # one scene node per shell, as CAD exports write them
         scene = trimesh.Scene()
-        for i, shell in enumerate(shells):
+        for i, shell in enumerate(scaled):
             scene.add_geometry(shell, node_name=f"part_{i}", geom_name=f"part_{i}")
         path.write_bytes(scene.export(file_type="glb"))
     else:
-        trimesh.util.concatenate(shells).export(path, file_type=fmt)
+        trimesh.util.concatenate(scaled).export(path, file_type=fmt)
 
 
 def broken_files() -> dict[str, bytes]:
@@ -318,11 +343,8 @@ def write_user_meshes(out: str | Path, broken: bool = True) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for entry in USER_MESHES:
-        shells = [shell.copy() for shell in entry.build()]
-        for shell in shells:
-            shell.apply_scale(UNIT_PER_METRE[entry.unit])
         path = out / f"{entry.name}.{entry.fmt}"
-        _export(shells, path, entry.fmt)
+        write_shells(entry.build(), path, entry.fmt, entry.unit)
         written.append(path)
     if broken:
         for name, content in broken_files().items():
