@@ -67,32 +67,78 @@ def hold_monitor(hardware: BimanualCell, stage: Stage) -> Callable[[], str | Non
     return monitor
 
 
-class SetDownMonitor:
-    """Polled while the arms lower the object: a gripper that lets go stops both, and so do
-    arms pushed more than `max_following_error` [rad] off where they are driven.
+RELEASE_POLLS = 3  # consecutive polls the load must stay low: one noisy force sample sets nothing down
 
-    The second is the object meeting the table before its set-down pose (it slid down in
-    the grasp, or tilted): lowering on would push the arms against the table. The
-    simulated servos yield visibly (several degrees) before a gripper lets go; a stiff
-    real UR may show such a push as force first and stop itself (a protective stop, which
-    stops both arms as any arm fault does). `met_resistance` says which stopped the arms.
+
+class SetDownMonitor:
+    """Polled while the arms lower the object: a gripper that lets go stops both, and so does
+    the table taking the object before the set-down pose.
+
+    The table taking it early (the object slid down in the grasp, or tilted) shows first
+    as force: the arms' tool force sensors (`BimanualCell.vertical_tool_force`, less
+    `empty_force`, read with the grippers empty before closing) carry less than
+    `release_fraction` of the weight they held when the set-down began, for
+    `RELEASE_POLLS` polls in a row. Where the sensors cannot tell (no reading, or a held
+    weight under `min_held_weight`), it shows as the arms pushed more than
+    `max_following_error` [rad] off where they are driven: the simulated servos yield
+    visibly (several degrees), a stiff real UR may stop itself first (a protective stop,
+    which stops both arms as any arm fault does). Either way lowering on would push the
+    arms against the table; `met_resistance` says the monitor stopped them for it.
     """
 
-    def __init__(self, hardware: BimanualCell, max_following_error: float) -> None:
+    def __init__(
+        self,
+        hardware: BimanualCell,
+        max_following_error: float,
+        empty_force: float | None = None,
+        release_fraction: float = 0.5,
+        min_held_weight: float = 20.0,
+    ) -> None:
         self.hardware = hardware
         self.max_following_error = max_following_error
+        self.empty_force = empty_force
+        self.release_fraction = release_fraction
+        self.min_held_weight = min_held_weight
         self.met_resistance = False
         self._held = hold_monitor(hardware, Stage.SET_DOWN)
+        self._held_weight: float | None = None  # [N] what the arms carried when the set-down began
+        self._started = False
+        self._light_polls = 0
 
     def __call__(self) -> str | None:
         lost = self._held()
         if lost is not None:
             return lost
+        taken = self._table_took_the_weight()
+        if taken is not None:
+            self.met_resistance = True
+            return taken
         error = self.hardware.following_error()
         if error is not None and error > self.max_following_error:
             self.met_resistance = True
             return f"the arms were pushed {error:.3f} rad off their path during set down"
         return None
+
+    def _carried(self) -> float | None:
+        """[N] the weight the arms carry now, or None where the sensors cannot tell."""
+        force = self.hardware.vertical_tool_force()
+        if force is None or self.empty_force is None:
+            return None
+        return self.empty_force - force
+
+    def _table_took_the_weight(self) -> str | None:
+        carried = self._carried()
+        if not self._started:
+            self._started = True
+            if carried is not None and carried >= self.min_held_weight:
+                self._held_weight = carried
+            return None
+        if self._held_weight is None or carried is None:
+            return None
+        self._light_polls = self._light_polls + 1 if carried < self.release_fraction * self._held_weight else 0
+        if self._light_polls < RELEASE_POLLS:
+            return None
+        return f"the table has the object: the arms' load fell from {self._held_weight:.1f} N to {carried:.1f} N"
 
 
 def open_both(hardware: BimanualCell, plan: PickLiftPlan, options: PickLiftOptions) -> None:

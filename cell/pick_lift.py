@@ -29,9 +29,12 @@ Whatever goes wrong stops the routine in a safe state and says so in the `Report
   by the lift monitor, both grippers open, stop.
 - the set-down: a gripper letting go in its last `set_down_release_height` is the table
   taking the object (the arms lower on), higher up a drop (both arms stop, grippers
-  open); arms pushed off their path (`set_down_max_following_error`: the object met
-  the table early, having slid or turned in the grasp) stop there, and the grippers
-  open and retreat from where they are.
+  open); the object meeting the table early (it slid or turned in the grasp) stops the
+  arms there, and the grippers open and retreat from where they are. That meeting is
+  seen as the arms' tool force sensors carrying under `set_down_release_fraction` of the
+  weight they held (zeroed before closing; a weight of at least
+  `set_down_min_held_weight`), else as arms pushed off their path
+  (`set_down_max_following_error`).
 """
 
 from __future__ import annotations
@@ -206,6 +209,7 @@ class PickLiftRoutine:
         self._failed_pairs: list[BimanualGrasp] = []
         self._detail = ""  # what the running stage reports when it ends well
         self._grip_widths: dict[str, float] = {}
+        self._empty_tool_force: float | None = None  # [N] the tools' vertical force before closing
         self._rejections: tuple[Rejection, ...] = ()
 
     # ------------------------------------------------------------------ bookkeeping
@@ -423,7 +427,11 @@ class PickLiftRoutine:
         which the arms lower on. A gripper letting go higher up is a drop. Returns the plan
         time the arms were stopped at (None: the set-down's end).
         """
-        monitor = SetDownMonitor(self.hardware, self.options.set_down_max_following_error)
+        options = self.options
+        monitor = SetDownMonitor(
+            self.hardware, options.set_down_max_following_error, self._empty_tool_force,
+            options.set_down_release_fraction, options.set_down_min_held_weight,
+        )  # fmt: skip
         try:
             # Holding the object's weight the arms sag a little: the set-down starts where they are.
             self._move(Stage.SET_DOWN, plan, ("set_down",), monitor, settle=True)
@@ -442,6 +450,7 @@ class PickLiftRoutine:
         return None
 
     def _close(self, plan: PickLiftPlan) -> dict[str, GripResult]:
+        self._empty_tool_force = self.hardware.vertical_tool_force()  # the sensors' zero: nothing held yet
         results = close_both(self.hardware, plan, self.options)
         self._grip_widths = {s: float(r.width) for s, r in results.items()}
         self._detail = ", ".join(f"{s} {1000 * r.width:.0f} mm" for s, r in results.items())
@@ -494,6 +503,7 @@ class PickLiftRoutine:
     def _attempt(self) -> Report:
         """One attempt from homing to home."""
         self._detail, self._grip_widths, self._rejections = "", {}, ()
+        self._empty_tool_force = None
         self._points = None
         a = _Attempt()
         try:

@@ -39,6 +39,8 @@ class PickLiftOptions:
         0.05  # [m] a grip lost this close above the set-down pose is the table taking the object
     )
     set_down_max_following_error: float = 0.08  # [rad] arms pushed this far off their path have set the object down
+    set_down_release_fraction: float = 0.5  # the arms carrying less than this of the weight they held: the table has it
+    set_down_min_held_weight: float = 20.0  # [N] a lighter load is not told apart from the force sensors' noise
     accept_drift: bool = False  # go on from a capture that reports calibration_drift (default: stop there)
 
     def __post_init__(self) -> None:
@@ -49,5 +51,9 @@ class PickLiftOptions:
             raise RoutineError(f"grip_force {self.grip_force} N is outside the 2F-140's range [{lo}, {hi}] N")
         if not self.set_down_max_following_error > 0.0:
             raise RoutineError(f"set_down_max_following_error must be > 0 rad, got {self.set_down_max_following_error}")
+        if not 0.0 < self.set_down_release_fraction < 1.0:
+            raise RoutineError(f"set_down_release_fraction must be in (0, 1), got {self.set_down_release_fraction}")
+        if not self.set_down_min_held_weight > 0.0:
+            raise RoutineError(f"set_down_min_held_weight must be > 0 N, got {self.set_down_min_held_weight}")
         if not 0.0 < self.min_lift_fraction <= 1.0:
             raise RoutineError(f"min_lift_fraction must be in (0, 1], got {self.min_lift_fraction}")

@@ -33,6 +33,7 @@ from scipy.spatial.transform import Rotation
 
 from robots import robotiq_2f140, ur5e
 from robots.mjcf import servo_ctrl
+from robots.urdf import GRIPPER_LINK
 from sim_cell.errors import SimCellError
 
 SIDES = ("left", "right")
@@ -104,6 +105,8 @@ class ArmIndices:
     gripper_actuator: int
     finger_geoms: tuple[np.ndarray, np.ndarray]  # geom ids of the two fingers
     finger_qpos: np.ndarray  # (2,) qpos addresses of the finger slides
+    tool_body: int  # the gripper's body on the flange (its subtree: the whole tool)
+    base_body: int  # the arm's base link
 
 
 def insert_assets(xml: str, assets: str) -> str:
@@ -218,6 +221,8 @@ class SimCell:
             gripper_actuator=self._id(mj.mjtObj.mjOBJ_ACTUATOR, f"{side}_gripper"),
             finger_geoms=finger_geoms,  # type: ignore[arg-type]
             finger_qpos=self.model.jnt_qposadr[fingers].astype(int),
+            tool_body=self._id(mj.mjtObj.mjOBJ_BODY, f"{side}_{GRIPPER_LINK}"),
+            base_body=self._id(mj.mjtObj.mjOBJ_BODY, f"{side}_base_link"),
         )
 
     # ---------------------------------------------------------------- state
@@ -254,6 +259,17 @@ class SimCell:
     def arm_q_target(self, side: str) -> np.ndarray:
         """The joint servos' targets (6,) [rad]: where the arm is being driven now."""
         return self.data.ctrl[self.arms[side].actuators].copy()
+
+    def arm_tool_force(self, side: str) -> np.ndarray:
+        """(3,) [N] the external force on the arm's tool (the gripper and what it touches), in the
+        arm's base frame, the tool's own weight compensated: what a UR's flange force sensor
+        reports with the gripper as its payload (RTDE `actual_TCP_force`, force part)."""
+        mj, indices = self._mujoco, self.arms[side]
+        mj.mj_rnePostConstraint(self.model, self.data)  # fills cfrc_int from the last step's forces
+        from_flange = self.data.cfrc_int[indices.tool_body, 3:]  # world frame
+        weight = self.model.body_subtreemass[indices.tool_body] * self.model.opt.gravity
+        R_world_base = self.data.xmat[indices.base_body].reshape(3, 3)
+        return R_world_base.T @ (-from_flange - weight)
 
     def arm_qd(self, side: str) -> np.ndarray:
         """Measured joint velocities (6,) [rad/s]."""

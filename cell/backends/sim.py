@@ -65,6 +65,7 @@ class SimArm(Arm):
             self.world.arm_qd(self.side),
             protective_stop=protective,
             q_target=self.world.arm_q_target(self.side),
+            tool_force=self.world.arm_tool_force(self.side),
         )
 
     def _start(self, command: ClampedTrajectory) -> None:

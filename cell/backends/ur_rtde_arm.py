@@ -179,6 +179,7 @@ class URRTDEArm(Arm):
             protective_stop=protective,
             fault=fault,
             q_target=np.asarray(self._receive.getTargetQ(), dtype=np.float64),
+            tool_force=np.asarray(self._receive.getActualTCPForce()[:3], dtype=np.float64),
         )
 
     # -- motion -------------------------------------------------------------------------

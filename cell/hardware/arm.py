@@ -33,7 +33,10 @@ class ArmState:
     (collision, limit) and needs to be unlocked; fault: any other stop (emergency stop,
     violation, fault) as text, or None. q_target: (6,) [rad] where the controller is
     driving the joints now (the UR's RTDE `target_q`), or None where the backend cannot
-    tell; q_target - q is what a load pushing against the arm shows first.
+    tell; q_target - q is what a load pushing against the arm shows first. tool_force:
+    (3,) [N] the external force on the tool, base frame, the tool's own weight compensated
+    (the force part of the UR's RTDE `actual_TCP_force`; an object the gripper carries
+    pulls it down), or None where the backend cannot tell.
     """
 
     q: np.ndarray
@@ -41,6 +44,7 @@ class ArmState:
     protective_stop: bool = False
     fault: str | None = None
     q_target: np.ndarray | None = None
+    tool_force: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:

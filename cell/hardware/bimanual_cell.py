@@ -199,6 +199,17 @@ class BimanualCell:
             errors.append(float(np.max(np.abs(state.q_target - state.q))))
         return max(errors)
 
+    def vertical_tool_force(self) -> float | None:
+        """[N] the two tools' external forces along their bases' z (up for arms mounted upright),
+        summed: minus the weight the arms carry (None: an arm cannot tell)."""
+        total = 0.0
+        for side in SIDES:
+            force = self.arms[side].state().tool_force
+            if force is None:
+                return None
+            total += float(force[2])
+        return total
+
     def faults(self) -> dict[str, str]:
         """Arms that cannot move now, with why."""
         out = {}

@@ -239,3 +239,36 @@ def test_the_sim_arm_reports_where_it_is_driven(cell):
     for k, side in enumerate(("left", "right")):
         world.data.ctrl[world.arms[side].actuators] = target[6 * k : 6 * k + 6]
     assert hardware.following_error() == pytest.approx(0.05, abs=1e-6)  # driven away, not there yet
+
+
+def test_the_sim_arms_feel_the_weight_they_carry(cell):
+    """The tools' force sensors read nothing with empty grippers and, holding, the object's weight."""
+    world = SimCell(cell, bar_object(), np.eye(4))
+    world.advance(0.2)
+    hardware = sim_bimanual_cell(world, camera_noise=False)
+    read = {}
+
+    def on_stage(stage, *args, **kwargs) -> None:
+        read[str(stage)] = hardware.vertical_tool_force()
+
+    routine = PickLiftRoutine(hardware, cell, bar_candidates, planner=scripted_plan, validate=lambda *a, **k: None,
+                              lift_probe=world.object_lift, on_stage=on_stage)  # fmt: skip
+    hardware.connect()
+    assert routine.run().success
+    weight = bar_object().mass * 9.81
+    assert read["approach"] == pytest.approx(0.0, abs=0.2)
+    assert read["hold_check"] == pytest.approx(-weight, rel=0.1)  # the arms carry it: it pulls their tools down
+
+
+def test_the_table_taking_the_weight_ends_the_set_down_where_the_arms_are(cell):
+    """With the force sensors trusted for the bar's weight, the set-down ends when the table
+    takes the object's weight off the arms; the routine opens, retreats from where the
+    arms stopped and goes home."""
+    options = PickLiftOptions(set_down_min_held_weight=5.0)  # the bar weighs 10.6 N
+    report, world, hardware = _run(cell, options=options)
+    assert report.success, report.summary()
+    taken = [e for e in report.events if "the table has the object: the arms' load fell from 10." in e]
+    assert len(taken) == 1 and "the table holds it" in taken[0]
+    assert abs(world.object_lift()) < 0.01
+    np.testing.assert_allclose(hardware.joint_positions(), cell.q_home, atol=5e-3)
+    assert not any(hardware.holding().values())

@@ -28,6 +28,7 @@ class FakeReceive:
         self.safety_mode = 1
         self.disconnected = False
         self.pushed = np.zeros(6)  # [rad] how far a load holds the joints off their target
+        self.tcp_force = np.zeros(6)  # [N, N m] the flange sensor's wrench (actual_TCP_force)
 
     def getActualQ(self):
         return list(self.control.q + self.pushed)
@@ -37,6 +38,9 @@ class FakeReceive:
 
     def getTargetQ(self):
         return list(self.control.q)
+
+    def getActualTCPForce(self):
+        return list(self.tcp_force)
 
     def isProtectiveStopped(self) -> bool:
         return self.protective_after is not None and len(self.control.servo) >= self.protective_after
@@ -151,6 +155,14 @@ def test_the_state_reports_where_the_controller_drives_the_joints():
         state = arm.state()
     np.testing.assert_allclose(state.q_target, HOME)
     np.testing.assert_allclose(state.q_target - state.q, [0, 0, 0, -0.1, 0, 0], atol=1e-12)
+
+
+def test_the_state_reports_the_flange_sensors_force():
+    arm, _control, receive = _arm()
+    receive.tcp_force[:] = [1.5, -2.0, -31.0, 0.4, 0.1, -0.2]  # a carried load pulls the tool down
+    with arm:
+        force = arm.state().tool_force
+    np.testing.assert_allclose(force, [1.5, -2.0, -31.0])
 
 
 def test_protective_stop_ends_streaming_at_once():
