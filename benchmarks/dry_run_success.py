@@ -59,6 +59,7 @@ def main() -> int:
                 "lift_m": report.object_lift,
                 "pair_index": report.pair_index,
                 "attempts": report.attempts,
+                "events": list(report.events),
             }
         except Exception as error:  # a crash is a failure of the run, reported as such
             row = {
