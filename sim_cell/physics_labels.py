@@ -82,15 +82,24 @@ def physics_labels(
     return PairOutcomes(chosen, rotation, np.array([r.success for r in results], bool), DEFAULT_WIDTH_MARGIN)
 
 
-def add_outcomes(folder: str | Path, n_pairs: int, workers: int = 1, progress: bool = True) -> int:
+def add_outcomes(
+    folder: str | Path, n_pairs: int, workers: int = 1, progress: bool = True, mesh_dir: str | Path | None = None
+) -> int:
     """Add simulated lifts to every object file of a dataset folder that has dense labels
     but no lifts, or lifts simulated with another width margin than the deployed one
-    (`is_current`); files rewritten atomically, resumable. Returns how many were labelled."""
+    (`is_current`); files rewritten atomically, resumable. Returns how many were labelled.
+
+    mesh_dir: the `--mesh-dir` the folder was made from (its objects are those meshes);
+    without it, files of mesh objects are left as they are.
+    """
     from tqdm import tqdm
+
+    from sim_cell.dataset_generation import find_meshes  # it imports this module
 
     folder = Path(folder)
     files = sorted(folder.glob("object_*.h5"))
-    tasks = [(str(path), int(n_pairs)) for path in files]
+    meshes = None if mesh_dir is None else tuple(str(p) for p in find_meshes(mesh_dir))
+    tasks = [(str(path), int(n_pairs), meshes) for path in files]
     done = 0
     bar = tqdm(total=len(tasks), desc="outcomes", unit="obj", disable=not progress)
     if workers <= 1:
@@ -115,20 +124,29 @@ def is_current(outcomes: PairOutcomes | None) -> bool:
     return margin is not None and abs(margin - DEFAULT_WIDTH_MARGIN) < 1e-9
 
 
-def _add_to_file(task: tuple[str, int]) -> bool:
+def _add_to_file(task: tuple[str, int, tuple[str, ...] | None]) -> bool:
     from dataclasses import replace
 
     from grasping.dataset import read_object_file, write_object_file
-    from sim_cell.dataset_generation import make_dataset_object, with_outcomes
+    from sim_cell.dataset_generation import DatasetGenerationError, make_dataset_object, with_outcomes
 
-    path, n_pairs = Path(task[0]), task[1]
+    path, n_pairs, meshes = Path(task[0]), task[1], task[2]
     record = read_object_file(path)
     if record.dense is None or is_current(record.dense.outcomes) or record.seed is None:
         return False
-    if not record.object_file.endswith(".procedural"):
-        return False  # a mesh object: its mesh folder is not known here
     index = int(path.stem.split("_")[-1])
-    obj = make_dataset_object(index, record.seed, None)
+    mesh_paths = None
+    if not record.object_file.endswith(".procedural"):
+        if meshes is None:
+            return False  # a mesh object, and its mesh folder is not known
+        mesh_paths = [Path(m) for m in meshes]
+        made_from = mesh_paths[index % len(mesh_paths)].name
+        if made_from != record.object_file:
+            raise DatasetGenerationError(
+                f"{path.name} was made from {record.object_file!r}, but the mesh folder gives it {made_from!r}: "
+                "not the folder (or not all of the files) it was made from"
+            )
+    obj = make_dataset_object(index, record.seed, mesh_paths)
     dense = with_outcomes(obj, record.T_world_object, record.dense, index, record.seed, n_pairs)
     write_object_file(path, replace(record, dense=dense))
     return True
@@ -143,5 +161,14 @@ if __name__ == "__main__":
     parser.add_argument("folder")
     parser.add_argument("--pairs", type=int, default=24)
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument(
+        "--mesh-dir", default=None, help="the mesh folder a `cell dataset --mesh-dir` folder was made from"
+    )
     args = parser.parse_args()
-    print(f"{add_outcomes(args.folder, args.pairs, args.workers)} files gained simulated lifts")
+    from sim_cell.dataset_generation import DatasetGenerationError
+
+    try:
+        added = add_outcomes(args.folder, args.pairs, args.workers, mesh_dir=args.mesh_dir)
+    except DatasetGenerationError as error:
+        raise SystemExit(f"error: {error}") from None
+    print(f"{added} files gained simulated lifts")
