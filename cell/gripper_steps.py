@@ -91,8 +91,8 @@ class SetDownMonitor:
         hardware: BimanualCell,
         max_following_error: float,
         empty_force: float | None = None,
-        release_fraction: float = 0.5,
-        min_held_weight: float = 20.0,
+        release_fraction: float = PickLiftOptions.set_down_release_fraction,
+        min_held_weight: float = PickLiftOptions.set_down_min_held_weight,
     ) -> None:
         self.hardware = hardware
         self.max_following_error = max_following_error
