@@ -152,8 +152,10 @@ def _add_to_file(task: tuple[str, int, tuple[str, ...] | None]) -> bool:
     return True
 
 
-if __name__ == "__main__":
+def main(argv: list[str] | None = None) -> int:
     import argparse
+
+    from sim_cell.dataset_generation import DatasetGenerationError  # it imports this module
 
     parser = argparse.ArgumentParser(
         description="Add simulated lifts to a dataset folder's object files (again where made with another width margin)."
@@ -164,11 +166,14 @@ if __name__ == "__main__":
     parser.add_argument(
         "--mesh-dir", default=None, help="the mesh folder a `cell dataset --mesh-dir` folder was made from"
     )
-    args = parser.parse_args()
-    from sim_cell.dataset_generation import DatasetGenerationError
-
+    args = parser.parse_args(argv)
     try:
         added = add_outcomes(args.folder, args.pairs, args.workers, mesh_dir=args.mesh_dir)
     except DatasetGenerationError as error:
         raise SystemExit(f"error: {error}") from None
     print(f"{added} files gained simulated lifts")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
