@@ -11,7 +11,11 @@ A trial (the paper's protocol, with the gripper we deploy and the table the cell
    the table is rigid and the arm would stop), inside the object (`gripper_in_object`)
    or inside the other gripper (`grippers_collide`): MuJoCo contacts at the open width
    deeper than `penetration_tolerance`.
-2. Both grippers close together, each finger's force clipped to `grip_force`. A gripper
+2. Both grippers close together, each finger's force clipped to `grip_force`, for
+   `close_time`. Where the pads have not all touched by then, the fingers close on until
+   they do and press `PRESS_TIME` more, for at most the time a whole opening's travel
+   takes at `closing_speed` (`TrialParams.closing_time`): a real 2F-140 closes until its
+   fingers stop, and the cell's routine waits for it. A gripper
    pushed into the table while closing (deeper than `table_tolerance` at any check: the
    fingers close symmetrically, so only the object's reaction can do it) fails
    (`gripper_in_table`); one whose two pads do not both touch the object fails
@@ -101,6 +105,11 @@ class TrialObject(Protocol):
     def mjcf_body(self, name: str, T_world_object: np.ndarray, free: bool = True) -> str: ...
 
 
+# [s] fingers that touch after `close_time` press this long before the lift: the grip force
+# builds once they stop (the damped fingers reach `closing_speed` within a millisecond).
+PRESS_TIME = 0.1
+
+
 @dataclass(frozen=True)
 class TrialParams:
     """Trial parameters and their defaults (units in the names' comments).
@@ -117,7 +126,7 @@ class TrialParams:
     grip_force: float = 60.0  # [N] per finger, within the 2F-140's 10-125 N
     closing_speed: float = 0.1  # [m/s] per finger (damping = grip_force / closing_speed)
     open_margin: float = 0.0  # [m] opened beyond the grasp width (which carries the approach clearance)
-    close_time: float = 0.3  # [s] gravity off while the fingers close
+    close_time: float = 0.3  # [s] gravity off while the fingers close (longer if they have not touched)
     settle_time: float = 0.1  # [s] gravity on, grippers still, before the lift
     lift_height: float = 0.2  # [m]
     lift_speed: float = 0.1  # [m/s]
@@ -158,9 +167,17 @@ class TrialParams:
         """Duration of the lift [s]."""
         return self.lift_height / self.lift_speed
 
+    def closing_time(self, open_widths: np.ndarray) -> float:
+        """[s] the longest the grippers close from these opening widths (m, per gripper):
+        `close_time`, or the time the wider-open fingers take to travel their whole half
+        opening at `closing_speed` and then press (`PRESS_TIME`), whichever is longer.
+        Fingers stopped early by a fixed time would close on nothing around a thin wall."""
+        travel = float(np.max(open_widths)) / 2
+        return max(self.close_time, travel / self.closing_speed + PRESS_TIME)
+
     @property
     def duration(self) -> float:
-        """Simulated time of a trial that runs to the end [s]."""
+        """Simulated time of a trial that runs to the end, its pads touching within `close_time` [s]."""
         return self.close_time + self.settle_time + self.lift_time + self.hold_time
 
 
@@ -345,6 +362,7 @@ class TrialSimulator:
         self.params = params
         self.cube = cube
         self._fall_time = 0.0
+        self._released = params.close_time  # [s] when gravity comes on: the end of a trial's closing
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -475,7 +493,7 @@ class TrialSimulator:
         """Whether the cube touched the object, None if there is no cube or it cannot have landed by `t`."""
         if not self.has_cube:
             return None
-        released = self.params.close_time
+        released = self._released
         if self._cube_seen:
             return True
         return None if t < released + self._fall_time + self.params.check_interval else False
@@ -493,6 +511,34 @@ class TrialSimulator:
         self.model.opt.gravity[:] = (0.0, 0.0, -GRAVITY)
         self._step_for(self._fall_time + 0.2)
         return self._cube_seen
+
+    def _close(self, open_half: np.ndarray) -> tuple[float, str | None]:
+        """Close both grippers together, gravity off, checking the table as the fingers
+        travel: (the time it took [s], the failure or None). They close for `close_time`;
+        where the pads have not all touched by then they close on, as a real gripper does
+        until it touches, and press `PRESS_TIME` once they all touch, for at most the time
+        a whole opening's travel takes (`TrialParams.closing_time`)."""
+        p = self.params
+        self.data.ctrl[self._actuators.ravel()] = 0.0
+        longest = p.closing_time(2 * open_half)
+        t, end, extended = 0.0, p.close_time, False
+        while t < end - 1e-9:
+            dt = min(p.check_interval / 4, end - t)
+            t += dt
+            if not self._step_for(dt):
+                return t, UNSTABLE
+            contacts = self._contacts()
+            if contacts.into_table > p.table_tolerance:
+                return t, PENETRATION_TABLE
+            touching = bool(contacts.pads.all())
+            if extended and touching:
+                end = min(end, t + PRESS_TIME)
+            elif not extended and not touching and t >= end - 1e-9 and longest > end:
+                end, extended = longest, True
+        self._released = t
+        if not self._contacts().pads.all():
+            return t, NO_CONTACT
+        return t, None
 
     # -- one trial -------------------------------------------------------------------
 
@@ -514,19 +560,9 @@ class TrialSimulator:
         if start.into_grippers > p.penetration_tolerance:
             return TrialResult(False, PENETRATION_GRIPPERS)
 
-        self.data.ctrl[self._actuators.ravel()] = 0.0  # close both grippers together
-        t = 0.0
-        closing = p.close_time
-        while closing > 1e-9:  # check the table as the fingers travel
-            dt = min(p.check_interval / 4, closing)
-            closing -= dt
-            t += dt
-            if not self._step_for(dt):
-                return TrialResult(False, UNSTABLE, sim_time=t)
-            if self._contacts().into_table > p.table_tolerance:
-                return TrialResult(False, PENETRATION_TABLE, sim_time=t)
-        if not self._contacts().pads.all():
-            return TrialResult(False, NO_CONTACT, sim_time=t)
+        t, failed = self._close(open_half)
+        if failed is not None:
+            return TrialResult(False, failed, sim_time=t)
 
         z0 = float(self.data.xpos[self._object_body, 2])
         T_ref = self._object_in_gripper()

@@ -229,3 +229,17 @@ def test_the_cube_falls_past_grippers_that_stand_over_the_middle() -> None:
     assert abs(aims[0, 0]) < 0.05 and not clear_of_grippers(aims[:1], poses, widths, 0.1)[0]
     result = run_trial(BEAM, ON_TABLE, middle, "disturbance")
     assert result.cube_hit is True
+
+
+def test_wide_open_fingers_close_all_the_way_onto_a_thin_plate() -> None:
+    """Opened 120 mm on a 10 mm plate, each finger travels 55 mm: more than `close_time` at
+    `closing_speed` allows (30 mm), so the closing lasts until they have travelled it."""
+    plate = BoxObject("plate", (0.5, 0.01, 0.15), 600.0)  # standing on its long edge
+    half = plate.size[0] / 2 - 0.06
+    wide = [grasp_at((x, 0.0, plate.size[2] - 0.03), (0, 0, -1), (0, 1, 0), 0.12) for x in (-half, half)]
+    params = TrialParams()
+    assert params.closing_time([0.12, 0.12]) > params.close_time
+    result = run_trial(plate, ON_TABLE, BimanualGrasp(*wide, 1.0))
+    assert result.success, result
+    longer = params.closing_time([0.12, 0.12]) - params.close_time
+    assert params.duration < result.sim_time <= params.duration + longer + 1e-6
