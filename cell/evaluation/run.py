@@ -41,7 +41,7 @@ from sim_cell.ray_runtime import TaskOutcome
 
 PROTOCOL = "table-v3"
 """The trial protocol's version (object on the table, observed cloud for all, 512 ranks for all;
-v3: the fingers close until they have travelled their whole opening, `TrialParams.closing_time`).
+v3: fingers that have not touched at `close_time` close on until they do, `TrialParams.closing_time`).
 It is part of the settings key, so records of an older protocol are never resumed."""
 EVAL_PARAMS = LABEL_PARAMS
 """`cell eval`'s trial parameters: the full protocol shortened to fit the 30-minute budget

@@ -233,7 +233,7 @@ def test_the_cube_falls_past_grippers_that_stand_over_the_middle() -> None:
 
 def test_wide_open_fingers_close_all_the_way_onto_a_thin_plate() -> None:
     """Opened 120 mm on a 10 mm plate, each finger travels 55 mm: more than `close_time` at
-    `closing_speed` allows (30 mm), so the closing lasts until they have travelled it."""
+    `closing_speed` allows (30 mm), so they close on until they touch."""
     plate = BoxObject("plate", (0.5, 0.01, 0.15), 600.0)  # standing on its long edge
     half = plate.size[0] / 2 - 0.06
     wide = [grasp_at((x, 0.0, plate.size[2] - 0.03), (0, 0, -1), (0, 1, 0), 0.12) for x in (-half, half)]
