@@ -344,6 +344,22 @@ class Contacts(NamedTuple):
     cube_on_object: bool
 
 
+class StartPenetration(NamedTuple):
+    """A gripper geom that starts deeper than `penetration_tolerance` inside the object.
+
+    gripper: 0 or 1 (the pair's first or second grasp). geom: its name in
+    `sim_cell.floating_gripper` without the gripper's prefix ("housing", "pad_l", "link_r",
+    ...). depth: its deepest contact with the object [m]. T_world_box (4, 4), half_extents
+    (3,) [m]: the geom's box, where it was placed.
+    """
+
+    gripper: int
+    geom: str
+    depth: float
+    T_world_box: np.ndarray
+    half_extents: np.ndarray
+
+
 class TrialSimulator:
     """A compiled trial scene that runs any number of pairs on the same object at the same pose.
 
@@ -542,6 +558,36 @@ class TrialSimulator:
 
     # -- one trial -------------------------------------------------------------------
 
+    def _open_half(self, widths: np.ndarray) -> np.ndarray:
+        """(2,) [m] each finger's travel from the middle when the grippers open for a pair of `widths`."""
+        return np.minimum(np.asarray(widths, dtype=np.float64) + self.params.open_margin, 2 * HALF_STROKE) / 2
+
+    def start_penetrations(self, T_world_grasps: np.ndarray, widths: np.ndarray) -> list[StartPenetration]:
+        """The gripper geoms that start inside the object when the pair (poses (2, 4, 4) in the
+        world frame, widths (2,) [m]) is placed and opened as `run` places and opens it
+        (nothing is simulated): what a `gripper_in_object` failure met, deepest first."""
+        self._reset(np.asarray(T_world_grasps, dtype=np.float64), self._open_half(widths))
+        d, n = self.data, self.data.ncon
+        geom, depth = d.contact.geom[:n], -d.contact.dist[:n]
+        owner = self._geom_owner[geom]  # (n, 2)
+        deepest: dict[int, float] = {}
+        for side in range(2):
+            with_object = (owner[:, 1 - side] == _OBJECT) & np.isin(owner[:, side], _GRIPPERS)
+            for g, k in zip(geom[with_object, side], depth[with_object]):
+                if k > self.params.penetration_tolerance:
+                    deepest[int(g)] = max(deepest.get(int(g), 0.0), float(k))
+        found = [self._start_penetration(g, k) for g, k in deepest.items()]
+        return sorted(found, key=lambda hit: -hit.depth)
+
+    def _start_penetration(self, geom: int, depth: float) -> StartPenetration:
+        d, m = self.data, self.model
+        name = self._mj.mj_id2name(m, self._mj.mjtObj.mjOBJ_GEOM, geom) or ""
+        which = int(self._geom_owner[geom])  # the gripper's owner code is its index
+        T = np.eye(4)
+        T[:3, :3] = d.geom_xmat[geom].reshape(3, 3)
+        T[:3, 3] = d.geom_xpos[geom]
+        return StartPenetration(which, name.removeprefix(PREFIXES[which]), depth, T, m.geom_size[geom].copy())
+
     def run(self, T_world_grasps: np.ndarray, widths: np.ndarray) -> TrialResult:
         """Run one trial.
 
@@ -550,7 +596,7 @@ class TrialSimulator:
             widths: (2,) the grasps' opening widths [m].
         """
         p = self.params
-        open_half = np.minimum(np.asarray(widths, dtype=np.float64) + p.open_margin, 2 * HALF_STROKE) / 2
+        open_half = self._open_half(widths)
         self._reset(np.asarray(T_world_grasps, dtype=np.float64), open_half)
         start = self._contacts()
         if start.into_table > p.table_tolerance:

@@ -152,6 +152,23 @@ def test_gripper_starting_inside_the_object_fails() -> None:
     assert result.sim_time == 0.0
 
 
+def test_a_trial_names_the_geoms_that_start_inside_the_object() -> None:
+    inside = top_grasp(-0.2, BEAM, depth=0.085)  # the palm 1.5 cm deep in the beam
+    pair = GraspCandidates.from_pairs([BimanualGrasp(inside, both_ends(BEAM).second, 1.0)])
+    simulator = grasp_trial.TrialSimulator(grasp_trial.trial_model_xml(BEAM, ON_TABLE, "normal"), TrialParams())
+    hits = simulator.start_penetrations(pair.poses[0], pair.widths[0])
+    assert [(h.gripper, h.geom) for h in hits] == [(0, "housing")]
+    assert 0.01 < hits[0].depth < 0.02  # 15 mm, as placed
+    palm = gripper.body_box()
+    np.testing.assert_allclose(hits[0].half_extents, palm.half_extents)
+    np.testing.assert_allclose(
+        hits[0].T_world_box[:3, 3], inside.pose[:3, :3] @ palm.T_grasp_box[:3, 3] + inside.pose[:3, 3]
+    )
+    clear = GraspCandidates.from_pairs([both_ends(BEAM)])
+    assert simulator.start_penetrations(clear.poses[0], clear.widths[0]) == []
+    assert simulator.run(pair.poses[0], pair.widths[0]).reason == grasp_trial.PENETRATION_OBJECT
+
+
 def test_grippers_inside_each_other_fail() -> None:
     grasp = both_ends(BEAM).first
     T = grasp.pose.copy()
