@@ -559,7 +559,7 @@ class TrialSimulator:
     # -- one trial -------------------------------------------------------------------
 
     def _open_half(self, widths: np.ndarray) -> np.ndarray:
-        """(2,) [m] each finger's travel from the middle when the grippers open for a pair of `widths`."""
+        """(2,) [m] half of each gripper's opening for grasps of `widths` (plus `open_margin`, within the stroke)."""
         return np.minimum(np.asarray(widths, dtype=np.float64) + self.params.open_margin, 2 * HALF_STROKE) / 2
 
     def start_penetrations(self, T_world_grasps: np.ndarray, widths: np.ndarray) -> list[StartPenetration]:
