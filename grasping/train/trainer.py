@@ -7,12 +7,15 @@ validation loss has not improved for `lr_patience` validations; with `stop_on_pl
 the run ends once it would fall below `min_lr` (validation has stopped improving).
 Every validation rewrites the checkpoint `out` (model, optimiser, schedule: a resume
 continues exactly), and `best_checkpoint_path(out)` whenever the validation loss is the
-lowest so far. Under torchrun every rank trains on its share of the objects
+lowest so far. The schedule keeps which validation objects its losses were measured on
+(`validation_set_id`): a resume on other ones (a grown dataset splits again) measures
+its best again, since losses on two sets do not compare. Under torchrun every rank trains on its share of the objects
 (DistributedSampler) and rank 0 validates, logs and writes checkpoints.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import shutil
@@ -103,6 +106,15 @@ class Schedule:
     best_val: float = math.inf
     stale_validations: int = 0
     plateaued: bool = False
+    val_set: str = ""  # `validation_set_id` of the objects best_val was measured on
+
+    def on_validation_set(self, val_set: str) -> bool:
+        """Measure on `val_set` from now on; False (and the best forgotten) if it is not the one
+        the best so far was measured on."""
+        same = val_set == self.val_set
+        if not same:
+            self.best_val, self.stale_validations, self.val_set = math.inf, 0, val_set
+        return same
 
     def learning_rate(self, step: int, config: TrainConfig) -> float:
         if config.warmup_steps and step < config.warmup_steps:
@@ -122,6 +134,12 @@ class Schedule:
             else:
                 self.lr *= config.lr_factor
         return False
+
+
+def validation_set_id(val_objects: list[TrainingObject]) -> str:
+    """A short hash of the validation objects' names, whatever their order."""
+    names = "\n".join(sorted(o.name for o in val_objects))
+    return hashlib.sha256(names.encode()).hexdigest()[:16]
 
 
 def best_checkpoint_path(out: str | Path) -> Path:
@@ -242,7 +260,10 @@ def _start(
     data = loaded.data
     saved = data.get("schedule") or {}
     # this run's --lr wins: a resume can anneal
-    schedule = Schedule(config.lr, float(saved.get("best_val", math.inf)), int(saved.get("stale_validations", 0)))
+    schedule = Schedule(
+        config.lr, float(saved.get("best_val", math.inf)), int(saved.get("stale_validations", 0)),
+        val_set=str(saved.get("val_set", "")),
+    )  # fmt: skip
     return _Run(
         loaded.model, str(data.get("preset", config.preset)), int(data["step"]), int(data["epoch"]),
         list(data.get("history", [])), data.get("optimizer"), schedule,
@@ -293,6 +314,8 @@ def train(
     log = _Log(Path(log_path) if log_path else None, ctx.is_main)
     try:
         run = _start(config, resume, model_config, ctx, init)
+        if not run.schedule.on_validation_set(validation_set_id(val_objects)) and resume is not None:
+            log(f"# resumed on other validation objects ({len(val_objects)}): the best so far is measured again")
         task = make_task(run.model.config, train_objects, val_objects, config, matcher_factory)
         return _Loop(run, task, config, Path(out), log, progress, ctx, len(train_objects), len(val_objects))()
     finally:
@@ -457,7 +480,10 @@ def _validate_and_save(
         }
         history.append(record)
         log(f"val step {step} lr={schedule.lr:.2e}{' best' if improved else ''} {_format(val)}")
-        state = {"lr": schedule.lr, "best_val": schedule.best_val, "stale_validations": schedule.stale_validations}
+        state = {
+            "lr": schedule.lr, "best_val": schedule.best_val, "stale_validations": schedule.stale_validations,
+            "val_set": schedule.val_set,
+        }  # fmt: skip
         save_checkpoint(out, model, preset, optimizer, step, epoch, history=history, val=val, schedule=state, **meta)
         if improved:
             shutil.copyfile(out, best_checkpoint_path(out))

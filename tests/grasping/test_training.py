@@ -17,6 +17,7 @@ from grasping.train import TrainConfig, train
 from grasping.train.augmentation import NO_AUGMENTATION, AugmentationConfig
 from grasping.train.pair_evaluation import distance_to_labels, pad_centres
 from grasping.train.pair_targets import PairTargetSource
+from grasping.train.trainer import Schedule, validation_set_id
 from grasping.train.training_set import GraspTrainingSet, collate
 from tests.grasping.synthetic_board import board_object
 
@@ -170,6 +171,29 @@ def test_checkpoint_round_trip_and_resume(tmp_path):
     assert result.steps == 9 and resumed["step"] == 9
     # and anneals at the learning rate it was given, not the saved one
     assert [g["lr"] for g in resumed["optimizer"]["param_groups"]] == [1e-5]
+
+
+def test_a_resume_on_other_validation_objects_measures_its_best_again(tmp_path):
+    """Losses on two validation sets do not compare: a grown dataset's new split starts a new best."""
+    kept = Schedule(1e-3, best_val=0.1, val_set="a")
+    assert kept.on_validation_set("a") and not kept.after_validation(0.5, TrainConfig())
+    other = Schedule(1e-3, best_val=0.1, val_set="a")
+    assert not other.on_validation_set("b") and other.after_validation(0.5, TrainConfig())
+    assert other.val_set == "b" and other.best_val == 0.5
+
+    torch.manual_seed(1)
+    first, second = board_object(2), board_object(3)
+    config = TrainConfig(batch_size=1, minutes=None, max_steps=3, val_every=3, log_every=3, n_target_singles=8,
+                         n_target_pairs=8, bpm=False)  # fmt: skip
+    out, log = tmp_path / "ck.pt", tmp_path / "log.txt"
+    train([first], [first], config, out, progress=False, model_config=TINY, log_path=log)
+    assert load_checkpoint(out).data["schedule"]["val_set"] == validation_set_id([first])
+    more = TrainConfig(**{**config.__dict__, "max_steps": 6})
+    train([first], [second], more, out, resume=out, progress=False, log_path=log)
+    lines = log.read_text().splitlines()
+    assert any(line.startswith("# resumed on other validation objects (1)") for line in lines)
+    assert " best " in next(line for line in lines if line.startswith("val step 6"))
+    assert load_checkpoint(out).data["schedule"]["val_set"] == validation_set_id([second])
 
 
 def test_bad_checkpoints_raise(tmp_path):
