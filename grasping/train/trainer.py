@@ -9,8 +9,9 @@ Every validation rewrites the checkpoint `out` (model, optimiser, schedule: a re
 continues exactly), and `best_checkpoint_path(out)` whenever the validation loss is the
 lowest so far. The schedule keeps which validation objects its losses were measured on
 (`validation_set_id`): a resume on other ones (a grown dataset splits again) measures
-its best again, since losses on two sets do not compare. Under torchrun every rank trains on its share of the objects
-(DistributedSampler) and rank 0 validates, logs and writes checkpoints.
+its best again, since losses on two sets do not compare. Under torchrun every rank
+trains on its share of the objects (DistributedSampler) and rank 0 validates, logs and
+writes checkpoints.
 """
 
 from __future__ import annotations
