@@ -109,12 +109,13 @@ def _solid_shell(shell: trimesh.Trimesh):
     if not shell.is_watertight:
         return None
     shell = shell.copy()
-    trimesh.repair.fix_winding(shell)
-    trimesh.repair.fix_normals(shell)
-    if not shell.is_winding_consistent or shell.volume <= 0:
-        return None
-    if 2 * shell.volume / shell.area < FLAT_THICKNESS:
-        return None
+    with np.errstate(invalid="ignore", divide="ignore"):  # a flat shell's volume is 0: trimesh divides by it
+        trimesh.repair.fix_winding(shell)
+        trimesh.repair.fix_normals(shell)
+        if not shell.is_winding_consistent or shell.volume <= 0:
+            return None
+        if 2 * shell.volume / shell.area < FLAT_THICKNESS:
+            return None
     return _to_manifold(shell)
 
 

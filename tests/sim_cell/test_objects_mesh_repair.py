@@ -70,6 +70,7 @@ def test_small_holes_are_closed_and_reported() -> None:
     assert len(repaired.repairs) == 1 and repaired.repairs[0].startswith("closed 1 hole")
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # a flat shell's zero volume must not reach the user
 def test_a_flat_sheet_is_thickened_and_keeps_its_window() -> None:
     outer = [[-0.3, -0.2], [0.3, -0.2], [0.3, 0.2], [-0.3, 0.2]]
     inner = [[-0.2, -0.1], [0.2, -0.1], [0.2, 0.1], [-0.2, 0.1]]
