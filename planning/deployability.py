@@ -104,6 +104,8 @@ def shoulder_positions(cell: CellModel | CellConfig) -> np.ndarray:
 
 
 FLIP_Z = np.diag([-1.0, -1.0, 1.0, 1.0])  # a half turn about the grasp's approach axis: the same 2F-140 grasp
+# (grasps x points) per chunk of `points_between_fingers`: 1.5 MiB of float32 coordinates at most
+REGION_CHUNK_POINTS = 1 << 17
 
 
 def turns_and_pregrasps(poses: np.ndarray, pregrasp_offset: float) -> tuple[np.ndarray, np.ndarray]:
@@ -167,21 +169,28 @@ def points_between_fingers(poses: np.ndarray, widths: np.ndarray, cloud: np.ndar
     """(N,) how many cloud points (P, 3) lie in each grasp's closing region, grown by `margin` [m].
 
     The region is `robotiq_2f140.closing_region(width)`: the pads' extent in y and z,
-    the opening in x. Only the points within a region's half diagonal of its centre (a
-    KD-tree query) are transformed into its frame, all grasps at once.
+    the opening in x. Every point is taken into every region's frame by one matrix
+    product per chunk of grasps, in float32: a region's ball holds a good part of a big
+    object's cloud, and gathering those points one region at a time (a KD-tree query)
+    cost 40 ms for 200 grasps on a long board, against 9-15 ms so.
     """
     region = gripper.closing_region(gripper.MAX_OPENING)
     n = len(poses)
     half = np.empty((n, 3))
     half[:, 0] = np.clip(widths, gripper.MIN_OPENING, gripper.MAX_OPENING) / 2
     half[:, 1:] = region.half_extents[1:]
-    half += margin
-    R = poses[:, :3, :3]
-    centres = R @ region.T_grasp_box[:3, 3] + poses[:, :3, 3]  # (N, 3) world
-    grasp, point = _near_pairs(cloud, centres, np.linalg.norm(half, axis=1))
-    local = ((cloud[point] - centres[grasp])[:, None, :] @ R[grasp])[:, 0]  # (K, 3) in the region's frame
-    inside = np.all(np.abs(local) <= half[grasp], axis=1)
-    return np.bincount(grasp[inside], minlength=n)
+    half = (half + margin).astype(np.float32)
+    R = poses[:, :3, :3].astype(np.float32)
+    centres = (poses[:, :3, :3] @ region.T_grasp_box[:3, 3] + poses[:, :3, 3]).astype(np.float32)  # (N, 3) world
+    points = np.asarray(cloud, dtype=np.float32)
+    counts = np.zeros(n, dtype=np.int64)
+    step = max(1, REGION_CHUNK_POINTS // max(len(points), 1))
+    for start in range(0, n, step):
+        chunk = slice(start, start + step)
+        rotated = np.einsum("pj,gja->gpa", points, R[chunk], optimize=True)  # (G, P, 3)
+        local = rotated - np.einsum("gj,gja->ga", centres[chunk], R[chunk])[:, None]  # in the regions' frames
+        counts[chunk] = np.count_nonzero(np.all(np.abs(local) <= half[chunk, None], axis=2), axis=1)
+    return counts
 
 
 def palm_meets_voxels(
