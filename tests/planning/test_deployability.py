@@ -159,6 +159,19 @@ def test_vectorised_geometry_matches_the_gripper_model_one_grasp_at_a_time(cell,
         assert np.array_equal(one.codes[0], batched.codes[k])
 
 
+def test_the_points_between_fingers_do_not_depend_on_how_the_grasps_are_chunked(box_points, monkeypatch):
+    rng = np.random.default_rng(5)
+    n = 25
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, :3, :3] = Rotation.random(n, random_state=5).as_matrix()
+    poses[:, :3, 3] = BOX_CENTER + rng.uniform(-0.1, 0.1, (n, 3))
+    widths = rng.uniform(0.02, gripper.MAX_OPENING, n)
+    whole = points_between_fingers(poses, widths, box_points, margin=0.0)
+    assert whole.sum() > 0
+    monkeypatch.setattr("planning.deployability.REGION_CHUNK_POINTS", 4 * len(box_points))  # chunks of 4 grasps
+    assert np.array_equal(points_between_fingers(poses, widths, box_points, margin=0.0), whole)
+
+
 def test_rules_can_be_chosen_and_selection_keeps_order_and_origin(cell, box_points):
     air, _ = HAND_MADE[RejectionCode.CLOSES_ON_AIR]
     far, _ = HAND_MADE[RejectionCode.OUT_OF_REACH]
