@@ -8,6 +8,9 @@ the two grippers do not overlap, and, if the caller says which arm can take whic
 quality x score_i x score_j (the pair is only as good as its two grasps) and taken best
 first, each proposal in at most `max_pairs_per_grasp` pairs, so that the ranking is not
 one good grasp paired with everything.
+
+Where an outcome ranker orders the best pairs (`grasping.predictor`), those whose grasp
+line passes far from the cloud's centroid go after the others (`balance_offsets`).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import numpy as np
 from grasping.cloud_sampler import FingerClearance
 from grasping.gripper_collision import grippers_collide
 from grasping.pair_matcher import DEFAULT_MIN_DISTANCE
+from robots import robotiq_2f140 as gripper
 
 # [m] opened per side beyond a predicted width (the labels' own 5 mm besides): the cloud's
 # noise and bias, and the far side of a wall, which the cameras do not see (the finger there
@@ -31,6 +35,9 @@ DEFAULT_WIDTH_MARGIN = 0.01
 # On the tuning objects (the cell's top-1%, seeds 7 and 8): 68.1 % without, 70.0 % with
 # 2 cm / 5 mm (1.5 cm / 5 mm 70.0, 2 cm / 0 70.3, 3 cm / 1 cm 70.6).
 DEFAULT_FINGER_CLEARANCE = FingerClearance(outward=0.02, sideways=0.005)
+# [m] from the cloud's centroid to a pair's grasp line, beyond which the object hangs off
+# the line (`PairSelection.max_balance_offset`: why, and what was measured).
+DEFAULT_MAX_BALANCE_OFFSET = 0.08
 
 
 @dataclass(frozen=True)
@@ -77,6 +84,15 @@ class PairSelection:
         held-out dry runs 50 / 54 and 50 / 54 without, 51 / 54 and 50 / 54 with them
         (without keeping every pair, 52 / 54 and 49 / 54: a cabinet's 8 pairs left after
         the cap had no IK). 0: never.
+    max_balance_offset: [m] among the pairs the outcome ranker orders, those whose grasp
+        line passes farther than this from the cloud's centroid (`balance_offsets`) go
+        after the others, each group in the ranker's order: the object hangs off the line
+        between the two grasps and turns in them. On the imported open crate, the cell's
+        top 60 pairs that slipped had the centroid 126 mm off their line (median), those
+        that lifted 31 mm. With 8 cm (`grasping/checkpoints/TRAINING.md`, eighteenth
+        session): the cell's top-1 % on the 360 validation objects 84.6 -> 84.8 (slipped
+        64 -> 58 of 1,800 trials), on the imported meshes 54 -> 56 (the crate 60 -> 80),
+        on the test set unchanged. None: the ranker's order alone.
     """
 
     max_grasps: int = 128
@@ -88,6 +104,7 @@ class PairSelection:
     turns: int = 16
     turn_below_pairs: int = 512
     copy_below_pairs: int = 64
+    max_balance_offset: float | None = DEFAULT_MAX_BALANCE_OFFSET
 
 
 class ChosenPairs(NamedTuple):
@@ -144,3 +161,15 @@ def rank_pairs(
     if not fill:
         return order[keep][:n_pairs]
     return np.concatenate([order[keep], order[~keep]])[:n_pairs]
+
+
+def balance_offsets(poses: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """(M,) [m] how far from `centre` (3,) the line through each pair's two pad centres
+    passes, in the horizontal plane (z is up): poses (M, 2, 4, 4). Both pads at one spot:
+    the distance to it."""
+    pads = poses[:, :, :3, 3] + gripper.GRASP_DEPTH * poses[:, :, :3, 2]  # (M, 2, 3)
+    first, along = pads[:, 0, :2], pads[:, 1, :2] - pads[:, 0, :2]
+    offset = np.asarray(centre, dtype=np.float64)[:2] - first
+    length = np.linalg.norm(along, axis=1)
+    across = np.abs(along[:, 0] * offset[:, 1] - along[:, 1] * offset[:, 0]) / np.maximum(length, 1e-9)
+    return np.where(length > 1e-9, across, np.linalg.norm(offset, axis=1))

@@ -16,7 +16,9 @@ saw every yaw in training), so the ranking holds more distinct pairs for a plann
 walk, at the cost of one batched forward pass.
 
 The anchored heads' pairs are then ordered, the best `RERANK_TOP` of them, by the outcome
-ranker trained on the physics outcomes of the network's own pairs (`grasping.outcome_ranker`).
+ranker trained on the physics outcomes of the network's own pairs (`grasping.outcome_ranker`),
+those whose grasp line passes far from the cloud's centroid after the others
+(`PairSelection.max_balance_offset`).
 
 Frames: "caller" is the frame of the input points (z must be the table normal for the
 yaw canonicalisation to mean "turning the object on the table"); "canonical" is the
@@ -45,7 +47,14 @@ from grasping.model.checkpoint import load_checkpoint
 from grasping.model.grasp_geometry import orthonormalize
 from grasping.model.normalization import NormalizedCloud, normalize, subsample
 from grasping.outcome_ranker import RERANK_TOP, OutcomeRanker, companion_ranker, pair_features, pair_patches
-from grasping.pair_selection import DEFAULT_WIDTH_MARGIN, PairSelection, admissible_pairs, candidate_grasps, rank_pairs
+from grasping.pair_selection import (
+    DEFAULT_WIDTH_MARGIN,
+    PairSelection,
+    admissible_pairs,
+    balance_offsets,
+    candidate_grasps,
+    rank_pairs,
+)
 from robots import robotiq_2f140 as gripper
 from spatial import pose, yaw_rotation
 
@@ -393,15 +402,22 @@ class GraspPredictor:
         self, points: np.ndarray, candidates: GraspCandidates, viewpoints: np.ndarray | None
     ) -> GraspCandidates:
         """`candidates` with the best `RERANK_TOP` ordered by the outcome ranker's chance of
-        lifting (their quality becomes it), the rest after them as they were."""
+        lifting, those off balance (`PairSelection.max_balance_offset`) after the others;
+        their quality becomes the chance, never above a pair before them. The rest follow
+        as they were."""
         head = candidates.top(RERANK_TOP)
         ranker = cast(OutcomeRanker, self.ranker)
         patches = pair_patches(points, head.poses) if ranker.reads_patches else None
         cameras = np.zeros((0, 3)) if viewpoints is None else viewpoints
         chance = ranker.probability(pair_features(points, head.poses, head.widths, head.quality, cameras), patches)
         order = np.argsort(-chance, kind="stable")
+        limit = self.selection.max_balance_offset
+        if limit is not None:
+            off_balance = balance_offsets(head.poses[order], points.mean(axis=0)) > limit
+            order = order[np.argsort(off_balance, kind="stable")]
+        ranked = np.minimum.accumulate(chance[order])
         rest = np.arange(len(head), len(candidates))
-        quality = np.concatenate([chance[order], np.minimum(candidates.quality[rest], chance.min(initial=1.0))])
+        quality = np.concatenate([ranked, np.minimum(candidates.quality[rest], ranked.min(initial=1.0))])
         picked = candidates[np.concatenate([order, rest])]
         return GraspCandidates(picked.poses, picked.widths, quality, picked.source)
 

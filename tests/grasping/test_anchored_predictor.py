@@ -7,8 +7,9 @@ import pytest
 import torch
 
 from grasping.model import build_model
-from grasping.pair_selection import PairSelection, rank_pairs
+from grasping.pair_selection import PairSelection, balance_offsets, rank_pairs
 from grasping.predictor import GraspPredictor
+from robots import robotiq_2f140 as gripper
 from spatial import pose, yaw_rotation
 from tests.grasping.synthetic_board import board_object
 from tests.grasping.tiny_models import TINY_ANCHORED
@@ -224,3 +225,17 @@ def test_where_few_pairs_pass_the_usable_proposals_also_come_turned_as_copies(cl
     assert with_copies > 0
     without, fewer_pairs = copies(replace(LOOSE, copy_below_pairs=0))
     assert without == 0 and fewer_pairs < n_pairs
+
+
+def test_the_balance_offset_is_the_centroid_s_horizontal_distance_from_the_grasp_line():
+    down = np.diag([1.0, -1.0, -1.0, 1.0])  # approach straight down: the pad is below the origin
+    pair = np.stack([down, down])
+    pair[:, :3, 3] = [[-0.3, 0.0, 0.5], [0.3, 0.0, 0.5]]
+    sideways = pair.copy()
+    sideways[1, :3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]  # approach along +y
+    same_spot = np.stack([down, down])
+    same_spot[:, :3, 3] = [0.0, 0.0, 0.5]
+    offsets = balance_offsets(np.stack([pair, sideways, same_spot]), np.array([0.1, 0.2, 0.0]))
+    pad = gripper.GRASP_DEPTH  # the sideways grasp's pad is this far along +y: the line runs (-0.3, 0) -> (0.3, pad)
+    line = abs(0.6 * 0.2 - pad * 0.4) / np.hypot(0.6, pad)
+    np.testing.assert_allclose(offsets, [0.2, line, np.hypot(0.1, 0.2)], atol=1e-12)

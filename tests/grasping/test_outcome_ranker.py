@@ -4,6 +4,8 @@ pairs by it."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -29,6 +31,7 @@ from grasping.outcome_ranker import (
     ranker_path,
     weights_fingerprint,
 )
+from grasping.pair_selection import balance_offsets
 from grasping.predictor import GraspPredictor
 from grasping.train.outcome_ranker import (
     POINT_WIDTHS,
@@ -41,6 +44,8 @@ from grasping.train.outcome_ranker import (
 from spatial import pose, yaw_rotation
 from tests.grasping.synthetic_board import SIZE, board_object, top_edge_grasps
 from tests.grasping.test_anchored_predictor import LOOSE, TINY
+
+RANKER_ALONE = replace(LOOSE, max_balance_offset=None)  # the ranker's order, balanced or not
 
 
 @pytest.fixture(scope="module")
@@ -210,13 +215,36 @@ def test_the_ranker_file_is_plain_arrays_tied_to_its_weights(tmp_path, board):
 def test_the_predictor_orders_its_best_pairs_by_the_ranker_and_keeps_the_rest():
     cloud = board_object(0).cloud
     torch.manual_seed(0)
-    plain = GraspPredictor(build_model(TINY), selection=LOOSE, width_margin=0.0)
-    ranked = GraspPredictor(plain.model, selection=LOOSE, width_margin=0.0, ranker=_width_ranker())
+    plain = GraspPredictor(build_model(TINY), selection=RANKER_ALONE, width_margin=0.0)
+    ranked = GraspPredictor(plain.model, selection=RANKER_ALONE, width_margin=0.0, ranker=_width_ranker())
     a, b = plain.predict_candidates(cloud), ranked.predict_candidates(cloud)
     assert len(a) == len(b) > 3
     head = min(RERANK_TOP, len(a))
     wider = b.widths[:head].max(axis=1)
     assert np.all(np.diff(wider) <= 1e-9) and np.all(np.diff(b.quality) <= 1e-12)
+    key = lambda c: sorted(map(tuple, np.round(c.poses[:head].reshape(head, -1), 6)))  # noqa: E731
+    assert key(a) == key(b)  # the same pairs, reordered
+    np.testing.assert_allclose(a.poses[head:], b.poses[head:])
+
+
+def test_pairs_off_balance_follow_the_balanced_ones_in_the_ranker_s_order():
+    cloud = board_object(0).cloud
+    torch.manual_seed(0)
+    model = build_model(TINY)
+    alone = GraspPredictor(model, selection=RANKER_ALONE, width_margin=0.0, ranker=_width_ranker())
+    a = alone.predict_candidates(cloud)
+    head = min(RERANK_TOP, len(a))
+    offsets = balance_offsets(a.poses[:head], cloud.mean(axis=0))
+    limit = float(np.median(offsets))
+    balanced = GraspPredictor(model, selection=replace(LOOSE, max_balance_offset=limit), width_margin=0.0,
+                              ranker=_width_ranker())  # fmt: skip
+    b = balanced.predict_candidates(cloud)
+    off = balance_offsets(b.poses[:head], cloud.mean(axis=0)) > limit
+    n_balanced = int(np.count_nonzero(~off))
+    assert 0 < n_balanced < head and not off[:n_balanced].any()  # the balanced ones first
+    assert np.all(np.diff(b.quality) <= 1e-12)
+    wider = b.widths[:head].max(axis=1)
+    assert np.all(np.diff(wider[:n_balanced]) <= 1e-9) and np.all(np.diff(wider[n_balanced:]) <= 1e-9)
     key = lambda c: sorted(map(tuple, np.round(c.poses[:head].reshape(head, -1), 6)))  # noqa: E731
     assert key(a) == key(b)  # the same pairs, reordered
     np.testing.assert_allclose(a.poses[head:], b.poses[head:])
@@ -228,7 +256,7 @@ def test_the_predictor_tells_the_ranker_where_the_cameras_stand():
     W = np.zeros((len(PAIR_FEATURES), 1))
     W[PAIR_FEATURES.index("hidden_max_hi"), 0] = -50.0  # the deeper the hidden finger, the less chance
     wary = OutcomeRanker(((W, np.zeros(1)),), np.zeros(len(PAIR_FEATURES)), np.ones(len(PAIR_FEATURES)))
-    predictor = GraspPredictor(build_model(TINY), selection=LOOSE, width_margin=0.0, ranker=wary)
+    predictor = GraspPredictor(build_model(TINY), selection=RANKER_ALONE, width_margin=0.0, ranker=wary)
     seen = predictor.predict_candidates(cloud, viewpoints=CAMERAS[:1])
     head = min(RERANK_TOP, len(seen))
     hidden = pair_features(cloud, seen.poses[:head], seen.widths[:head], seen.quality[:head], CAMERAS[:1])
