@@ -135,13 +135,18 @@ def test_reach_is_measured_from_the_shoulder_to_the_flange(cell):
     assert grasp_checks(T[None], np.array([0.05]), cell, None, edge).codes[0, 0] == RejectionCode.OUT_OF_REACH
 
 
-def test_vectorised_geometry_matches_the_gripper_model_one_grasp_at_a_time(cell, box_points):
-    rng = np.random.default_rng(3)
-    n = 40
+def _grasps_near_the_box(n: int, seed: int, spread: float, min_width: float) -> tuple[np.ndarray, np.ndarray]:
+    """(poses (n, 4, 4), widths (n,)): random orientations, positions within `spread` [m] of
+    the box centre on each axis, widths from `min_width` to the full opening."""
+    rng = np.random.default_rng(seed)
     poses = np.tile(np.eye(4), (n, 1, 1))
-    poses[:, :3, :3] = Rotation.random(n, random_state=3).as_matrix()
-    poses[:, :3, 3] = BOX_CENTER + rng.uniform(-0.3, 0.3, (n, 3))
-    widths = rng.uniform(0.0, gripper.MAX_OPENING, n)
+    poses[:, :3, :3] = Rotation.random(n, random_state=seed).as_matrix()
+    poses[:, :3, 3] = BOX_CENTER + rng.uniform(-spread, spread, (n, 3))
+    return poses, rng.uniform(min_width, gripper.MAX_OPENING, n)
+
+
+def test_vectorised_geometry_matches_the_gripper_model_one_grasp_at_a_time(cell, box_points):
+    poses, widths = _grasps_near_the_box(40, seed=3, spread=0.3, min_width=0.0)
     signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
     for T, w, low in zip(poses, widths, lowest_corner_z(poses, widths)):
         corners = [
@@ -160,12 +165,7 @@ def test_vectorised_geometry_matches_the_gripper_model_one_grasp_at_a_time(cell,
 
 
 def test_the_points_between_fingers_do_not_depend_on_how_the_grasps_are_chunked(box_points, monkeypatch):
-    rng = np.random.default_rng(5)
-    n = 25
-    poses = np.tile(np.eye(4), (n, 1, 1))
-    poses[:, :3, :3] = Rotation.random(n, random_state=5).as_matrix()
-    poses[:, :3, 3] = BOX_CENTER + rng.uniform(-0.1, 0.1, (n, 3))
-    widths = rng.uniform(0.02, gripper.MAX_OPENING, n)
+    poses, widths = _grasps_near_the_box(25, seed=5, spread=0.1, min_width=0.02)
     whole = points_between_fingers(poses, widths, box_points, margin=0.0)
     assert whole.sum() > 0
     monkeypatch.setattr("planning.deployability.REGION_CHUNK_POINTS", 4 * len(box_points))  # chunks of 4 grasps
