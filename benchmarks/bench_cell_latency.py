@@ -6,7 +6,8 @@ prints the wall time of each stage and of capture -> validated plan; then the gr
 alone (`cell.grasp_sources.ModelGraspSource`: network, pair choice, the planner's
 deployability filter) is called `--runs` times on the registered cloud: the predict stage.
 Goals (issue 15): predict stage <= 150 ms for the `small` network on this 2-core CPU;
-capture -> validated plan <= 1 s.
+capture -> validated plan <= 1 s. numpy's BLAS runs on one thread, as the `cell` command
+holds it (`cell.blas_threads`); `OPENBLAS_NUM_THREADS=2` in the environment measures without.
 
     .venv/bin/python benchmarks/bench_cell_latency.py [--objects tote:0 crate:1 ...] [--runs 20] [--checkpoint CKPT]
 """
@@ -20,6 +21,7 @@ import time
 import numpy as np
 import torch
 
+from cell.blas_threads import hold_blas_to_one_thread
 from cell.dry_run import DryRunSetup, build_scene, dry_run
 from cell.grasp_sources import ModelGraspSource
 from cell.pick_lift import PickLiftOptions
@@ -69,12 +71,13 @@ def main() -> int:
     parser.add_argument("--checkpoint", default=None, help="default: the shipped one")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's, one per core)")
     args = parser.parse_args()
+    blas = "1 (as in `cell`)" if hold_blas_to_one_thread() else "as the environment sets"
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     assert set(TO_PLAN) <= set(STAGES)
 
     print(
-        f"torch threads: {torch.get_num_threads()}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; times in ms"
+        f"torch threads: {torch.get_num_threads()}; BLAS threads: {blas}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; times in ms"
     )
     header = " ".join(f"{s:>8s}" for s in TO_PLAN)
     print(f"{'object':16s} {'outcome':9s} {header} {'to plan':>8s} {'source p50':>10s} {'p90':>7s} {'cpu p50':>8s}")

@@ -18,12 +18,14 @@ import json
 import sys
 import time
 
+from cell.blas_threads import hold_blas_to_one_thread
 from cell.dry_run import DryRunSetup, dry_run, resolved_source_name
 from cell.pick_lift import PickLiftOptions
 from sim_cell.objects import FAMILIES
 
 
 def main() -> int:
+    hold_blas_to_one_thread()  # as `cell dry-run` does
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=20)
     parser.add_argument("--start", type=int, default=0, help="index of the first object")

@@ -12,6 +12,8 @@ import importlib
 import os
 import sys
 
+from cell.blas_threads import hold_blas_to_one_thread
+
 COMMANDS: tuple[str, ...] = (
     "info",
     "calibrate",
@@ -66,6 +68,7 @@ def _error_roots() -> tuple[type[BaseException], ...]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    hold_blas_to_one_thread()  # before the commands load numpy
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exit:  # argparse's usage error (2) or --help (0), already printed
