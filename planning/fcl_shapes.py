@@ -12,7 +12,7 @@ import numpy as np
 from robots import collision_shapes as cs
 from robots import robotiq_2f140 as gripper
 from robots import ur5e
-from robots.placed_shapes import arm_shape_poses
+from robots.placed_shapes import shape_frame_poses
 
 FINGER_BOXES = {"left_finger", "right_finger", "left_knuckle", "right_knuckle"}
 FRAME_INDEX = {"base": 0, 1: 1, 2: 2, 3: 3, 4: 4, 5: 5, 6: 6, "grasp": 7}
@@ -71,9 +71,9 @@ def always_touching_pairs(n_samples: int = 300, seed: int = 0) -> frozenset[tupl
     counts: dict[tuple[str, str], int] = {}
     for _ in range(n_samples):
         q = rng.uniform(ur5e.Q_MIN, ur5e.Q_MAX)
-        placed = arm_shape_poses(np.eye(4), q, gripper.MAX_OPENING)
-        for obj, (_, T) in zip(objs, placed):
-            set_fcl_pose(obj, T)
+        frames = shape_frame_poses(np.eye(4), q)
+        for obj, shape in zip(objs, shapes):
+            set_fcl_pose(obj, frames[shape.frame] @ shape.T_frame_shape)
         for i in range(len(shapes)):
             for j in range(i + 1, len(shapes)):
                 if abs(FRAME_INDEX[shapes[i].frame] - FRAME_INDEX[shapes[j].frame]) < 2:

@@ -120,6 +120,7 @@ class _ArmOption:
     T_grasp: np.ndarray  # (4, 4) the grasp pose used (maybe turned about its approach)
     T_pre: np.ndarray  # (4, 4)
     knots: np.ndarray | None = None  # (K, 6) approach, solved when first needed
+    approach_error: CartesianError | None = None  # why the approach has no solution, once known
 
 
 @dataclass
@@ -156,6 +157,7 @@ class PickLiftSearch:
             self.lift_solver = MinkCartesianSolver(cell.mjcf())
         self.motion = JointSpacePlanner(self.world, options.planner, options.max_tcp_step)
         self.limits = JointLimits.ur5e_pair(options.velocity_scale)
+        self._arm_options: dict[tuple[int, bytes, float, bytes], list[_ArmOption] | _Fail] = {}
 
     # -- stage 1: deployability, all pairs at once -----------------------------------
     def deployability(self, candidates: GraspCandidates) -> PairChecks:
@@ -164,6 +166,14 @@ class PickLiftSearch:
 
     # -- stage 2-3: IK options per arm -------------------------------------------------
     def arm_options(self, arm: int, grasp: Grasp, q0: np.ndarray) -> list[_ArmOption] | _Fail:
+        """`solve_arm_options`, once per arm, grasp and start: the ranking repeats a grasp in
+        several pairs, and its options keep their approach once solved."""
+        key = (arm, grasp.pose.tobytes(), grasp.width, np.asarray(q0, float).tobytes())
+        if key not in self._arm_options:
+            self._arm_options[key] = self.solve_arm_options(arm, grasp, q0)
+        return self._arm_options[key]
+
+    def solve_arm_options(self, arm: int, grasp: Grasp, q0: np.ndarray) -> list[_ArmOption] | _Fail:
         """IK solutions (nearest q0 (6,) first) reaching both the pre-grasp and the grasp on one branch.
 
         A parallel-jaw grasp turned 180 deg about its approach axis is the same grasp, so
@@ -208,16 +218,22 @@ class PickLiftSearch:
         return free[: o.ik_branches_per_arm]
 
     def approach_knots(self, option: _ArmOption) -> np.ndarray:
-        """Joint knots (K, 6) of one arm's straight approach, pre-grasp to grasp (cached)."""
-        if option.knots is None:
-            o = self.options
+        """Joint knots (K, 6) of one arm's straight approach, pre-grasp to grasp; raises its
+        `CartesianError` if it has none. Both are cached: an option meets every option of
+        the other arm."""
+        if option.knots is None and option.approach_error is None:
             targets = line_targets(
                 np.stack([option.T_pre] * 2),
                 np.stack([option.T_grasp[:3, 3] - option.T_pre[:3, 3]] * 2),
-                o.cartesian_step,
+                self.options.cartesian_step,
             )[:, 0]
-            option.knots = self.cartesian.solve_arm(option.arm, targets, option.q_pre)
-        return option.knots
+            try:
+                option.knots = self.cartesian.solve_arm(option.arm, targets, option.q_pre)
+            except CartesianError as error:
+                option.approach_error = error
+        if option.approach_error is not None:
+            raise option.approach_error
+        return cast(np.ndarray, option.knots)
 
     # -- stage 4-5: the candidate ---------------------------------------------------------
     def screen(self, candidates: GraspCandidates, index: int, checks: PairChecks,
@@ -251,6 +267,8 @@ class PickLiftSearch:
         combos = sorted(((x, y) for x in arm_opts[0] for y in arm_opts[1]), key=lambda xy: xy[0].cost + xy[1].cost)
         first_fail = None
         for left, right in combos:
+            if first_fail is not None and (left.approach_error or right.approach_error):
+                continue  # it would fail on that approach at the latest; the first failure is kept
             outcome = self._candidate_reason(left, right, open_w, grasp_w)
             if not isinstance(outcome, _Fail):
                 q_pre, approach, lift = outcome

@@ -52,7 +52,9 @@ def segments_clear_of(
     first = np.cumsum(n) - n
     t = (np.arange(len(owner)) - first[owner]) / (n - 1)[owner]
     samples = p0[owner] + t[:, None] * (p1 - p0)[owner]
-    dist, _ = tree.query(samples, k=1)
+    # Only whether a point lies within the clearance matters: farther ones need not be found.
+    bound = float(np.max(clearance, initial=0.0)) + spacing / 2 + 1e-9
+    dist, _ = tree.query(samples, k=1, distance_upper_bound=bound)
     nearest = np.full(len(p0), np.inf)
     np.minimum.at(nearest, owner, dist)
     return nearest > clearance + spacing / 2

@@ -15,9 +15,19 @@ def voxelize(points: np.ndarray, voxel_size: float) -> np.ndarray:
     points = points[np.all(np.isfinite(points), axis=1)]
     if len(points) == 0:
         return np.zeros((0, 3))
-    keys = np.floor(points / voxel_size).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    _, inverse, counts = np.unique(_voxel_keys(points, voxel_size), axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
-    centres = np.zeros((len(counts), 3))
-    np.add.at(centres, inverse, points)
-    return centres / counts[:, None]
+    sums = [np.bincount(inverse, weights=points[:, k], minlength=len(counts)) for k in range(3)]
+    return np.stack(sums, axis=1) / counts[:, None]
+
+
+def _voxel_keys(points: np.ndarray, voxel_size: float) -> np.ndarray:
+    """Each point's voxel as one integer (N,) in the order of its (x, y, z) indices, or the
+    indices (N, 3) themselves where the cloud spans too many voxels for one integer.
+    Sorting one integer is several times faster than sorting rows."""
+    keys = np.floor(points / voxel_size).astype(np.int64)
+    keys -= keys.min(axis=0)
+    extent = keys.max(axis=0) + 1
+    if float(np.prod(extent.astype(np.float64))) >= 2.0**62:
+        return keys
+    return (keys[:, 0] * extent[1] + keys[:, 1]) * extent[2] + keys[:, 2]

@@ -2,12 +2,13 @@
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from planning import PlanningError
 from planning.collision_world import FINGERS_ON_OBJECT, NOTHING_ALLOWED, CollisionWorld, voxelize
 from planning.example_scenes import grasp_pose
 from planning.ik import solve_grasp
-from planning.segment_geometry import segment_distances
+from planning.segment_geometry import segment_distances, segments_clear_of
 from robots import robotiq_2f140 as gripper
 
 OPEN = np.array([gripper.MAX_OPENING, gripper.MAX_OPENING])
@@ -84,6 +85,30 @@ def test_voxelize_and_bad_input():
         voxelize(np.zeros((4, 2)), 0.025)
     with pytest.raises(PlanningError, match="voxel_size"):
         CollisionWorld(None, None, voxel_size=0.0)
+
+
+def test_voxel_centres_are_each_voxels_mean_in_the_order_of_its_indices_even_for_a_cloud_spanning_too_many():
+    rng = np.random.default_rng(3)
+    for pts in (rng.normal(0.4, 0.2, (5000, 3)), np.array([[0.0, 0.0, 0.0], [1e12, 1e12, 1e12], [1e12, 0.0, 0.01]])):
+        keys = np.floor(pts / 0.025).astype(np.int64)
+        rows, inverse = np.unique(keys, axis=0, return_inverse=True)  # sorted by (x, y, z) index
+        means = np.stack([pts[inverse.reshape(-1) == k].mean(axis=0) for k in range(len(rows))])
+        np.testing.assert_allclose(voxelize(pts, 0.025), means, rtol=1e-12, atol=1e-12)
+
+
+def test_segments_clear_of_a_cloud_agree_with_the_distance_to_every_point():
+    rng = np.random.default_rng(4)
+    points = rng.uniform(-0.3, 0.3, (400, 3))
+    p0 = rng.uniform(-0.6, 0.6, (300, 3))
+    p1 = p0 + rng.normal(0.0, 0.15, (300, 3))
+    clearance = rng.uniform(0.01, 0.1, 300)
+    clear = segments_clear_of(cKDTree(points), p0, p1, clearance)
+    s = np.linspace(0.0, 1.0, 200)
+    along = p0[:, None] + s[None, :, None] * (p1 - p0)[:, None]  # (300, 200, 3)
+    nearest = np.linalg.norm(along[:, :, None] - points[None, None], axis=-1).min(axis=(1, 2))
+    assert not np.any(clear & (nearest <= clearance))  # clear is always right
+    assert np.all(clear[nearest > clearance + 0.02])  # and found wherever the sampling resolves it
+    assert clear.any() and not clear.all()
 
 
 def test_segment_distance_matches_brute_force_including_degenerate_segments():

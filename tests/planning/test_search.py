@@ -197,3 +197,30 @@ def test_mink_lift_keeps_the_relative_pose_too(cell, box_points, q_home):
     idx = np.flatnonzero((plan.t >= plan.segment("lift").t0) & (plan.t <= plan.segment("lift").t1))
     rel = np.array([np.linalg.inv(a) @ b for a, b in (cell.grasp_poses(plan.q[k]) for k in idx)])
     assert np.max(np.linalg.norm(rel[:, :3, 3] - rel[0, :3, 3], axis=1)) < 1e-3
+
+
+def test_an_approach_without_a_solution_is_solved_once_per_ik_option_and_a_repeated_grasp_not_again(
+    cell, box_points, q_home
+):
+    from planning.errors import CartesianError
+    from planning.search import PickLiftSearch
+
+    search = PickLiftSearch(cell, box_points)
+    solved, solve_arm = [], search.cartesian.solve_arm
+
+    def right_approach_breaks(arm, targets, q0):
+        solved.append((arm, q0.tobytes()))
+        if arm == 1:
+            raise CartesianError(f"right arm: joint jump at knot 1 (test, from {len(solved)})")
+        return solve_arm(arm, targets, q0)
+
+    search.cartesian.solve_arm = right_approach_breaks
+    pair = side_pair()
+    outcome = search.screen_assignment(0, pair, 0, q_home)
+    assert outcome.code == RejectionCode.LINE_INFEASIBLE and outcome.stage == PlanStage.APPROACH
+    right = [s for s in solved if s[0] == 1]
+    n_right_options = len(search.arm_options(1, pair.second, q_home[6:]))
+    assert len(right) == len(set(right)) <= n_right_options  # each option once, not once per left option
+    assert len(search.arm_options(0, pair.first, q_home[:6])) * n_right_options > len(right)  # fewer than the combos
+    assert "(test, from" in outcome.detail and outcome.detail == search.screen_assignment(1, pair, 0, q_home).detail
+    assert len([s for s in solved if s[0] == 1]) == len(right)  # the same grasps again: nothing solved again
