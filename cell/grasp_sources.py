@@ -84,10 +84,10 @@ class ModelGraspSource:
         """The ranked pairs for `points` (N, 3) [m, world], at most `top_k` (None: all)."""
         predictor = cast("GraspPredictor", self.predictor)
         candidates = predictor.predict_candidates(points, top_k, self._arm_filter(points), self._viewpoints())
-        if self.cell is not None:  # the snap moves a grasp a few cm at most: reach first, the rest after
-            candidates = self._deployable(candidates, points, self._single_rules())
         if not self.refine:
             return self._deployable(candidates, points)
+        # The snap moves a grasp a few cm at most: reach first, the rest after.
+        candidates = self._deployable(candidates, points, self._single_rules())
         refined = refine_pairs(  # takes and gives BimanualGrasp lists (it does not keep `origin`)
             candidates.top(self.max_refine_tries).to_pairs(),
             points,

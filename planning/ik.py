@@ -109,11 +109,11 @@ def _closed_form(T: np.ndarray, q6_default: np.ndarray) -> tuple[np.ndarray, np.
     singular = np.hypot(y6, x6) < _SINGULAR_EPS  # |s5|
     th6 = np.where(singular, q6_default[:, None], np.arctan2(y6, x6))
 
-    # Planar 3R (joints 2-4): the wrist-1 origin seen from frame 1.
-    T01 = dh.transform(0, th1)
-    T45 = dh.transform(4, th5)
-    T56 = dh.transform(5, th6)
-    T14 = inverse(T01) @ T[:, None] @ inverse(T45 @ T56)
+    # Planar 3R (joints 2-4): the wrist-1 frame seen from frame 1. It depends on the
+    # shoulder and wrist branches alone: solved for one branch of each elbow pair (2k, 2k + 1).
+    one = slice(None, None, 2)
+    T45_56 = dh.transform(4, th5[:, one]) @ dh.transform(5, th6[:, one])
+    T14 = np.repeat(inverse(dh.transform(0, th1[:, one])) @ T[:, None] @ inverse(T45_56), 2, axis=1)
     px, py = T14[..., 0, 3], T14[..., 1, 3]  # frame 1's x and y span the arm plane
     dist2 = px**2 + py**2
     c3 = (dist2 - a2**2 - a3**2) / (2 * a2 * a3)

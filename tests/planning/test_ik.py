@@ -100,6 +100,15 @@ def test_every_branch_of_many_random_configurations_round_trips():
     assert np.all(np.where(batch.valid, gaps, np.inf).min(axis=1) < 1e-7)
 
 
+def test_the_closed_form_alone_reaches_generic_poses_on_every_branch_it_finds():
+    qs = random_configurations(300, seed=5)
+    T = fk_batch(qs)
+    quick = ik.solve_batch(T, verify=False)  # no forward-kinematics check, no polish
+    assert (quick.valid.sum(axis=1) >= 4).mean() > 0.9
+    reached = fk_batch(quick.q[quick.valid])
+    assert np.abs(reached - np.repeat(T[:, None], 8, axis=1)[quick.valid]).max() < 1e-9
+
+
 def test_near_the_wrist_singularity_pinocchio_polishes_the_branches():
     qs = random_configurations(40, seed=5)
     qs[:, 4] = np.random.default_rng(6).uniform(-1e-7, 1e-7, 40)  # wrist 2 nearly straight
