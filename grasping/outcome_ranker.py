@@ -39,6 +39,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from grasping.cloud_sampler import FINGER_BOXES
+from grasping.distinct_rows import distinct_rows
 from grasping.errors import CheckpointError
 from grasping.gripper_collision import gripper_boxes
 from grasping.visibility import shadow_depth
@@ -338,17 +339,6 @@ def _mlp(h: np.ndarray, layers: Layers) -> np.ndarray:
         if k < len(layers) - 1:
             h = np.maximum(h, 0.0)
     return h
-
-
-def distinct_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(first (D,), again (N,)) for the N rows of a 2-D array: a row of each distinct one,
-    and which of those each row is (`rows[first][again]` is `rows`). Rows are alike when
-    their bytes are (a -0.0 and a 0.0 stay apart, harmlessly): ten times faster than
-    `np.unique(axis=0)`, which compares them field by field."""
-    rows = np.ascontiguousarray(rows)
-    keys = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
-    _, first, again = np.unique(keys, return_index=True, return_inverse=True)
-    return first, again.reshape(-1)
 
 
 def pair_patches(points: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

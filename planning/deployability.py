@@ -27,6 +27,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from grasping.candidates import GraspCandidates
+from grasping.distinct_rows import distinct_rows
 from grasping.gripper_collision import gripper_boxes, grippers_collide
 from planning import ik
 from planning.errors import PlanningError
@@ -303,8 +304,7 @@ def deployable_pairs(
     if not isinstance(candidates, GraspCandidates):
         raise PlanningError(f"deployable_pairs needs grasping.GraspCandidates, got {type(candidates).__name__}")
     M = len(candidates)
-    g = grasp_checks(candidates.poses.reshape(-1, 4, 4), candidates.widths.reshape(-1), cell, cloud, options,
-                     [r for r in rules if r in GRASP_RULES])  # fmt: skip
+    g = _checks_of_distinct_grasps(candidates, cell, cloud, options, [r for r in rules if r in GRASP_RULES])
     codes = g.codes.reshape(M, 2, 2)  # (pair, grasp, arm)
     reach = g.reach.reshape(M, 2, 2)
     by_assignment = np.zeros((M, 2), dtype=np.int8)
@@ -327,6 +327,18 @@ def deployable_pairs(
     assignment = np.where(~natural_ok & other_ok, 1 - natural, natural).astype(np.int8)
     chosen = by_assignment[rows, assignment]
     return PairChecks(chosen == RejectionCode.OK, assignment, chosen, by_assignment, g)
+
+
+def _checks_of_distinct_grasps(
+    candidates: GraspCandidates, cell: CellModel | CellConfig, cloud: np.ndarray | None,
+    options: PlannerOptions, rules: Collection[RejectionCode],
+) -> GraspChecks:  # fmt: skip
+    """`grasp_checks` of the 2M grasps of M pairs, each distinct grasp (pose and width)
+    checked once: a ranking repeats its grasps in several pairs (a fifth of them distinct)."""
+    poses, widths = candidates.poses.reshape(-1, 4, 4), candidates.widths.reshape(-1)
+    first, again = distinct_rows(np.concatenate([poses.reshape(-1, 16), widths[:, None]], axis=1))
+    checks = grasp_checks(poses[first], widths[first], cell, cloud, options, rules)
+    return GraspChecks(*(field[again] for field in checks))
 
 
 def select_deployable(

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from grasping.distinct_rows import distinct_rows
 from grasping.errors import CheckpointError, GraspingError
 from grasping.model import build_model
 from grasping.outcome_ranker import (
@@ -21,7 +22,6 @@ from grasping.outcome_ranker import (
     SHADOW_CAP,
     OutcomeRanker,
     companion_ranker,
-    distinct_rows,
     finger_shadow,
     grasp_features,
     gripper_patches,

@@ -172,6 +172,19 @@ def test_the_points_between_fingers_do_not_depend_on_how_the_grasps_are_chunked(
     assert np.array_equal(points_between_fingers(poses, widths, box_points, margin=0.0), whole)
 
 
+def test_pairs_sharing_grasps_get_each_grasp_s_own_checks(cell, box_points):
+    poses, widths = _grasps_near_the_box(12, seed=6, spread=0.3, min_width=0.02)
+    rng = np.random.default_rng(6)
+    i, j = rng.integers(0, 12, 60), rng.integers(0, 12, 60)  # 60 pairs of 12 grasps
+    candidates = GraspCandidates(np.stack([poses[i], poses[j]], 1), np.stack([widths[i], widths[j]], 1),
+                                 np.linspace(1.0, 0.1, 60), "test")  # fmt: skip
+    pairs = deployable_pairs(candidates, cell, box_points)
+    one_by_one = grasp_checks(candidates.poses.reshape(-1, 4, 4), candidates.widths.reshape(-1), cell, box_points)
+    for field, expected in zip(pairs.grasps, one_by_one):
+        assert np.array_equal(field, expected)
+    assert len(np.unique(one_by_one.codes, axis=0)) > 1  # the grasps differ in their verdicts
+
+
 def test_rules_can_be_chosen_and_selection_keeps_order_and_origin(cell, box_points):
     air, _ = HAND_MADE[RejectionCode.CLOSES_ON_AIR]
     far, _ = HAND_MADE[RejectionCode.OUT_OF_REACH]
