@@ -8,28 +8,29 @@ the `small` network took 65 ms alone and 145 ms right after a numpy matrix produ
 With one BLAS thread the whole predict stage went 294 -> 156 ms and capture -> validated
 plan 1,318 -> 1,024 ms (`benchmarks/bench_cell_latency.py`, medians over its 6 objects).
 
-A thread count the user has set (`OPENBLAS_NUM_THREADS` and its siblings) is left as set.
+Only OpenBLAS, numpy's and scipy's BLAS, is held: torch's MKL and OpenMP read
+`MKL_NUM_THREADS` and `OMP_NUM_THREADS` for torch's own thread count, which stays one per
+core. A count the user has set in `OPENBLAS_NUM_THREADS` is left as set.
 """
 
 from __future__ import annotations
 
 import os
 
-BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+BLAS_THREADS_VARIABLE = "OPENBLAS_NUM_THREADS"
 
 
 def hold_blas_to_one_thread() -> bool:
-    """Make numpy's (and scipy's) BLAS single-threaded in this process and the processes
+    """Make numpy's and scipy's OpenBLAS single-threaded in this process and the processes
     it starts, unless the user chose a thread count. True if the limit was applied.
 
     Libraries loaded after the call read the environment; those already loaded are set
     through their own API (`threadpoolctl`).
     """
-    if any(name in os.environ for name in BLAS_THREAD_VARIABLES):
+    if BLAS_THREADS_VARIABLE in os.environ:
         return False
-    for name in BLAS_THREAD_VARIABLES:
-        os.environ[name] = "1"
+    os.environ[BLAS_THREADS_VARIABLE] = "1"
     import threadpoolctl  # loads only when the limit is applied
 
-    threadpoolctl.threadpool_limits(1, user_api="blas")
+    threadpoolctl.ThreadpoolController().select(internal_api="openblas").limit(limits=1)
     return True

@@ -11,7 +11,7 @@ import os
 import subprocess
 import sys
 
-from cell.blas_threads import BLAS_THREAD_VARIABLES
+from cell.blas_threads import BLAS_THREADS_VARIABLE
 
 REPORT_THREADS = """
 import json, os, subprocess, sys
@@ -28,7 +28,9 @@ print(json.dumps({{"here": numpy_blas_threads(), "child_env": os.environ.get("OP
 
 
 def _run(call: str, **environment: str) -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in BLAS_THREAD_VARIABLES} | environment
+    env = {
+        k: v for k, v in os.environ.items() if k not in (BLAS_THREADS_VARIABLE, "MKL_NUM_THREADS", "OMP_NUM_THREADS")
+    } | environment
     script = REPORT_THREADS.format(call=call)
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -53,3 +55,14 @@ def test_a_thread_count_the_user_set_is_left_as_set():
 def test_the_cell_command_applies_it_before_its_commands_run():
     report = _run("from cell.cli import main; assert main(['no-such-command']) == 2")
     assert set(report["here"]) == {1}
+
+
+def test_torch_keeps_a_thread_per_core():
+    count = "import torch; print(torch.get_num_threads())"
+    limited = f"from cell.blas_threads import hold_blas_to_one_thread; hold_blas_to_one_thread(); {count}"
+    env = {
+        k: v for k, v in os.environ.items() if k not in (BLAS_THREADS_VARIABLE, "MKL_NUM_THREADS", "OMP_NUM_THREADS")
+    }
+    threads = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
+               for code in (count, limited)]  # fmt: skip
+    assert threads[0] == threads[1]
