@@ -6,7 +6,8 @@ median and the 10th/90th percentile of the wall time of
 normalisation, network, choosing and ranking 512 pairs, poses back in the caller's
 frame) and of the bare network forward. Goals: small < 60 ms and paper < 1 s on the
 2-core CPU, paper < 20 ms on an H100. The cell's whole predict stage (with the reach
-filter) is timed by benchmarks/bench_cell_latency.py.
+filter) is timed by benchmarks/bench_cell_latency.py. numpy's BLAS runs on one thread, as
+in the `cell` command (`cell.blas_threads`).
 
     .venv/bin/python benchmarks/bench_inference.py [--presets small large paper] [--runs 20] [--json]
 """
@@ -21,6 +22,7 @@ import numpy as np
 import torch
 import trimesh
 
+from cell.blas_threads import hold_blas_to_one_thread
 from grasping.model import PRESETS, build_model, count_parameters
 from grasping.predictor import GraspPredictor
 
@@ -86,6 +88,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    hold_blas_to_one_thread()  # numpy's BLAS as the `cell` command holds it
     rows = []
     for preset in args.presets:
         for threads in args.threads:
