@@ -183,6 +183,21 @@ def test_training_learns_what_a_patch_shows():
     assert top_success(chance, target, group) > top_success(-rank.astype(float), target, group) + 30
 
 
+def test_the_patch_points_mlp_in_torch_is_numpy_s():
+    from grasping.outcome_ranker import _mlp, _point_mlp
+
+    rng = np.random.default_rng(7)
+    widths = (3, 16, 32, 8)
+    layers = tuple(
+        (rng.normal(size=(a, b)).astype(np.float32), rng.normal(size=b).astype(np.float32))
+        for a, b in zip(widths[:-1], widths[1:])
+    )
+    points = rng.normal(size=(500, 3)).astype(np.float32)
+    expected = _mlp(points, layers)
+    assert (expected > 0).any() and (expected < 0).any()  # the last layer has no ReLU
+    np.testing.assert_allclose(_point_mlp(points, layers), expected, rtol=1e-4, atol=1e-4)
+
+
 def test_distinct_rows_finds_each_repeated_row_once():
     rows = np.array([[0.5, 1.0], [0.25, 2.0], [0.5, 1.0], [0.5, 1.0 + 1e-12], [0.25, 2.0]])
     first, again = distinct_rows(rows)
