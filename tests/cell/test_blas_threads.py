@@ -27,12 +27,17 @@ print(json.dumps({{"here": numpy_blas_threads(), "child_env": os.environ.get("OP
 """
 
 
-def _run(call: str, **environment: str) -> dict:
-    env = {
+def _without_thread_counts() -> dict[str, str]:
+    """This environment without the thread counts the cases set or check."""
+    return {
         k: v for k, v in os.environ.items() if k not in (BLAS_THREADS_VARIABLE, "MKL_NUM_THREADS", "OMP_NUM_THREADS")
-    } | environment
+    }
+
+
+def _run(call: str, **environment: str) -> dict:
     script = REPORT_THREADS.format(call=call)
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, check=True)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         env=_without_thread_counts() | environment, check=True)  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -60,9 +65,7 @@ def test_the_cell_command_applies_it_before_its_commands_run():
 def test_torch_keeps_a_thread_per_core():
     count = "import torch; print(torch.get_num_threads())"
     limited = f"from cell.blas_threads import hold_blas_to_one_thread; hold_blas_to_one_thread(); {count}"
-    env = {
-        k: v for k, v in os.environ.items() if k not in (BLAS_THREADS_VARIABLE, "MKL_NUM_THREADS", "OMP_NUM_THREADS")
-    }
+    env = _without_thread_counts()
     threads = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
                for code in (count, limited)]  # fmt: skip
     assert threads[0] == threads[1]

@@ -31,6 +31,8 @@ from grasping.outcome_ranker import (
     ranker_path,
     weights_fingerprint,
 )
+from grasping.outcome_ranker import _mlp as numpy_mlp
+from grasping.outcome_ranker import _point_mlp as torch_point_mlp
 from grasping.pair_selection import balance_offsets
 from grasping.predictor import GraspPredictor
 from grasping.train.outcome_ranker import (
@@ -184,8 +186,6 @@ def test_training_learns_what_a_patch_shows():
 
 
 def test_the_patch_points_mlp_in_torch_is_numpy_s():
-    from grasping.outcome_ranker import _mlp, _point_mlp
-
     rng = np.random.default_rng(7)
     widths = (3, 16, 32, 8)
     layers = tuple(
@@ -193,9 +193,9 @@ def test_the_patch_points_mlp_in_torch_is_numpy_s():
         for a, b in zip(widths[:-1], widths[1:])
     )
     points = rng.normal(size=(500, 3)).astype(np.float32)
-    expected = _mlp(points, layers)
+    expected = numpy_mlp(points, layers)
     assert (expected > 0).any() and (expected < 0).any()  # the last layer has no ReLU
-    np.testing.assert_allclose(_point_mlp(points, layers), expected, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(torch_point_mlp(points, layers), expected, rtol=1e-4, atol=1e-4)
 
 
 def test_distinct_rows_finds_each_repeated_row_once():
