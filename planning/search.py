@@ -166,14 +166,14 @@ class PickLiftSearch:
 
     # -- stage 2-3: IK options per arm -------------------------------------------------
     def arm_options(self, arm: int, grasp: Grasp, q0: np.ndarray) -> list[_ArmOption] | _Fail:
-        """`solve_arm_options`, once per arm, grasp and start: the ranking repeats a grasp in
+        """`_solve_arm_options`, once per arm, grasp and start: the ranking repeats a grasp in
         several pairs, and its options keep their approach once solved."""
         key = (arm, grasp.pose.tobytes(), grasp.width, np.asarray(q0, float).tobytes())
         if key not in self._arm_options:
-            self._arm_options[key] = self.solve_arm_options(arm, grasp, q0)
+            self._arm_options[key] = self._solve_arm_options(arm, grasp, q0)
         return self._arm_options[key]
 
-    def solve_arm_options(self, arm: int, grasp: Grasp, q0: np.ndarray) -> list[_ArmOption] | _Fail:
+    def _solve_arm_options(self, arm: int, grasp: Grasp, q0: np.ndarray) -> list[_ArmOption] | _Fail:
         """IK solutions (nearest q0 (6,) first) reaching both the pre-grasp and the grasp on one branch.
 
         A parallel-jaw grasp turned 180 deg about its approach axis is the same grasp, so
